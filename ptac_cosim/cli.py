@@ -1,0 +1,185 @@
+"""The ``ptac-cosim`` command line.
+
+Errors in what the user asked for (unknown scenario, invalid parameter, rejected expression,
+bad override) end in one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+from .core.errors import ExpressionError, ParameterError
+
+__all__ = ["main"]
+
+MODE_ORDER = ("prescribed", "super-exponential", "exponential", "asymptotic")
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _user_errors():
+    from .scenario import ScenarioError
+
+    return (ParameterError, ExpressionError, ScenarioError, _UsageError)
+
+
+def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool) -> None:
+    from .scenario import scenario_names
+
+    p.add_argument(
+        "scenario",
+        help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml",
+    )
+    modes = "prescribed | exponential | super-exponential | asymptotic" + (" | all" if allow_all else "")
+    p.add_argument("--mode", help=f"convergence mode ({modes}); default: the scenario's")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a scenario value by dotted path or unique suffix, e.g. T=1.0, "
+        "plant.x0=[0.5,0], k=[4,4], gamma_rho=0.02 (repeatable)",
+    )
+    p.add_argument(
+        "--no-check-conditions",
+        action="store_true",
+        help="warn instead of failing when the theorems' sufficient conditions are violated",
+    )
+    p.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: ./out)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ptac-cosim",
+        description="Robust adaptive prescribed-time control (Ye & Song) as FMI co-simulation.",
+    )
+    parser.add_argument("--version", action="version", version=f"ptac-cosim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    ref = sub.add_parser(
+        "reference",
+        help="simulate a scenario's closed loop monolithically (python-control) and plot it",
+        description="Simulate the closed loop (plant + law + estimators) monolithically with "
+        "python-control at tight tolerances; the prescribed-time phase runs to T(1 - delta), "
+        "then the non-stop phase (u = 0) to the stop time. Writes <out>/<scenario>[_<mode>]"
+        "_reference.csv and .png and prints a summary.",
+    )
+    _add_scenario_args(ref, allow_all=True)
+    ref.add_argument("--delta", type=float, help="end the prescribed-time phase at T(1 - delta) (default 1e-9)")
+    ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
+    ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
+
+    build = sub.add_parser("build", help="list the FMUs that build.py will build")
+    build.add_argument("--out", type=Path, default=Path("build/fmus"), help="FMU output directory")
+    return parser
+
+
+def _load(args, mode: str | None, extra: list | None = None):
+    from .scenario import load_scenario, parse_override
+
+    overrides = [parse_override(o) for o in args.overrides] + (extra or [])
+    if getattr(args, "delta", None) is not None:
+        overrides.append(("simulation.delta", args.delta))
+    return load_scenario(args.scenario, mode=mode, overrides=overrides, check_conditions=not args.no_check_conditions)
+
+
+def _cmd_reference(args) -> int:
+    from fmpy.util import write_csv
+
+    from .plotting import plot_modes, plot_result
+    from .reference import COMPARISON_TIMES, simulate_reference
+    from .scenario import ScenarioError
+
+    for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
+        if not value > 0:
+            raise _UsageError(f"{name} = {value}: must be > 0")
+    if args.delta is not None and not 0 < args.delta < 1:
+        raise ParameterError("--delta", args.delta, "must be in (0, 1): the run ends at T(1 - delta)")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.mode != "all":
+        scn = _load(args, args.mode)
+        result = simulate_reference(scn, rtol=args.rtol, atol=args.atol)
+        stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
+        csv = args.out / f"{stem}_reference.csv"
+        write_csv(csv, result.data)
+        png = plot_result(
+            result.data,
+            args.out / f"{stem}_reference.png",
+            title=f"{scn.name}: reference, mode {scn.mode}",
+            T=scn.params.T if scn.is_prescribed else None,
+        )
+        print(result.summary())
+        print(f"wrote {csv}\nwrote {png}")
+        return 0
+    # --mode all: every mode of the scenario, on a common horizon
+    from .scenario import available_modes
+
+    base = _load(args, None)
+    known = available_modes(args.scenario)
+    modes = [m for m in MODE_ORDER if m in known]
+    if len(modes) < 2:
+        raise ScenarioError(
+            f"scenario {base.name} defines no other modes than {base.mode!r}; --mode all needs [modes.*] tables"
+        )
+    scns = [_load(args, m) for m in modes]
+    horizon = max(s.stop_time for s in scns)
+    scns = [_load(args, m, [("simulation.stop_time", horizon)]) for m in modes]
+    runs = []
+    for scn in scns:
+        result = simulate_reference(scn, rtol=args.rtol, atol=args.atol)
+        csv = args.out / f"{scn.name}_{scn.mode}_reference.csv"
+        write_csv(csv, result.data)
+        print(result.summary())
+        print(f"wrote {csv}")
+        runs.append((scn.mode, result))
+    png = plot_modes(
+        [(m, r.data) for m, r in runs],
+        args.out / f"{base.name}_modes_reference.png",
+        title=f"{base.name}: the convergence modes (reference)",
+    )
+    print(f"wrote {png}\n")
+    times = [t for t in COMPARISON_TIMES if t <= horizon]
+    print("‖x(t)‖ by mode:")
+    print(f"  {'mode':<18}" + "".join(f"t = {t:<10g}" for t in times))
+    for mode, result in runs:
+        print(f"  {mode:<18}" + "".join(f"{result.norm_at(t):<14.4e}" for t in times))
+    print("paper's ordering (prescribed < super-exponential < exponential < asymptotic):")
+    for t in times:
+        norms = [r.norm_at(t) for _, r in runs]
+        holds = all(a <= b for a, b in zip(norms, norms[1:], strict=False))
+        print(f"  t = {t:g} s: {'holds' if holds else 'does not hold'}")
+    return 0
+
+
+def _cmd_build(args) -> int:
+    from .scenario import scenario_names
+
+    print(f"build.py will build into {args.out}/ (FMU export arrives with the FMU issue):")
+    for name in scenario_names():
+        print(f"  controller FMU for scenario {name}; plant FMU for scenario {name}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``ptac-cosim`` console script."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    commands = {"reference": _cmd_reference, "build": _cmd_build}
+    try:
+        return commands[args.command](args)
+    except _user_errors() as exc:
+        print(f"ptac-cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ptac-cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

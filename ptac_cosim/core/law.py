@@ -1,0 +1,146 @@
+"""The common shape of the two adaptive laws: u = ρ̂ ū, the three estimators, non-stop.
+
+Both laws (Theorem 1, strict feedback; Theorem 2, normal form) share
+
+* the control u = ρ̂ ū with ū = −K z_n (K > 0 the total feedback gain, [K]);
+* the estimator state ``est = [θ̂_1..θ̂_q, δ̂, ρ̂]`` and its right-hand side, with
+  ρ̂̇ = −γ_ρ sgn(b) z_n ū ([d_rho], [update-normal]);
+* the non-stop implementation (Remark [implementation], [new controller]): for the
+  prescribed-time mode, u = 0 and the estimators are frozen for t ≥ T.
+
+A subclass fills in one method, :meth:`AdaptiveLaw._evaluate`, from μ^(j)(t), ε^(j)(t).
+Everything is vectorised: ``t`` of shape ``S``, ``x`` of shape ``(n,) + S`` and ``est`` of
+shape ``(q + 2,) + S`` evaluate the law at every point at once.
+
+When the law is off (t ≥ T), u, ū, K, μ and the diagnostics (s or z) all read 0.
+
+This module is numpy-only: it is bundled into the controller FMU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ControllerParams
+
+__all__ = ["AdaptiveLaw", "LawOutput"]
+
+
+@dataclass(frozen=True)
+class LawOutput:
+    """Everything a law computes at (t, x, est); arrays broadcast over the points.
+
+    Attributes
+    ----------
+    u : ndarray
+        Control input u = ρ̂ ū (0 when the law is off).
+    ubar : ndarray
+        ū = −K z_n.
+    gain : ndarray
+        Total feedback gain K of [K] / [u-normal] (ū = −K z_n).
+    mu : ndarray
+        μ(t) (0 when the law is off).
+    diag : ndarray
+        s_n (shape ``(1,) + S``, normal form) or z_1..z_n (shape ``(n,) + S``).
+    est_dot : ndarray
+        [θ̂̇, δ̂̇, ρ̂̇], shape ``(q + 2,) + S`` (0 when the law is off).
+    active : ndarray of bool
+        Whether the law is on (t < horizon).
+    """
+
+    u: np.ndarray
+    ubar: np.ndarray
+    gain: np.ndarray
+    mu: np.ndarray
+    diag: np.ndarray
+    est_dot: np.ndarray
+    active: np.ndarray
+
+
+class AdaptiveLaw:
+    """Base class of the Theorem 1 and Theorem 2 laws.
+
+    Parameters
+    ----------
+    params : ControllerParams
+        Validated design parameters; the theorem conditions for this law's form, n and q
+        are checked here (raising unless ``params.check_conditions`` is False).
+    n, q : int
+        System order and number of unknown parameters.
+    """
+
+    form: str = ""
+    #: Highest derivative order of μ and ε the law needs.
+    mu_order: int = 0
+
+    def __init__(self, params: ControllerParams, n: int, q: int) -> None:
+        params.check_theorem(self.form, n, q)
+        self.params = params
+        self.n = n
+        self.q = q
+        self._gamma = params.gamma_matrix
+        self._k = np.asarray(params.k, dtype=float)
+
+    @property
+    def diagnostic_names(self) -> tuple[str, ...]:
+        """Names of the rows of :attr:`LawOutput.diag` (``("s",)`` or ``("z1", ..., "zn")``)."""
+        raise NotImplementedError
+
+    @property
+    def estimate_names(self) -> tuple[str, ...]:
+        """Names of the estimator states, in ``est`` order."""
+        return (*(f"theta_hat_{i + 1}" for i in range(self.q)), "delta_hat", "rho_hat")
+
+    def _evaluate(
+        self,
+        x: np.ndarray,
+        theta_hat: np.ndarray,
+        delta_hat: np.ndarray,
+        mu: np.ndarray,
+        eps: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Return ``(ubar, gain, diag, theta_hat_dot, delta_hat_dot)`` for an active law."""
+        raise NotImplementedError
+
+    def evaluate(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> LawOutput:
+        """Evaluate the law and the estimator right-hand sides at (t, x, est).
+
+        Parameters
+        ----------
+        t : float or ndarray, shape S
+        x : ndarray, shape ``(n,) + S``
+        est : ndarray, shape ``(q + 2,) + S`` — [θ̂, δ̂, ρ̂]
+        """
+        p = self.params
+        t = np.asarray(t, dtype=float)
+        x = np.asarray(x, dtype=float)
+        est = np.asarray(est, dtype=float)
+        active = p.gain.is_active(t)
+        t_on = np.where(active, t, 0.0)
+        mu = p.gain.mu_derivatives(t_on, self.mu_order)
+        eps = p.gain.eps_derivatives(t_on, self.mu_order)
+        q = self.q
+        theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
+        ubar, gain, diag, theta_dot, delta_dot = self._evaluate(x, theta_hat, delta_hat, mu, eps)
+        rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
+        est_dot = np.concatenate([theta_dot, np.asarray(delta_dot)[None], np.asarray(rho_dot)[None]], axis=0)
+        zero = 0.0
+        return LawOutput(
+            u=np.where(active, rho_hat * ubar, zero),
+            ubar=np.where(active, ubar, zero),
+            gain=np.where(active, gain, zero),
+            mu=np.where(active, mu[0], zero),
+            diag=np.where(active, diag, zero),
+            est_dot=np.where(active, est_dot, zero),
+            active=active,
+        )
+
+    def control(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
+        """u(t, x, est) ([new controller])."""
+        return self.evaluate(t, x, est).u
+
+    def estimator_rhs(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
+        """d/dt [θ̂, δ̂, ρ̂] at (t, x, est), frozen (zero) when the law is off."""
+        return self.evaluate(t, x, est).est_dot

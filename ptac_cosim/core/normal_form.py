@@ -1,0 +1,177 @@
+"""Theorem 2: the robust adaptive law for normal-form systems ([u-normal], [update-normal]).
+
+Plant class (φ_i = 0 for i < n): ẋ_i = x_{i+1} (i < n), ẋ_n = φ_n(x)ᵀθ(t) + b(t) u.
+
+Filter variable (Lemma [lemma-s], eq. [s]): s_1 = x_1, s_i = k_{i−1} μ s_{i−1} + ṡ_{i−1}, the
+derivative taken along ẋ_j = x_{j+1} (j < n). Hence s_n = Σ_j c_j(t) x_j with c_n = 1 and
+
+    ṡ_n = b u + φ_nᵀθ + ψ₀,   ψ₀ = Σ_j ċ_j x_j + Σ_{j<n} c_j x_{j+1},   ψ = ψ₀ + φ_nᵀθ̂.
+
+The coefficients c_j are polynomials in μ, μ̇, μ̈, ... built once from the recursion
+(c^{(i+1)}_j = k_i μ c^{(i)}_j + ċ^{(i)}_j + c^{(i)}_{j−1}), so any gain function (any mode)
+works and no symbolic algebra runs at evaluation time. For μ = 1/(T − t) and n = 2 this gives
+s = k₁μx₁ + x₂ and ψ₀ = k₁μ²x₁ + k₁μx₂ (the paper's Σ l_i μ^{n−i+1} x_i). Control and estimators:
+
+    ū = −( k μ + δ̂ φᵀφ / √(s²φᵀφ + ε²) + ψ² / √(s²ψ² + ε²) ) s,     u = ρ̂ ū
+    θ̂̇ = Γ φ s,   δ̂̇ = γ_δ s² φᵀφ / √(s²φᵀφ + ε²),   ρ̂̇ = −γ_ρ sgn(b) s ū
+
+This module is numpy-only: it is bundled into the controller FMU.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from types import ModuleType
+
+import numpy as np
+
+from .law import AdaptiveLaw
+from .params import ControllerParams
+
+__all__ = ["FilterCoefficients", "NormalFormLaw"]
+
+Monomial = tuple[int, ...]  # exponents of (μ, μ̇, μ̈, ...)
+Poly = dict[Monomial, float]
+
+
+def _add(a: Poly, b: Poly) -> Poly:
+    out = dict(a)
+    for m, c in b.items():
+        out[m] = out.get(m, 0.0) + c
+    return {m: c for m, c in out.items() if c != 0.0}
+
+
+def _scale_mu(p: Poly, k: float, width: int) -> Poly:
+    """k μ · p."""
+    return {(m[0] + 1, *m[1:width]): k * c for m, c in p.items()}
+
+
+def _ddt(p: Poly, width: int) -> Poly:
+    """d/dt p, using d/dt μ^(j) = μ^(j+1)."""
+    out: Poly = {}
+    for m, c in p.items():
+        for j, e in enumerate(m):
+            if e == 0:
+                continue
+            if j + 1 >= width:
+                raise ValueError("monomial width too small for this filter order")
+            new = list(m)
+            new[j] -= 1
+            new[j + 1] += 1
+            key = tuple(new)
+            out[key] = out.get(key, 0.0) + c * e
+    return {m: c for m, c in out.items() if c != 0.0}
+
+
+class FilterCoefficients:
+    """The coefficients c_j(t) of s_n = Σ c_j x_j and their derivatives ċ_j (Lemma [lemma-s]).
+
+    Parameters
+    ----------
+    k : sequence of float
+        Filter gains k_1..k_{n−1} (length n − 1; empty for n = 1).
+    """
+
+    def __init__(self, k: np.ndarray | tuple[float, ...]) -> None:
+        k = [float(v) for v in k]
+        n = len(k) + 1
+        self.n = n
+        #: μ derivatives needed: c_j uses up to μ^(n−2), ċ_j up to μ^(n−1).
+        self.order = max(n - 1, 0)
+        width = n + 1
+        zero: Monomial = (0,) * width
+        coeffs: list[Poly] = [{zero: 1.0}] + [{} for _ in range(n - 1)]
+        for i in range(1, n):  # build c^{(i+1)} from c^{(i)}
+            new: list[Poly] = []
+            for j in range(n):
+                term = _add(_scale_mu(coeffs[j], k[i - 1], width), _ddt(coeffs[j], width))
+                if j > 0:
+                    term = _add(term, coeffs[j - 1])
+                new.append(term)
+            coeffs = new
+        self.c = coeffs
+        self.cdot = [_ddt(p, width) for p in coeffs]
+
+    @staticmethod
+    def _eval(p: Poly, mu: np.ndarray) -> np.ndarray:
+        out = np.zeros(mu.shape[1:])
+        for m, c in p.items():
+            term = c
+            for j, e in enumerate(m):
+                if e:
+                    term = term * mu[j] ** e
+            out = out + term
+        return out
+
+    def evaluate(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """c_j and ċ_j at μ^(0..order), each of shape ``(n,) + mu.shape[1:]``."""
+        mu = np.asarray(mu, dtype=float)
+        c = np.stack([self._eval(p, mu) for p in self.c])
+        cdot = np.stack([self._eval(p, mu) for p in self.cdot])
+        return c, cdot
+
+
+class NormalFormLaw(AdaptiveLaw):
+    """The Theorem 2 controller and estimators for an n-th order normal-form plant.
+
+    Parameters
+    ----------
+    regressor : callable
+        φ_n: maps x of shape ``(n,) + S`` to an array of shape ``(q,) + S``.
+    params : ControllerParams
+        Design parameters; ``params.k`` = (k_1..k_{n−1}, k).
+    n, q : int
+        Order and regressor size.
+
+    Notes
+    -----
+    Paper: Theorem 2, eqs. [u-normal], [update-normal], Lemma [lemma-s].
+    """
+
+    form = "normal"
+
+    def __init__(
+        self,
+        regressor: Callable[[np.ndarray], np.ndarray],
+        params: ControllerParams,
+        *,
+        n: int,
+        q: int,
+    ) -> None:
+        super().__init__(params, n, q)
+        self.regressor = regressor
+        self.filter = FilterCoefficients(self._k[:-1])
+        self.mu_order = self.filter.order
+
+    @classmethod
+    def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
+        """Build from a generated regressor module (``FORM == "normal"``, ``regressors(x)``)."""
+        if module.FORM != "normal":
+            raise ValueError(f"law module {module.__name__} is {module.FORM!r}, not 'normal'")
+        n = int(module.N)
+
+        def phi_n(x: np.ndarray) -> np.ndarray:
+            return np.asarray(module.regressors(x), dtype=float)[n - 1]
+
+        return cls(phi_n, params, n=n, q=int(module.Q))
+
+    @property
+    def diagnostic_names(self) -> tuple[str, ...]:
+        return ("s",)
+
+    def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        n = self.n
+        c, cdot = self.filter.evaluate(mu)
+        s = np.sum(c * x, axis=0)
+        psi0 = np.sum(cdot * x, axis=0) + np.sum(c[: n - 1] * x[1:], axis=0)
+        phi = np.asarray(self.regressor(x), dtype=float)
+        phi = np.broadcast_to(phi, (self.q,) + s.shape)
+        ff = np.sum(phi * phi, axis=0)
+        psi = psi0 + np.sum(phi * theta_hat, axis=0)
+        e = eps[0]
+        n_phi = np.sqrt(s * s * ff + e * e)
+        gain = self._k[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / np.sqrt(s * s * psi * psi + e * e)
+        ubar = -gain * s
+        theta_dot = np.einsum("ab,b...->a...", self._gamma, phi) * s
+        delta_dot = self.params.gamma_delta * s * s * ff / n_phi
+        return ubar, gain, s[None], theta_dot, delta_dot

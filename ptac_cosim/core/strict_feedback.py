@@ -1,0 +1,63 @@
+"""Theorem 1: the strict-feedback law (TABLE I, right column), from a generated module.
+
+The backstepping design with two tuning functions (α_i [alpha-i], Ψ [Psi], K [K],
+[d_theta], [update law of delta], [d_rho]) is derived symbolically at build time by
+:mod:`ptac_cosim.synthesis`, which writes a plain numpy module with
+``evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)``. This class wraps such a
+module into the common :class:`~ptac_cosim.core.law.AdaptiveLaw` interface (u = ρ̂ ū, ρ̂̇,
+non-stop implementation).
+
+This module is numpy-only: it is bundled into the controller FMU next to the generated law.
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+import numpy as np
+
+from .law import AdaptiveLaw
+from .params import ControllerParams
+
+__all__ = ["StrictFeedbackLaw"]
+
+
+class StrictFeedbackLaw(AdaptiveLaw):
+    """The Theorem 1 controller and estimators, evaluated by a generated law module.
+
+    Parameters
+    ----------
+    module : module
+        A law module emitted by :func:`ptac_cosim.synthesis.synthesize` with
+        ``FORM == "strict-feedback"``.
+    params : ControllerParams
+        Design parameters (k_1..k_n, Γ, γ_δ, γ_ρ, ε, ...).
+
+    Notes
+    -----
+    Paper: Theorem 1 and TABLE I; SPEC "Theorem 1 — strict feedback".
+    """
+
+    form = "strict-feedback"
+
+    def __init__(self, module: ModuleType, params: ControllerParams) -> None:
+        if module.FORM != "strict-feedback":
+            raise ValueError(f"law module {module.__name__} is {module.FORM!r}, not 'strict-feedback'")
+        super().__init__(params, int(module.N), int(module.Q))
+        self.module = module
+        self.mu_order = int(module.MU_ORDER)
+
+    @property
+    def diagnostic_names(self) -> tuple[str, ...]:
+        return tuple(f"z{i + 1}" for i in range(self.n))
+
+    def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        out = self.module.evaluate(x, theta_hat, delta_hat, mu, eps, self._k, self._gamma, self.params.gamma_delta)
+        z = np.asarray(out["z"], dtype=float)
+        return (
+            np.asarray(out["ubar"], dtype=float),
+            np.asarray(out["gain"], dtype=float),
+            z,
+            np.asarray(out["theta_hat_dot"], dtype=float),
+            np.asarray(out["delta_hat_dot"], dtype=float),
+        )

@@ -1,0 +1,324 @@
+"""The monolithic closed-loop reference: plant + law + estimators with python-control.
+
+The plant (:mod:`ptac_cosim.core.plants`) and the controller with its estimators
+(:mod:`ptac_cosim.core.law`) become two python-control ``nlsys`` systems, joined by
+``interconnect`` on the signal names (``u``, ``x1..xn``), and simulated by
+``input_output_response`` (scipy's ``solve_ivp`` beneath it) with tight tolerances.
+
+**Why τ.** Near the prescribed time, μ = 1/(T − t) grows without bound and the state decays
+like a power of T − t. Integrated in t, an adaptive solver must resolve ever-shorter time
+scales and an absolute tolerance swamps states that are meant to go to 1e-18. In the time
+τ = ln T − ln(T − t) of the paper's temporal-scale transformation ([beta]) the same loop
+has O(1) time scales, so the prescribed-time phase is integrated in τ up to
+τ = −ln δ, i.e. t = T(1 − δ) (δ = 1e-9 by default): python-control integrates the system
+dX/dτ = (T − t) F(t, X), built from the very same plant and law functions. The other modes
+(and the non-stop phase after T(1 − δ), where u = 0 and the estimators are frozen) are
+integrated in t.
+
+**Switching.** The plants' sgn(·) terms switch at known instants; the integration is split
+there and each piece runs with the sign frozen (``branch``), so no step straddles a jump.
+
+The result is a structured numpy array with ``time`` first and the FMU variable names:
+``x1..xn``, ``u``, ``theta_hat_1..q``, ``delta_hat``, ``rho_hat``, ``s`` (normal form) or
+``z1..zn`` (strict feedback), ``mu``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core.law import AdaptiveLaw
+from .scenario import Scenario
+
+__all__ = ["ReferenceResult", "simulate_reference", "result_dtype", "CHECKPOINT_FRACTIONS"]
+
+#: Fractions of T at which the summary reports ‖x‖, and their labels.
+CHECKPOINT_FRACTIONS = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
+CHECKPOINT_LABELS = ("0.5T", "0.9T", "0.99T", "T(1-1e-3)", "T(1-1e-6)")
+#: Absolute times (s) always put on the output grid when inside the run (mode comparison).
+COMPARISON_TIMES = (0.25, 0.5, 1.0, 2.0)
+
+
+def result_dtype(law: AdaptiveLaw, n: int) -> np.dtype:
+    """The structured dtype of a result: ``time`` first, then the FMU variable names."""
+    names = ["time", *(f"x{i + 1}" for i in range(n)), "u", *law.estimate_names, *law.diagnostic_names, "mu"]
+    return np.dtype([(name, np.float64) for name in names])
+
+
+@dataclass
+class ReferenceResult:
+    """A reference run: the trajectory and how it was obtained.
+
+    Attributes
+    ----------
+    data : ndarray (structured)
+        ``time`` first; see the module docstring for the fields.
+    scenario : Scenario
+    stats : dict
+        Solver statistics: method, rtol, atol, pieces, nfev, handover time.
+    wall_time : float
+        Seconds spent in the simulation.
+    """
+
+    data: np.ndarray
+    scenario: Scenario
+    stats: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.scenario.plant.state_names
+
+    def states(self) -> np.ndarray:
+        """The states as an array of shape ``(len(time), n)``."""
+        return np.column_stack([self.data[name] for name in self.state_names])
+
+    def norm_at(self, t: float) -> float:
+        """‖x(t)‖₂ at a grid time (the grid holds every checkpoint), else by interpolation."""
+        times = self.data["time"]
+        idx = np.flatnonzero(times == t)
+        x = self.states()
+        if idx.size:
+            return float(np.linalg.norm(x[idx[0]]))
+        return float(np.linalg.norm([np.interp(t, times, x[:, i]) for i in range(x.shape[1])]))
+
+    def checkpoint_times(self) -> list[float]:
+        scn = self.scenario
+        if scn.is_prescribed:
+            return [scn.params.T * f for f in CHECKPOINT_FRACTIONS]
+        return [t for t in COMPARISON_TIMES if t <= scn.stop_time]
+
+    def summary(self) -> str:
+        """A human-readable summary: max|u|, ‖x‖ at checkpoints, final estimates, solver stats."""
+        scn, d = self.scenario, self.data
+        lines = [f"scenario {scn.name} — mode {scn.mode}, T = {scn.params.T:g} s, stop time {scn.stop_time:g} s"]
+        lines.append(f"  ‖x(0)‖ = {np.linalg.norm(scn.x0):.6g}    max|u| = {np.max(np.abs(d['u'])):.6g}")
+        times = self.checkpoint_times()
+        labels = CHECKPOINT_LABELS if scn.is_prescribed else [f"{t:g} s" for t in times]
+        for t, label in zip(times, labels, strict=True):
+            lines.append(f"  ‖x‖ at t = {label:<10} = {self.norm_at(t):.6e}")
+        if scn.is_prescribed:
+            t_end = self.stats["handover_time"]
+            k = int(np.flatnonzero(d["time"] == t_end)[0])
+            lines.append(f"  at T(1 - δ) = {t_end:.12g}: ‖x‖ = {self.norm_at(t_end):.6e}, |u| = {abs(d['u'][k]):.3e}")
+        est = ", ".join(f"{n} = {d[n][-1]:.6g}" for n in self.scenario_estimates())
+        lines.append(f"  final estimates: {est}")
+        st = self.stats
+        lines.append(
+            f"  solver: {st['method']} rtol={st['rtol']:g} atol={st['atol']:g}, {st['pieces']} pieces, "
+            f"{st['nfev']} RHS evaluations; wall time {self.wall_time:.2f} s"
+        )
+        return "\n".join(lines)
+
+    def scenario_estimates(self) -> list[str]:
+        return [n for n in self.data.dtype.names if n.startswith(("theta_hat", "delta_hat", "rho_hat"))]
+
+
+class _Clock:
+    """Maps the integration variable s to (t, dt/ds): s = t, or s = τ with t = T(1 − e^{−τ})."""
+
+    def __init__(self, T: float) -> None:
+        self.T = T
+
+    def __call__(self, s: float, params: dict) -> tuple[float, float]:
+        if params["clock"] == "tau":
+            return -self.T * math.expm1(-s), self.T * math.exp(-s)
+        return s, 1.0
+
+
+def _systems(scn: Scenario, law: AdaptiveLaw, counter: list[int]):
+    import control as ct
+
+    plant, n = scn.plant, scn.plant.n
+    clock = _Clock(scn.params.T)
+    xnames = list(plant.state_names)
+    enames = list(law.estimate_names)
+    memo: dict = {}
+
+    def law_eval(s, x, est, params):
+        key = (s, params["clock"], x.tobytes(), est.tobytes())
+        if memo.get("key") != key:
+            t, _ = clock(s, params)
+            memo["key"], memo["out"] = key, law.evaluate(t, x, est)
+        return memo["out"]
+
+    def plant_update(s, x, u, params):
+        counter[0] += 1
+        t, dt_ds = clock(s, params)
+        return dt_ds * plant.dynamics(t, x, u[0], params["branch"])
+
+    def ctrl_update(s, est, x, params):
+        if not params["on"]:
+            return np.zeros_like(est)
+        _, dt_ds = clock(s, params)
+        return dt_ds * law_eval(s, x, est, params).est_dot
+
+    def ctrl_output(s, est, x, params):
+        if not params["on"]:
+            return np.zeros(1)
+        return np.atleast_1d(law_eval(s, x, est, params).u)
+
+    defaults = {"clock": "t", "branch": 1.0, "on": True}
+    psys = ct.nlsys(
+        plant_update,
+        lambda s, x, u, p: x,
+        inputs=["u"],
+        outputs=xnames,
+        states=xnames,
+        name="plant",
+        params=defaults,
+    )
+    csys = ct.nlsys(
+        ctrl_update,
+        ctrl_output,
+        inputs=xnames,
+        outputs=["u"],
+        states=enames,
+        name="controller",
+        params=defaults,
+    )
+    loop = ct.interconnect([psys, csys], inplist=[], outlist=[*xnames, "u"], name="closed_loop", params=defaults)
+    assert loop.nstates == n + law.q + 2
+    return loop
+
+
+def _pieces(grid: np.ndarray, cuts: np.ndarray) -> list[np.ndarray]:
+    """Split a sorted grid at the cut points; each piece starts and ends on a cut or grid end."""
+    bounds = np.concatenate([[grid[0]], cuts[(cuts > grid[0]) & (cuts < grid[-1])], [grid[-1]]])
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        inner = grid[(grid > a) & (grid < b)]
+        out.append(np.concatenate([[a], inner, [b]]))
+    return out
+
+
+def simulate_reference(
+    scn: Scenario,
+    *,
+    law: AdaptiveLaw | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-14,
+    method: str = "DOP853",
+    stiff_method: str = "Radau",
+    points_per_tau: int = 40,
+    points_t: int = 400,
+) -> ReferenceResult:
+    """Simulate the scenario's closed loop monolithically (python-control on scipy).
+
+    Parameters
+    ----------
+    scn : Scenario
+    law : AdaptiveLaw, optional
+        The law to use (default: ``scn.build_law()``).
+    rtol, atol : float
+        solve_ivp tolerances (atol applies to every state, including x near 0).
+    method : str
+        solve_ivp method for the τ phase and the open-loop (non-stop) phase.
+    stiff_method : str
+        solve_ivp method for the closed loop integrated in t (exponential, super-exponential
+        and asymptotic modes): the feedback gain k μ(t) grows with t there, and once the
+        states have decayed below ``atol`` an explicit method's step control no longer sees
+        them and steps into its stability limit, so an implicit method is used.
+    points_per_tau, points_t : int
+        Output density: points per unit τ in the prescribed-time phase, plus a grid uniform
+        in t over the whole run.
+
+    Returns
+    -------
+    ReferenceResult
+    """
+    import control as ct
+
+    law = law or scn.build_law()
+    plant, n, p = scn.plant, scn.plant.n, scn.params
+    counter = [0]
+    loop = _systems(scn, law, counter)
+    start = _time.perf_counter()
+    T, stop = p.T, scn.stop_time
+    t_uniform = np.linspace(0.0, stop, points_t + 1)
+    extra = np.array([t for t in COMPARISON_TIMES if t <= stop])
+    X = np.concatenate([np.asarray(scn.x0, float), p.initial_estimates])
+    phases: list[tuple[str, np.ndarray, bool]] = []  # (clock, grid in s, law on)
+    if scn.is_prescribed:
+        tau_end = -math.log(scn.delta)
+        t_end = -T * math.expm1(-tau_end)
+        checkpoints = np.array([T * f for f in CHECKPOINT_FRACTIONS])
+        t_pts = np.concatenate([t_uniform, extra, checkpoints])
+        tau_pts = -np.log1p(-t_pts[t_pts < t_end] / T)
+        tau_grid = np.unique(
+            np.concatenate([np.linspace(0, tau_end, int(points_per_tau * tau_end) + 1), tau_pts, [tau_end]])
+        )
+        tau_grid = tau_grid[tau_grid <= tau_end]
+        phases.append(("tau", tau_grid, True))
+        tail = np.unique(np.concatenate([[t_end, T], t_pts[t_pts > t_end], [stop]]))
+        phases.append(("t", tail[(tail >= t_end) & (tail <= stop)], False))
+    else:
+        t_end = stop
+        phases.append(("t", np.unique(np.concatenate([t_uniform, extra])), True))
+    rows_t, rows_x, rows_on = [], [], []
+    n_pieces = 0
+    for clock_name, grid, on in phases:
+        if clock_name == "tau":
+            cuts = -np.log1p(-plant.switching_times(0.0, t_end) / T)
+        else:
+            cuts = plant.switching_times(grid[0], grid[-1])
+        for k, piece in enumerate(_pieces(grid, cuts)):
+            t_a, t_b = (_Clock(T)(v, {"clock": clock_name})[0] for v in (piece[0], piece[-1]))
+            params = {"clock": clock_name, "branch": plant.branch(t_a, t_b), "on": on}
+            piece_method = stiff_method if (on and clock_name == "t") else method
+            resp = ct.input_output_response(
+                loop,
+                T=piece,
+                X0=X,
+                params=params,
+                solve_ivp_method=piece_method,
+                solve_ivp_kwargs={"rtol": rtol, "atol": atol},
+            )
+            if not resp.success:
+                raise RuntimeError(
+                    f"reference integration failed in piece {k} of the {clock_name} phase: {resp.message}"
+                )
+            states = np.asarray(resp.states)
+            X = states[:, -1].copy()
+            keep = slice(0 if not rows_t else 1, None)  # drop the duplicated piece start
+            ts = np.array([_Clock(T)(v, {"clock": clock_name})[0] for v in piece])
+            rows_t.append(ts[keep])
+            rows_x.append(states[:, keep])
+            rows_on.append(np.full(ts[keep].shape, on))
+            n_pieces += 1
+    t_all = np.concatenate(rows_t)
+    X_all = np.concatenate(rows_x, axis=1)
+    on_all = np.concatenate(rows_on)
+    wall = _time.perf_counter() - start
+    data = _tabulate(law, n, t_all, X_all, on_all)
+    methods = method if not any(on and c == "t" for c, _, on in phases) else stiff_method
+    stats = {
+        "method": methods,
+        "rtol": rtol,
+        "atol": atol,
+        "pieces": n_pieces,
+        "nfev": counter[0],
+        "handover_time": t_end,
+    }
+    return ReferenceResult(data=data, scenario=scn, stats=stats, wall_time=wall)
+
+
+def _tabulate(law: AdaptiveLaw, n: int, t: np.ndarray, X: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """Fill the structured result; diagnostics from the law where it is on, 0 elsewhere."""
+    x, est = X[:n], X[n:]
+    out = law.evaluate(np.where(on, t, 0.0), x, est)
+    data = np.zeros(t.shape, dtype=result_dtype(law, n))
+    data["time"] = t
+    for i in range(n):
+        data[f"x{i + 1}"] = x[i]
+    for i, name in enumerate(law.estimate_names):
+        data[name] = est[i]
+    data["u"] = np.where(on, out.u, 0.0)
+    for i, name in enumerate(law.diagnostic_names):
+        data[name] = np.where(on, out.diag[i], 0.0)
+    data["mu"] = np.where(on, out.mu, 0.0)
+    return data

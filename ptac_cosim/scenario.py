@@ -1,0 +1,253 @@
+"""Scenarios: a plant, a controller spec, its parameters and the simulation settings (TOML).
+
+A scenario is a TOML file — shipped ones (``benchmark``, ``wing-rock``) live in
+``ptac_cosim/scenarios/`` — with tables ``[plant]`` (``model``, ``x0``, ``[plant.params]``),
+``[controller]`` (``form``, ``n``, ``phi`` or ``phi_n``, ``[controller.params]``),
+``[simulation]`` (``stop_time``, ``delta``) and optional ``[modes.<mode>]`` tables that a
+``--mode`` choice deep-merges over the rest.
+
+Overrides (the CLI's ``--set name=value``) name a value by its dotted path
+(``controller.params.T``) or by any unique suffix of it (``T``, ``params.k``, ``x0``); the
+value is read as a TOML value (``1e-3``, ``[1, 0]``, ``true``) or else taken as a string.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .core.errors import ParameterError
+from .core.gains import check_finite
+from .core.law import AdaptiveLaw
+from .core.params import ControllerParams
+from .core.plants import PlantModel, get_plant
+
+__all__ = [
+    "Scenario",
+    "load_scenario",
+    "scenario_names",
+    "available_modes",
+    "parse_override",
+    "ScenarioError",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario cannot be found, read or overridden as asked."""
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    root = resources.files("ptac_cosim.scenarios")
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def _read(name_or_path: str | Path) -> tuple[dict, str]:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+        text, origin = path.read_text(), str(path)
+    else:
+        res = resources.files("ptac_cosim.scenarios") / f"{name_or_path}.toml"
+        if not res.is_file():
+            raise ScenarioError(
+                f"unknown scenario {str(name_or_path)!r} (shipped: {', '.join(scenario_names())}; "
+                "or give a path to a .toml file)"
+            )
+        text, origin = res.read_text(), f"{name_or_path} (shipped)"
+    try:
+        return tomllib.loads(text), origin
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario {origin}: invalid TOML: {exc}") from None
+
+
+def available_modes(name_or_path: str | Path) -> list[str]:
+    """The modes a scenario can run in: its own and those of its ``[modes.*]`` tables."""
+    tree, _ = _read(name_or_path)
+    own = tree.get("controller", {}).get("params", {}).get("mode", "prescribed")
+    return [own, *(m for m in tree.get("modes", {}) if m != own)]
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _leaf_paths(tree: dict, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    out = []
+    for key, value in tree.items():
+        if key == "modes" and not prefix:
+            continue
+        path = (*prefix, key)
+        out.extend(_leaf_paths(value, path) if isinstance(value, dict) else [path])
+    return out
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``name=value`` and read the value as TOML (falling back to a bare string)."""
+    if "=" not in text:
+        raise ScenarioError(f"override {text!r}: expected name=value")
+    name, raw = (s.strip() for s in text.split("=", 1))
+    if not name:
+        raise ScenarioError(f"override {text!r}: empty name")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return name, value
+
+
+def _apply_override(tree: dict, name: str, value: Any) -> None:
+    parts = tuple(name.split("."))
+    leaves = _leaf_paths(tree)
+    matches = [p for p in leaves if p[-len(parts) :] == parts]
+    if not matches:
+        # a new key inside an existing table, given by its full path (e.g. controller.params.rate)
+        parent = tree
+        for key in parts[:-1]:
+            parent = parent.get(key) if isinstance(parent, dict) else None
+            if parent is None:
+                break
+        if isinstance(parent, dict) and len(parts) > 1:
+            parent[parts[-1]] = value
+            return
+        raise ScenarioError(f"--set {name}: no such scenario value (known: {', '.join('.'.join(p) for p in leaves)})")
+    if len(matches) > 1:
+        raise ScenarioError(
+            f"--set {name}: ambiguous, matches {', '.join('.'.join(p) for p in matches)}; use a longer path"
+        )
+    node = tree
+    for key in matches[0][:-1]:
+        node = node[key]
+    node[matches[0][-1]] = value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario resolved into validated objects.
+
+    Attributes
+    ----------
+    name : str
+    mode : str
+        The controller's convergence mode.
+    data : dict
+        The merged scenario tree (after mode and overrides), for records.
+    plant : PlantModel
+    x0 : tuple of float
+    params : ControllerParams
+    controller : dict
+        The controller spec table (form, n, phi / phi_n).
+    stop_time, delta : float
+    """
+
+    name: str
+    mode: str
+    data: dict
+    plant: PlantModel
+    x0: tuple[float, ...]
+    params: ControllerParams
+    controller: dict
+    stop_time: float
+    delta: float
+
+    @property
+    def form(self) -> str:
+        return str(self.controller.get("form", ""))
+
+    @property
+    def is_prescribed(self) -> bool:
+        return self.params.mode == "prescribed"
+
+    def controller_spec(self):
+        """The :class:`~ptac_cosim.synthesis.ControllerSpec` of this scenario's controller."""
+        from .synthesis import ControllerSpec
+
+        return ControllerSpec.from_dict(self.controller)
+
+    def build_law(self) -> AdaptiveLaw:
+        """The law (Theorem 1 or 2) for this scenario, synthesised/loaded from the cache."""
+        from .core.normal_form import NormalFormLaw
+        from .core.strict_feedback import StrictFeedbackLaw
+        from .synthesis import load_law_module
+
+        module = load_law_module(self.controller_spec())
+        if module.FORM == "normal":
+            law: AdaptiveLaw = NormalFormLaw.from_module(module, self.params)
+        else:
+            law = StrictFeedbackLaw(module, self.params)
+        if law.n != self.plant.n:
+            raise ParameterError("controller.n", law.n, f"must equal the plant order {self.plant.n}")
+        return law
+
+
+def load_scenario(
+    name_or_path: str | Path,
+    *,
+    mode: str | None = None,
+    overrides: list[tuple[str, Any]] | None = None,
+    check_conditions: bool = True,
+) -> Scenario:
+    """Load a scenario, apply a ``--mode`` table and ``--set`` overrides, validate it.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown scenario, bad TOML, unknown mode, bad override path.
+    ParameterError
+        An invalid value (names the parameter, the value and the rule).
+    """
+    tree, origin = _read(name_or_path)
+    modes = tree.get("modes", {})
+    if mode is not None and mode != tree.get("controller", {}).get("params", {}).get("mode"):
+        if mode not in modes:
+            known = sorted({tree["controller"]["params"].get("mode", "prescribed"), *modes})
+            raise ScenarioError(f"scenario {origin}: unknown mode {mode!r} (known: {', '.join(known)})")
+        tree = _merge(tree, modes[mode])
+    tree = {k: v for k, v in tree.items() if k != "modes"}
+    for name, value in overrides or []:
+        _apply_override(tree, name, value)
+    for key in ("plant", "controller", "simulation"):
+        if not isinstance(tree.get(key), dict):
+            raise ScenarioError(f"scenario {origin}: missing table [{key}]")
+    plant_tab = tree["plant"]
+    plant = get_plant(str(plant_tab.get("model")), plant_tab.get("params", {}))
+    x0 = plant_tab.get("x0", list(plant.x0_default))
+    if not isinstance(x0, list) or len(x0) != plant.n:
+        raise ParameterError("plant.x0", x0, f"must be a list of n = {plant.n} numbers")
+    x0 = tuple(check_finite(f"plant.x0[{i}]", v) for i, v in enumerate(x0))
+    ctrl = dict(tree["controller"])
+    cparams = dict(ctrl.pop("params", {}))
+    cparams.setdefault("b_lower", plant.b_lower)
+    cparams.setdefault("b_sign", plant.b_sign)
+    params = ControllerParams.from_mapping(cparams, check_conditions=check_conditions)
+    sim = tree["simulation"]
+    stop_time = check_finite("simulation.stop_time", sim.get("stop_time", 2 * params.T))
+    delta = check_finite("simulation.delta", sim.get("delta", 1e-9))
+    if not 0 < delta < 1:
+        raise ParameterError("simulation.delta", delta, "must be in (0, 1): the run ends at T(1 - delta)")
+    if stop_time <= 0:
+        raise ParameterError("simulation.stop_time", stop_time, "must be > 0")
+    if params.mode == "prescribed" and stop_time < params.T:
+        raise ParameterError("simulation.stop_time", stop_time, f"must be >= T = {params.T}")
+    return Scenario(
+        name=str(tree.get("name", Path(str(name_or_path)).stem)),
+        mode=params.mode,
+        data=tree,
+        plant=plant,
+        x0=x0,
+        params=params,
+        controller=ctrl,
+        stop_time=stop_time,
+        delta=delta,
+    )

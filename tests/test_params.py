@@ -1,0 +1,98 @@
+"""Controller parameters: hard rules and theorem conditions, each naming the culprit."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ptac_cosim.core.errors import ConditionWarning, ParameterError
+from ptac_cosim.core.params import ControllerParams
+
+WING = dict(k=(3.0, 3.0), theta_hat0=(0.0, 0.0), Gamma=(1.0, 1.0), b_lower=1.8, T=0.5)
+
+
+def test_valid_defaults_and_gamma_forms():
+    p = ControllerParams(**WING)
+    assert p.n == 2 and p.q == 2
+    np.testing.assert_array_equal(p.gamma_matrix, np.eye(2))
+    assert ControllerParams(**{**WING, "Gamma": 2.0}).gamma_matrix[1, 1] == 2.0
+    full = ControllerParams(**{**WING, "Gamma": [[2.0, 0.5], [0.5, 1.0]]})
+    assert full.gamma_matrix[0, 1] == 0.5
+    np.testing.assert_array_equal(p.initial_estimates, [0, 0, 0, 1])
+    p.check_theorem("normal", 2, 2)
+
+
+@pytest.mark.parametrize(
+    "change, culprit, rule",
+    [
+        ({"T": 0.0}, "T", "> 0"),
+        ({"T": -2.0}, "T", "> 0"),
+        ({"T": float("nan")}, "T", "finite"),
+        ({"eps0": 0.0}, "eps0", "> 0"),
+        ({"eps0": float("inf")}, "eps0", "finite"),
+        ({"Gamma": [[1.0, 2.0], [2.0, 1.0]]}, "Gamma", "positive definite"),
+        ({"Gamma": [[1.0, 0.3], [0.0, 1.0]]}, "Gamma", "symmetric"),
+        ({"Gamma": [1.0, -1.0]}, "Gamma", "positive definite"),
+        ({"Gamma": [1.0, 1.0, 1.0]}, "Gamma", "q = 2"),
+        ({"Gamma": [[float("nan"), 0], [0, 1]]}, "Gamma", "finite"),
+        ({"k": (3.0, float("nan"))}, "k[1]", "finite"),
+        ({"k": ()}, "k", "non-empty"),
+        ({"k": (3.0, -1.0)}, "k[2]", "> 0"),
+        ({"theta_hat0": (0.0, float("inf"))}, "theta_hat0[1]", "finite"),
+        ({"gamma_delta": -0.1}, "gamma_delta", ">= 0"),
+        ({"gamma_rho": -0.1}, "gamma_rho", ">= 0"),
+        ({"delta_hat0": -1.0}, "delta_hat0", ">= 0"),
+        ({"rho_hat0": 0.0}, "rho_hat0", "non-zero"),
+        ({"b_lower": 0.0}, "b_lower", "> 0"),
+        ({"b_sign": 2}, "b_sign", "+1 or -1"),
+        ({"mode": "fast"}, "mode", "one of"),
+    ],
+)
+def test_hard_rules(change, culprit, rule):
+    with pytest.raises(ParameterError) as info:
+        ControllerParams(**{**WING, **change})
+    err = info.value
+    assert err.name == culprit, str(err)
+    assert rule in str(err)
+    assert str(err).startswith(f"{culprit} = ")
+
+
+def test_wrong_lengths_against_the_law():
+    p = ControllerParams(**WING)
+    with pytest.raises(ParameterError, match="k = .*n = 3"):
+        p.check_theorem("normal", 3, 2)
+    with pytest.raises(ParameterError, match="theta_hat0 = .*q = 1"):
+        p.check_theorem("normal", 2, 1)
+
+
+@pytest.mark.parametrize(
+    "form, change, culprit, rule",
+    [
+        ("normal", {"k": (1.5, 3.0)}, "k[1]", "k_1 > n - 1 + 1 = 2"),
+        ("normal", {"k": (3.0, 0.5)}, "k[2]", "1/(b_lower*|rho_hat0|)"),
+        ("normal", {"rho_hat0": -1.0}, "rho_hat0", "sgn(rho_hat0) = sgn(b)"),
+        ("normal", {"gamma_rho": 0.0}, "gamma_rho", "gamma_rho > 0"),
+        ("strict-feedback", {"k": (3.0, 0.9)}, "k[2]", "k_2 > n - 2 + 1 = 1"),
+    ],
+)
+def test_theorem_conditions_raise_or_warn(form, change, culprit, rule):
+    p = ControllerParams(**{**WING, **change})
+    with pytest.raises(ParameterError) as info:
+        p.check_theorem(form, 2, 2)
+    assert info.value.name == culprit and rule in str(info.value)
+    relaxed = p.replace(check_conditions=False)
+    with pytest.warns(ConditionWarning, match=culprit.replace("[", r"\[").replace("]", r"\]")):
+        relaxed.check_theorem(form, 2, 2)
+
+
+def test_normal_form_does_not_require_k_n_above_one():
+    # Theorem 2 needs k > 1/(b_lower rho_hat0) only; strict feedback also needs k_n > 1.
+    p = ControllerParams(**{**WING, "k": (3.0, 0.9)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p.check_theorem("normal", 2, 2)
+
+
+def test_from_mapping_rejects_unknown_key():
+    with pytest.raises(ParameterError, match="Tee = 1.*unknown controller parameter"):
+        ControllerParams.from_mapping({**WING, "Tee": 1.0})
