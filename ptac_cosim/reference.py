@@ -186,6 +186,14 @@ def _systems(scn: Scenario, law: AdaptiveLaw, counter: list[int]):
     return loop
 
 
+def _output_grid(dense: np.ndarray, exact: np.ndarray) -> np.ndarray:
+    """Sorted output times: every ``exact`` time as given, plus the ``dense`` ones that are not
+    within 1e-12 (relative) of an exact one."""
+    exact = np.unique(exact)
+    near = np.abs(dense[:, None] - exact[None, :]) <= 1e-12 * np.maximum(1.0, np.abs(exact))[None, :]
+    return np.unique(np.concatenate([dense[~near.any(axis=1)], exact]))
+
+
 def _pieces(grid: np.ndarray, cuts: np.ndarray) -> list[np.ndarray]:
     """Split a sorted grid at the cut points; each piece starts and ends on a cut or grid end."""
     bounds = np.concatenate([[grid[0]], cuts[(cuts > grid[0]) & (cuts < grid[-1])], [grid[-1]]])
@@ -205,7 +213,7 @@ def simulate_reference(
     method: str = "DOP853",
     stiff_method: str = "Radau",
     points_per_tau: int = 40,
-    points_t: int = 400,
+    points_t: int = 2000,
 ) -> ReferenceResult:
     """Simulate the scenario's closed loop monolithically (python-control on scipy).
 
@@ -239,40 +247,35 @@ def simulate_reference(
     loop = _systems(scn, law, counter)
     start = _time.perf_counter()
     T, stop = p.T, scn.stop_time
-    t_uniform = np.linspace(0.0, stop, points_t + 1)
-    extra = np.array([t for t in COMPARISON_TIMES if t <= stop])
     X = np.concatenate([np.asarray(scn.x0, float), p.initial_estimates])
-    phases: list[tuple[str, np.ndarray, bool]] = []  # (clock, grid in s, law on)
+    exact = [t for t in COMPARISON_TIMES if t <= stop] + [stop]
     if scn.is_prescribed:
         tau_end = -math.log(scn.delta)
         t_end = -T * math.expm1(-tau_end)
-        checkpoints = np.array([T * f for f in CHECKPOINT_FRACTIONS])
-        t_pts = np.concatenate([t_uniform, extra, checkpoints])
-        tau_pts = -np.log1p(-t_pts[t_pts < t_end] / T)
-        tau_grid = np.unique(
-            np.concatenate([np.linspace(0, tau_end, int(points_per_tau * tau_end) + 1), tau_pts, [tau_end]])
-        )
-        tau_grid = tau_grid[tau_grid <= tau_end]
-        phases.append(("tau", tau_grid, True))
-        tail = np.unique(np.concatenate([[t_end, T], t_pts[t_pts > t_end], [stop]]))
-        phases.append(("t", tail[(tail >= t_end) & (tail <= stop)], False))
+        exact += [T * f for f in CHECKPOINT_FRACTIONS] + [t_end, T]
+        tau_uniform = np.linspace(0, tau_end, int(points_per_tau * tau_end) + 1)
+        dense = np.concatenate([np.linspace(0.0, stop, points_t + 1), -T * np.expm1(-tau_uniform)])
     else:
         t_end = stop
-        phases.append(("t", np.unique(np.concatenate([t_uniform, extra])), True))
+        dense = np.linspace(0.0, stop, points_t + 1)
+    grid = _output_grid(dense, np.array(exact))
+    # (clock, output times in t, law on)
+    phases: list[tuple[str, np.ndarray, bool]] = []
+    if scn.is_prescribed:
+        phases.append(("tau", grid[grid <= t_end], True))
+        phases.append(("t", grid[grid >= t_end], False))
+    else:
+        phases.append(("t", grid, True))
     rows_t, rows_x, rows_on = [], [], []
     n_pieces = 0
-    for clock_name, grid, on in phases:
-        if clock_name == "tau":
-            cuts = -np.log1p(-plant.switching_times(0.0, t_end) / T)
-        else:
-            cuts = plant.switching_times(grid[0], grid[-1])
-        for k, piece in enumerate(_pieces(grid, cuts)):
-            t_a, t_b = (_Clock(T)(v, {"clock": clock_name})[0] for v in (piece[0], piece[-1]))
-            params = {"clock": clock_name, "branch": plant.branch(t_a, t_b), "on": on}
+    for clock_name, t_grid, on in phases:
+        for k, piece in enumerate(_pieces(t_grid, plant.switching_times(t_grid[0], t_grid[-1]))):
+            params = {"clock": clock_name, "branch": plant.branch(piece[0], piece[-1]), "on": on}
             piece_method = stiff_method if (on and clock_name == "t") else method
+            s_piece = -np.log1p(-piece / T) if clock_name == "tau" else piece
             resp = ct.input_output_response(
                 loop,
-                T=piece,
+                T=s_piece,
                 X0=X,
                 params=params,
                 solve_ivp_method=piece_method,
@@ -285,10 +288,9 @@ def simulate_reference(
             states = np.asarray(resp.states)
             X = states[:, -1].copy()
             keep = slice(0 if not rows_t else 1, None)  # drop the duplicated piece start
-            ts = np.array([_Clock(T)(v, {"clock": clock_name})[0] for v in piece])
-            rows_t.append(ts[keep])
+            rows_t.append(piece[keep])
             rows_x.append(states[:, keep])
-            rows_on.append(np.full(ts[keep].shape, on))
+            rows_on.append(np.full(piece[keep].shape, on))
             n_pieces += 1
     t_all = np.concatenate(rows_t)
     X_all = np.concatenate(rows_x, axis=1)
