@@ -1,0 +1,188 @@
+"""Theorem 1 (strict feedback): backstepping with two tuning functions, on an SSA graph.
+
+Builds, for a strict-feedback :class:`~ptac_cosim.synthesis.spec.ControllerSpec`, the graph of
+TABLE I (right column) as restated in SPEC.md, section "Theorem 1 — strict feedback":
+
+    z_i = x_i − α_{i−1},   w_i = φ_i − Σ_{j<i} ∂α_{i−1}/∂x_j φ_j,   N_i = √(z_i² w_iᵀw_i + ε²)
+    τ_θ,i = Σ_{j≤i} w_j z_j,   τ_δ,i = Σ_{j≤i} z_j² w_jᵀw_j / N_j
+    α_i = −k_i μ z_i − δ̂ z_i w_iᵀw_i / N_i − Ψ_i          (i = 1..n−1)  [alpha1], [alpha-i]
+    Ψ_n = Ψ                                                                   [Psi]
+    ū = −K z_n,  K = k_n μ + δ̂ w_nᵀw_n / N_n + Ψ² / √(z_n²Ψ² + ε²)           [K]
+    θ̂̇ = Γ τ_θ,n,   δ̂̇ = γ_δ τ_δ,n                        [d_theta], [update law of delta]
+
+where Ψ_i is the step-i analogue of [Psi], Ψ_1 = w_1ᵀθ̂ and, for i >= 2,
+
+    Ψ_i = z_{i−1} + w_iᵀθ̂ + f_oi − Ψ_θ,i − Ψ_δ,i
+    f_oi = −Σ_{j<i} ∂α_{i−1}/∂x_j x_{j+1} − D_t α_{i−1}                           [foi]
+    Ψ_θ,i = ∂α_{i−1}/∂θ̂ Γ τ_θ,i + Σ_{j=2}^{i−1} z_j ∂α_{j−1}/∂θ̂ Γ w_i            [Psi_theta]
+    Ψ_δ,i = γ_δ ∂α_{i−1}/∂δ̂ τ_δ,i + γ_δ (z_i w_iᵀw_i / N_i) Σ_{j=2}^{i−1} ∂α_{j−1}/∂δ̂ z_j
+                                                                          [Psi_delta_theta]
+
+Expanding −Ψ_i in α_i gives SPEC's α_i term by term. Time enters only through μ^(j) and
+ε^(j) (leaves ``mu<j>``, ``eps<j>``); D_t is the graph's time derivation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import sympy
+
+from ptac_cosim.core.errors import ParameterError
+from ptac_cosim.synthesis.expressions import parse_expression
+from ptac_cosim.synthesis.graph import TIME, Graph
+from ptac_cosim.synthesis.spec import ControllerSpec
+
+__all__ = ["LawGraph", "regressor_graph", "strict_feedback_graph"]
+
+
+@dataclass(frozen=True)
+class LawGraph:
+    """A graph and its named outputs (atoms), ready for code generation.
+
+    Attributes
+    ----------
+    graph : Graph
+        The SSA graph.
+    outputs : dict
+        Output name → nested lists of atoms: ``"z"`` (n), ``"alpha"`` (n−1), ``"Psi"``,
+        ``"gain"``, ``"ubar"``, ``"theta_hat_dot"`` (q), ``"delta_hat_dot"``, ``"w"`` (n×q);
+        scalars are plain atoms.
+    leaves : dict
+        Leaf groups: ``"x"``, ``"theta_hat"``, ``"delta_hat"``, ``"mu"``, ``"eps"``, ``"k"``,
+        ``"Gamma"`` (q×q), ``"gamma_delta"``.
+    """
+
+    graph: Graph
+    outputs: dict[str, Any]
+    leaves: dict[str, Any]
+
+
+def _state_leaves(graph: Graph, n: int) -> list[sympy.Symbol]:
+    return [graph.variable(f"x{i}") for i in range(1, n + 1)]
+
+
+def _regressors(graph: Graph, spec: ControllerSpec) -> list[list[sympy.Expr]]:
+    return [[graph.intern(parse_expression(t, spec.n)) for t in row] for row in spec.phi]
+
+
+def regressor_graph(spec: ControllerSpec) -> LawGraph:
+    """Graph of the regressors φ_1..φ_n alone (output ``"phi"``, n×q), for either form."""
+    graph = Graph()
+    x = _state_leaves(graph, spec.n)
+    return LawGraph(graph=graph, outputs={"phi": _regressors(graph, spec)}, leaves={"x": x})
+
+
+def _time_leaves(graph: Graph, prefix: str, count: int) -> list[sympy.Symbol]:
+    """Leaves prefix0..prefix<count-1>, each the time derivative of the one before."""
+    leaves: list[sympy.Symbol] = []
+    successor = None
+    for j in reversed(range(count)):
+        successor = graph.time_leaf(f"{prefix}{j}", successor)
+        leaves.append(successor)
+    return leaves[::-1]
+
+
+def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
+    """Build the Theorem 1 law of ``spec`` on an SSA graph.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+        A spec of form ``"strict-feedback"``.
+
+    Returns
+    -------
+    LawGraph
+        The graph with outputs z, alpha, Psi, gain (K), ubar, theta_hat_dot, delta_hat_dot, w.
+
+    Raises
+    ------
+    ParameterError
+        If ``spec.form`` is not ``"strict-feedback"``.
+
+    Notes
+    -----
+    Equations [alpha1], [alpha-i], [foi], [Psi_theta], [Psi_delta_theta], [Psi], [K],
+    [d_theta] and [update law of delta] of the paper, in SPEC.md's t-axis form (keeping γ_δ
+    in δ̂̇). The derivatives ∂α_{i−1}/∂x_j, ∂α_{i−1}/∂θ̂, ∂α_{i−1}/∂δ̂ and D_t α_{i−1} are
+    forward-mode derivatives over the graph (:meth:`Graph.diff`), never ``sympy.diff`` of an
+    expanded α.
+    """
+    if spec.form != "strict-feedback":
+        raise ParameterError("form", spec.form, "Theorem 1 synthesis needs 'strict-feedback'")
+    n, q = spec.n, spec.q
+    g = Graph()
+    x = _state_leaves(g, n)
+    th = [g.variable(f"th{a}") for a in range(1, q + 1)]
+    dh = g.variable("dh")
+    mu = _time_leaves(g, "mu", n + 1)
+    eps = _time_leaves(g, "eps", n + 1)
+    k = [g.parameter(f"k{i}") for i in range(1, n + 1)]
+    gamma = [[g.parameter(f"G_{a}_{b}") for b in range(1, q + 1)] for a in range(1, q + 1)]
+    gd = g.parameter("gamma_delta")
+    phi = _regressors(g, spec)
+    mu0, eps0 = mu[0], eps[0]
+
+    alpha: list[sympy.Expr] = []  # α_1..α_{n−1}
+    z: list[sympy.Expr] = []
+    w: list[list[sympy.Expr]] = []
+    d_alpha_dh: list[sympy.Expr] = []  # ∂α_m/∂δ̂, m = 1..
+    d_alpha_dth: list[list[sympy.Expr]] = []  # ∂α_m/∂θ̂, m = 1..
+    tau_theta: list[sympy.Expr] = [sympy.Integer(0)] * q
+    tau_delta: sympy.Expr = sympy.Integer(0)
+    psi = ratio = s_i = n_i = sympy.Integer(0)
+
+    for i in range(1, n + 1):
+        prev = alpha[-1] if alpha else sympy.Integer(0)
+        z_i = g.intern(x[i - 1] - prev)
+        d_x = [g.diff(prev, f"x{j}") for j in range(1, i)]
+        w_i = [g.intern(phi[i - 1][a] - sympy.Add(*(d_x[j] * phi[j][a] for j in range(i - 1)))) for a in range(q)]
+        s_i = g.dot(w_i, w_i)  # w_iᵀw_i
+        n_i = g.intern(sympy.sqrt(z_i**2 * s_i + eps0**2))  # N_i
+        ratio = g.intern(z_i * s_i / n_i)  # z_i w_iᵀw_i / N_i
+        tau_theta = [g.intern(tau_theta[a] + w_i[a] * z_i) for a in range(q)]
+        tau_delta = g.intern(tau_delta + z_i * ratio)
+        z.append(z_i)
+        w.append(w_i)
+        psi = g.dot(w_i, th)  # Ψ_1 = w_1ᵀθ̂; the other terms vanish with α_0 = 0
+        if i >= 2:
+            d_th = [g.diff(prev, f"th{a}") for a in range(1, q + 1)]
+            d_dh = g.diff(prev, "dh")
+            d_t = g.diff(prev, TIME)
+            d_alpha_dth.append(d_th)
+            d_alpha_dh.append(d_dh)
+            f_o = -sympy.Add(*(d_x[j] * x[j + 1] for j in range(i - 1))) - d_t  # [foi]
+            earlier = range(2, i)  # j = 2..i−1, pairing z_j with ∂α_{j−1}
+            psi_theta = g.bilinear(d_th, gamma, tau_theta) + sympy.Add(
+                *(z[j - 1] * g.bilinear(d_alpha_dth[j - 2], gamma, w_i) for j in earlier)
+            )
+            psi_delta = gd * d_dh * tau_delta + gd * ratio * sympy.Add(*(d_alpha_dh[j - 2] * z[j - 1] for j in earlier))
+            psi = g.intern(z[i - 2] + psi + f_o - psi_theta - psi_delta)
+        if i < n:
+            alpha.append(g.intern(-k[i - 1] * mu0 * z_i - dh * ratio - psi))
+
+    z_n = z[-1]
+    gain = g.intern(k[n - 1] * mu0 + dh * s_i / n_i + psi**2 / sympy.sqrt(z_n**2 * psi**2 + eps0**2))
+    outputs: dict[str, Any] = {
+        "z": z,
+        "alpha": alpha,
+        "Psi": psi,
+        "gain": gain,
+        "ubar": g.intern(-gain * z_n),
+        "theta_hat_dot": [g.dot(gamma[a], tau_theta) for a in range(q)],
+        "delta_hat_dot": g.intern(gd * tau_delta),
+        "w": w,
+    }
+    leaves: dict[str, Any] = {
+        "x": x,
+        "theta_hat": th,
+        "delta_hat": dh,
+        "mu": mu,
+        "eps": eps,
+        "k": k,
+        "Gamma": gamma,
+        "gamma_delta": gd,
+    }
+    return LawGraph(graph=g, outputs=outputs, leaves=leaves)

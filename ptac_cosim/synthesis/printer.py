@@ -1,0 +1,89 @@
+"""Print shallow SSA graph expressions as numpy source.
+
+Every graph node (see :mod:`ptac_cosim.synthesis.graph`) is an ``Add`` of atoms or
+``c*atom`` terms, a ``Mul`` of atoms, a ``Pow`` of atoms or one whitelisted function of an
+atom; atoms are symbols and numbers. That is all this printer needs to know, so it writes
+plain Python with ``np.<function>`` calls and float literals (``repr`` round-trips).
+"""
+
+from __future__ import annotations
+
+import sympy
+
+__all__ = ["atom_source", "print_assignment", "print_expression"]
+
+_NUMPY_FUNCTIONS = {
+    sympy.sin: "np.sin",
+    sympy.cos: "np.cos",
+    sympy.tan: "np.tan",
+    sympy.exp: "np.exp",
+    sympy.log: "np.log",
+    sympy.tanh: "np.tanh",
+    sympy.Abs: "np.abs",
+    sympy.sign: "np.sign",
+}
+_HALF = sympy.Rational(1, 2)
+
+
+def _number(value: sympy.Expr) -> str:
+    text = repr(float(value))
+    return f"({text})" if text.startswith("-") else text
+
+
+def atom_source(a: sympy.Expr) -> str:
+    return a.name if a.is_Symbol else _number(a)
+
+
+def _term(term: sympy.Expr) -> tuple[bool, str]:
+    """(negative, body) of an Add term: an atom or number*atom."""
+    if term.is_Number:
+        return bool(term < 0), repr(abs(float(term)))
+    if term.is_Mul:
+        coeff, atom = term.args
+        magnitude = abs(coeff)
+        body = atom.name if magnitude == 1 else f"{repr(float(magnitude))}*{atom.name}"
+        return bool(coeff < 0), body
+    return False, term.name
+
+
+def print_expression(expr: sympy.Expr) -> str:
+    """Python/numpy source of one shallow graph expression (see :mod:`.graph`)."""
+    if expr.is_Symbol or expr.is_Number:
+        return atom_source(expr)
+    if expr.is_Add:
+        parts = []
+        for i, (negative, body) in enumerate(map(_term, expr.args)):
+            if i == 0:
+                parts.append(f"-{body}" if negative else body)
+            else:
+                parts.append(f" - {body}" if negative else f" + {body}")
+        return "".join(parts)
+    if expr.is_Mul:
+        coeff, factors = expr.as_coeff_mul()
+        body = "*".join(atom_source(f) for f in factors)
+        if coeff == 1:
+            return body
+        if coeff == -1:
+            return f"-{body}"
+        return f"{_number(coeff)}*{body}"
+    if expr.is_Pow:
+        base, exponent = (atom_source(a) for a in expr.args)
+        e = expr.args[1]
+        if e == _HALF:
+            return f"np.sqrt({base})"
+        if e == -_HALF:
+            return f"1.0/np.sqrt({base})"
+        if e == -1:
+            return f"1.0/{base}"
+        if e.is_Integer:
+            return f"{base}**{int(e)}" if e > 0 else f"{base}**({int(e)})"
+        return f"{base}**{exponent}"
+    name = _NUMPY_FUNCTIONS.get(expr.func)
+    if name is None:
+        raise TypeError(f"cannot print {expr}")
+    return f"{name}({atom_source(expr.args[0])})"
+
+
+def print_assignment(symbol: sympy.Symbol, expr: sympy.Expr) -> str:
+    """``v_k = <numpy source>``."""
+    return f"{symbol.name} = {print_expression(expr)}"
