@@ -75,8 +75,27 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
-    build = sub.add_parser("build", help="list the FMUs that build.py will build")
-    build.add_argument("--out", type=Path, default=Path("build/fmus"), help="FMU output directory")
+    build = sub.add_parser(
+        "build",
+        help="build the FMUs (controller and plants) with pythonfmu",
+        description="Build every FMU — each shipped scenario's controller and plant — into --out, "
+        "rebuilding only what changed (hash of sources, spec and defaults), and print what was built. "
+        "With --controller, build the controller FMU of a user spec instead.",
+    )
+    build.add_argument("--out", type=Path, default=Path("build/fmus"), help="FMU directory (default build/fmus)")
+    build.add_argument("--only", nargs="+", metavar="NAME", help="build only these FMUs (model names)")
+    build.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    build.add_argument(
+        "--controller", type=Path, metavar="SPEC.toml",
+        help="a controller spec: a TOML with [controller] (form, n, phi or phi_n) and [controller.params]",
+    )
+    build.add_argument("--model", help="model name of the --controller FMU (default: <Name>Controller)")
+    build.add_argument(
+        "--cross-check", type=Path, metavar="DIR",
+        help="also write FMI cross-check folders (<Model>.fmu, _in.csv, _ref.csv, _ref.opt, ReadMe) into DIR",
+    )
+    build.add_argument("--no-check-conditions", action="store_true",
+                       help="warn instead of failing on violated theorem conditions (--controller)")
     return parser
 
 
@@ -104,7 +123,7 @@ def _cmd_reference(args) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.mode != "all":
         scn = _load(args, args.mode)
-        result = simulate_reference(scn, rtol=args.rtol, atol=args.atol)
+        result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
         stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
         csv = args.out / f"{stem}_reference.csv"
         write_csv(csv, result.data)
@@ -132,7 +151,7 @@ def _cmd_reference(args) -> int:
     scns = [_load(args, m, [("simulation.stop_time", horizon)]) for m in modes]
     runs = []
     for scn in scns:
-        result = simulate_reference(scn, rtol=args.rtol, atol=args.atol)
+        result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
         csv = args.out / f"{scn.name}_{scn.mode}_reference.csv"
         write_csv(csv, result.data)
         print(result.summary())
@@ -158,11 +177,25 @@ def _cmd_reference(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .scenario import scenario_names
+    from .fmu_build import build_all, controller_target
+    from .scenario import load_controller_file
 
-    print(f"build.py will build into {args.out}/ (FMU export arrives with the FMU issue):")
-    for name in scenario_names():
-        print(f"  controller FMU for scenario {name}; plant FMU for scenario {name}")
+    targets = None
+    if args.controller is not None:
+        name, spec, params = load_controller_file(args.controller, check_conditions=not args.no_check_conditions)
+        targets = [controller_target(name, spec, params, model=args.model)]
+    elif args.model:
+        raise _UsageError("--model names the FMU of --controller; give --controller SPEC.toml")
+    try:
+        build_all(args.out, only=args.only, force=args.force, targets=targets)
+    except ValueError as exc:
+        if isinstance(exc, _user_errors()):
+            raise
+        raise _UsageError(str(exc)) from None
+    if args.cross_check is not None:
+        from .crosscheck import write_cross_check
+
+        write_cross_check(args.cross_check, fmu_dir=args.out)
     return 0
 
 

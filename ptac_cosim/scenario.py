@@ -175,20 +175,49 @@ class Scenario:
 
         return ControllerSpec.from_dict(self.controller)
 
-    def build_law(self) -> AdaptiveLaw:
-        """The law (Theorem 1 or 2) for this scenario, synthesised/loaded from the cache."""
-        from .core.normal_form import NormalFormLaw
-        from .core.strict_feedback import StrictFeedbackLaw
+    def build_law(self, *, verbose: bool = False) -> AdaptiveLaw:
+        """The law (Theorem 1 or 2) for this scenario, synthesised/loaded from the cache.
+
+        With ``verbose``, a synthesis (cache miss) prints what it derived and how long it took.
+        """
+        from .core.laws import law_from_module
         from .synthesis import load_law_module
 
-        module = load_law_module(self.controller_spec())
-        if module.FORM == "normal":
-            law: AdaptiveLaw = NormalFormLaw.from_module(module, self.params)
-        else:
-            law = StrictFeedbackLaw(module, self.params)
+        law = law_from_module(load_law_module(self.controller_spec(), verbose=verbose), self.params)
         if law.n != self.plant.n:
             raise ParameterError("controller.n", law.n, f"must equal the plant order {self.plant.n}")
         return law
+
+
+def load_controller_file(path: str | Path, *, check_conditions: bool = True):
+    """Read a controller spec file: a TOML with ``[controller]`` (form, n, phi or phi_n) and
+    ``[controller.params]`` (b_lower and b_sign are required when there is no ``[plant]``).
+
+    A scenario file qualifies too (its plant then supplies b_lower and b_sign defaults).
+
+    Returns
+    -------
+    (name, ControllerSpec, ControllerParams)
+    """
+    from .synthesis import ControllerSpec
+
+    tree, origin = _read(path)
+    if not isinstance(tree.get("controller"), dict):
+        raise ScenarioError(f"controller file {origin}: missing table [controller]")
+    ctrl = dict(tree["controller"])
+    cparams = dict(ctrl.pop("params", {}))
+    if isinstance(tree.get("plant"), dict):
+        plant = get_plant(str(tree["plant"].get("model")), tree["plant"].get("params", {}))
+        cparams.setdefault("b_lower", plant.b_lower)
+        cparams.setdefault("b_sign", plant.b_sign)
+    for key in ("b_lower", "b_sign"):
+        if key not in cparams:
+            raise ScenarioError(
+                f"controller file {origin}: [controller.params] needs {key} (no [plant] to take it from)"
+            )
+    params = ControllerParams.from_mapping(cparams, check_conditions=check_conditions)
+    name = str(tree.get("name", ctrl.get("name", Path(str(path)).stem)))
+    return name, ControllerSpec.from_dict(ctrl), params
 
 
 def load_scenario(
@@ -225,7 +254,7 @@ def load_scenario(
     x0 = plant_tab.get("x0", list(plant.x0_default))
     if not isinstance(x0, list) or len(x0) != plant.n:
         raise ParameterError("plant.x0", x0, f"must be a list of n = {plant.n} numbers")
-    x0 = tuple(check_finite(f"plant.x0[{i}]", v) for i, v in enumerate(x0))
+    x0 = tuple(check_finite(f"plant.x0[{i}]", v) for i, v in enumerate(x0, start=1))
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
     cparams.setdefault("b_lower", plant.b_lower)

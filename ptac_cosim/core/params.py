@@ -33,7 +33,7 @@ def _vector(name: str, value: object) -> tuple[float, ...]:
     arr = np.atleast_1d(np.asarray(value, dtype=object))
     if arr.ndim != 1 or arr.size == 0:
         raise ParameterError(name, value, "must be a non-empty 1-D sequence of numbers")
-    return tuple(check_finite(f"{name}[{i}]", v) for i, v in enumerate(arr))
+    return tuple(check_finite(f"{name}[{i}]", v) for i, v in enumerate(arr, start=1))
 
 
 def _gamma_matrix(value: object, q: int) -> tuple[tuple[float, ...], ...]:

@@ -76,7 +76,9 @@ class PlantModel:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, tuple):
-                object.__setattr__(self, f.name, tuple(check_finite(f"{f.name}[{i}]", v) for i, v in enumerate(value)))
+                object.__setattr__(
+                    self, f.name, tuple(check_finite(f"{f.name}[{i}]", v) for i, v in enumerate(value, start=1))
+                )
             else:
                 object.__setattr__(self, f.name, check_finite(f.name, value))
 

@@ -1,0 +1,182 @@
+"""pythonfmu adapter: one of the paper's plants as an FMI 2.0 CS FMU.
+
+A thin map from FMI variables to the plant model of ``ptac_cosim.core.plants`` (bundled in
+the FMU's resources under a versioned package name, with the safe FMU base class and a JSON
+configuration naming the plant). The equations are in ``plants/README.md``.
+
+Variables
+---------
+input        u
+outputs      x1..xn
+parameters   x0[i] (initial state) and the plant's θ/b data (e.g. theta1, a_theta, b0 ...)
+
+doStep integrates the plant over the communication step with u held, stepping exactly onto
+the sgn(·) switching instants inside the step (scipy DOP853, rtol 1e-12). No exception ever
+reaches pythonfmu (see ``ptac_fmu_base``): invalid plant data at exitInitializationMode is
+logged as an Error and every later doStep is refused with Discard; a non-finite u, a
+non-finite step or a failed integration is refused with Discard and a logged message.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Variability, Real
+
+CONFIG_NAME = "ptac_fmu.json"
+# pythonfmu executes this module's code again, in the module's own namespace, at every
+# instantiation — after the first FMU's resources may be gone: read them only once.
+if "_CFG" not in globals():
+    _HERE = Path(__file__).resolve().parent
+    if str(_HERE) not in sys.path:
+        sys.path.insert(0, str(_HERE))
+    _CFG = json.loads((_HERE / CONFIG_NAME).read_text())
+_base = importlib.import_module(_CFG["base"])
+_core = importlib.import_module(_CFG["core"])  # imports every core module at once
+
+
+class PtacPlant(_base.SafeSlave):
+    """A plant FMU (one class for every registered plant; configured from resources)."""
+
+    author = "ptac-cosim"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        cfg = _CFG
+        self.modelName = cfg["model"]
+        self.description = cfg["description"]
+        self._plant_name = cfg["plant"]
+        self._model = _core.plants.get_plant(self._plant_name, cfg["params"])
+        self._n = n = self._model.n
+        self._data = {k: float(v) for k, v in cfg["params"].items()}
+        self._x0 = [float(v) for v in cfg["x0"]]
+        self._x = list(self._x0)
+        self._u = 0.0
+        self._initialized = False
+        self._refused = ""
+        par, fixed = Fmi2Causality.parameter, Fmi2Variability.fixed
+        for i in range(n):
+            self.register_variable(
+                Real(
+                    f"x0[{i + 1}]",
+                    causality=par,
+                    variability=fixed,
+                    description=f"initial state x{i + 1}(0)",
+                    getter=lambda i=i: self._x0[i],
+                    setter=lambda v, i=i: self._set_x0(i, v),
+                )
+            )
+        for name in self._data:
+            self.register_variable(
+                Real(
+                    name,
+                    causality=par,
+                    variability=fixed,
+                    description=cfg["docs"].get(name),
+                    getter=lambda k=name: self._data[k],
+                    setter=lambda v, k=name: self._set_data(k, v),
+                )
+            )
+        self.register_variable(
+            Real(
+                "u",
+                causality=Fmi2Causality.input,
+                variability=Fmi2Variability.continuous,
+                description="control input u (held over the step)",
+                getter=lambda: self._u,
+                setter=self._set_u,
+            )
+        )
+        for i in range(n):
+            self.register_variable(
+                Real(
+                    f"x{i + 1}",
+                    causality=Fmi2Causality.output,
+                    variability=Fmi2Variability.continuous,
+                    initial=Fmi2Initial.exact,
+                    description=f"state x{i + 1}",
+                    getter=lambda i=i: self._x[i],
+                )
+            )
+
+    def _fixed(self, name):
+        if self._initialized:
+            self.error(f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)")
+            return False
+        return True
+
+    def _set_x0(self, i, value):
+        if self._fixed(f"x0[{i + 1}]"):
+            self._x0[i] = self._x[i] = float(value)
+
+    def _set_data(self, name, value):
+        if self._fixed(name):
+            self._data[name] = float(value)
+
+    def _set_u(self, value):
+        self._u = float(value)
+
+    def on_exit_init(self):
+        self._initialized = True
+        try:
+            for i, v in enumerate(self._x0):
+                if not math.isfinite(v):
+                    raise _core.errors.ParameterError(f"x0[{i + 1}]", v, "must be finite")
+            self._model = _core.plants.get_plant(self._plant_name, self._data)
+        except (_core.errors.ParameterError, ValueError) as exc:
+            self._refused = f"invalid parameter: {exc}"
+            self.error(self._refused)
+            return
+        self._x = list(self._x0)
+
+    def step(self, current_time, step_size):
+        if not self._initialized:
+            self.error("doStep before initialization (call exitInitializationMode first)")
+            return False
+        if self._refused:
+            self.error(f"doStep refused: {self._refused}")
+            return False
+        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0):
+            self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
+            return False
+        if not math.isfinite(self._u):
+            self.error(f"doStep refused: u = {self._u!r}: input must be finite")
+            return False
+        try:
+            x = _core.stepping.plant_step(
+                self._model, float(current_time), float(step_size), np.array(self._x), self._u
+            )
+        except RuntimeError as exc:
+            self.error(f"doStep refused: {exc}")
+            return False
+        if not np.all(np.isfinite(x)):
+            self.error(f"doStep refused: the state became non-finite over [{current_time!r}, +{step_size!r}]")
+            return False
+        self._x = [float(v) for v in x]
+        return True
+
+    def fmu_state(self):
+        return {
+            "x": list(self._x),
+            "x0": list(self._x0),
+            "u": self._u,
+            "data": dict(self._data),
+            "initialized": self._initialized,
+            "refused": self._refused,
+        }
+
+    def restore_fmu_state(self, state):
+        x = [float(v) for v in state["x"]]
+        x0 = [float(v) for v in state["x0"]]
+        data = {k: float(v) for k, v in state["data"].items()}
+        if len(x) != self._n or len(x0) != self._n or set(data) != set(self._data):
+            raise ValueError("the state is not this FMU's")
+        model = _core.plants.get_plant(self._plant_name, data)
+        self._x, self._x0, self._u, self._data, self._model = x, x0, float(state["u"]), data, model
+        self._initialized, self._refused = bool(state["initialized"]), str(state["refused"])

@@ -1,0 +1,155 @@
+"""What the FMUs do inside one communication step, and the step they recommend.
+
+* :func:`plant_step` — a plant over [t, t + h] with u held: the step is split at the plant's
+  switching instants and each smooth piece integrated with scipy's DOP853 at rtol 1e-12, the
+  sign of the sgn(·) terms frozen on the piece.
+* :func:`estimator_step` — the three estimators over [t, t + h] with the measured x held:
+  classical RK4 on a fixed sub-grid whose points come from a counter (never ``t += h``).
+  For the prescribed-time mode the sub-grid is uniform in τ = ln T − ln(T − t), where the
+  estimator right-hand side (T − t)·f is bounded; the law is off from T on (non-stop
+  implementation), so a step that reaches T integrates up to T(1 − e^{−τ_cap}) of the
+  remaining interval and freezes the estimates after it.
+* :func:`recommended_step` — the controller's ``h_next``: the τ-uniform rule
+  h = (T − t)(1 − e^{−Δτ}) capped by the gain rule h ≤ c / K (K the total feedback gain,
+  so that the sampled loop's fastest mode, about K·b·ρ̂ ≈ K, is resolved) and by h_max.
+
+numpy-only at import; :func:`plant_step` imports scipy when first called.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .law import AdaptiveLaw
+from .plants import PlantModel
+
+__all__ = ["plant_step", "estimator_step", "recommended_step", "TAU_CAP"]
+
+#: How far into the remaining interval (in τ) a step that reaches T integrates the estimators.
+TAU_CAP = 6.0
+
+
+def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *, rtol: float = 1e-12) -> np.ndarray:
+    """Integrate the plant over [t, t + h] with u held; returns x(t + h).
+
+    The absolute tolerance is rtol·max(‖x‖∞, 1e-300) of the state at the start of each
+    piece, so the accuracy is relative to the state's size even as it goes to 0.
+    """
+    from scipy.integrate import solve_ivp
+
+    x = np.asarray(x, dtype=float)
+    t_end = t + h
+    cuts = plant.switching_times(t, t_end)
+    bounds = [t, *cuts.tolist(), t_end]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b <= a:
+            continue
+        branch = plant.branch(a, b)
+        atol = rtol * max(float(np.max(np.abs(x))), 1e-300)
+        sol = solve_ivp(
+            lambda s, y, br=branch: plant.dynamics(s, y, u, br),
+            (a, b),
+            x,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+        )
+        if not sol.success:
+            raise RuntimeError(f"plant integration failed on [{a!r}, {b!r}]: {sol.message}")
+        x = sol.y[:, -1]
+    return x
+
+
+def _rk4(f, s0: float, s1: float, y: np.ndarray, m: int) -> np.ndarray:
+    ds = (s1 - s0) / m
+    for j in range(m):
+        s = s0 + j * ds
+        k1 = f(s, y)
+        k2 = f(s + 0.5 * ds, y + 0.5 * ds * k1)
+        k3 = f(s + 0.5 * ds, y + 0.5 * ds * k2)
+        k4 = f(s + ds, y + ds * k3)
+        y = y + (ds / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
+
+
+def estimator_step(
+    law: AdaptiveLaw,
+    t: float,
+    h: float,
+    x: np.ndarray,
+    est: np.ndarray,
+    *,
+    substeps: int = 1,
+    dtau_sub: float = 0.02,
+    h_sub: float = 1e-3,
+) -> np.ndarray:
+    """Integrate [θ̂, δ̂, ρ̂] over [t, t + h] with x held (RK4, counter-based sub-grid).
+
+    Parameters
+    ----------
+    law : AdaptiveLaw
+    t, h : float
+        Communication point and step size (h ≥ 0).
+    x, est : ndarray
+        Held measured state and estimator state at t.
+    substeps : int
+        Minimum number of RK4 sub-steps per communication step.
+    dtau_sub, h_sub : float
+        Largest sub-step in τ (prescribed-time mode) or in t (other modes).
+    """
+    x = np.asarray(x, dtype=float)
+    est = np.asarray(est, dtype=float)
+    gain = law.params.gain
+    if h <= 0:
+        return est
+    if gain.mode == "prescribed":
+        T = gain.T
+        if t >= T:
+            return est
+        tau0 = -math.log1p(-t / T) if t > 0 else 0.0
+        remaining = T - t
+        tau1 = tau0 + (TAU_CAP if t + h >= T else -math.log1p(-h / remaining))
+        m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
+
+        def f(tau: float, y: np.ndarray) -> np.ndarray:
+            s_t = -T * math.expm1(-tau)
+            return T * math.exp(-tau) * law.estimator_rhs(s_t, x, y)
+
+        return _rk4(f, tau0, tau1, est, m)
+    m = max(substeps, math.ceil(h / h_sub))
+    return _rk4(lambda s, y: law.estimator_rhs(s, x, y), t, t + h, est, m)
+
+
+def recommended_step(
+    law: AdaptiveLaw,
+    t: float,
+    gain_value: float,
+    *,
+    dtau: float,
+    h_max: float,
+    gain_factor: float,
+) -> float:
+    """The communication step the controller recommends at t (its ``h_next`` output).
+
+    Parameters
+    ----------
+    gain_value : float
+        The current total feedback gain K (ū = −K z_n).
+    dtau : float
+        Δτ of the τ-uniform rule h = (T − t)(1 − e^{−Δτ}) (prescribed-time mode only).
+    h_max : float
+        Upper bound, also the step recommended once the law is off.
+    gain_factor : float
+        c of the gain rule h ≤ c / K.
+    """
+    h = h_max
+    g = law.params.gain
+    if g.mode == "prescribed":
+        if t >= g.T:
+            return h_max
+        h = min(h, (g.T - t) * -math.expm1(-dtau))
+    if gain_value > 0 and math.isfinite(gain_value):
+        h = min(h, gain_factor / gain_value)
+    return h

@@ -1,0 +1,182 @@
+"""A thin layer over fmpy's ``FMU2Slave``: name-based access and a captured log.
+
+FMI vocabulary stays at this boundary: an :class:`FmuInstance` wraps one FMI 2.0
+Co-Simulation instance, maps variable names to value references and types, and keeps every
+message the FMU logs (status, category, text), so a caller can report *why* a call failed.
+fmpy raises ``FMICallException`` (with the FMI status) when a call returns Discard, Error or
+Fatal; this class lets it through.
+"""
+
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["FmuInstance", "LogRecord", "STATUS_NAMES"]
+
+STATUS_NAMES = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One message logged by an FMU."""
+
+    instance: str
+    status: int
+    category: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"[{STATUS_NAMES[self.status]}] {self.instance}: {self.message}"
+
+
+class FmuInstance:
+    """One instance of an FMI 2.0 CS FMU.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    instance_name : str
+    unzip_dir : Path, optional
+        An already extracted copy (shared between instances); extracted (and removed on
+        :meth:`free`) otherwise.
+    echo : bool
+        Also print each log message as it arrives.
+    """
+
+    def __init__(
+        self, path: str | Path, instance_name: str, *, unzip_dir: str | Path | None = None, echo: bool = False
+    ) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (  # the C allocator fmpy itself hands to FMUs
+            FMU2Slave,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+
+        self.path = Path(path)
+        self.name = instance_name
+        self.model_description = md = read_model_description(str(self.path))
+        if md.coSimulation is None:
+            raise ValueError(f"{self.path}: not a Co-Simulation FMU")
+        self._own_unzip = unzip_dir is None
+        self.unzip_dir = Path(extract(str(self.path)) if unzip_dir is None else unzip_dir)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.log: list[LogRecord] = []
+        self._echo = echo
+
+        def logger(component, name, status, category, message):
+            rec = LogRecord(
+                name.decode("utf-8", "replace") if name else self.name,
+                int(status),
+                category.decode("utf-8", "replace") if category else "",
+                message.decode("utf-8", "replace") if message else "",
+            )
+            self.log.append(rec)
+            if self._echo:
+                print(rec)
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(callbacks))
+        except Exception:  # noqa: BLE001 - without the proxy, messages arrive unformatted
+            pass
+        self._callbacks = callbacks
+        self._logger = logger  # keep the ctypes callback alive
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self.slave.instantiate(callbacks=callbacks, loggingOn=True)
+        self.initialized = False
+        self._freed = False
+
+    # ------------------------------------------------------------------ variables
+    def vr(self, name: str) -> int:
+        """The value reference of a variable (KeyError naming the FMU if unknown)."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.name}: no variable {name!r}") from None
+
+    def names(self, causality: str | None = None) -> list[str]:
+        """Variable names, optionally only those of one causality (input, output, parameter)."""
+        return [v.name for v in self.variables.values() if causality is None or v.causality == causality]
+
+    def set(self, values: dict) -> None:
+        """Set variables by name, each with the setter of its type."""
+        for name, value in values.items():
+            var = self.variables.get(name)
+            if var is None:
+                raise KeyError(f"{self.name}: no variable {name!r}")
+            kind = var.type
+            if kind == "Real":
+                self.slave.setReal([var.valueReference], [float(value)])
+            elif kind in ("Integer", "Enumeration"):
+                self.slave.setInteger([var.valueReference], [int(value)])
+            elif kind == "Boolean":
+                self.slave.setBoolean([var.valueReference], [bool(value)])
+            elif kind == "String":
+                self.slave.setString([var.valueReference], [str(value)])
+            else:  # pragma: no cover - FMI 2.0 has no other types
+                raise TypeError(f"{self.name}.{name}: unsupported type {kind}")
+
+    def get_real(self, names: list[str]) -> list[float]:
+        """Real values by name (one FMI call)."""
+        return self.slave.getReal([self.vr(n) for n in names])
+
+    # ------------------------------------------------------------------ lifecycle
+    def initialize(
+        self, start_time: float = 0.0, stop_time: float | None = None, start_values: dict | None = None
+    ) -> None:
+        """setupExperiment, start values, enter/exit initialization mode."""
+        self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+        if start_values:
+            self.set(start_values)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+        self.initialized = True
+
+    def do_step(self, t: float, h: float) -> None:
+        """doStep; raises fmpy's FMICallException on Discard/Error/Fatal."""
+        self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def messages(self, min_status: int = 0) -> list[LogRecord]:
+        """Logged messages with at least the given status (1 warning, 3 error)."""
+        return [r for r in self.log if r.status >= min_status]
+
+    def free(self) -> None:
+        """terminate (if initialised) and free the instance; remove its extracted copy if owned."""
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            if self.initialized:
+                try:
+                    self.slave.terminate()
+                except Exception:  # noqa: BLE001 - freeing must go on after a failed terminate
+                    pass
+            self.slave.freeInstance()
+        finally:
+            if self._own_unzip:
+                shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self) -> FmuInstance:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.free()

@@ -1,0 +1,325 @@
+"""Building the FMUs: the controller (one per controller spec) and the plants, with pythonfmu.
+
+Each FMU bundles, in its ``resources/``:
+
+* the adapter script (``fmu_src/ptac_controller.py`` or ``plants/ptac_plant.py``) under a
+  module name unique to the FMU (two FMU scripts with one module name cannot load in one
+  process);
+* a copy of :mod:`ptac_cosim.core` — numpy-only — as the package ``ptac_core_<hash>``, the hash
+  taken over its sources, so FMUs built from different versions can share a process;
+* for a controller, the generated law module ``ptac_law_<spec hash>`` (:mod:`ptac_cosim.synthesis`);
+* ``ptac_fmu.json``: the model name, the form, n, q and the default parameters.
+
+At run time the FMUs need only numpy and scipy — not sympy, fmpy, python-control or the rest
+of ptac_cosim. A build is skipped when ``<out>/<Model>.build.json`` records the same content
+hash (sources + spec + defaults + pythonfmu version).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from . import core as _core_pkg
+from .core.errors import ParameterError
+from .core.gains import DEFAULT_RATE
+from .core.params import ControllerParams
+from .scenario import Scenario, load_scenario, scenario_names
+
+__all__ = [
+    "FmuTarget",
+    "BuildRecord",
+    "controller_target",
+    "plant_target",
+    "default_targets",
+    "build_fmu",
+    "build_all",
+    "ensure_fmu",
+    "DEFAULT_OUT",
+    "CONFIG_NAME",
+]
+
+DEFAULT_OUT = Path("build") / "fmus"
+CONFIG_NAME = "ptac_fmu.json"
+BUILDER_VERSION = "1"
+
+PARAM_DOCS = {
+    "mode": "convergence mode: prescribed | exponential | super-exponential | asymptotic",
+    "T": "prescribed settling time T [s] (prescribed mode)",
+    "gamma_delta": "adaptation gain gamma_delta >= 0 of delta_hat",
+    "gamma_rho": "adaptation gain gamma_rho > 0 of rho_hat",
+    "eps0": "epsilon(0) > 0",
+    "eps_decay": "decay rate of epsilon(t) = eps0 exp(-eps_decay t)",
+    "rate_exponential": "a of mu(t) = exp(a t) (exponential mode)",
+    "rate_super_exponential": "c of mu(t) = exp(exp(c t)) (super-exponential mode)",
+    "delta_hat0": "initial estimate delta_hat(0) >= 0",
+    "rho_hat0": "initial estimate rho_hat(0), sgn(rho_hat0) = sgn(b)",
+    "b_lower": "known lower bound of |b(t)|",
+    "b_sign": "known sign of b(t): +1 or -1",
+    "check_conditions": "refuse (true) or only warn (false) on violated theorem conditions",
+    "dtau": "delta-tau of the tau-uniform step rule of h_next",
+    "h_max": "largest recommended step h_next (also after T)",
+    "gain_factor": "c of the gain rule h_next <= c / gain",
+    "substeps": "minimum RK4 sub-steps of the estimators per communication step",
+}
+
+
+def _camel(name: str) -> str:
+    return "".join(part.capitalize() for part in name.replace("_", "-").split("-") if part)
+
+
+@dataclass(frozen=True)
+class FmuTarget:
+    """One FMU to build: its model name, adapter script, configuration and extra files."""
+
+    model: str
+    kind: str  # "controller" | "plant"
+    script: Path
+    config: dict
+    files: dict = field(default_factory=dict)  # bundle file name -> source text
+
+    def content_hash(self) -> str:
+        import pythonfmu
+
+        h = hashlib.sha256()
+        h.update(f"{BUILDER_VERSION}|{pythonfmu.__version__}|{self.kind}|{self.model}".encode())
+        h.update(self.script.read_bytes())
+        h.update(json.dumps(self.config, sort_keys=True).encode())
+        for name in sorted(self.files):
+            h.update(name.encode())
+            h.update(self.files[name].encode())
+        for path in [*_core_sources(), _base_source()]:
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+        return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class BuildRecord:
+    """What :func:`build_fmu` did: the FMU path, whether it was (re)built, how long, how big."""
+
+    model: str
+    path: Path
+    built: bool
+    seconds: float
+    size: int
+
+
+def _core_sources() -> list[Path]:
+    return sorted(Path(_core_pkg.__file__).parent.glob("*.py"))
+
+
+def _base_source() -> Path:
+    return _source("ptac_cosim._fmu_src", "ptac_fmu_base.py")
+
+
+def base_module_name() -> str:
+    """The versioned module name of the safe FMU base class bundled into every FMU."""
+    return f"ptac_fmu_base_{hashlib.sha256(_base_source().read_bytes()).hexdigest()[:12]}"
+
+
+def core_package_name() -> str:
+    h = hashlib.sha256()
+    for path in _core_sources():
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return f"ptac_core_{h.hexdigest()[:12]}"
+
+
+def _source(package: str, name: str) -> Path:
+    path = Path(str(resources.files(package) / name))
+    if not path.is_file():
+        raise FileNotFoundError(f"FMU source {name} not found in {package}")
+    return path
+
+
+def _controller_defaults(p: ControllerParams) -> dict:
+    import numpy as np
+
+    return {
+        "mode": p.mode,
+        "T": p.T,
+        "k": list(p.k),
+        "Gamma": [float(v) for v in np.diag(p.gamma_matrix)],
+        "theta_hat0": list(p.theta_hat0),
+        "gamma_delta": p.gamma_delta,
+        "gamma_rho": p.gamma_rho,
+        "eps0": p.eps0,
+        "eps_decay": p.eps_decay,
+        "rate_exponential": p.rate if p.mode == "exponential" else DEFAULT_RATE["exponential"],
+        "rate_super_exponential": p.rate if p.mode == "super-exponential" else DEFAULT_RATE["super-exponential"],
+        "delta_hat0": p.delta_hat0,
+        "rho_hat0": p.rho_hat0,
+        "b_lower": p.b_lower,
+        "b_sign": p.b_sign,
+        "check_conditions": p.check_conditions,
+    }
+
+
+def controller_target(name: str, spec, params: ControllerParams, model: str | None = None) -> FmuTarget:
+    """The controller FMU of a controller spec, with ``params`` as its parameters' start values.
+
+    Raises
+    ------
+    ParameterError
+        If the parameters do not fit the spec or Γ is not diagonal (the FMU takes Γ's diagonal).
+    """
+    import numpy as np
+
+    from .core.laws import law_from_module
+    from .synthesis import law_module_path, load_law_module
+
+    gamma = params.gamma_matrix
+    if not np.array_equal(gamma, np.diag(np.diag(gamma))):
+        raise ParameterError("Gamma", params.Gamma, "the controller FMU takes a diagonal Gamma")
+    law_path = law_module_path(spec, verbose=True)
+    law = law_from_module(load_law_module(spec), params)  # validates n, q and the parameters
+    n, q = law.n, law.q
+    outputs = [("u", "control input u = rho_hat * ubar")]
+    outputs += [(f"theta_hat_{j + 1}", f"estimate of the 'average' of theta_{j + 1}(t)") for j in range(q)]
+    outputs += [("delta_hat", "estimate of the radius delta_theta"), ("rho_hat", "estimate of 1/l_b")]
+    outputs += [(d, "filter variable s_n" if d == "s" else f"error variable {d}") for d in law.diagnostic_names]
+    outputs += [
+        ("mu", "gain function mu(t) (0 once the law is off)"),
+        ("gain", "total feedback gain K (ubar = -K z_n)"),
+        ("h_next", "recommended next communication step"),
+    ]
+    model = model or f"{_camel(name)}Controller"
+    docs = dict(PARAM_DOCS)
+    docs.update({f"k[{i + 1}]": f"gain k_{i + 1}" for i in range(n)})
+    docs.update({f"Gamma[{j + 1}]": f"diagonal entry {j + 1} of Gamma > 0" for j in range(q)})
+    docs.update({f"theta_hat0[{j + 1}]": f"initial estimate theta_hat_{j + 1}(0)" for j in range(q)})
+    config = {
+        "model": model,
+        "kind": "controller",
+        "form": spec.form,
+        "n": n,
+        "q": q,
+        "law": law_path.stem,
+        "description": f"Ye & Song robust adaptive prescribed-time controller ({spec.form}, n = {n}, q = {q}), "
+        f"spec {name}",
+        "defaults": _controller_defaults(params),
+        "outputs": outputs,
+        "docs": docs,
+    }
+    script = _source("ptac_cosim._fmu_src", "ptac_controller.py")
+    return FmuTarget(
+        model=model, kind="controller", script=script, config=config, files={law_path.name: law_path.read_text()}
+    )
+
+
+def scenario_targets(scn: Scenario) -> list[FmuTarget]:
+    """The controller and the plant FMU of a scenario."""
+    return [controller_target(scn.name, scn.controller_spec(), scn.params), plant_target(scn)]
+
+
+def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
+    """The plant FMU of a scenario's plant, its parameters the scenario's θ/b data and x0."""
+    from dataclasses import fields
+
+    plant = scn.plant
+    data = {f.name: getattr(plant, f.name) for f in fields(plant)}
+    model = model or _camel(plant.name)
+    config = {
+        "model": model,
+        "kind": "plant",
+        "plant": plant.name,
+        "params": data,
+        "x0": list(scn.x0),
+        "description": f"Ye & Song {plant.name} plant ({type(plant).__doc__.splitlines()[0]})",
+        "docs": {name: f"plant data {name}" for name in data},
+    }
+    script = _source("ptac_cosim._plants", "ptac_plant.py")
+    return FmuTarget(model=model, kind="plant", script=script, config=config)
+
+
+def default_targets() -> list[FmuTarget]:
+    """Every shipped scenario's controller and plant FMU."""
+    return [t for name in scenario_names() for t in scenario_targets(load_scenario(name))]
+
+
+def build_fmu(target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = False) -> BuildRecord:
+    """Build one FMU into ``out_dir`` unless an up-to-date build is there already."""
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{target.model}.fmu"
+    record = out_dir / f"{target.model}.build.json"
+    digest = target.content_hash()
+    if not force and fmu.is_file() and record.is_file():
+        try:
+            if json.loads(record.read_text()).get("hash") == digest:
+                return BuildRecord(target.model, fmu, False, 0.0, fmu.stat().st_size)
+        except (OSError, json.JSONDecodeError):
+            pass
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="ptac_fmu_") as tmp:
+        tmp = Path(tmp)
+        core_dir = tmp / core_package_name()
+        core_dir.mkdir()
+        for path in _core_sources():
+            shutil.copy2(path, core_dir / path.name)
+        base = tmp / f"{base_module_name()}.py"
+        shutil.copy2(_base_source(), base)
+        project = [core_dir, base]
+        cfg = tmp / CONFIG_NAME
+        cfg.write_text(
+            json.dumps({**target.config, "core": core_dir.name, "base": base.stem}, indent=1, sort_keys=True)
+        )
+        project.append(cfg)
+        for name, text in target.files.items():
+            (tmp / name).write_text(text)
+            project.append(tmp / name)
+        # the script sits beside its configuration, as it will in the FMU's resources/
+        script = tmp / f"{target.script.stem}_{target.model.lower()}_{digest[:10]}.py"
+        shutil.copy2(target.script, script)
+        partial = out_dir / f".{target.model}.fmu.partial"
+        FmuBuilder.build_FMU(
+            script,
+            dest=partial.with_suffix(".fmu"),
+            project_files=project,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=True,
+        )
+        partial.with_suffix(".fmu").replace(fmu)
+    seconds = time.perf_counter() - start
+    record.write_text(json.dumps({"hash": digest, "seconds": seconds, "built": time.time()}))
+    return BuildRecord(target.model, fmu, True, seconds, fmu.stat().st_size)
+
+
+def build_all(
+    out_dir: Path = DEFAULT_OUT,
+    *,
+    only: list[str] | None = None,
+    force: bool = False,
+    targets: list[FmuTarget] | None = None,
+    progress=print,
+) -> list[BuildRecord]:
+    """Build every FMU (or those named in ``only``), printing what was built."""
+    targets = targets if targets is not None else default_targets()
+    if only:
+        known = {t.model for t in targets}
+        unknown = sorted(set(only) - known)
+        if unknown:
+            raise ValueError(f"--only {unknown[0]}: no such FMU (known: {', '.join(sorted(known))})")
+        targets = [t for t in targets if t.model in only]
+    records = []
+    for target in targets:
+        rec = build_fmu(target, out_dir, force=force)
+        if progress:
+            what = f"built in {rec.seconds:.2f} s" if rec.built else "up to date"
+            progress(f"{rec.model:<22} {what:<18} {rec.size / 1024:8.1f} KiB  {rec.path}")
+        records.append(rec)
+    return records
+
+
+def ensure_fmu(target: FmuTarget, out_dir: Path = DEFAULT_OUT) -> Path:
+    """The path of the target's FMU, built first if missing or out of date."""
+    return build_fmu(target, out_dir).path
