@@ -18,7 +18,8 @@ Behaviour (no exception ever reaches pythonfmu, see ``ptac_fmu_base``)
 ---------
 * Invalid parameters: exitInitializationMode logs an Error naming the parameter, its value
   and the rule; the instance is then refused — every doStep returns Discard with the same
-  message, u reads 0.
+  message, u reads 0. With ``check_conditions = false`` a violated theorem condition is
+  logged as a Warning instead and the instance runs.
 * A non-finite input: getReal of u logs an Error and reads 0 (never a non-finite u); doStep
   returns Discard.
 * doStep integrates the estimators over the step with x held (RK4, counter-based sub-grid);
@@ -34,6 +35,7 @@ import importlib
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -203,11 +205,15 @@ class PtacController(_base.SafeSlave):
         self._initialized = True
         self._version += 1
         try:
-            self._law = self._build_law()
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", _core.errors.ConditionWarning)
+                self._law = self._build_law()
         except (_core.errors.ParameterError, ValueError, TypeError) as exc:
             self._refused = f"invalid parameter: {exc}"
             self.error(self._refused)
             return
+        for w in caught:  # violated theorem conditions with check_conditions = false
+            self.warning(f"{w.category.__name__}: {w.message}")
         self._est = self._initial_estimates()
 
     def _x_error(self):

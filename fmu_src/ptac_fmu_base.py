@@ -12,7 +12,8 @@ the embedded interpreter: later instantiations call freed objects. So these FMUs
   pythonfmu offers for "I cannot go on";
 * get/set of an unknown value reference or of a variable of another type is logged and
   ignored (reads give a neutral value);
-* a garbled serialized FMU state is logged and leaves the state as it was.
+* a garbled serialized FMU state is logged and leaves the state as it was;
+* a logged message has its ``%`` escaped (FMI loggers take a printf format string).
 
 Subclasses implement the hooks :meth:`on_setup`, :meth:`on_exit_init`, :meth:`step`,
 :meth:`fmu_state` and :meth:`restore_fmu_state`.
@@ -35,6 +36,15 @@ _NEUTRAL = {Real: 0.0, Integer: 0, Boolean: False, String: ""}
 
 class SafeSlave(Fmi2Slave):
     """An Fmi2Slave whose FMI entry points never raise (see the module docstring)."""
+
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """Queue a message for the FMI logger, its ``%`` escaped as ``%%``.
+
+        FMI 2.0 makes the logger's message a printf format string, and pythonfmu passes the
+        text as that format: an unescaped ``%s`` in a message (e.g. in a user's string
+        parameter) makes the importer's formatter read missing arguments — a crash.
+        """
+        super().log(str(msg).replace("%", "%%"), status, category, debug)
 
     def error(self, message: str) -> None:
         """Log a message with status Error."""

@@ -75,6 +75,47 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
+    run = sub.add_parser(
+        "run",
+        help="co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master",
+        description="Co-simulate a scenario: the controller FMU and a plant FMU (the scenario's, or yours "
+        "with --plant), built on demand, exchanged Gauss-Seidel (plant x -> controller -> u -> plant) on a "
+        "communication grid that shrinks approaching T (--schedule tau), through the non-stop phase (u = 0) "
+        "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv and .png, prints a summary and the "
+        "comparison with the monolithic reference.",
+    )
+    _add_scenario_args(run, allow_all=False)
+    run.add_argument(
+        "--schedule",
+        choices=["tau", "fixed", "hinted"],
+        help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
+        "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
+        "capped by --h-max (default: the scenario's [cosim] schedule)",
+    )
+    run.add_argument("--dtau", type=float, help="delta-tau of the tau schedule (default: the scenario's)")
+    run.add_argument("--h-max", type=float, dest="h_max", help="largest step (default: the scenario's)")
+    run.add_argument("--h", type=float, help="step of the fixed schedule (default: --h-max)")
+    run.add_argument("--delta", type=float, help="the prescribed phase ends at T(1 - delta) (default 1e-9)")
+    run.add_argument("--plant", type=Path, metavar="PATH.fmu", help="a plant FMU of your own instead of the scenario's")
+    run.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="OUT=IN",
+        help="wire an output of one FMU to an input of the other, e.g. phi=x1, u=aileron "
+        "(repeatable; default: equal names)",
+    )
+    run.add_argument(
+        "--record",
+        nargs="+",
+        metavar="NAME",
+        help="variables to record (default: states, u, estimates, mu, diagnostics, h_next)",
+    )
+    run.add_argument(
+        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
+    )
+    run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
+
     build = sub.add_parser(
         "build",
         help="build the FMUs (controller and plants) with pythonfmu",
@@ -86,16 +127,23 @@ def _parser() -> argparse.ArgumentParser:
     build.add_argument("--only", nargs="+", metavar="NAME", help="build only these FMUs (model names)")
     build.add_argument("--force", action="store_true", help="rebuild even when up to date")
     build.add_argument(
-        "--controller", type=Path, metavar="SPEC.toml",
+        "--controller",
+        type=Path,
+        metavar="SPEC.toml",
         help="a controller spec: a TOML with [controller] (form, n, phi or phi_n) and [controller.params]",
     )
     build.add_argument("--model", help="model name of the --controller FMU (default: <Name>Controller)")
     build.add_argument(
-        "--cross-check", type=Path, metavar="DIR",
+        "--cross-check",
+        type=Path,
+        metavar="DIR",
         help="also write FMI cross-check folders (<Model>.fmu, _in.csv, _ref.csv, _ref.opt, ReadMe) into DIR",
     )
-    build.add_argument("--no-check-conditions", action="store_true",
-                       help="warn instead of failing on violated theorem conditions (--controller)")
+    build.add_argument(
+        "--no-check-conditions",
+        action="store_true",
+        help="warn instead of failing on violated theorem conditions (--controller)",
+    )
     return parser
 
 
@@ -176,6 +224,56 @@ def _cmd_reference(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from . import cosim
+    from .master import ConfigurationError
+
+    if args.delta is not None and not 0 < args.delta < 1:
+        raise ParameterError("--delta", args.delta, "must be in (0, 1): the prescribed phase ends at T(1 - delta)")
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    if args.plant is not None and not args.plant.is_file():
+        raise _UsageError(f"--plant {args.plant}: no such FMU file")
+    if args.connect and args.plant is None:
+        raise _UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
+    overrides = list(args.overrides) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    try:
+        result = cosim.run(
+            args.scenario,
+            mode=args.mode,
+            overrides=overrides,
+            schedule=args.schedule,
+            dtau=args.dtau,
+            h_max=args.h_max,
+            h=args.h,
+            plant=args.plant,
+            connect=args.connect,
+            record=args.record,
+            fmu_dir=args.fmu_dir,
+            progress=True,
+            check_conditions=not args.no_check_conditions,
+        )
+    except ConfigurationError as exc:
+        raise _UsageError(str(exc)) from None
+    scn = result.scenario
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
+    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    print(result.summary())
+    if len(result.data) > 1:
+        png = result.plot(args.out / f"{stem}_cosim.png")
+        print(f"wrote {csv}\nwrote {png}")
+    else:
+        print(f"wrote {csv}")
+    if result.ok and not args.no_reference and result.own_plant:
+        print(result.compare(result.reference()).table())
+    elif not result.own_plant:
+        print("(no reference comparison for a plant from outside the package)")
+    return 0 if result.ok else 1
+
+
 def _cmd_build(args) -> int:
     from .fmu_build import build_all, controller_target
     from .scenario import load_controller_file
@@ -203,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ptac-cosim`` console script."""
     parser = _parser()
     args = parser.parse_args(argv)
-    commands = {"reference": _cmd_reference, "build": _cmd_build}
+    commands = {"reference": _cmd_reference, "run": _cmd_run, "build": _cmd_build}
     try:
         return commands[args.command](args)
     except _user_errors() as exc:

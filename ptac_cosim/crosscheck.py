@@ -58,7 +58,7 @@ def _readme(model: str, kind: str, scn: Scenario, ref: ReferenceResult, step: fl
 FMU built by ptac-cosim from scenario `{scn.name}` (mode {scn.mode}, T = {scn.params.T:g} s).
 
 * `{model}_in.csv`: the FMU's inputs, {inputs}, recorded from the monolithic reference
-  (python-control, {ref.stats['method']}, rtol {ref.stats['rtol']:g}, atol {ref.stats['atol']:g}).
+  (python-control, {ref.stats["method"]}, rtol {ref.stats["rtol"]:g}, atol {ref.stats["atol"]:g}).
 * `{model}_ref.csv`: the FMU's outputs in the same reference run: {outputs}.
 * `{model}_ref.opt`: StartTime 0, StopTime {scn.stop_time:g}, StepSize {step:g}, RelTol 1e-4.
 
@@ -68,8 +68,9 @@ StepSize grid reproduces the reference within fmpy's `validate_signal` bands.
 """
 
 
-def write_cross_check(out_dir: Path, *, fmu_dir: Path = DEFAULT_OUT, scenarios: list[str] | None = None,
-                      progress=print) -> list[Path]:
+def write_cross_check(
+    out_dir: Path, *, fmu_dir: Path = DEFAULT_OUT, scenarios: list[str] | None = None, progress=print
+) -> list[Path]:
     """Write the cross-check folders of the shipped scenarios' FMUs; returns the folders."""
     out_dir = Path(out_dir)
     folders = []

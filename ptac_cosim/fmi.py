@@ -9,6 +9,7 @@ Fatal; this class lets it through.
 
 from __future__ import annotations
 
+import itertools
 import shutil
 from ctypes import byref
 from dataclasses import dataclass
@@ -17,6 +18,26 @@ from pathlib import Path
 __all__ = ["FmuInstance", "LogRecord", "STATUS_NAMES"]
 
 STATUS_NAMES = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+# fmpy's logger proxy (which formats the printf-style message) keeps ONE logger per process:
+# each addLoggerProxy call replaces it. So every instance registers the same dispatcher, and
+# the dispatcher routes a message by its componentEnvironment, a key unique to the instance.
+_HANDLERS: dict[int, object] = {}
+_KEYS = itertools.count(1)
+_DISPATCH: list = []  # [the ctypes logger callback], created once and kept alive
+
+
+def _dispatcher():
+    if not _DISPATCH:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(env, name, status, category, message):
+            handler = _HANDLERS.get(env or 0)
+            if handler is not None:
+                handler(name, status, category, message)
+
+        _DISPATCH.append(fmi2CallbackLoggerTYPE(dispatch))
+    return _DISPATCH[0]
 
 
 @dataclass(frozen=True)
@@ -57,7 +78,6 @@ class FmuInstance:
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
             free,
         )
 
@@ -72,7 +92,7 @@ class FmuInstance:
         self.log: list[LogRecord] = []
         self._echo = echo
 
-        def logger(component, name, status, category, message):
+        def logger(name, status, category, message):
             rec = LogRecord(
                 name.decode("utf-8", "replace") if name else self.name,
                 int(status),
@@ -83,8 +103,11 @@ class FmuInstance:
             if self._echo:
                 print(rec)
 
+        self._key = next(_KEYS)
+        _HANDLERS[self._key] = logger
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _dispatcher()
+        callbacks.componentEnvironment = self._key
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
@@ -94,7 +117,6 @@ class FmuInstance:
         except Exception:  # noqa: BLE001 - without the proxy, messages arrive unformatted
             pass
         self._callbacks = callbacks
-        self._logger = logger  # keep the ctypes callback alive
         self.slave = FMU2Slave(
             guid=md.guid,
             unzipDirectory=str(self.unzip_dir),
@@ -172,6 +194,7 @@ class FmuInstance:
                     pass
             self.slave.freeInstance()
         finally:
+            _HANDLERS.pop(self._key, None)
             if self._own_unzip:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)
 

@@ -33,6 +33,8 @@ from .core.params import ControllerParams
 from .scenario import Scenario, load_scenario, scenario_names
 
 __all__ = [
+    "controller_start_values",
+    "plant_start_values",
     "FmuTarget",
     "BuildRecord",
     "controller_target",
@@ -70,7 +72,8 @@ PARAM_DOCS = {
 }
 
 
-def _camel(name: str) -> str:
+def camel_name(name: str) -> str:
+    """`wing-rock` → `WingRock`: the FMU model-name style."""
     return "".join(part.capitalize() for part in name.replace("_", "-").split("-") if part)
 
 
@@ -162,6 +165,24 @@ def _controller_defaults(p: ControllerParams) -> dict:
     }
 
 
+def controller_start_values(p: ControllerParams) -> dict:
+    """The controller FMU's parameter values (FMI names) for these controller parameters."""
+    d = _controller_defaults(p)
+    out = {k: v for k, v in d.items() if k not in ("k", "Gamma", "theta_hat0")}
+    for key in ("k", "Gamma", "theta_hat0"):
+        out.update({f"{key}[{i + 1}]": v for i, v in enumerate(d[key])})
+    return out
+
+
+def plant_start_values(scn: Scenario) -> dict:
+    """The plant FMU's parameter values (FMI names): its θ/b data and x0[i]."""
+    from dataclasses import fields
+
+    out = {f.name: getattr(scn.plant, f.name) for f in fields(scn.plant)}
+    out.update({f"x0[{i + 1}]": v for i, v in enumerate(scn.x0)})
+    return out
+
+
 def controller_target(name: str, spec, params: ControllerParams, model: str | None = None) -> FmuTarget:
     """The controller FMU of a controller spec, with ``params`` as its parameters' start values.
 
@@ -190,7 +211,7 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
         ("gain", "total feedback gain K (ubar = -K z_n)"),
         ("h_next", "recommended next communication step"),
     ]
-    model = model or f"{_camel(name)}Controller"
+    model = model or f"{camel_name(name)}Controller"
     docs = dict(PARAM_DOCS)
     docs.update({f"k[{i + 1}]": f"gain k_{i + 1}" for i in range(n)})
     docs.update({f"Gamma[{j + 1}]": f"diagonal entry {j + 1} of Gamma > 0" for j in range(q)})
@@ -225,7 +246,7 @@ def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
 
     plant = scn.plant
     data = {f.name: getattr(plant, f.name) for f in fields(plant)}
-    model = model or _camel(plant.name)
+    model = model or camel_name(plant.name)
     config = {
         "model": model,
         "kind": "plant",

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_result", "plot_modes"]
+__all__ = ["plot_result", "plot_modes", "plot_cosim"]
 
 
 def _plt():
@@ -90,6 +90,55 @@ def plot_modes(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: str
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     axes.flat[0].legend()
+    fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_cosim(data: np.ndarray, path: Path, *, title: str, T: float | None = None) -> Path:
+    """A co-simulation: states, u, estimates, ‖x‖ and the step size h (log axes); for the
+    prescribed-time mode also ‖x‖ and h against the time to go T − t (log–log)."""
+    plt = _plt()
+    t = data["time"]
+    states = [n for n in data.dtype.names if n.startswith("x") and n[1:].isdigit()]
+    estimates = _names(data, ("theta_hat", "delta_hat", "rho_hat"))
+    norm = np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
+    ax = axes[0, 0]
+    for name in states:
+        ax.plot(t, data[name], ".-", ms=2, label=name)
+    ax.set(xlabel="t [s]", title="states")
+    ax.legend()
+    ax = axes[0, 1]
+    ax.plot(t, data["u"], ".-", ms=2, color="C3")
+    ax.set(xlabel="t [s]", title="control input u (held over each step)")
+    ax = axes[0, 2]
+    for name in estimates:
+        ax.plot(t, data[name], label=name)
+    ax.set(xlabel="t [s]", title="estimates")
+    ax.legend()
+    ax = axes[1, 0]
+    ax.semilogy(t, np.maximum(norm, 1e-300), ".-", ms=2)
+    ax.set(xlabel="t [s]", title="‖x(t)‖ (log)")
+    ax = axes[1, 1]
+    h = data["h"]
+    ax.semilogy(t[h > 0], h[h > 0], ".", ms=3)
+    ax.set(xlabel="t [s]", title=f"step size h ({int(np.count_nonzero(h > 0))} steps)")
+    ax = axes[1, 2]
+    if T is not None:
+        before = t < T
+        ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖")
+        ax.loglog(T - t[before & (h > 0)], h[before & (h > 0)], ".", ms=3, label="h")
+        ax.invert_xaxis()
+        ax.set(xlabel="T − t [s]", title="approaching T (log–log)")
+        ax.legend()
+    else:
+        ax.set_visible(False)
+    for a in axes.flat[:5]:
+        _mark_T(a, T)
+    for a in axes.flat:
+        a.grid(alpha=0.3)
     fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)

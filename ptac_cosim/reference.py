@@ -109,7 +109,9 @@ class ReferenceResult:
         lines.append(f"  final estimates: {est}")
         st = self.stats
         lines.append(
-            f"  solver: {st['method']} rtol={st['rtol']:g} atol={st['atol']:g}, {st['pieces']} pieces, "
+            f"  solver: {st['method']} rtol={st['rtol']:g} atol={st['atol']:g}"
+            + (f" (τ phase {st['atol_tau']:g})" if scn.is_prescribed else "")
+            + f", {st['pieces']} pieces, "
             f"{st['nfev']} RHS evaluations; wall time {self.wall_time:.2f} s"
         )
         return "\n".join(lines)
@@ -210,6 +212,7 @@ def simulate_reference(
     law: AdaptiveLaw | None = None,
     rtol: float = 1e-10,
     atol: float = 1e-14,
+    atol_tau: float = 1e-30,
     method: str = "DOP853",
     stiff_method: str = "Radau",
     points_per_tau: int = 40,
@@ -223,7 +226,12 @@ def simulate_reference(
     law : AdaptiveLaw, optional
         The law to use (default: ``scn.build_law()``).
     rtol, atol : float
-        solve_ivp tolerances (atol applies to every state, including x near 0).
+        solve_ivp tolerances of the phases integrated in t (atol applies to every state, so
+        states below it are not resolved there).
+    atol_tau : float
+        Absolute tolerance of the prescribed-time phase, integrated in τ: there the states
+        decay like e^{−cτ} and only a vanishing atol keeps their relative accuracy down to
+        T(1 − δ) (its cost: about 1.5x the RHS evaluations of atol = 1e-14).
     method : str
         solve_ivp method for the τ phase and the open-loop (non-stop) phase.
     stiff_method : str
@@ -279,7 +287,7 @@ def simulate_reference(
                 X0=X,
                 params=params,
                 solve_ivp_method=piece_method,
-                solve_ivp_kwargs={"rtol": rtol, "atol": atol},
+                solve_ivp_kwargs={"rtol": rtol, "atol": atol_tau if clock_name == "tau" else atol},
             )
             if not resp.success:
                 raise RuntimeError(
@@ -302,6 +310,7 @@ def simulate_reference(
         "method": methods,
         "rtol": rtol,
         "atol": atol,
+        "atol_tau": atol_tau,
         "pieces": n_pieces,
         "nfev": counter[0],
         "handover_time": t_end,

@@ -1,0 +1,371 @@
+"""The co-simulation master: FMU instances, connections, Gauss–Seidel exchange, a schedule.
+
+A :class:`CoSimulation` is a set of FMI 2.0 CS FMUs (by instance name) plus connections
+(output → input by variable name). :meth:`CoSimulation.run` drives them with fmpy's
+low-level API:
+
+1. instantiate, setupExperiment, start values, enter/exit initialization mode;
+2. at each communication point t_k, Gauss–Seidel exchange in the instances' ``order``: each
+   instance's inputs are set from the current outputs of their sources — for the
+   controller–plant loop, plant x(t_k) → controller inputs, then the controller's u(x(t_k))
+   (direct feedthrough) → plant input; then the point is recorded;
+3. the schedule proposes t_{k+1}; every instance steps doStep(t_k, t_{k+1} − t_k);
+4. terminate and free every instance, also when a step failed.
+
+Failures are reported, never raised through: a Discard (fmpy raises ``FMICallException`` with
+status 2) is a clean stop at the last successful time; an Error or Fatal status — or an
+Error the FMU logged during a call that returned OK, which is how pythonfmu FMUs have to
+report (see ``fmu_src/ptac_fmu_base.py``) — is a failure naming the FMU, the call and the
+time. Whatever was recorded until then is kept in the result.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .fmi import FmuInstance, LogRecord
+from .schedules import StepSchedule
+
+__all__ = ["Connection", "CoSimulation", "CoSimResult", "ConfigurationError", "Failure"]
+
+
+class ConfigurationError(ValueError):
+    """The system cannot be wired as asked (unknown instance or variable, wrong causality)."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``source.output`` feeds ``target.input``."""
+
+    source: str
+    output: str
+    target: str
+    input: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Where and why a run stopped early."""
+
+    kind: str  # "discard" | "error"
+    instance: str
+    call: str
+    time: float
+    message: str
+
+    def __str__(self) -> str:
+        what = "discarded" if self.kind == "discard" else "failed"
+        return f"{self.instance}: {self.call} {what} at t = {self.time!r}: {self.message}"
+
+
+@dataclass
+class CoSimResult:
+    """A co-simulation run: the recorded trajectory and how the run went.
+
+    Attributes
+    ----------
+    data : ndarray (structured)
+        ``time`` first, then the recorded variables and ``h`` (the step taken from that
+        point; 0 on the last row).
+    status : {"finished", "discarded", "failed"}
+    failure : Failure or None
+    steps : int
+        Number of communication steps taken (doStep rounds).
+    wall_time : float
+    schedule : str
+        Description of the schedule.
+    marks : dict
+        Named instants the grid landed on exactly (e.g. the end of the prescribed phase).
+    logs : dict
+        Every message each instance logged.
+    """
+
+    data: np.ndarray
+    status: str
+    failure: Failure | None
+    steps: int
+    wall_time: float
+    schedule: str
+    marks: dict = field(default_factory=dict)
+    logs: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "finished"
+
+    def steps_to(self, t: float) -> int:
+        """Communication steps taken to reach time t (the index of the first point ≥ t)."""
+        idx = np.flatnonzero(self.data["time"] >= t)
+        return int(idx[0]) if idx.size else -1
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the trajectory as CSV (fmpy's writer)."""
+        from fmpy.util import write_csv
+
+        write_csv(str(path), self.data)
+        return Path(path)
+
+    def summary(self) -> str:
+        lines = [
+            f"status {self.status}: {self.steps} steps, schedule {self.schedule}, wall time {self.wall_time:.2f} s"
+        ]
+        if self.failure is not None:
+            lines.append(f"  {self.failure}")
+        return "\n".join(lines)
+
+
+class _Stop(Exception):
+    def __init__(self, failure: Failure) -> None:
+        self.failure = failure
+
+
+class CoSimulation:
+    """A system of FMU instances and connections.
+
+    Parameters
+    ----------
+    fmus : mapping
+        Instance name → ``.fmu`` path.
+    connections : sequence of Connection
+    order : sequence of str, optional
+        Gauss–Seidel order in which instances get their inputs set (default: the mapping's
+        order). For a controller with direct feedthrough and a plant: ``["controller", "plant"]``.
+    start_values : mapping, optional
+        Instance name → {variable: value}, set before initialization.
+
+    Raises
+    ------
+    ConfigurationError
+        Unknown instance or variable, an input fed twice, or a connection from a non-output
+        to a non-input.
+    """
+
+    def __init__(
+        self,
+        fmus: Mapping[str, str | Path],
+        connections: Sequence[Connection],
+        *,
+        order: Sequence[str] | None = None,
+        start_values: Mapping[str, Mapping] | None = None,
+    ) -> None:
+        from fmpy import read_model_description
+
+        self.fmus = {name: Path(path) for name, path in fmus.items()}
+        for name, path in self.fmus.items():
+            if not path.is_file():
+                raise ConfigurationError(f"FMU of instance {name!r} not found: {path}")
+        self.descriptions = {name: read_model_description(str(path)) for name, path in self.fmus.items()}
+        self.variables = {name: {v.name: v for v in md.modelVariables} for name, md in self.descriptions.items()}
+        self.order = list(order) if order is not None else list(self.fmus)
+        if sorted(self.order) != sorted(self.fmus):
+            raise ConfigurationError(f"order {self.order} must name every instance once: {sorted(self.fmus)}")
+        self.start_values = {name: dict(values) for name, values in (start_values or {}).items()}
+        self.connections = list(connections)
+        self._check()
+
+    def _var(self, instance: str, name: str, causality: tuple[str, ...], role: str):
+        if instance not in self.variables:
+            raise ConfigurationError(f"unknown instance {instance!r} (known: {', '.join(self.variables)})")
+        var = self.variables[instance].get(name)
+        if var is None:
+            known = [v for v, d in self.variables[instance].items() if d.causality in causality]
+            raise ConfigurationError(f"{instance} has no {role} {name!r} (its {role}s: {', '.join(known)})")
+        if var.causality not in causality:
+            raise ConfigurationError(f"{instance}.{name} is a {var.causality}, not an {role}")
+        return var
+
+    def _check(self) -> None:
+        fed: dict[tuple[str, str], Connection] = {}
+        for c in self.connections:
+            self._var(c.source, c.output, ("output",), "output")
+            self._var(c.target, c.input, ("input",), "input")
+            key = (c.target, c.input)
+            if key in fed:
+                raise ConfigurationError(f"{c.target}.{c.input} is fed twice: by {fed[key]} and by {c}")
+            fed[key] = c
+        for name, values in self.start_values.items():
+            for var in values:
+                self._var(name, var, ("parameter", "input", "local", "calculatedParameter"), "settable variable")
+
+    def unconnected_inputs(self) -> list[str]:
+        """Inputs no connection feeds (they keep their start values)."""
+        fed = {(c.target, c.input) for c in self.connections}
+        return [
+            f"{inst}.{v}"
+            for inst, vs in self.variables.items()
+            for v, d in vs.items()
+            if d.causality == "input" and (inst, v) not in fed
+        ]
+
+    def resolve(self, name: str) -> tuple[str, str]:
+        """``instance.variable`` for a recorded name: explicit (an output or a connected input),
+        or the unique output of that name."""
+        if "." in name and name.split(".", 1)[0] in self.variables:
+            inst, var = name.split(".", 1)
+            d = self._var(inst, var, ("output", "input"), "output or input")
+            if d.causality == "input" and not any(c.target == inst and c.input == var for c in self.connections):
+                raise ConfigurationError(f"{name} is an input no connection feeds; it cannot be recorded")
+            return inst, var
+        owners = [inst for inst, vs in self.variables.items() if name in vs and vs[name].causality == "output"]
+        if len(owners) == 1:
+            return owners[0], name
+        if not owners:
+            raise ConfigurationError(f"no instance has an output {name!r}")
+        raise ConfigurationError(f"output {name!r} is ambiguous ({', '.join(owners)}); write instance.{name}")
+
+    # ------------------------------------------------------------------ running
+    def run(
+        self,
+        schedule: StepSchedule,
+        *,
+        stop_time: float,
+        start_time: float = 0.0,
+        record: Sequence[str] = (),
+        progress: Callable[[float], None] | None = None,
+        max_steps: int = 10_000_000,
+    ) -> CoSimResult:
+        """Run from ``start_time`` to ``stop_time`` with the schedule; returns the result.
+
+        Parameters
+        ----------
+        schedule : StepSchedule
+        stop_time, start_time : float
+        record : sequence of str
+            Variables to record (bare output names or ``instance.variable``).
+        progress : callable, optional
+            Called with the current time after every step.
+        max_steps : int
+            Safety bound on the number of steps (a run that needs more ends as failed).
+        """
+        schedule.start(start_time, stop_time)
+        recorded = [(name, *self.resolve(name)) for name in record]
+        field_names = ["time", *(name for name, _, _ in recorded), "h"]
+        if len(set(field_names)) != len(field_names):
+            raise ConfigurationError(f"duplicate recorded names: {field_names}")
+        rows: list[tuple] = []
+        instances: dict[str, FmuInstance] = {}
+        failure: Failure | None = None
+        steps = 0
+        wall = _time.perf_counter()
+        t = float(start_time)
+        try:
+            self._initialize(instances, start_time, stop_time)
+            while True:
+                outputs = self._exchange(instances, t)
+                row = [t, *(outputs[(inst, var)] for _, inst, var in recorded)]
+                if t >= stop_time:
+                    rows.append((*row, 0.0))
+                    break
+                flat = {var: value for (inst, var), value in outputs.items()}
+                try:
+                    t_next = schedule.next_time(steps, t, flat)
+                except (KeyError, ValueError) as exc:
+                    raise _Stop(Failure("error", "master", "schedule", t, str(exc))) from None
+                if not t_next > t:
+                    raise _Stop(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
+                rows.append((*row, t_next - t))
+                for name in self.order:
+                    self._call(instances[name], "doStep", t, lambda inst, t=t, h=t_next - t: inst.do_step(t, h))
+                steps += 1
+                t = t_next
+                if progress is not None:
+                    progress(t)
+                if steps >= max_steps:
+                    raise _Stop(Failure("error", "master", "run", t, f"more than max_steps = {max_steps} steps"))
+        except _Stop as stop:
+            failure = stop.failure
+        finally:
+            logs = {name: list(inst.log) for name, inst in instances.items()}
+            for inst in instances.values():
+                inst.free()
+        status = (
+            "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
+        )
+        dtype = np.dtype([(name, np.float64) for name in field_names])
+        data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
+        return CoSimResult(
+            data=data,
+            status=status,
+            failure=failure,
+            steps=steps,
+            wall_time=_time.perf_counter() - wall,
+            schedule=schedule.describe(),
+            marks=schedule.marks,
+            logs=logs,
+        )
+
+    def _initialize(self, instances: dict, start_time: float, stop_time: float) -> None:
+        for name in self.order:
+            try:
+                instances[name] = FmuInstance(self.fmus[name], name)
+            except Exception as exc:  # noqa: BLE001 - any failure to load is reported
+                raise _Stop(Failure("error", name, "instantiate", start_time, str(exc))) from None
+        for name in self.order:
+            inst = instances[name]
+            self._call(
+                inst,
+                "setupExperiment",
+                start_time,
+                lambda i: i.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
+            )
+            self._call(inst, "setStartValues", start_time, lambda i, n=name: i.set(self.start_values.get(n, {})))
+            self._call(inst, "enterInitializationMode", start_time, lambda i: i.slave.enterInitializationMode())
+            self._call(inst, "exitInitializationMode", start_time, lambda i: i.slave.exitInitializationMode())
+            inst.initialized = True
+
+    def _exchange(self, instances: dict, t: float) -> dict:
+        """Gauss–Seidel exchange at t; returns every output (and recorded value) by (instance, name)."""
+        values: dict[tuple[str, str], float] = {}
+
+        def read(inst_name: str) -> None:
+            inst = instances[inst_name]
+            names = [v for v, d in self.variables[inst_name].items() if d.causality == "output" and d.type == "Real"]
+            vals = self._call(inst, "getReal", t, lambda i: i.get_real(names))
+            values.update({(inst_name, n): v for n, v in zip(names, vals, strict=True)})
+
+        by_target: dict[str, list[Connection]] = {}
+        for c in self.connections:
+            by_target.setdefault(c.target, []).append(c)
+        fresh: set[str] = set()
+        for name in self.order:
+            conns = by_target.get(name, [])
+            for c in conns:
+                if c.source not in fresh:
+                    read(c.source)
+                    fresh.add(c.source)
+            if conns:
+                inputs = {c.input: values[(c.source, c.output)] for c in conns}
+                self._call(instances[name], "setReal", t, lambda i, v=inputs: i.set(v))
+                values.update({(name, var): value for var, value in inputs.items()})
+                fresh.discard(name)  # its outputs may depend on the inputs just set
+        for name in self.order:
+            if name not in fresh:
+                read(name)
+        return values
+
+    def _call(self, inst: FmuInstance, call: str, t: float, fn):
+        """Run one FMI call; a non-OK status or a logged Error stops the run with a Failure."""
+        from fmpy.fmi1 import FMICallException
+
+        before = len(inst.log)
+        try:
+            result = fn(inst)
+        except FMICallException as exc:
+            logged = [r for r in inst.log[before:] if r.status >= 2]
+            reason = logged[-1].message if logged else f"status {exc.status}"
+            kind = "discard" if exc.status == 2 else "error"
+            raise _Stop(Failure(kind, inst.name, call, t, reason)) from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise _Stop(Failure("error", inst.name, call, t, str(exc))) from None
+        errors: list[LogRecord] = [r for r in inst.log[before:] if r.status >= 3]
+        if errors:
+            raise _Stop(Failure("error", inst.name, call, t, errors[0].message))
+        return result

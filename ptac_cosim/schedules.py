@@ -1,0 +1,237 @@
+"""Communication-step schedules: small objects that propose the next communication point.
+
+The master owns stepping, status and recording (like scipy's ``OdeSolver`` driver); a
+schedule only answers "where is the next communication point?". Every point comes from
+integer counters — ``t0 + i·h``, ``T − D e^{−jΔτ}`` — never from ``t += h``, so a grid is
+exact and reproducible (a test asserts it).
+
+* :class:`Fixed` — ``t_i = t0 + i·h`` up to the stop time: what a fixed-step importer does.
+* :class:`TauUniform` — the schedule made for prescribed-time control: steps of ``h_max``
+  while ``(T − t)(1 − e^{−Δτ}) ≥ h_max``, then uniform in τ = ln T − ln(T − t), landing
+  exactly on ``T(1 − δ)``, then the non-stop phase at ``h_max`` up to the stop time. It
+  reaches ``T(1 − δ)`` in about ``ln(1/δ)/Δτ`` steps where a fixed step needs ``1/δ``.
+* :class:`Hinted` — honours the controller's ``h_next`` output, capped by ``h_max``,
+  landing exactly on ``T(1 − δ)`` and then stepping by ``h_max``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from .core.errors import ParameterError
+from .core.gains import check_finite
+
+__all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "make_schedule", "SCHEDULES"]
+
+
+def _positive(name: str, value: float) -> float:
+    v = check_finite(name, value)
+    if v <= 0:
+        raise ParameterError(name, value, "must be > 0")
+    return v
+
+
+class StepSchedule:
+    """Base class: proposes communication points; the master steps.
+
+    Subclasses implement :meth:`_next` (the point after ``t``, given the step counter and the
+    last outputs read from the FMUs).
+    """
+
+    #: Short name used in results and the CLI.
+    name = ""
+
+    def start(self, t0: float, stop_time: float) -> None:
+        """Called once before the run."""
+        if not stop_time > t0:
+            raise ParameterError("stop_time", stop_time, f"must be > the start time {t0}")
+        self.t0, self.stop_time = float(t0), float(stop_time)
+        self._reset()
+
+    def _reset(self) -> None:
+        """Reset the counters (subclass hook)."""
+
+    def _next(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """The next communication point after t (the k-th step starts at t)."""
+        raise NotImplementedError
+
+    def next_time(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """The next communication point after ``t``, clamped to the stop time (and stretched to it
+        when the point would leave a sliver shorter than 1e-6 of the step before the stop)."""
+        nxt = self._next(k, t, outputs)
+        if nxt >= self.stop_time or self.stop_time - nxt < 1e-6 * (nxt - t):
+            return self.stop_time
+        return nxt
+
+    @property
+    def marks(self) -> dict[str, float]:
+        """Named instants the grid lands on exactly (e.g. ``{"end_of_prescribed_phase": T(1 − δ)}``)."""
+        return {}
+
+    def describe(self) -> str:
+        return self.name
+
+
+class Fixed(StepSchedule):
+    """``t_i = t0 + i·h`` (the last step shortened to land on the stop time)."""
+
+    name = "fixed"
+
+    def __init__(self, h: float) -> None:
+        self.h = _positive("h", h)
+
+    def _reset(self) -> None:
+        self._i = 0
+
+    def _next(self, k, t, outputs):
+        self._i += 1
+        return self.t0 + self._i * self.h
+
+    def describe(self) -> str:
+        return f"fixed(h = {self.h:g})"
+
+
+class _PrescribedPhases(StepSchedule):
+    """Shared by the T-aware schedules: the end of the prescribed phase and the non-stop tail."""
+
+    def __init__(self, T: float, delta: float, h_max: float) -> None:
+        self.T = _positive("T", T)
+        self.delta = check_finite("delta", delta)
+        if not 0 < self.delta < 1:
+            raise ParameterError("delta", delta, "must be in (0, 1): the prescribed phase ends at T(1 - delta)")
+        self.h_max = _positive("h_max", h_max)
+        self.t_end = self.T * (1.0 - self.delta)
+
+    @property
+    def marks(self):
+        return {"end_of_prescribed_phase": self.t_end}
+
+    def _reset(self) -> None:
+        self._tail = 0
+
+    def _next_tail(self) -> float:
+        """The non-stop phase: t_end + m·h_max."""
+        self._tail += 1
+        return self.t_end + self._tail * self.h_max
+
+
+class TauUniform(_PrescribedPhases):
+    """h = min(h_max, (T − t)(1 − e^{−Δτ})), landing exactly on T(1 − δ), then h_max.
+
+    Parameters
+    ----------
+    dtau : float
+        Δτ > 0, the step in τ = ln T − ln(T − t).
+    h_max : float
+        Largest step (the early phase and the non-stop phase).
+    T, delta : float
+        Prescribed time and the end of the prescribed phase T(1 − δ).
+
+    Notes
+    -----
+    Phase 1: ``t_i = t0 + i·h_max`` while the τ-rule would allow more than h_max, i.e. until
+    ``T − t < D = h_max / (1 − e^{−Δτ})``. Phase 2: from ``t_s`` (the last phase-1 point),
+    ``t_j = T − (T − t_s) e^{−j Δτ'}`` with Δτ' ≤ Δτ chosen so that the J-th point is exactly
+    T(1 − δ). Phase 3: ``T(1 − δ) + m·h_max``.
+    """
+
+    name = "tau"
+
+    def __init__(self, dtau: float, h_max: float, *, T: float, delta: float) -> None:
+        self.dtau = _positive("dtau", dtau)
+        super().__init__(T, delta, h_max)
+
+    def _reset(self) -> None:
+        super()._reset()
+        self._phase = 1
+        self._i = 0
+        self._j = 0
+        self._switch_distance = self.h_max / -math.expm1(-self.dtau)
+
+    def _enter_tau_phase(self, t: float) -> None:
+        self._phase = 2
+        self._ts = t
+        remaining = self.T - t
+        span = math.log(remaining / (self.T * self.delta))  # τ from t_s to T(1 − δ)
+        self._J = max(1, math.ceil(span / self.dtau - 1e-12))
+        self._dtau_eff = span / self._J
+        self._j = 0
+
+    def _next(self, k, t, outputs):
+        if self._phase == 1:
+            if t >= self.t_end:
+                self._phase = 3
+            elif self.T - (self.t0 + (self._i + 1) * self.h_max) >= self._switch_distance:
+                self._i += 1
+                return self.t0 + self._i * self.h_max
+            else:
+                self._enter_tau_phase(t)
+        if self._phase == 2:
+            self._j += 1
+            if self._j >= self._J:
+                self._phase = 3
+                return self.t_end
+            return self.T - (self.T - self._ts) * math.exp(-self._j * self._dtau_eff)
+        return self._next_tail()
+
+    def describe(self) -> str:
+        return f"tau(dtau = {self.dtau:g}, h_max = {self.h_max:g}, delta = {self.delta:g})"
+
+
+class Hinted(_PrescribedPhases):
+    """Honour the controller's ``h_next`` output, capped by h_max; land on T(1 − δ) exactly.
+
+    Parameters
+    ----------
+    h_max : float
+    T, delta : float
+    hint : str
+        Name of the output that carries the recommended step (default ``h_next``).
+    """
+
+    name = "hinted"
+
+    def __init__(self, h_max: float, *, T: float, delta: float, hint: str = "h_next") -> None:
+        super().__init__(T, delta, h_max)
+        self.hint = hint
+
+    def _reset(self) -> None:
+        super()._reset()
+        self._done = False
+
+    def _next(self, k, t, outputs):
+        if self._done or t >= self.t_end:
+            self._done = True
+            return self._next_tail()
+        if self.hint not in outputs:
+            raise KeyError(f"schedule 'hinted' needs the controller output {self.hint!r}, which is not recorded")
+        h = float(outputs[self.hint])
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"{self.hint} = {h!r} at t = {t!r}: the hinted schedule needs a finite step > 0")
+        h = min(h, self.h_max)
+        nxt = t + h
+        # land exactly on T(1 − δ): never step past it, and do not leave a sliver before it
+        if nxt >= self.t_end or (self.t_end - nxt) < 1e-3 * h:
+            self._done = True
+            return self.t_end
+        return nxt
+
+    def describe(self) -> str:
+        return f"hinted(h_max = {self.h_max:g}, delta = {self.delta:g})"
+
+
+SCHEDULES = ("tau", "fixed", "hinted")
+
+
+def make_schedule(
+    kind: str, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None
+) -> StepSchedule:
+    """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``) or ``hinted``."""
+    if kind == "tau":
+        return TauUniform(dtau, h_max, T=T, delta=delta)
+    if kind == "fixed":
+        return Fixed(h if h is not None else h_max)
+    if kind == "hinted":
+        return Hinted(h_max, T=T, delta=delta)
+    raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
