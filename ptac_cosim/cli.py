@@ -116,6 +116,35 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
 
+    val = sub.add_parser(
+        "validate",
+        help="CI check: co-simulate scenarios and check FMUs, reference bands and the prescribed-time property",
+        description="For each scenario (default: all shipped), run its co-simulation and check: validate_fmu "
+        "clean; the run finishes; the [validation] band_signals within fmpy's validate_signal bands of the "
+        "committed cross-check reference; at T(1 - delta) ||x||inf <= x_tol ||x(0)||inf, u finite and "
+        "|u| <= u_tol max|u|, estimates settled. Tolerances come from the scenario's [validation] table "
+        "(override with --set validation.x_tol=...). Exit status 0 only when every check passes.",
+    )
+    val.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenarios to validate (default: all shipped)")
+    val.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report")
+    val.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a scenario value (applies to every scenario given)",
+    )
+    val.add_argument(
+        "--references",
+        type=Path,
+        metavar="DIR",
+        help="directory of <Model>_ref.csv files (default: the committed ones)",
+    )
+    val.add_argument(
+        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
+    )
+
     build = sub.add_parser(
         "build",
         help="build the FMUs (controller and plants) with pythonfmu",
@@ -274,6 +303,26 @@ def _cmd_run(args) -> int:
     return 0 if result.ok else 1
 
 
+def _cmd_validate(args) -> int:
+    from .scenario import scenario_names
+    from .validate import validate_scenario, write_junit
+
+    names = args.scenarios or scenario_names()
+    if args.references is not None and not args.references.is_dir():
+        raise _UsageError(f"--references {args.references}: no such directory")
+    checks = []
+    for name in names:
+        mine = validate_scenario(name, overrides=args.overrides, references=args.references, fmu_dir=args.fmu_dir)
+        for c in mine:
+            print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
+        checks += mine
+    failed = [c for c in checks if not c.passed]
+    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
+    if args.junit is not None:
+        print(f"wrote {write_junit(checks, args.junit)}")
+    return 0 if not failed else 1
+
+
 def _cmd_build(args) -> int:
     from .fmu_build import build_all, controller_target
     from .scenario import load_controller_file
@@ -301,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ptac-cosim`` console script."""
     parser = _parser()
     args = parser.parse_args(argv)
-    commands = {"reference": _cmd_reference, "run": _cmd_run, "build": _cmd_build}
+    commands = {"reference": _cmd_reference, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build}
     try:
         return commands[args.command](args)
     except _user_errors() as exc:

@@ -39,7 +39,7 @@ from .reference import CHECKPOINT_FRACTIONS, CHECKPOINT_LABELS, ReferenceResult,
 from .scenario import Scenario, load_scenario, parse_override
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
-__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "Progress"]
+__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_targets", "Progress"]
 
 CONTROLLER, PLANT = "controller", "plant"
 
@@ -73,7 +73,15 @@ class CosimSettings:
         return cls(**table)
 
     def make(self, scn: Scenario) -> StepSchedule:
-        return make_schedule(self.schedule, T=scn.params.T, delta=scn.delta, dtau=self.dtau, h_max=self.h_max, h=self.h)
+        return make_schedule(
+            self.schedule,
+            T=scn.params.T,
+            delta=scn.delta,
+            dtau=self.dtau,
+            h_max=self.h_max,
+            h=self.h,
+            prescribed=scn.is_prescribed,
+        )
 
 
 class Progress:
@@ -104,7 +112,7 @@ class Progress:
             self.stream.flush()
 
 
-def _default_targets(scn: Scenario, base: Scenario):
+def fmu_targets(scn: Scenario, base: Scenario):
     """The FMU targets for a scenario: built from the scenario file's own values (so an
     override does not rebuild an FMU), unless the override changed the spec or the plant."""
     spec_same = scn.controller_spec().spec_hash() == base.controller_spec().spec_hash()
@@ -126,7 +134,7 @@ def scenario_system(
     """The controller FMU (built on demand) and a plant FMU — the scenario's, or ``plant_fmu`` —
     connected by name (x1..xn → controller inputs, u → plant input), ``connect`` pairs
     ``OUT=IN`` adding or replacing connections."""
-    ctrl_t, plant_t = _default_targets(scn, base or scn)
+    ctrl_t, plant_t = fmu_targets(scn, base or scn)
     ctrl_path = build_fmu(ctrl_t, fmu_dir).path
     plant_path = Path(plant_fmu) if plant_fmu is not None else build_fmu(plant_t, fmu_dir).path
     fmus = {CONTROLLER: ctrl_path, PLANT: plant_path}

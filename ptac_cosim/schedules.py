@@ -179,59 +179,79 @@ class TauUniform(_PrescribedPhases):
         return f"tau(dtau = {self.dtau:g}, h_max = {self.h_max:g}, delta = {self.delta:g})"
 
 
-class Hinted(_PrescribedPhases):
-    """Honour the controller's ``h_next`` output, capped by h_max; land on T(1 − δ) exactly.
+class Hinted(StepSchedule):
+    """Honour the controller's ``h_next`` output, capped by h_max.
+
+    For the prescribed-time mode (``T`` given) the grid lands exactly on T(1 − δ) and then
+    steps by h_max (the non-stop phase); for the infinite-horizon modes it follows the hint
+    to the stop time.
 
     Parameters
     ----------
     h_max : float
-    T, delta : float
+    T, delta : float, optional
+        Prescribed time and the end of the prescribed phase T(1 − δ).
     hint : str
         Name of the output that carries the recommended step (default ``h_next``).
     """
 
     name = "hinted"
 
-    def __init__(self, h_max: float, *, T: float, delta: float, hint: str = "h_next") -> None:
-        super().__init__(T, delta, h_max)
+    def __init__(
+        self, h_max: float, *, T: float | None = None, delta: float | None = None, hint: str = "h_next"
+    ) -> None:
+        self.h_max = _positive("h_max", h_max)
         self.hint = hint
+        self._phases = _PrescribedPhases(T, delta, h_max) if T is not None else None
+
+    @property
+    def marks(self):
+        return self._phases.marks if self._phases is not None else {}
 
     def _reset(self) -> None:
-        super()._reset()
+        if self._phases is not None:
+            self._phases._reset()
         self._done = False
 
     def _next(self, k, t, outputs):
-        if self._done or t >= self.t_end:
+        ph = self._phases
+        if ph is not None and (self._done or t >= ph.t_end):
             self._done = True
-            return self._next_tail()
+            return ph._next_tail()
         if self.hint not in outputs:
             raise KeyError(f"schedule 'hinted' needs the controller output {self.hint!r}, which is not recorded")
         h = float(outputs[self.hint])
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"{self.hint} = {h!r} at t = {t!r}: the hinted schedule needs a finite step > 0")
-        h = min(h, self.h_max)
-        nxt = t + h
+        nxt = t + min(h, self.h_max)
         # land exactly on T(1 − δ): never step past it, and do not leave a sliver before it
-        if nxt >= self.t_end or (self.t_end - nxt) < 1e-3 * h:
+        if ph is not None and (nxt >= ph.t_end or (ph.t_end - nxt) < 1e-3 * (nxt - t)):
             self._done = True
-            return self.t_end
+            return ph.t_end
         return nxt
 
     def describe(self) -> str:
-        return f"hinted(h_max = {self.h_max:g}, delta = {self.delta:g})"
+        tail = f", delta = {self._phases.delta:g}" if self._phases is not None else ""
+        return f"hinted(h_max = {self.h_max:g}{tail})"
 
 
 SCHEDULES = ("tau", "fixed", "hinted")
 
 
 def make_schedule(
-    kind: str, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None
+    kind: str, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None, prescribed: bool = True
 ) -> StepSchedule:
-    """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``) or ``hinted``."""
+    """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``) or ``hinted``.
+
+    ``prescribed`` tells whether the controller runs the prescribed-time mode (μ = 1/(T − t));
+    the τ-uniform schedule exists only for it.
+    """
     if kind == "tau":
+        if not prescribed:
+            raise ParameterError("schedule", kind, "is for the prescribed-time mode only; use fixed or hinted")
         return TauUniform(dtau, h_max, T=T, delta=delta)
     if kind == "fixed":
         return Fixed(h if h is not None else h_max)
     if kind == "hinted":
-        return Hinted(h_max, T=T, delta=delta)
+        return Hinted(h_max, T=T, delta=delta) if prescribed else Hinted(h_max)
     raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
