@@ -302,7 +302,7 @@ class Result:
             f"  {c.summary()}",
         ]
         if len(d):
-            lines.append(f"  ‖x(0)‖ = {x0:.6g}    max|u| = {np.max(np.abs(d['u'])):.6g}")
+            lines.append(f"  ‖x(0)‖∞ = {x0:.6g}    max|u| = {np.max(np.abs(d['u'])):.6g}")
             t_end = c.marks.get("end_of_prescribed_phase")
             if t_end is not None and t_end <= d["time"][-1]:
                 k = int(np.flatnonzero(d["time"] >= t_end)[0])
@@ -311,10 +311,13 @@ class Result:
                     f"= {self.norm_inf()[k] / x0:.3e}·‖x(0)‖, |u| = {abs(d['u'][k]):.3e}"
                 )
             if scn.is_prescribed:
+                xinf = self.norm_inf()
                 for delta in (1e-3, 1e-6, 1e-9):
                     t = scn.params.T * (1 - delta)
                     n = c.steps_to(t * (1 - 1e-15))
-                    lines.append(f"  steps to T(1 - {delta:g}): {n if n >= 0 else 'not reached'}")
+                    where = (f"{n} (at t = {d['time'][n]:.12g}, ‖x‖∞ = {xinf[n] / x0:.3e}·‖x(0)‖)" if n >= 0
+                             else "not reached")
+                    lines.append(f"  steps to T(1 - {delta:g}): {where}")
             lines.append(f"  final: t = {d['time'][-1]:.6g}, ‖x‖ = {self.norm()[-1]:.4e}, u = {d['u'][-1]:.3e}")
         return "\n".join(lines)
 

@@ -39,7 +39,7 @@ def test_readme_has_exactly_two_quick_start_commands():
     commands = quick_start_commands()
     assert len(commands) == 2, commands
     assert all("\n" not in c for c in commands), commands
-    assert commands[0].startswith("pip install . && ptac-cosim ")
+    assert commands[0] == "pip install . && ptac-cosim run wing-rock"
     assert "pytest" in commands[1]
 
 

@@ -1,0 +1,123 @@
+"""The co-simulation main job: the paper's examples through the fmpy master (issue acceptance)."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ptac_cosim import cosim
+from ptac_cosim.reference import simulate_reference
+from ptac_cosim.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("fmus")
+
+
+@pytest.fixture(scope="module")
+def wing_default(fmu_dir):
+    return cosim.run("wing-rock", fmu_dir=fmu_dir)
+
+
+def _index(result, t):
+    return int(np.flatnonzero(result.data["time"] >= t * (1 - 1e-15))[0])
+
+
+def test_wing_rock_default_schedule_reaches_T(wing_default):
+    r = wing_default
+    assert r.ok, r.cosim.failure
+    T = r.scenario.params.T
+    x0 = np.max(np.abs(r.scenario.x0))
+    t9 = T * (1 - 1e-9)
+    k = _index(r, t9)
+    assert r.data["time"][k] == t9, "the grid lands exactly on T(1 - 1e-9)"
+    assert k <= 150, f"{k} communication steps to T(1 - 1e-9)"
+    assert r.norm_inf()[k] <= 1e-9 * x0
+    assert np.all(np.isfinite(r.data["u"]))
+    ref = simulate_reference(r.scenario)
+    umax, ref_umax = np.max(np.abs(r.data["u"])), np.max(np.abs(ref.data["u"]))
+    assert abs(umax - ref_umax) <= 0.05 * ref_umax
+    # the non-stop phase: u = 0 from T on, all the way to the stop time
+    after = r.data["time"] >= T
+    assert r.data["time"][-1] == 1.0
+    assert np.all(r.data["u"][after] == 0.0) and after.sum() > 10
+
+
+def test_benchmark_default_schedule_reaches_T(fmu_dir):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = cosim.run("benchmark", fmu_dir=fmu_dir)
+    assert r.ok, r.cosim.failure
+    k = _index(r, r.scenario.params.T * (1 - 1e-9))
+    assert r.norm_inf()[k] <= 1e-6 * np.max(np.abs(r.scenario.x0))
+    assert np.all(np.isfinite(r.data["u"]))
+
+
+def test_fixed_step_is_reported_honestly(fmu_dir):
+    """A fixed step of 1e-3 cannot resolve the approach to T: it steps from T - h onto T."""
+    r = cosim.run("wing-rock", schedule="fixed", h_max=1e-3, fmu_dir=fmu_dir)
+    assert r.ok
+    T = r.scenario.params.T
+    assert r.cosim.steps_to(T * (1 - 1e-3)) == r.cosim.steps_to(T * (1 - 1e-9)) == 500
+    k = _index(r, T)
+    residual = r.norm_inf()[k] / np.max(np.abs(r.scenario.x0))
+    assert 1e-7 < residual < 1e-3, "the fixed grid stalls at a residual the tau grid goes far below"
+    summary = r.summary()
+    assert "steps to T(1 - 1e-09): 500 (at t = 0.5" in summary
+
+
+CASES = [
+    # (scenario, mode, overrides, schedule settings) — the schedules of the scenarios' [validation] tables;
+    # the infinite-horizon modes run to 3 s (their gain k mu(t) = k e^t makes 10 s take 130,000 steps).
+    ("wing-rock", None, [], dict(dtau=0.15, h_max=0.002)),
+    ("wing-rock", "exponential", ["stop_time=3"], dict(h_max=0.002)),
+    ("wing-rock", "super-exponential", ["stop_time=3"], dict(h_max=0.002)),
+    ("wing-rock", "asymptotic", ["stop_time=3"], dict(h_max=0.002)),
+    ("benchmark", None, [], dict(dtau=0.03, h_max=0.0005)),
+]
+
+
+@pytest.mark.parametrize(
+    "name, mode, overrides, settings", CASES, ids=[f"{c[0]}-{c[1] or 'prescribed'}" for c in CASES]
+)
+def test_cosimulation_within_reference_bands(fmu_dir, name, mode, overrides, settings):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = cosim.run(name, mode=mode, overrides=overrides, fmu_dir=fmu_dir, **settings)
+    assert r.ok, r.cosim.failure
+    comparison = r.compare(simulate_reference(r.scenario))
+    outside = {k: v for k, v in comparison.bands.items() if v[0]}
+    assert not outside, comparison.table()
+    assert {"x1", "u", "rho_hat", "delta_hat", "theta_hat_1"} <= set(comparison.bands)
+
+
+def test_result_api_writes_csv_and_png(wing_default, tmp_path):
+    from fmpy.util import read_csv
+
+    csv = wing_default.to_csv(tmp_path / "r.csv")
+    back = read_csv(str(csv))
+    assert back.dtype.names[0] == "time" and len(back) == len(wing_default.data)
+    np.testing.assert_array_equal(back["time"], wing_default.data["time"])
+    png = wing_default.plot(tmp_path / "r.png")
+    assert png.stat().st_size > 10_000
+
+
+def test_overrides_reach_the_fmus(fmu_dir):
+    """--set values become FMU start values (T, x0) without rebuilding the FMUs."""
+    r = cosim.run("wing-rock", overrides=["T=0.8", "plant.x0=[0.5, 0.0]"], fmu_dir=fmu_dir)
+    assert r.ok
+    assert r.data["x1"][0] == 0.5
+    assert r.cosim.marks["end_of_prescribed_phase"] == 0.8 * (1 - 1e-9)
+    assert sorted(p.name for p in fmu_dir.glob("*.fmu")) == [
+        "Benchmark.fmu",
+        "BenchmarkController.fmu",
+        "WingRock.fmu",
+        "WingRockController.fmu",
+    ]
+
+
+def test_scenario_from_loaded_object(fmu_dir):
+    scn = load_scenario("wing-rock", overrides=[("stop_time", 0.6)])
+    r = cosim.run(scn, fmu_dir=fmu_dir)
+    assert r.ok and r.data["time"][-1] == 0.6
