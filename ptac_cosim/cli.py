@@ -195,8 +195,8 @@ def _cmd_reference(args) -> int:
     for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not value > 0:
             raise _UsageError(f"{name} = {value}: must be > 0")
-    if args.delta is not None and not 0 < args.delta < 1:
-        raise ParameterError("--delta", args.delta, "must be in (0, 1): the run ends at T(1 - delta)")
+    if args.delta is not None and not 1e-12 <= args.delta < 1:
+        raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the run ends at T(1 - delta)")
     args.out.mkdir(parents=True, exist_ok=True)
     if args.mode != "all":
         scn = _load(args, args.mode)
@@ -257,8 +257,8 @@ def _cmd_run(args) -> int:
     from . import cosim
     from .master import ConfigurationError
 
-    if args.delta is not None and not 0 < args.delta < 1:
-        raise ParameterError("--delta", args.delta, "must be in (0, 1): the prescribed phase ends at T(1 - delta)")
+    if args.delta is not None and not 1e-12 <= args.delta < 1:
+        raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
     for name in ("dtau", "h_max", "h"):
         value = getattr(args, name)
         if value is not None and not (value > 0 and value < float("inf")):

@@ -226,7 +226,12 @@ class Result:
         return self.cosim.ok
 
     def state_names(self) -> list[str]:
+        """The recorded measured states (the controller's inputs ``x1..xn``)."""
         return [n for n in self.data.dtype.names if n.startswith("x") and n[1:].isdigit()]
+
+    def x0_inf(self) -> float:
+        """‖x(0)‖∞ as recorded (also right for a plant FMU from outside the package)."""
+        return float(self.norm_inf()[0]) if len(self.data) else float(np.max(np.abs(self.scenario.x0)))
 
     def norm(self) -> np.ndarray:
         return np.linalg.norm(np.column_stack([self.data[n] for n in self.state_names()]), axis=1)
@@ -296,29 +301,33 @@ class Result:
 
     def summary(self) -> str:
         scn, d, c = self.scenario, self.data, self.cosim
-        x0 = float(np.linalg.norm(scn.x0))
+        x0 = self.x0_inf()
         lines = [
             f"scenario {scn.name} — mode {scn.mode}, T = {scn.params.T:g} s, stop time {scn.stop_time:g} s",
             f"  {c.summary()}",
         ]
         if len(d):
-            lines.append(f"  ‖x(0)‖∞ = {x0:.6g}    max|u| = {np.max(np.abs(d['u'])):.6g}")
+            u = d["u"] if "u" in d.dtype.names else np.zeros(len(d))
+            lines.append(f"  ‖x(0)‖∞ = {x0:.6g}    max|u| = {np.max(np.abs(u)):.6g}")
             t_end = c.marks.get("end_of_prescribed_phase")
             if t_end is not None and t_end <= d["time"][-1]:
                 k = int(np.flatnonzero(d["time"] >= t_end)[0])
                 lines.append(
                     f"  at T(1 - δ) = {d['time'][k]:.12g} (step {k}): ‖x‖∞ = {self.norm_inf()[k]:.4e} "
-                    f"= {self.norm_inf()[k] / x0:.3e}·‖x(0)‖, |u| = {abs(d['u'][k]):.3e}"
+                    f"= {self.norm_inf()[k] / x0:.3e}·‖x(0)‖∞, |u| = {abs(u[k]):.3e}"
                 )
             if scn.is_prescribed:
                 xinf = self.norm_inf()
                 for delta in (1e-3, 1e-6, 1e-9):
                     t = scn.params.T * (1 - delta)
                     n = c.steps_to(t * (1 - 1e-15))
-                    where = (f"{n} (at t = {d['time'][n]:.12g}, ‖x‖∞ = {xinf[n] / x0:.3e}·‖x(0)‖)" if n >= 0
-                             else "not reached")
+                    where = (
+                        f"{n} (at t = {d['time'][n]:.12g}, ‖x‖∞ = {xinf[n] / x0:.3e}·‖x(0)‖∞)"
+                        if n >= 0
+                        else "not reached"
+                    )
                     lines.append(f"  steps to T(1 - {delta:g}): {where}")
-            lines.append(f"  final: t = {d['time'][-1]:.6g}, ‖x‖ = {self.norm()[-1]:.4e}, u = {d['u'][-1]:.3e}")
+            lines.append(f"  final: t = {d['time'][-1]:.6g}, ‖x‖∞ = {self.norm_inf()[-1]:.4e}, u = {u[-1]:.3e}")
         return "\n".join(lines)
 
 
@@ -365,8 +374,19 @@ def run(
         base = load_scenario(scenario, check_conditions=False)
     settings = CosimSettings.from_scenario(scn, schedule=schedule, dtau=dtau, h_max=h_max, h=h)
     system = scenario_system(scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect)
+    if plant is not None and scn.data.get("plant") != base.data.get("plant"):
+        raise ConfigurationError(
+            "--set plant.*: the plant values apply to the scenario's own plant FMU, not to --plant "
+            f"{plant} (set its parameters in that FMU)"
+        )
     sched = settings.make(scn)
-    rec = record or default_record(system)
+    rec = list(record) if record else default_record(system)
+    states = [f"{CONTROLLER}.{c.input}" for c in system.connections if c.target == CONTROLLER]
+    rec = [*(x for x in states if x not in rec and _field(x) not in rec), *rec]  # the states are always recorded
+    fields = [_field(n) for n in rec]
+    dup = sorted({f for f in fields if fields.count(f) > 1})
+    if dup:
+        raise ConfigurationError(f"--record names {dup[0]!r} twice (as given and as controller.{dup[0]})")
     bar = Progress(0.0, scn.stop_time) if progress else None
     try:
         result = system.run(sched, stop_time=scn.stop_time, record=rec, progress=bar)

@@ -73,8 +73,9 @@ class CoSimResult:
     Attributes
     ----------
     data : ndarray (structured)
-        ``time`` first, then the recorded variables and ``h`` (the step taken from that
-        point; 0 on the last row).
+        ``time`` first, then the recorded variables and ``h`` (the step taken — or, on the
+        last row of a failed run, attempted — from that point; 0 on the last row of a finished
+        run).
     status : {"finished", "discarded", "failed"}
     failure : Failure or None
     steps : int
@@ -162,7 +163,12 @@ class CoSimulation:
         for name, path in self.fmus.items():
             if not path.is_file():
                 raise ConfigurationError(f"FMU of instance {name!r} not found: {path}")
-        self.descriptions = {name: read_model_description(str(path)) for name, path in self.fmus.items()}
+        self.descriptions = {}
+        for name, path in self.fmus.items():
+            try:
+                self.descriptions[name] = read_model_description(str(path))
+            except Exception as exc:  # noqa: BLE001 - any unreadable file is a configuration error
+                raise ConfigurationError(f"{path} (instance {name!r}) is not a readable FMU: {exc}") from None
         self.variables = {name: {v.name: v for v in md.modelVariables} for name, md in self.descriptions.items()}
         self.order = list(order) if order is not None else list(self.fmus)
         if sorted(self.order) != sorted(self.fmus):

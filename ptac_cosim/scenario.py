@@ -263,8 +263,13 @@ def load_scenario(
     sim = tree["simulation"]
     stop_time = check_finite("simulation.stop_time", sim.get("stop_time", 2 * params.T))
     delta = check_finite("simulation.delta", sim.get("delta", 1e-9))
-    if not 0 < delta < 1:
-        raise ParameterError("simulation.delta", delta, "must be in (0, 1): the run ends at T(1 - delta)")
+    if not 1e-12 <= delta < 1:
+        raise ParameterError(
+            "simulation.delta",
+            delta,
+            "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta), "
+            "and below 1e-12 its last steps are not resolved in double precision",
+        )
     if stop_time <= 0:
         raise ParameterError("simulation.stop_time", stop_time, "must be > 0")
     if params.mode == "prescribed" and stop_time < params.T:

@@ -25,6 +25,10 @@ from .core.gains import check_finite
 __all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "make_schedule", "SCHEDULES"]
 
 
+#: Smallest δ: T(1 − δ) and the last τ points before it must stay distinct in double precision.
+MIN_DELTA = 1e-12
+
+
 def _positive(name: str, value: float) -> float:
     v = check_finite(name, value)
     if v <= 0:
@@ -98,8 +102,13 @@ class _PrescribedPhases(StepSchedule):
     def __init__(self, T: float, delta: float, h_max: float) -> None:
         self.T = _positive("T", T)
         self.delta = check_finite("delta", delta)
-        if not 0 < self.delta < 1:
-            raise ParameterError("delta", delta, "must be in (0, 1): the prescribed phase ends at T(1 - delta)")
+        if not MIN_DELTA <= self.delta < 1:
+            raise ParameterError(
+                "delta",
+                delta,
+                f"must be in [{MIN_DELTA:g}, 1): the prescribed phase ends at T(1 - delta), "
+                "and below that its last steps are not resolved in double precision",
+            )
         self.h_max = _positive("h_max", h_max)
         self.t_end = self.T * (1.0 - self.delta)
 
@@ -109,11 +118,18 @@ class _PrescribedPhases(StepSchedule):
 
     def _reset(self) -> None:
         self._tail = 0
+        self._tail_start = max(self.t_end, self.t0)
+        span = self.stop_time - self._tail_start
+        self._tail_n = max(1, math.ceil(span / self.h_max - 1e-9)) if span > 0 else 1
+        self._tail_h = span / self._tail_n if span > 0 else self.h_max
 
     def _next_tail(self) -> float:
-        """The non-stop phase: t_end + m·h_max."""
+        """The non-stop phase: equal steps h ≤ h_max from T(1 − δ) (or the start, if later) that
+        land exactly on the stop time: t_tail + m·h."""
         self._tail += 1
-        return self.t_end + self._tail * self.h_max
+        if self._tail >= self._tail_n:
+            return self.stop_time
+        return self._tail_start + self._tail * self._tail_h
 
 
 class TauUniform(_PrescribedPhases):
@@ -130,10 +146,12 @@ class TauUniform(_PrescribedPhases):
 
     Notes
     -----
-    Phase 1: ``t_i = t0 + i·h_max`` while the τ-rule would allow more than h_max, i.e. until
-    ``T − t < D = h_max / (1 − e^{−Δτ})``. Phase 2: from ``t_s`` (the last phase-1 point),
-    ``t_j = T − (T − t_s) e^{−j Δτ'}`` with Δτ' ≤ Δτ chosen so that the J-th point is exactly
-    T(1 − δ). Phase 3: ``T(1 − δ) + m·h_max``.
+    Phase 1: ``t_i = t0 + i·h_max`` while the τ-rule allows at least h_max, i.e. while
+    ``T − t_i ≥ D = h_max / (1 − e^{−Δτ})`` (a phase-1 step that would reach or come within
+    1e-3·h_max of T(1 − δ) lands on it instead). Phase 2: from ``t_s`` (the first point with
+    ``T − t < D``), ``t_j = T − (T − t_s) e^{−j Δτ'}`` with Δτ' ≤ Δτ chosen so that the J-th
+    point is exactly T(1 − δ); every phase-2 step is below h_max. Phase 3:
+    ``T(1 − δ) + m·h_max``.
     """
 
     name = "tau"
@@ -162,9 +180,13 @@ class TauUniform(_PrescribedPhases):
         if self._phase == 1:
             if t >= self.t_end:
                 self._phase = 3
-            elif self.T - (self.t0 + (self._i + 1) * self.h_max) >= self._switch_distance:
+            elif self.T - t >= self._switch_distance:
+                nxt = self.t0 + (self._i + 1) * self.h_max
+                if nxt >= self.t_end - 1e-3 * self.h_max:
+                    self._phase = 3
+                    return self.t_end
                 self._i += 1
-                return self.t0 + self._i * self.h_max
+                return nxt
             else:
                 self._enter_tau_phase(t)
         if self._phase == 2:
@@ -210,6 +232,7 @@ class Hinted(StepSchedule):
 
     def _reset(self) -> None:
         if self._phases is not None:
+            self._phases.t0, self._phases.stop_time = self.t0, self.stop_time
             self._phases._reset()
         self._done = False
 

@@ -21,6 +21,13 @@ from ptac_cosim.schedules import Fixed, Hinted, TauUniform, make_schedule
 NAN, INF = float("nan"), float("inf")
 
 
+def tail_grid(start: float, stop: float, h_max: float) -> list[float]:
+    """The non-stop phase by its definition: the largest equal step ≤ h_max landing on stop."""
+    n = max(1, math.ceil((stop - start) / h_max - 1e-9))
+    h = (stop - start) / n
+    return [start + m * h for m in range(n)] + [stop]
+
+
 def drive(sched, t0: float, stop: float, outputs=None, max_steps: int = 2_000_000) -> list[float]:
     """The grid as the master walks it; ``outputs`` is a mapping or a function of t."""
     sched.start(t0, stop)
@@ -95,7 +102,7 @@ TAU_CASES = [
     (0.2, 0.01, 0.5, 1e-9, 0.0, 1.0),  # the wing-rock [cosim] defaults
     (0.15, 0.002, 0.5, 1e-9, 0.0, 1.0),  # the wing-rock [validation] schedule
     (0.05, 0.05, 2.0, 1e-6, 0.0, 4.0),
-    (0.3, 0.1, 1.0, 1e-3, 0.0, 1.0),  # no phase-1 step (D > T); stop time = T
+    (0.3, 0.5, 1.0, 1e-3, 0.0, 1.0),  # no phase-1 step (D > T); stop time = T
     (0.1, 0.01, 1.5, 1e-12, 0.2, 3.3),
 ]
 
@@ -129,19 +136,12 @@ def test_tau_uniform_phases(dtau, h_max, T, delta, t0, stop):
     for t, t1 in zip(grid[s:e], grid[s + 1 : e + 1], strict=True):
         assert t1 - t <= (T - t) * (1 - math.exp(-dtau)) * (1 + 1e-12)
 
-    # phase 3: exactly T(1 − δ) + m·h_max, the last point exactly the stop time
-    tail = grid[e:-1]
-    assert tail == [t_end + m * h_max for m in range(len(tail))]
-    assert grid[-1] == stop
+    # phase 3: exactly T(1 − δ) + m·h (h ≤ h_max, equal steps), the last point exactly the stop time
+    assert grid[e:] == tail_grid(t_end, stop, h_max)
+    assert max(np.diff(grid[e:])) <= h_max * (1 + 1e-9)
     assert np.all(np.diff(grid) > 0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG schedules.py TauUniform._next: phase 1 tests the τ rule at the NEXT h_max point "
-    "(T - (t0 + (i+1) h_max) >= D), so the first τ step, from t_s with T - t_s >= D, is "
-    "(T - t_s)(1 - e^-dtau') > h_max (up to (2 - e^-dtau) h_max): violates h = min(h_max, (T - t)(1 - e^-dtau))",
-)
 @pytest.mark.parametrize("dtau, h_max, T, delta, t0, stop", TAU_CASES[:2])
 def test_tau_uniform_steps_never_exceed_h_max(dtau, h_max, T, delta, t0, stop):
     grid = drive(TauUniform(dtau, h_max, T=T, delta=delta), t0, stop)
@@ -167,19 +167,15 @@ def test_tau_uniform_restart_gives_the_same_grid():
     assert drive(sched, 0.0, 1.0) == drive(sched, 0.0, 1.0)
 
 
-def test_tau_uniform_start_after_end_of_prescribed_phase():
+@pytest.mark.parametrize("kind", ["tau", "hinted"])
+def test_start_after_end_of_prescribed_phase(kind):
     """A run that starts in the non-stop phase steps by h_max from the start."""
-    grid = drive(TauUniform(0.2, 0.1, T=0.5, delta=1e-3), 0.6, 1.0)
+    sched = TauUniform(0.2, 0.1, T=0.5, delta=1e-3) if kind == "tau" else Hinted(0.1, T=0.5, delta=1e-3)
+    grid = drive(sched, 0.6, 1.0, {"h_next": 0.05})
     assert grid[0] == 0.6 and grid[-1] == 1.0 and np.all(np.diff(grid) > 0)
     assert all(g > 0.5 for g in grid)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG schedules.py TauUniform._next: when D = h_max/(1 - e^-dtau) < T*delta, phase 1 steps past "
-    "T(1 - delta) (it only checks T - next >= D), then phase 3 continues at t_end + m h_max: the grid never "
-    "lands on T(1 - delta) and takes a short step (e.g. T=10, delta=0.012345, h_max=1e-4, dtau=1)",
-)
 @pytest.mark.parametrize(
     "dtau, h_max, T, delta",
     [(1.0, 1e-4, 10.0, 0.012345), (0.2, 5e-4, 0.5, 0.012345), (0.5, 1e-3, 1.0, 0.0123456)],
@@ -190,13 +186,9 @@ def test_tau_uniform_lands_on_end_when_h_max_is_small(dtau, h_max, T, delta):
     assert T * (1 - delta) in grid
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="schedules.py TauUniform._enter_tau_phase: when T - t_s is just above T*delta (J = 1) the step "
-    "landing on T(1 - delta) is a sliver (here 1e-8 of the previous h_max step); Hinted guards this "
-    "case (1e-3 rule), TauUniform does not",
-)
 def test_tau_uniform_no_sliver_before_end_of_prescribed_phase():
+    """A phase-1 point just short of T(1 − δ) is replaced by T(1 − δ) itself (at most 1e-3·h_max
+    further than h_max), so no sliver step precedes T(1 − δ)."""
     T, h_max = 1.0, 1 / 1024
     t_s = 1 - 10 / 1024  # a phase-1 point: T - t_s = 10 h_max
     dtau = -math.log(1 - h_max / ((T - t_s) * (1 - 0.5e-9)))  # D just below T - t_s
@@ -204,8 +196,22 @@ def test_tau_uniform_no_sliver_before_end_of_prescribed_phase():
     assert T - t_s >= switch_distance(dtau, h_max) > T * delta
     grid = drive(TauUniform(dtau, h_max, T=T, delta=delta), 0.0, 2.0)
     e = grid.index(T * (1 - delta))
-    assert grid[e - 1] == t_s
-    assert grid[e] - grid[e - 1] >= 1e-6 * (grid[e - 1] - grid[e - 2])
+    assert t_s not in grid
+    last = grid[e] - grid[e - 1]
+    assert h_max <= last <= h_max * (1 + 1e-3)
+    assert min(np.diff(grid[: e + 1])) >= h_max * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("delta", [1e-17, 3e-16])
+def test_tau_uniform_delta_below_float_resolution(delta):
+    T = 0.5
+    try:
+        sched = TauUniform(0.2, 0.01, T=T, delta=delta)
+    except ParameterError as exc:  # an acceptable fix: refuse such a delta up front
+        assert exc.name == "delta"
+        return
+    grid = drive(sched, 0.0, 1.0)  # or: a strictly increasing grid landing on T(1 - δ) < T
+    assert T * (1 - delta) < T and T * (1 - delta) in grid
 
 
 # ---------------------------------------------------------------------------- Hinted
@@ -226,9 +232,7 @@ def test_hinted_follows_hint_caps_and_lands():
     assert any(t1 - t < h_max for t, t1 in zip(grid[:e], grid[1:e], strict=False))  # followed late
     last = grid[e - 1]
     assert grid[e] - last <= min(0.3 * (T - last), h_max)  # never past the hint, never past T(1 − δ)
-    tail = grid[e:-1]
-    assert tail == [t_end + m * h_max for m in range(len(tail))]  # the hint is ignored after T(1 − δ)
-    assert grid[-1] == 1.0
+    assert grid[e:] == tail_grid(t_end, 1.0, h_max)  # the hint is ignored after T(1 − δ)
 
 
 def test_hinted_constant_hint_lands_exactly_without_sliver():
@@ -236,10 +240,10 @@ def test_hinted_constant_hint_lands_exactly_without_sliver():
     t_end = T * (1 - delta)
     grid = drive(Hinted(h_max, T=T, delta=delta), 0.0, 0.6, {"h_next": 0.007})
     e = grid.index(t_end)
-    assert grid[:e] == [k * 0.007 if k < 2 else grid[k] for k in range(e)]
-    assert np.allclose(np.diff(grid[:e]), 0.007, rtol=1e-12, atol=0)
+    for k in range(e - 1):
+        assert grid[k + 1] == grid[k] + 0.007  # the hint, as given
     assert grid[e] - grid[e - 1] >= 1e-3 * 0.007  # no sliver before T(1 − δ)
-    assert grid[e + 1 :] == [t_end + m * h_max for m in range(1, len(grid) - e - 1)] + [0.6]
+    assert grid[e:] == tail_grid(t_end, 0.6, h_max)
 
 
 def test_hinted_missing_hint_is_key_error():
@@ -328,7 +332,7 @@ def test_make_schedule_kinds():
 
 
 # ---------------------------------------------------------------------------- property
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(
     T=st.floats(0.1, 10.0),
     log_delta=st.floats(-12.0, -2.0),

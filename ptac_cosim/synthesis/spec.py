@@ -13,6 +13,7 @@ import hashlib
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from ptac_cosim.core.errors import ExpressionError, ParameterError
@@ -25,7 +26,18 @@ from ptac_cosim.synthesis.syntax import (
 
 __all__ = ["FORMS", "SYNTHESIS_VERSION", "ControllerSpec"]
 
-SYNTHESIS_VERSION = "1"
+
+def _source_digest() -> str:
+    """Digest of the synthesis package's sources: a changed derivation never reuses a cached law."""
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+#: Enters every spec hash (and so every cached law's name): the format version and the sources.
+SYNTHESIS_VERSION = f"1+{_source_digest()}"
 """Version of the synthesis algorithm and of the generated module layout; part of every
 spec hash, so bumping it invalidates cached law modules."""
 
