@@ -148,8 +148,7 @@ class PtacController(_base.SafeSlave):
 
     # ------------------------------------------------------------------ parameters / inputs
     def _set_param(self, name, value):
-        if self._initialized:
-            self.error(f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)")
+        if not self.settable(name, self._initialized):
             return
         self._p[name] = value
         self._est = self._initial_estimates()

@@ -54,6 +54,13 @@ class SafeSlave(Fmi2Slave):
         """Log a message with status Warning."""
         self.log(message, Fmi2Status.warning)
 
+    def settable(self, name: str, initialized: bool) -> bool:
+        """Whether a parameter of variability fixed may be set now; logs the refusal if not."""
+        if initialized:
+            self.error(f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)")
+            return False
+        return True
+
     def _failed(self, where: str, exc: BaseException) -> None:
         self.error(f"{where}: {exc}" if str(exc) else f"{where}: {type(exc).__name__}")
 

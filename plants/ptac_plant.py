@@ -105,18 +105,12 @@ class PtacPlant(_base.SafeSlave):
                 )
             )
 
-    def _fixed(self, name):
-        if self._initialized:
-            self.error(f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)")
-            return False
-        return True
-
     def _set_x0(self, i, value):
-        if self._fixed(f"x0[{i + 1}]"):
+        if self.settable(f"x0[{i + 1}]", self._initialized):
             self._x0[i] = self._x[i] = float(value)
 
     def _set_data(self, name, value):
-        if self._fixed(name):
+        if self.settable(name, self._initialized):
             self._data[name] = float(value)
 
     def _set_u(self, value):

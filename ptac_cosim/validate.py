@@ -142,19 +142,13 @@ def validate_scenario(
             return None
         return int(np.flatnonzero(d["time"] >= t_end)[0])
 
-    def prescribed_time():
-        k = end_index()
-        if k is None:
-            return False, "the run did not reach T(1 - delta)"
+    def prescribed_time(k):
         x0 = float(np.max(np.abs(scn.x0)))
         ratio = float(result.norm_inf()[k]) / x0
         ok = ratio <= settings.x_tol
         return ok, f"‖x(T(1-δ))‖∞ = {ratio:.3e}·‖x(0)‖∞ ({'≤' if ok else '>'} x_tol = {settings.x_tol:g})"
 
-    def control():
-        k = end_index()
-        if k is None:
-            return False, "the run did not reach T(1 - delta)"
+    def control(k):
         u = d["u"]
         if not np.all(np.isfinite(u)):
             return False, "u is not finite everywhere"
@@ -163,10 +157,7 @@ def validate_scenario(
         ok = ratio <= settings.u_tol
         return ok, f"|u(T(1-δ))| = {ratio:.3e}·max|u| ({'≤' if ok else '>'} u_tol = {settings.u_tol:g}), u finite"
 
-    def settled():
-        k = end_index()
-        if k is None:
-            return False, "the run did not reach T(1 - delta)"
+    def settled(k):
         last = (d["time"] >= 0.99 * scn.params.T) & (np.arange(len(d)) <= k)
         names = [n for n in d.dtype.names if n.startswith(("theta_hat", "delta_hat", "rho_hat"))]
         changes = {n: float(np.ptp(d[n][last])) for n in names}
@@ -180,9 +171,16 @@ def validate_scenario(
 
     add("reference bands", bands)
     if scn.is_prescribed:
-        add("prescribed-time property: states", prescribed_time)
-        add("prescribed-time property: control", control)
-        add("estimates settled", settled)
+        k = end_index()
+        for check_name, fn in (
+            ("prescribed-time property: states", prescribed_time),
+            ("prescribed-time property: control", control),
+            ("estimates settled", settled),
+        ):
+            add(
+                check_name,
+                (lambda: (False, "the run did not reach T(1 - delta)")) if k is None else (lambda fn=fn: fn(k)),
+            )
     return checks
 
 
