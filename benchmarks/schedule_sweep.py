@@ -50,6 +50,13 @@ def main() -> None:
             for h_max in args.h_max:
                 r = cosim.run(scn, schedule="tau", dtau=dtau, h_max=h_max, fmu_dir=Path(tmp))
                 d = r.data
+                if not r.ok:
+                    print(
+                        f"| {dtau:g} | {h_max:g} | {r.cosim.status} at t = {r.cosim.failure.time:.6g} "
+                        f"({r.cosim.failure.message}) | – | – | – | – |",
+                        flush=True,
+                    )
+                    continue
                 k = int(np.flatnonzero(d["time"] >= t9 * (1 - 1e-15))[0]) if r.ok else -1
                 xinf = r.norm_inf()[k] / x0 if k >= 0 else float("nan")
                 umax = float(np.max(np.abs(d["u"])))

@@ -8,10 +8,11 @@ exact and reproducible (a test asserts it).
 * :class:`Fixed` — ``t_i = t0 + i·h`` up to the stop time: what a fixed-step importer does.
 * :class:`TauUniform` — the schedule made for prescribed-time control: steps of ``h_max``
   while ``(T − t)(1 − e^{−Δτ}) ≥ h_max``, then uniform in τ = ln T − ln(T − t), landing
-  exactly on ``T(1 − δ)``, then the non-stop phase at ``h_max`` up to the stop time. It
-  reaches ``T(1 − δ)`` in about ``ln(1/δ)/Δτ`` steps where a fixed step needs ``1/δ``.
+  exactly on ``T(1 − δ)``, then one step onto T and the non-stop phase (u = 0) in equal
+  steps ≤ h_max up to the stop time. It reaches ``T(1 − δ)`` in about ``ln(1/δ)/Δτ`` steps
+  where a fixed step needs ``1/δ``.
 * :class:`Hinted` — honours the controller's ``h_next`` output, capped by ``h_max``,
-  landing exactly on ``T(1 − δ)`` and then stepping by ``h_max``.
+  landing exactly on ``T(1 − δ)``, then onto T and on by ``h_max``.
 """
 
 from __future__ import annotations
@@ -118,14 +119,17 @@ class _PrescribedPhases(StepSchedule):
 
     def _reset(self) -> None:
         self._tail = 0
-        self._tail_start = max(self.t_end, self.t0)
+        self._tail_start = max(self.T, self.t0)
         span = self.stop_time - self._tail_start
         self._tail_n = max(1, math.ceil(span / self.h_max - 1e-9)) if span > 0 else 1
         self._tail_h = span / self._tail_n if span > 0 else self.h_max
 
-    def _next_tail(self) -> float:
-        """The non-stop phase: equal steps h ≤ h_max from T(1 − δ) (or the start, if later) that
-        land exactly on the stop time: t_tail + m·h."""
+    def _next_tail(self, t: float) -> float:
+        """After T(1 − δ): one step onto T itself — where the law switches off, so the last
+        control is held for only Tδ — then the non-stop phase in equal steps h ≤ h_max from T
+        (or the start, if later) that land exactly on the stop time: T + m·h."""
+        if t < self.T:
+            return self.T
         self._tail += 1
         if self._tail >= self._tail_n:
             return self.stop_time
@@ -195,7 +199,7 @@ class TauUniform(_PrescribedPhases):
                 self._phase = 3
                 return self.t_end
             return self.T - (self.T - self._ts) * math.exp(-self._j * self._dtau_eff)
-        return self._next_tail()
+        return self._next_tail(t)
 
     def describe(self) -> str:
         return f"tau(dtau = {self.dtau:g}, h_max = {self.h_max:g}, delta = {self.delta:g})"
@@ -240,7 +244,7 @@ class Hinted(StepSchedule):
         ph = self._phases
         if ph is not None and (self._done or t >= ph.t_end):
             self._done = True
-            return ph._next_tail()
+            return ph._next_tail(t)
         if self.hint not in outputs:
             raise KeyError(f"schedule 'hinted' needs the controller output {self.hint!r}, which is not recorded")
         h = float(outputs[self.hint])

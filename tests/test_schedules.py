@@ -21,11 +21,14 @@ from ptac_cosim.schedules import Fixed, Hinted, TauUniform, make_schedule
 NAN, INF = float("nan"), float("inf")
 
 
-def tail_grid(start: float, stop: float, h_max: float) -> list[float]:
-    """The non-stop phase by its definition: the largest equal step ≤ h_max landing on stop."""
-    n = max(1, math.ceil((stop - start) / h_max - 1e-9))
-    h = (stop - start) / n
-    return [start + m * h for m in range(n)] + [stop]
+def tail_grid(t_end: float, T: float, stop: float, h_max: float) -> list[float]:
+    """After T(1 − δ) by its definition: one step onto T, then the largest equal step ≤ h_max
+    landing on stop."""
+    if stop == T:
+        return [t_end, T]
+    n = max(1, math.ceil((stop - T) / h_max - 1e-9))
+    h = (stop - T) / n
+    return [t_end] + [T + m * h for m in range(n)] + [stop]
 
 
 def drive(sched, t0: float, stop: float, outputs=None, max_steps: int = 2_000_000) -> list[float]:
@@ -137,7 +140,7 @@ def test_tau_uniform_phases(dtau, h_max, T, delta, t0, stop):
         assert t1 - t <= (T - t) * (1 - math.exp(-dtau)) * (1 + 1e-12)
 
     # phase 3: exactly T(1 − δ) + m·h (h ≤ h_max, equal steps), the last point exactly the stop time
-    assert grid[e:] == tail_grid(t_end, stop, h_max)
+    assert grid[e:] == tail_grid(t_end, T, stop, h_max)
     assert max(np.diff(grid[e:])) <= h_max * (1 + 1e-9)
     assert np.all(np.diff(grid) > 0)
 
@@ -232,7 +235,7 @@ def test_hinted_follows_hint_caps_and_lands():
     assert any(t1 - t < h_max for t, t1 in zip(grid[:e], grid[1:e], strict=False))  # followed late
     last = grid[e - 1]
     assert grid[e] - last <= min(0.3 * (T - last), h_max)  # never past the hint, never past T(1 − δ)
-    assert grid[e:] == tail_grid(t_end, 1.0, h_max)  # the hint is ignored after T(1 − δ)
+    assert grid[e:] == tail_grid(t_end, T, 1.0, h_max)  # the hint is ignored after T(1 − δ)
 
 
 def test_hinted_constant_hint_lands_exactly_without_sliver():
@@ -243,7 +246,7 @@ def test_hinted_constant_hint_lands_exactly_without_sliver():
     for k in range(e - 1):
         assert grid[k + 1] == grid[k] + 0.007  # the hint, as given
     assert grid[e] - grid[e - 1] >= 1e-3 * 0.007  # no sliver before T(1 − δ)
-    assert grid[e:] == tail_grid(t_end, 0.6, h_max)
+    assert grid[e:] == tail_grid(t_end, T, 0.6, h_max)
 
 
 def test_hinted_missing_hint_is_key_error():
