@@ -97,8 +97,6 @@ class PtacController(_base.SafeSlave):
         }
         self._x = [0.0] * n
         self._time = 0.0
-        self._initialized = False
-        self._refused = ""
         self._est = self._initial_estimates()
         self._law = None
         self._version = 0
@@ -148,7 +146,7 @@ class PtacController(_base.SafeSlave):
 
     # ------------------------------------------------------------------ parameters / inputs
     def _set_param(self, name, value):
-        if not self.settable(name, self._initialized):
+        if not self.settable(name):
             return
         self._p[name] = value
         self._est = self._initial_estimates()
@@ -201,15 +199,13 @@ class PtacController(_base.SafeSlave):
         self._time = float(start_time)
 
     def on_exit_init(self):
-        self._initialized = True
         self._version += 1
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", _core.errors.ConditionWarning)
                 self._law = self._build_law()
         except (_core.errors.ParameterError, ValueError, TypeError) as exc:
-            self._refused = f"invalid parameter: {exc}"
-            self.error(self._refused)
+            self.refuse(f"invalid parameter: {exc}")
             return
         for w in caught:  # violated theorem conditions with check_conditions = false
             self.warning(f"{w.category.__name__}: {w.message}")
@@ -262,15 +258,6 @@ class PtacController(_base.SafeSlave):
         return value
 
     def step(self, current_time, step_size):
-        if not self._initialized:
-            self.error("doStep before initialization (call exitInitializationMode first)")
-            return False
-        if self._refused:
-            self.error(f"doStep refused: {self._refused}")
-            return False
-        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0):
-            self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
-            return False
         bad = self._x_error()
         if bad:
             self.error(f"doStep refused: {bad}")

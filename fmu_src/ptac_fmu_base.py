@@ -24,6 +24,7 @@ This module is bundled into each FMU under a versioned name (``ptac_fmu_base_<ha
 from __future__ import annotations
 
 import json
+import math
 
 from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
@@ -35,7 +36,22 @@ _NEUTRAL = {Real: 0.0, Integer: 0, Boolean: False, String: ""}
 
 
 class SafeSlave(Fmi2Slave):
-    """An Fmi2Slave whose FMI entry points never raise (see the module docstring)."""
+    """An Fmi2Slave whose FMI entry points never raise (see the module docstring).
+
+    It owns the lifecycle state every FMU here shares: whether the instance is initialised,
+    and why it refuses to step (``refuse``); ``doStep`` is refused before initialisation,
+    after a refusal, and for a non-finite time or step, before :meth:`step` is called.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._initialized = False
+        self._refused = ""
+
+    def refuse(self, reason: str) -> None:
+        """Refuse every later doStep with this reason (logged now, as an Error)."""
+        self._refused = reason
+        self.error(reason)
 
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
         """Queue a message for the FMI logger, its ``%`` escaped as ``%%``.
@@ -54,9 +70,9 @@ class SafeSlave(Fmi2Slave):
         """Log a message with status Warning."""
         self.log(message, Fmi2Status.warning)
 
-    def settable(self, name: str, initialized: bool) -> bool:
+    def settable(self, name: str) -> bool:
         """Whether a parameter of variability fixed may be set now; logs the refusal if not."""
-        if initialized:
+        if self._initialized:
             self.error(f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)")
             return False
         return True
@@ -72,7 +88,7 @@ class SafeSlave(Fmi2Slave):
         """exitInitializationMode: validate parameters, initialise the state."""
 
     def step(self, current_time: float, step_size: float) -> bool:
-        """doStep: advance; return False to refuse (Discard)."""
+        """doStep, once the common checks passed: advance; return False to refuse (Discard)."""
         return True
 
     def fmu_state(self) -> dict:
@@ -90,12 +106,22 @@ class SafeSlave(Fmi2Slave):
             self._failed("setupExperiment", exc)
 
     def exit_initialization_mode(self):
+        self._initialized = True
         try:
             self.on_exit_init()
         except Exception as exc:  # noqa: BLE001
             self._failed("exitInitializationMode", exc)
 
     def do_step(self, current_time, step_size):
+        if not self._initialized:
+            self.error("doStep before initialization (call exitInitializationMode first)")
+            return False
+        if self._refused:
+            self.error(f"doStep refused: {self._refused}")
+            return False
+        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0):
+            self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
+            return False
         try:
             return bool(self.step(current_time, step_size))
         except Exception as exc:  # noqa: BLE001

@@ -58,8 +58,6 @@ class PtacPlant(_base.SafeSlave):
         self._x0 = [float(v) for v in cfg["x0"]]
         self._x = list(self._x0)
         self._u = 0.0
-        self._initialized = False
-        self._refused = ""
         par, fixed = Fmi2Causality.parameter, Fmi2Variability.fixed
         for i in range(n):
             self.register_variable(
@@ -106,39 +104,28 @@ class PtacPlant(_base.SafeSlave):
             )
 
     def _set_x0(self, i, value):
-        if self.settable(f"x0[{i + 1}]", self._initialized):
+        if self.settable(f"x0[{i + 1}]"):
             self._x0[i] = self._x[i] = float(value)
 
     def _set_data(self, name, value):
-        if self.settable(name, self._initialized):
+        if self.settable(name):
             self._data[name] = float(value)
 
     def _set_u(self, value):
         self._u = float(value)
 
     def on_exit_init(self):
-        self._initialized = True
         try:
             for i, v in enumerate(self._x0):
                 if not math.isfinite(v):
                     raise _core.errors.ParameterError(f"x0[{i + 1}]", v, "must be finite")
             self._model = _core.plants.get_plant(self._plant_name, self._data)
         except (_core.errors.ParameterError, ValueError) as exc:
-            self._refused = f"invalid parameter: {exc}"
-            self.error(self._refused)
+            self.refuse(f"invalid parameter: {exc}")
             return
         self._x = list(self._x0)
 
     def step(self, current_time, step_size):
-        if not self._initialized:
-            self.error("doStep before initialization (call exitInitializationMode first)")
-            return False
-        if self._refused:
-            self.error(f"doStep refused: {self._refused}")
-            return False
-        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0):
-            self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
-            return False
         if not math.isfinite(self._u):
             self.error(f"doStep refused: u = {self._u!r}: input must be finite")
             return False
