@@ -135,10 +135,19 @@ def core_package_name() -> str:
     return f"ptac_core_{h.hexdigest()[:12]}"
 
 
+#: The FMU adapter folders: installed as these packages, beside ``ptac_cosim/`` in a checkout.
+_SOURCE_DIRS = {"ptac_cosim._fmu_src": "fmu_src", "ptac_cosim._plants": "plants"}
+
+
 def _source(package: str, name: str) -> Path:
-    path = Path(str(resources.files(package) / name))
+    """An FMU adapter source file: from the installed package, or — when ``ptac_cosim`` is
+    imported from a source checkout, as ``python build.py`` does — from the checkout's folder."""
+    try:
+        path = Path(str(resources.files(package) / name))
+    except ModuleNotFoundError:
+        path = Path(__file__).resolve().parents[1] / _SOURCE_DIRS[package] / name
     if not path.is_file():
-        raise FileNotFoundError(f"FMU source {name} not found in {package}")
+        raise FileNotFoundError(f"FMU source {name} not found in {package} ({path})")
     return path
 
 
