@@ -177,10 +177,6 @@ class FmuInstance:
         """doStep; raises fmpy's FMICallException on Discard/Error/Fatal."""
         self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
 
-    def messages(self, min_status: int = 0) -> list[LogRecord]:
-        """Logged messages with at least the given status (1 warning, 3 error)."""
-        return [r for r in self.log if r.status >= min_status]
-
     def free(self) -> None:
         """terminate (if initialised) and free the instance; remove its extracted copy if owned."""
         if self._freed:

@@ -42,7 +42,6 @@ __all__ = [
     "default_targets",
     "build_fmu",
     "build_all",
-    "ensure_fmu",
     "DEFAULT_OUT",
     "CONFIG_NAME",
 ]
@@ -348,8 +347,3 @@ def build_all(
             progress(f"{rec.model:<22} {what:<18} {rec.size / 1024:8.1f} KiB  {rec.path}")
         records.append(rec)
     return records
-
-
-def ensure_fmu(target: FmuTarget, out_dir: Path = DEFAULT_OUT) -> Path:
-    """The path of the target's FMU, built first if missing or out of date."""
-    return build_fmu(target, out_dir).path

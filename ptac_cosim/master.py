@@ -176,6 +176,14 @@ class CoSimulation:
         self.start_values = {name: dict(values) for name, values in (start_values or {}).items()}
         self.connections = list(connections)
         self._check()
+        # fixed for the system's lifetime, used at every exchange
+        self._real_outputs = {
+            name: [v for v, d in vs.items() if d.causality == "output" and d.type == "Real"]
+            for name, vs in self.variables.items()
+        }
+        self._by_target: dict[str, list[Connection]] = {}
+        for c in self.connections:
+            self._by_target.setdefault(c.target, []).append(c)
 
     def _var(self, instance: str, name: str, causality: tuple[str, ...], role: str):
         if instance not in self.variables:
@@ -332,17 +340,13 @@ class CoSimulation:
         values: dict[tuple[str, str], float] = {}
 
         def read(inst_name: str) -> None:
-            inst = instances[inst_name]
-            names = [v for v, d in self.variables[inst_name].items() if d.causality == "output" and d.type == "Real"]
-            vals = self._call(inst, "getReal", t, lambda i: i.get_real(names))
+            names = self._real_outputs[inst_name]
+            vals = self._call(instances[inst_name], "getReal", t, lambda i: i.get_real(names))
             values.update({(inst_name, n): v for n, v in zip(names, vals, strict=True)})
 
-        by_target: dict[str, list[Connection]] = {}
-        for c in self.connections:
-            by_target.setdefault(c.target, []).append(c)
         fresh: set[str] = set()
         for name in self.order:
-            conns = by_target.get(name, [])
+            conns = self._by_target.get(name, [])
             for c in conns:
                 if c.source not in fresh:
                     read(c.source)
