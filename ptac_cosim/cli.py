@@ -23,12 +23,13 @@ class _UsageError(Exception):
 
 
 def _user_errors():
+    from .baselines import DesignError
     from .scenario import ScenarioError
 
-    return (ParameterError, ExpressionError, ScenarioError, _UsageError)
+    return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError)
 
 
-def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool) -> None:
+def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True) -> None:
     from .scenario import scenario_names
 
     p.add_argument(
@@ -36,7 +37,8 @@ def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool) -> None:
         help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml",
     )
     modes = "prescribed | exponential | super-exponential | asymptotic" + (" | all" if allow_all else "")
-    p.add_argument("--mode", help=f"convergence mode ({modes}); default: the scenario's")
+    if with_mode:
+        p.add_argument("--mode", help=f"convergence mode ({modes}); default: the scenario's")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -115,6 +117,29 @@ def _parser() -> argparse.ArgumentParser:
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
     run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
+
+    cmp = sub.add_parser(
+        "compare",
+        help="run the paper's controller and simpler designs (Hua et al., LQR, asymptotic) on the same plant",
+        description="Run each controller on the scenario's plant (same theta(t), b(t), x(0)) over "
+        "max(stop time, T + 1 s) — co-simulated (controller FMU + plant FMU), or with --reference the "
+        "monolithic reference — draw x_i, u and ||x|| (log) on shared axes, and print a table: ||x|| at 0.5T, "
+        "0.9T, T(1 - 1e-6), T + 1 s; max|u|; integral of u^2; settling time to 1e-3 ||x(0)||; divergence. "
+        "ptac: the scenario's controller; hua: Hua et al.'s reduction (v_i = 0, certainty equivalence, b "
+        "known = [compare] b_nominal); lqr: u = -Kx, LQR on the linearisation at [compare] theta_nominal, "
+        "b_nominal with [compare.lqr] Q, R (or poles); asymptotic: the paper's law with mu = 1. Writes "
+        "<out>/<scenario>_compare[_reference].csv and .png and each run's trajectory.",
+    )
+    _add_scenario_args(cmp, allow_all=False, with_mode=False)
+    cmp.add_argument(
+        "--controllers",
+        default="ptac,hua,lqr,asymptotic",
+        help="comma-separated: ptac, hua, lqr, asymptotic (default: all four)",
+    )
+    cmp.add_argument("--reference", action="store_true", help="use the monolithic reference instead of co-simulation")
+    cmp.add_argument(
+        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
+    )
 
     val = sub.add_parser(
         "validate",
@@ -303,6 +328,25 @@ def _cmd_run(args) -> int:
     return 0 if result.ok else 1
 
 
+def _cmd_compare(args) -> int:
+    from .compare import compare, parse_controllers
+
+    names = parse_controllers(args.controllers)
+    result = compare(
+        args.scenario,
+        names,
+        overrides=args.overrides,
+        reference=args.reference,
+        fmu_dir=args.fmu_dir,
+        check_conditions=not args.no_check_conditions,
+        progress=True,
+    )
+    print(result.table())
+    for path in result.write(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_validate(args) -> int:
     from .scenario import scenario_names
     from .validate import validate_scenario, write_junit
@@ -350,7 +394,13 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ptac-cosim`` console script."""
     parser = _parser()
     args = parser.parse_args(argv)
-    commands = {"reference": _cmd_reference, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build}
+    commands = {
+        "reference": _cmd_reference,
+        "run": _cmd_run,
+        "compare": _cmd_compare,
+        "validate": _cmd_validate,
+        "build": _cmd_build,
+    }
     try:
         return commands[args.command](args)
     except _user_errors() as exc:

@@ -112,13 +112,30 @@ class Progress:
             self.stream.flush()
 
 
+#: Model-name tags of the comparison controllers' FMUs (``WingRockHuaController`` ...).
+FORM_TAGS = {"hua": "Hua", "linear": "Linear"}
+
+
 def fmu_targets(scn: Scenario, base: Scenario):
     """The FMU targets for a scenario: built from the scenario file's own values (so an
-    override does not rebuild an FMU), unless the override changed the spec or the plant."""
-    spec_same = scn.controller_spec().spec_hash() == base.controller_spec().spec_hash()
+    override does not rebuild an FMU), unless the override changed the spec or the plant.
+
+    A changed spec gets its own model name: ``<Name><Form>Controller`` when only the form
+    changed to a comparison controller's (``hua``, ``linear``), else
+    ``<Name>Controller_<spec hash>``.
+    """
+    spec, base_spec = scn.controller_spec(), base.controller_spec()
+    spec_same = spec.spec_hash() == base_spec.spec_hash()
     ctrl_src = base if spec_same else scn
-    model = None if spec_same else f"{camel_name(scn.name)}Controller_{scn.controller_spec().spec_hash()[:8]}"
-    ctrl = controller_target(ctrl_src.name, ctrl_src.controller_spec(), ctrl_src.params, model=model)
+    model = None
+    if not spec_same:
+        tag = FORM_TAGS.get(spec.form) if spec.canonical_phi == base_spec.canonical_phi else None
+        model = (
+            f"{camel_name(scn.name)}{tag}Controller"
+            if tag
+            else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
+        )
+    ctrl = controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
     plant_src = base if base.plant.name == scn.plant.name else scn
     return ctrl, plant_target(plant_src)
 
@@ -346,6 +363,7 @@ def run(
     fmu_dir: Path = DEFAULT_OUT,
     progress: bool = False,
     check_conditions: bool = True,
+    base: Scenario | None = None,
 ) -> Result:
     """Co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master.
 
@@ -365,9 +383,14 @@ def run(
         Where the FMUs are built (on demand, only when out of date).
     progress
         Show a progress bar on stderr for runs longer than a second.
+    base : Scenario, optional
+        With a loaded ``scenario``: the scenario file's own values, which the FMUs are built
+        from (default: ``scenario`` itself), so that a variant of it reuses or names its FMUs
+        as :func:`fmu_targets` says.
     """
     if isinstance(scenario, Scenario):
-        scn = base = scenario
+        scn = scenario
+        base = base or scenario
     else:
         pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
         scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)

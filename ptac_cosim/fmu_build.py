@@ -191,6 +191,14 @@ def plant_start_values(scn: Scenario) -> dict:
     return out
 
 
+_DESCRIPTIONS = {
+    "strict-feedback": "Ye & Song robust adaptive prescribed-time controller",
+    "normal": "Ye & Song robust adaptive prescribed-time controller",
+    "hua": "Hua et al. adaptive prescribed-time controller (Ye & Song's reduction, b known)",
+    "linear": "linear state-feedback baseline u = -rho_hat0 K x",
+}
+
+
 def controller_target(name: str, spec, params: ControllerParams, model: str | None = None) -> FmuTarget:
     """The controller FMU of a controller spec, with ``params`` as its parameters' start values.
 
@@ -213,7 +221,8 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
     outputs = [("u", "control input u = rho_hat * ubar")]
     outputs += [(f"theta_hat_{j + 1}", f"estimate of the 'average' of theta_{j + 1}(t)") for j in range(q)]
     outputs += [("delta_hat", "estimate of the radius delta_theta"), ("rho_hat", "estimate of 1/l_b")]
-    outputs += [(d, "filter variable s_n" if d == "s" else f"error variable {d}") for d in law.diagnostic_names]
+    diag_docs = {"s": "filter variable s_n", "v": "K x (the baseline's ubar = -K x)"}
+    outputs += [(d, diag_docs.get(d, f"error variable {d}")) for d in law.diagnostic_names]
     outputs += [
         ("mu", "gain function mu(t) (0 once the law is off)"),
         ("gain", "total feedback gain K (ubar = -K z_n)"),
@@ -221,7 +230,8 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
     ]
     model = model or f"{camel_name(name)}Controller"
     docs = dict(PARAM_DOCS)
-    docs.update({f"k[{i + 1}]": f"gain k_{i + 1}" for i in range(n)})
+    gain_doc = "state-feedback gain K_{} of u = -rho_hat0 K x" if spec.form == "linear" else "gain k_{}"
+    docs.update({f"k[{i + 1}]": gain_doc.format(i + 1) for i in range(n)})
     docs.update({f"Gamma[{j + 1}]": f"diagonal entry {j + 1} of Gamma > 0" for j in range(q)})
     docs.update({f"theta_hat0[{j + 1}]": f"initial estimate theta_hat_{j + 1}(0)" for j in range(q)})
     config = {
@@ -231,8 +241,7 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
         "n": n,
         "q": q,
         "law": law_path.stem,
-        "description": f"Ye & Song robust adaptive prescribed-time controller ({spec.form}, n = {n}, q = {q}), "
-        f"spec {name}",
+        "description": f"{_DESCRIPTIONS[spec.form]} ({spec.form}, n = {n}, q = {q}), spec {name}",
         "defaults": _controller_defaults(params),
         "outputs": outputs,
         "docs": docs,

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_result", "plot_modes", "plot_cosim"]
+__all__ = ["plot_result", "plot_modes", "plot_cosim", "plot_compare"]
 
 
 def _plt():
@@ -96,6 +96,49 @@ def plot_modes(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: str
     return path
 
 
+def plot_compare(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: str, T: float) -> Path:
+    """Controllers on shared axes (``ptac-cosim compare``).
+
+    Panels: each x_i, u and ‖x‖ (log) against t with T marked, and ‖x‖ against T − t on
+    log-log axes (t < T), where the approach to T is visible.
+    """
+    plt = _plt()
+    states = _names(runs[0][1], ("x",))
+    panels = [*states, "u", "norm", "approach"]
+    cols = 2
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(12, 3.3 * rows), constrained_layout=True, squeeze=False)
+    floor = 1e-300
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        for label, data in runs:
+            if not len(data):
+                continue
+            t = data["time"]
+            if panel in ("norm", "approach"):
+                norm = np.maximum(np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1), floor)
+                if panel == "norm":
+                    ax.semilogy(t, norm, label=label)
+                else:
+                    before = t < T
+                    ax.loglog(T - t[before], norm[before], label=label)
+            else:
+                ax.plot(t, data[panel], label=label)
+        if panel == "approach":
+            ax.invert_xaxis()
+            ax.set(title="‖x‖₂ approaching T (log-log)", xlabel="T − t [s]")
+        else:
+            ax.set(title="‖x(t)‖₂ (log)" if panel == "norm" else panel, xlabel="t [s]")
+            _mark_T(ax, T)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    axes.flat[len(panels) - 1].legend()
+    fig.suptitle(f"{title} — dashed line: T = {T:g} s")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_cosim(data: np.ndarray, path: Path, *, title: str, T: float | None = None) -> Path:
     """A co-simulation: states, u, estimates, ‖x‖ and the step size h (log axes); for the
     prescribed-time mode also ‖x‖ and h against the time to go T − t (log–log)."""
@@ -116,8 +159,9 @@ def plot_cosim(data: np.ndarray, path: Path, *, title: str, T: float | None = No
     ax = axes[0, 2]
     for name in estimates:
         ax.plot(t, data[name], label=name)
-    ax.set(xlabel="t [s]", title="estimates")
-    ax.legend()
+    ax.set(xlabel="t [s]", title="estimates" if estimates else "estimates (not recorded)")
+    if estimates:
+        ax.legend()
     ax = axes[1, 0]
     ax.semilogy(t, np.maximum(norm, 1e-300), ".-", ms=2)
     ax.set(xlabel="t [s]", title="‖x(t)‖ (log)")

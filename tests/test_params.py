@@ -37,7 +37,6 @@ def test_valid_defaults_and_gamma_forms():
         ({"Gamma": [[float("nan"), 0], [0, 1]]}, "Gamma", "finite"),
         ({"k": (3.0, float("nan"))}, "k[2]", "finite"),
         ({"k": ()}, "k", "non-empty"),
-        ({"k": (3.0, -1.0)}, "k[2]", "> 0"),
         ({"theta_hat0": (0.0, float("inf"))}, "theta_hat0[2]", "finite"),
         ({"gamma_delta": -0.1}, "gamma_delta", ">= 0"),
         ({"gamma_rho": -0.1}, "gamma_rho", ">= 0"),
@@ -91,6 +90,44 @@ def test_normal_form_does_not_require_k_n_above_one():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         p.check_theorem("normal", 2, 2)
+
+
+@pytest.mark.parametrize("form", ["strict-feedback", "normal", "hua"])
+def test_adaptive_forms_need_positive_gains_even_without_conditions(form):
+    p = ControllerParams(**{**WING, "k": (3.0, -1.0), "check_conditions": False})
+    with pytest.raises(ParameterError, match=r"k\[2\] = -1.0: must be > 0"):
+        p.check_theorem(form, 2, 2)
+
+
+def test_linear_form_takes_any_finite_gain_row_and_has_no_conditions():
+    # u = -K x: an LQR row may have either sign; gamma_rho = 0 is no theorem condition here
+    p = ControllerParams(**{**WING, "k": (-0.4, 2.5), "gamma_rho": 0.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p.check_theorem("linear", 2, 2)
+
+
+@pytest.mark.parametrize(
+    "change, culprit, rule",
+    [
+        ({"k": (2.0, 3.0)}, "k[1]", "k_1 > n - 1 + 1 = 2"),
+        ({"k": (3.0, 2.0)}, "k[2]", "Hua et al. condition k_n > n = 2"),
+        ({"rho_hat0": -0.5}, "rho_hat0", "sgn(rho_hat0) = sgn(b)"),
+    ],
+)
+def test_hua_conditions(change, culprit, rule):
+    p = ControllerParams(**{**WING, "gamma_rho": 0.0, **change})
+    with pytest.raises(ParameterError) as info:
+        p.check_theorem("hua", 2, 2)
+    assert info.value.name == culprit and rule in str(info.value)
+
+
+def test_hua_does_not_need_the_rho_conditions():
+    # b is known (rho_hat0 = 1/b fixed): neither gamma_rho > 0 nor k_n > 1/(b_lower rho_hat0)
+    p = ControllerParams(**{**WING, "k": (3.0, 2.5), "gamma_rho": 0.0, "rho_hat0": 0.1})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p.check_theorem("hua", 2, 2)
 
 
 def test_from_mapping_rejects_unknown_key():

@@ -567,10 +567,14 @@ def test_from_dict_round_trip_and_rejections() -> None:
     spec = ControllerSpec.from_dict({"form": "strict-feedback", "n": 2, "phi": [["x1"], ["0"]]})
     assert spec.phi == (("x1",), ("0",)) and spec.q == 1
     assert ControllerSpec.from_dict(spec.to_dict()) == spec
+    # phi_n is a shorthand for every form (phi_1..phi_{n-1} = 0), e.g. the comparison controllers'
+    for form in ("strict-feedback", "hua", "linear"):
+        short = ControllerSpec.from_dict({"form": form, "n": 2, "phi_n": ["x1"]})
+        assert short.phi == (("0",), ("x1",)) and short.form == form
     for bad, name in [
         ({"form": "normal", "n": 2, "phi_n": ["x1"], "extra": 1}, "spec"),
         ({"form": "normal", "n": 2}, "phi"),
-        ({"form": "strict-feedback", "n": 2, "phi_n": ["x1"]}, "phi_n"),
+        ({"form": "pid", "n": 2, "phi_n": ["x1"]}, "form"),
         ({"form": "normal", "n": 2, "phi_n": ["x1"], "phi": [["0"], ["x1"]]}, "phi_n"),
         ({"n": 2, "phi_n": ["x1"]}, "form"),
     ]:

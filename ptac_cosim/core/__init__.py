@@ -1,12 +1,13 @@
 """The numpy-only kernel shared by the FMUs and the reference simulation.
 
-Gain functions (:mod:`.gains`), parameters (:mod:`.params`), the two laws (:mod:`.law`,
-:mod:`.normal_form`, :mod:`.strict_feedback`), the plants (:mod:`.plants`) and what an FMU
-does inside a communication step (:mod:`.stepping`). Only relative imports inside, so the
-package can be bundled into an FMU under another name; importing it imports every module
-at once, so that a bundled copy never needs its directory again after the first import.
+Gain functions (:mod:`.gains`), parameters (:mod:`.params`), the laws (:mod:`.law`,
+:mod:`.normal_form`, :mod:`.strict_feedback`, and the linear baseline :mod:`.linear`), the
+plants (:mod:`.plants`) and what an FMU does inside a communication step (:mod:`.stepping`).
+Only relative imports inside, so the package can be bundled into an FMU under another name;
+importing it imports every module at once, so that a bundled copy never needs its directory
+again after the first import.
 """
 
-from . import errors, gains, law, laws, normal_form, params, plants, stepping, strict_feedback
+from . import errors, gains, law, laws, linear, normal_form, params, plants, stepping, strict_feedback
 
-__all__ = ["errors", "gains", "law", "laws", "normal_form", "params", "plants", "stepping", "strict_feedback"]
+__all__ = ["errors", "gains", "law", "laws", "linear", "normal_form", "params", "plants", "stepping", "strict_feedback"]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ParameterError
 from .params import ControllerParams
 
 __all__ = ["AdaptiveLaw", "LawOutput"]
@@ -74,8 +75,17 @@ class AdaptiveLaw:
     form: str = ""
     #: Highest derivative order of μ and ε the law needs.
     mu_order: int = 0
+    #: Whether ρ̂ adapts ([d_rho]). The comparison laws (Hua et al.'s reduction, the linear
+    #: baseline) take b as known: u = ρ̂(0) ū with ρ̂(0) = 1/b fixed, so they need γ_ρ = 0.
+    adapts_rho: bool = True
 
     def __init__(self, params: ControllerParams, n: int, q: int) -> None:
+        if not self.adapts_rho and params.gamma_rho != 0:
+            raise ParameterError(
+                "gamma_rho",
+                params.gamma_rho,
+                f"must be 0 for form {self.form!r} (b is known: u = rho_hat0 * ubar, rho_hat0 = 1/b fixed)",
+            )
         params.check_theorem(self.form, n, q)
         self.params = params
         self.n = n

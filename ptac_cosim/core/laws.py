@@ -1,13 +1,14 @@
-"""The law for a generated law module: Theorem 2 (normal form) or Theorem 1 (strict feedback)."""
+"""The law for a generated law module: Theorem 1 or 2, Hua et al.'s reduction, or the linear baseline."""
 
 from __future__ import annotations
 
 from types import ModuleType
 
 from .law import AdaptiveLaw
+from .linear import LinearFeedbackLaw
 from .normal_form import NormalFormLaw
 from .params import ControllerParams
-from .strict_feedback import StrictFeedbackLaw
+from .strict_feedback import HuaLaw, StrictFeedbackLaw
 
 __all__ = ["law_from_module"]
 
@@ -24,4 +25,8 @@ def law_from_module(module: ModuleType, params: ControllerParams) -> AdaptiveLaw
         return NormalFormLaw.from_module(module, params)
     if module.FORM == "strict-feedback":
         return StrictFeedbackLaw(module, params)
+    if module.FORM == "hua":
+        return HuaLaw(module, params)
+    if module.FORM == "linear":
+        return LinearFeedbackLaw.from_module(module, params)
     raise ValueError(f"law module {module.__name__}: unknown FORM {module.FORM!r}")

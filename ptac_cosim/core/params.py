@@ -3,8 +3,8 @@
 Two kinds of checks (SPEC, conditions under Theorems 1 and 2):
 
 * **Hard rules** — the value makes the law meaningless (non-finite numbers, T ≤ 0, ε ≤ 0,
-  Γ not symmetric positive definite, wrong lengths, γ_ρ ≤ 0, b_lower ≤ 0 ...). Always a
-  :class:`~ptac_cosim.core.errors.ParameterError`.
+  Γ not symmetric positive definite, wrong lengths, γ_ρ < 0, b_lower ≤ 0, k_i ≤ 0 for an
+  adaptive law ...). Always a :class:`~ptac_cosim.core.errors.ParameterError`.
 * **Theorem conditions** — sufficient conditions of the theorems: k_i > n − i + 1,
   k_n > 1/(b_lower·ρ̂(0)), sgn(ρ̂(0)) = sgn(b), γ_ρ > 0. A :class:`ParameterError` as well, unless the
   caller opts out with ``check_conditions=False``, in which case a
@@ -25,8 +25,10 @@ from .gains import GainFunction, check_finite
 
 __all__ = ["ControllerParams", "FORMS"]
 
-#: Controller forms: Theorem 1 (strict feedback) and Theorem 2 (normal form).
-FORMS = ("strict-feedback", "normal")
+#: Controller forms: Theorem 1 (strict feedback), Theorem 2 (normal form), and the two comparison
+#: controllers: Hua et al.'s reduction of Theorem 1 (the paper's remark after [dVntau_mid]) and a
+#: linear state feedback u = −Σ k_i x_i (the LQR baseline; k holds the gain row K).
+FORMS = ("strict-feedback", "normal", "hua", "linear")
 
 
 def _vector(name: str, value: object) -> tuple[float, ...]:
@@ -67,7 +69,9 @@ class ControllerParams:
     ----------
     k : sequence of float
         Gains k_1..k_n. For the normal form (Theorem 2), k_1..k_{n−1} are the filter gains of
-        s_n (Lemma [lemma-s]) and k_n is the gain k of [u-normal].
+        s_n (Lemma [lemma-s]) and k_n is the gain k of [u-normal]. For the linear baseline
+        (form ``"linear"``), the state-feedback row K of u = −K x (any finite signs); every
+        adaptive form needs k_i > 0 (checked by :meth:`check_theorem`).
     theta_hat0 : sequence of float
         θ̂(0), length q (its length defines q).
     Gamma : float, sequence or matrix
@@ -125,9 +129,6 @@ class ControllerParams:
             raise ParameterError("b_lower", self.b_lower, "must be > 0 (|b(t)| ≥ b_lower > 0)")
         if self.b_sign not in (1, -1) or isinstance(self.b_sign, bool):
             raise ParameterError("b_sign", self.b_sign, "must be +1 or -1")
-        if any(ki <= 0 for ki in self.k):
-            bad = next(i for i, ki in enumerate(self.k) if ki <= 0)
-            raise ParameterError(f"k[{bad + 1}]", self.k[bad], "must be > 0")
         set_(self, "b_sign", int(self.b_sign))
         set_(self, "check_conditions", bool(self.check_conditions))
         gain = GainFunction(mode=self.mode, T=self.T, rate=self.rate, eps0=self.eps0, eps_decay=self.eps_decay)
@@ -166,13 +167,22 @@ class ControllerParams:
 
     # ------------------------------------------------------------------ theorem conditions
     def theorem_violations(self, form: str) -> list[ParameterError]:
-        """The sufficient conditions of Theorem 1 (``"strict-feedback"``) or 2 (``"normal"``)
-        that these parameters violate (empty list when all hold)."""
+        """The sufficient conditions these parameters violate (empty list when all hold).
+
+        ``"strict-feedback"`` (Theorem 1) and ``"normal"`` (Theorem 2): k_i > n − i + 1 (all
+        i, resp. i < n), γ_ρ > 0, sgn(ρ̂(0)) = sgn(b), k_n > 1/(b_lower·|ρ̂(0)|).
+        ``"hua"`` (Hua et al., Theorem 2, as the paper's remark after [dVntau_mid] restates it):
+        k_i > n − i + 1 for i < n, k_n > n and sgn(ρ̂(0)) = sgn(b); ρ̂(0) is the known 1/b.
+        ``"linear"``: none (stability of A − BK is the designer's, see
+        :mod:`ptac_cosim.baselines`).
+        """
         if form not in FORMS:
             raise ParameterError("form", form, f"must be one of {', '.join(FORMS)}")
         n = self.n
         out: list[ParameterError] = []
-        last = n if form == "strict-feedback" else n - 1
+        if form == "linear":
+            return out
+        last = {"strict-feedback": n, "normal": n - 1, "hua": n - 1}[form]
         for i in range(1, last + 1):
             if not self.k[i - 1] > n - i + 1:
                 out.append(
@@ -180,7 +190,9 @@ class ControllerParams:
                         f"k[{i}]", self.k[i - 1], f"Theorem condition k_{i} > n - {i} + 1 = {n - i + 1} violated"
                     )
                 )
-        if not self.gamma_rho > 0:
+        if form == "hua" and not self.k[-1] > n:
+            out.append(ParameterError(f"k[{n}]", self.k[-1], f"Hua et al. condition k_n > n = {n} violated"))
+        if form != "hua" and not self.gamma_rho > 0:
             out.append(ParameterError("gamma_rho", self.gamma_rho, "Theorem condition gamma_rho > 0 violated"))
         if self.rho_hat0 * self.b_sign <= 0:
             out.append(
@@ -189,7 +201,7 @@ class ControllerParams:
                 )
             )
         bound = 1.0 / (self.b_lower * abs(self.rho_hat0))
-        if not self.k[-1] > bound:
+        if form != "hua" and not self.k[-1] > bound:
             out.append(
                 ParameterError(
                     f"k[{n}]", self.k[-1], f"Theorem condition k_n > 1/(b_lower*|rho_hat0|) = {bound:.6g} violated"
@@ -203,13 +215,17 @@ class ControllerParams:
         Raises
         ------
         ParameterError
-            On a length mismatch, or on the first violated condition when
-            ``check_conditions`` is True (otherwise each violation is a ConditionWarning).
+            On a length mismatch, a gain k_i <= 0 for an adaptive form (a hard rule), or on the
+            first violated condition when ``check_conditions`` is True (otherwise each
+            violation is a ConditionWarning).
         """
         if self.n != n:
             raise ParameterError("k", self.k, f"must have n = {n} entries (one gain per state)")
         if self.q != q:
             raise ParameterError("theta_hat0", self.theta_hat0, f"must have q = {q} entries (regressor size)")
+        if form != "linear" and any(ki <= 0 for ki in self.k):
+            bad = next(i for i, ki in enumerate(self.k) if ki <= 0)
+            raise ParameterError(f"k[{bad + 1}]", self.k[bad], f"must be > 0 (form {form!r})")
         for err in self.theorem_violations(form):
             if self.check_conditions:
                 raise err

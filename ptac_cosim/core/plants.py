@@ -103,6 +103,16 @@ class PlantModel:
         """ẋ = f(t, x, u) — vectorised over trailing axes of x (shape ``(n,) + S``)."""
         raise NotImplementedError
 
+    @property
+    def nominal_theta(self) -> tuple[float, ...]:
+        """The nominal θ a designer would take from the data (the time-average of θ(t))."""
+        raise NotImplementedError
+
+    @property
+    def nominal_b(self) -> float:
+        """The nominal control gain (the time-average of b(t))."""
+        raise NotImplementedError
+
     def theta(self, t, x, branch: float | None = None) -> np.ndarray:
         """θ(t) (shape ``(q,) + S``), for tests and plots."""
         raise NotImplementedError
@@ -148,6 +158,14 @@ class Benchmark(PlantModel):
     def switch_omega(self) -> float:
         return self.w_sgn
 
+    @property
+    def nominal_theta(self) -> tuple[float, ...]:
+        return (self.theta0,)  # the cos, sin and sgn terms average to zero
+
+    @property
+    def nominal_b(self) -> float:
+        return self.b0
+
     def theta(self, t, x, branch=None):
         t = np.asarray(t, dtype=float)
         x = np.asarray(x, dtype=float)
@@ -189,6 +207,14 @@ class WingRock(PlantModel):
     @property
     def switch_omega(self) -> float:
         return self.omega
+
+    @property
+    def nominal_theta(self) -> tuple[float, ...]:
+        return (self.theta1, self.theta2)  # the wind-tunnel values; sgn(sin ωt) averages to zero
+
+    @property
+    def nominal_b(self) -> float:
+        return self.b0
 
     def theta(self, t, x=None, branch=None):
         sw = _sgn_sin(self.omega, t, branch)

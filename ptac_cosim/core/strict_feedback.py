@@ -19,7 +19,7 @@ import numpy as np
 from .law import AdaptiveLaw
 from .params import ControllerParams
 
-__all__ = ["StrictFeedbackLaw"]
+__all__ = ["StrictFeedbackLaw", "HuaLaw"]
 
 
 class StrictFeedbackLaw(AdaptiveLaw):
@@ -41,8 +41,8 @@ class StrictFeedbackLaw(AdaptiveLaw):
     form = "strict-feedback"
 
     def __init__(self, module: ModuleType, params: ControllerParams) -> None:
-        if module.FORM != "strict-feedback":
-            raise ValueError(f"law module {module.__name__} is {module.FORM!r}, not 'strict-feedback'")
+        if module.FORM != self.form:
+            raise ValueError(f"law module {module.__name__} is {module.FORM!r}, not {self.form!r}")
         super().__init__(params, int(module.N), int(module.Q))
         self.module = module
         self.mu_order = int(module.MU_ORDER)
@@ -61,3 +61,24 @@ class StrictFeedbackLaw(AdaptiveLaw):
             np.asarray(out["theta_hat_dot"], dtype=float),
             np.asarray(out["delta_hat_dot"], dtype=float),
         )
+
+
+class HuaLaw(StrictFeedbackLaw):
+    """Hua et al.'s time-invariant prescribed-time controller, the reduction of Theorem 1.
+
+    The paper's remark after [dVntau_mid]: with v_i ≡ 0 in [alpha1], [alpha2], [alpha-i] (no
+    δ̂ terms, no nonlinear damping) and the certainty-equivalence control
+
+        ū = −k_n μ z_n − Ψ,   Ψ = z_{n−1} + w_nᵀθ̂ + f_on − Ψ_θ   (k_n > n),
+
+    the Theorem 1 design reduces to [Hua et al., Theorem 2], which assumes θ constant and b
+    known. The law module comes from the same synthesis (spec form ``"hua"``); here u = ρ̂(0) ū
+    with ρ̂(0) = 1/b the known gain's inverse, γ_ρ = 0, and δ̂ unused (δ̂̇ = 0).
+
+    Notes
+    -----
+    ``gain`` (the K output) is k_n μ, the part of the feedback the step-size rules scale with.
+    """
+
+    form = "hua"
+    adapts_rho = False

@@ -20,6 +20,12 @@ where Ψ_i is the step-i analogue of [Psi], Ψ_1 = w_1ᵀθ̂ and, for i >= 2,
 
 Expanding −Ψ_i in α_i gives SPEC's α_i term by term. Time enters only through μ^(j) and
 ε^(j) (leaves ``mu<j>``, ``eps<j>``); D_t is the graph's time derivation.
+
+Hua et al.'s reduction (spec form ``"hua"``; the paper's remark after [dVntau_mid]) is the
+same derivation with the robust redesign switched off — v_i ≡ 0, i.e. no δ̂ term in α_i and
+Ψ_δ,i = 0 — and the certainty-equivalence control of the remark in place of [K]:
+
+    α_i = −k_i μ z_i − Ψ_i,   ū = −k_n μ z_n − Ψ,   δ̂̇ = 0      (gain output: k_n μ)
 """
 
 from __future__ import annotations
@@ -90,7 +96,8 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     Parameters
     ----------
     spec : ControllerSpec
-        A spec of form ``"strict-feedback"``.
+        A spec of form ``"strict-feedback"`` (Theorem 1) or ``"hua"`` (its reduction to Hua
+        et al.'s controller).
 
     Returns
     -------
@@ -100,7 +107,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     Raises
     ------
     ParameterError
-        If ``spec.form`` is not ``"strict-feedback"``.
+        If ``spec.form`` is neither.
 
     Notes
     -----
@@ -110,8 +117,9 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     forward-mode derivatives over the graph (:meth:`Graph.diff`), never ``sympy.diff`` of an
     expanded α.
     """
-    if spec.form != "strict-feedback":
-        raise ParameterError("form", spec.form, "Theorem 1 synthesis needs 'strict-feedback'")
+    if spec.form not in ("strict-feedback", "hua"):
+        raise ParameterError("form", spec.form, "Theorem 1 synthesis needs 'strict-feedback' or 'hua'")
+    robust = spec.form == "strict-feedback"  # False: v_i ≡ 0 (Hua et al.)
     n, q = spec.n, spec.q
     g = Graph()
     x = _state_leaves(g, n)
@@ -122,6 +130,10 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     k = [g.parameter(f"k{i}") for i in range(1, n + 1)]
     gamma = [[g.parameter(f"G_{a}_{b}") for b in range(1, q + 1)] for a in range(1, q + 1)]
     gd = g.parameter("gamma_delta")
+    if not robust:  # v_i ≡ 0: δ̂ and γ_δ enter nowhere (the leaves stay, unread, for one signature)
+        dh_law, gd_law = sympy.Integer(0), sympy.Integer(0)
+    else:
+        dh_law, gd_law = dh, gd
     phi = _regressors(g, spec)
     mu0, eps0 = mu[0], eps[0]
 
@@ -158,21 +170,28 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
             psi_theta = g.bilinear(d_th, gamma, tau_theta) + sympy.Add(
                 *(z[j - 1] * g.bilinear(d_alpha_dth[j - 2], gamma, w_i) for j in earlier)
             )
-            psi_delta = gd * d_dh * tau_delta + gd * ratio * sympy.Add(*(d_alpha_dh[j - 2] * z[j - 1] for j in earlier))
+            psi_delta = gd_law * d_dh * tau_delta + gd_law * ratio * sympy.Add(
+                *(d_alpha_dh[j - 2] * z[j - 1] for j in earlier)
+            )
             psi = g.intern(z[i - 2] + psi + f_o - psi_theta - psi_delta)
         if i < n:
-            alpha.append(g.intern(-k[i - 1] * mu0 * z_i - dh * ratio - psi))
+            alpha.append(g.intern(-k[i - 1] * mu0 * z_i - dh_law * ratio - psi))
 
     z_n = z[-1]
-    gain = g.intern(k[n - 1] * mu0 + dh * s_i / n_i + psi**2 / sympy.sqrt(z_n**2 * psi**2 + eps0**2))
+    if robust:
+        gain = g.intern(k[n - 1] * mu0 + dh * s_i / n_i + psi**2 / sympy.sqrt(z_n**2 * psi**2 + eps0**2))
+        ubar = g.intern(-gain * z_n)
+    else:  # the remark's certainty-equivalence control
+        gain = g.intern(k[n - 1] * mu0)
+        ubar = g.intern(-gain * z_n - psi)
     outputs: dict[str, Any] = {
         "z": z,
         "alpha": alpha,
         "Psi": psi,
         "gain": gain,
-        "ubar": g.intern(-gain * z_n),
+        "ubar": ubar,
         "theta_hat_dot": [g.dot(gamma[a], tau_theta) for a in range(q)],
-        "delta_hat_dot": g.intern(gd * tau_delta),
+        "delta_hat_dot": g.intern(gd_law * tau_delta),
         "w": w,
     }
     leaves: dict[str, Any] = {

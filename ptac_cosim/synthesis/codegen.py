@@ -76,6 +76,11 @@ evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
     delta_hat_dot = gamma_delta sum_i z_i^2 w_i'w_i / N_i, w (N, Q, ...).
 """
 
+_HUA_DOC = """
+This is Hua et al.'s reduction (the paper's remark after [dVntau_mid]): v_i = 0, so no
+delta_hat term anywhere and delta_hat_dot = 0; gain = k_N mu and ubar = -k_N mu z_N - Psi.
+"""
+
 _HELPERS = """
 
 def _array(name, value, lead):
@@ -214,8 +219,9 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
     ----------
     spec : ControllerSpec
         ``"strict-feedback"`` specs get ``regressors`` and the Theorem 1 ``evaluate``;
-        ``"normal"`` specs get ``regressors`` only (the Theorem 2 law [u-normal] is evaluated
-        generically elsewhere).
+        ``"hua"`` specs the same with Hua et al.'s reduction of it (v_i ≡ 0, certainty-
+        equivalence ū); ``"normal"`` and ``"linear"`` specs get ``regressors`` only (the
+        Theorem 2 law [u-normal] and the linear baseline are evaluated generically elsewhere).
 
     Returns
     -------
@@ -238,7 +244,7 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
     functions = _regressors_function(phi_law, phi_body)
     assignments, nodes = len(phi_body.lines), len(phi_law.graph)
     mu_order = 0
-    strict = spec.form == "strict-feedback"
+    strict = spec.form in ("strict-feedback", "hua")
     if strict:
         law = strict_feedback_graph(spec)
         body = _body(law)
@@ -246,15 +252,21 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
         functions += ["", "", *_evaluate_function(law, body, mu_order)]
         assignments += len(body.lines)
         nodes += len(law.graph)
+    title, section = {
+        "strict-feedback": ("Theorem 1 strict-feedback law", "Theorem 1 — strict feedback"),
+        "hua": ("Hua et al.'s reduction of the Theorem 1 law", "Reduction"),
+        "normal": ("Theorem 2 normal-form regressors", "Theorem 2 — normal form"),
+        "linear": ("regressors of the linear baseline's design model", "Reduction"),
+    }[spec.form]
     doc = _DOC.format(
-        title="Theorem 1 strict-feedback law" if strict else "Theorem 2 normal-form regressors",
-        section="Theorem 1 — strict feedback" if strict else "Theorem 2 — normal form",
+        title=title,
+        section=section,
         version=SYNTHESIS_VERSION,
         form=spec.form,
         n=spec.n,
         q=spec.q,
         phi="\n".join(f"    phi_{i + 1} = ({', '.join(row)},)" for i, row in enumerate(spec.canonical_phi)),
-        api=_EVALUATE_DOC if strict else "",
+        api=(_EVALUATE_DOC + _HUA_DOC if spec.form == "hua" else _EVALUATE_DOC) if strict else "",
     )
     header = [
         doc,

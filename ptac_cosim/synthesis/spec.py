@@ -1,8 +1,11 @@
 """Controller specification: form, order and regressors (sympy-free).
 
 A :class:`ControllerSpec` says which law to synthesise: Theorem 1 (``"strict-feedback"``,
-backstepping with two tuning functions) or Theorem 2 (``"normal"``, filter variable s), the
-order n, and the regressors φ_1..φ_n as expression strings. Construction validates every
+backstepping with two tuning functions), Theorem 2 (``"normal"``, filter variable s), or one
+of the comparison controllers — Hua et al.'s reduction of Theorem 1 (``"hua"``, the paper's
+remark after [dVntau_mid]) and the linear baseline (``"linear"``, u = −K x designed on the
+linearisation of the regressor model) — the order n, and the regressors φ_1..φ_n as
+expression strings. Construction validates every
 expression against the whitelist (on the AST, see :mod:`ptac_cosim.synthesis.syntax`) and the
 index structure, without importing sympy.
 """
@@ -41,7 +44,7 @@ SYNTHESIS_VERSION = f"1+{_source_digest()}"
 """Version of the synthesis algorithm and of the generated module layout; part of every
 spec hash, so bumping it invalidates cached law modules."""
 
-FORMS = ("strict-feedback", "normal")
+FORMS = ("strict-feedback", "normal", "hua", "linear")
 """Admitted values of :attr:`ControllerSpec.form`."""
 
 _DICT_KEYS = frozenset({"form", "n", "phi", "phi_n", "name"})
@@ -65,7 +68,10 @@ class ControllerSpec:
     Parameters
     ----------
     form : str
-        ``"strict-feedback"`` (Theorem 1, TABLE I) or ``"normal"`` (Theorem 2, [u-normal]).
+        ``"strict-feedback"`` (Theorem 1, TABLE I), ``"normal"`` (Theorem 2, [u-normal]),
+        ``"hua"`` (Theorem 1 with v_i ≡ 0 and the certainty-equivalence ū of the remark after
+        [dVntau_mid]: Hua et al.'s controller, for b known) or ``"linear"`` (a fixed state
+        feedback; φ serves as the design model, linearised at the origin).
     n : int
         System order, >= 1.
     phi : tuple of tuple of str
@@ -172,9 +178,9 @@ class ControllerSpec:
         Parameters
         ----------
         d : mapping
-            ``{"form": ..., "n": ..., "phi": [[...], ...], "name": ...}``; for the normal
-            form also the shorthand ``{"form": "normal", "n": 2, "phi_n": ["x1", "x2"]}``,
-            which fills φ_1..φ_{n-1} with zeros. ``name`` is optional.
+            ``{"form": ..., "n": ..., "phi": [[...], ...], "name": ...}``; also the shorthand
+            ``{"form": "normal", "n": 2, "phi_n": ["x1", "x2"]}`` (any form), which fills
+            φ_1..φ_{n-1} with zeros. ``name`` is optional.
 
         Raises
         ------
@@ -194,8 +200,6 @@ class ControllerSpec:
         if "phi_n" in d:
             if "phi" in d:
                 raise ParameterError("phi_n", d["phi_n"], "give either phi or phi_n, not both")
-            if form != "normal":
-                raise ParameterError("phi_n", d["phi_n"], "is a shorthand of form 'normal' only")
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                 raise ParameterError("n", n, "must be an int >= 1 (the system order)")
             last = _as_entry(n - 1, d["phi_n"])
