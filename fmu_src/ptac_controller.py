@@ -53,8 +53,16 @@ _base = importlib.import_module(_CFG["base"])
 _core = importlib.import_module(_CFG["core"])  # imports every core module at once
 
 #: FMU-only parameters (not part of ControllerParams) and their defaults.
-STEP_DEFAULTS = {"dtau": 0.05, "h_max": 0.05, "gain_factor": 0.5, "substeps": 1}
+STEP_DEFAULTS = {
+    "dtau": 0.05,
+    "h_max": 0.05,
+    "gain_factor": 0.5,
+    "substeps": 1,
+    "fixed_step_guard": True,
+    "guard_dtau": _core.stepping.GUARD_DTAU,
+}
 INTEGER_PARAMS = ("b_sign", "substeps")
+BOOLEAN_PARAMS = ("check_conditions", "fixed_step_guard")
 
 
 class PtacController(_base.SafeSlave):
@@ -99,6 +107,8 @@ class PtacController(_base.SafeSlave):
         self._time = 0.0
         self._est = self._initial_estimates()
         self._law = None
+        self._steps = (None, None)  # the last two communication steps (h_prev, h_last)
+        self._guard_t = None  # when the fixed-step guard ended the prescribed-time phase
         self._version = 0
         self._cache_key = None
         self._cache = None
@@ -109,7 +119,7 @@ class PtacController(_base.SafeSlave):
                 if name == "mode"
                 else Integer
                 if name in INTEGER_PARAMS
-                else (Boolean if name == "check_conditions" else Real)
+                else (Boolean if name in BOOLEAN_PARAMS else Real)
             )
             self.register_variable(
                 kind(
@@ -183,7 +193,7 @@ class PtacController(_base.SafeSlave):
 
     def _check_step_params(self):
         p = self._p
-        for name in ("dtau", "h_max", "gain_factor"):
+        for name in ("dtau", "h_max", "gain_factor", "guard_dtau"):
             v = float(p[name])
             if not (math.isfinite(v) and v > 0):
                 raise _core.errors.ParameterError(name, p[name], "must be finite and > 0")
@@ -210,12 +220,32 @@ class PtacController(_base.SafeSlave):
         for w in caught:  # violated theorem conditions with check_conditions = false
             self.warning(f"{w.category.__name__}: {w.message}")
         self._est = self._initial_estimates()
+        self._steps, self._guard_t = (None, None), None
 
     def _x_error(self):
         for i, v in enumerate(self._x):
             if not math.isfinite(v):
                 return f"x{i + 1} = {v!r}: input must be finite"
         return ""
+
+    def _guard(self):
+        """End the prescribed-time phase early if a fixed step would now be too large (once)."""
+        p = self._p
+        if self._guard_t is not None or not p["fixed_step_guard"] or self._law.params.mode != "prescribed":
+            return
+        h_prev, h_last = self._steps
+        T, t = self._law.params.T, self._time
+        if _core.stepping.fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=float(p["guard_dtau"])):
+            self._guard_t = t
+            self._version += 1
+            residual = math.sqrt(sum(v * v for v in self._x))
+            dtau = math.inf if h_last >= T - t else -math.log1p(-h_last / (T - t))
+            self.warning(
+                f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
+                f"is {dtau:.3g} in tau, above guard_dtau = {p['guard_dtau']!r}: the prescribed-time phase ends "
+                f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
+                "(set fixed_step_guard = false to run on)"
+            )
 
     def _evaluate(self):
         """(LawOutput, h_next) at the current time and inputs, cached until either changes."""
@@ -247,6 +277,9 @@ class PtacController(_base.SafeSlave):
         if bad:
             self.error(f"getReal({name}): {bad} (refused, reads 0)")
             return 0.0
+        self._guard()
+        if self._guard_t is not None:  # the phase was ended early: the law is off, as after T
+            return float(self._p["h_max"]) if name == "h_next" else 0.0
         out, h_next = self._evaluate()
         value = {"u": out.u, "mu": out.mu, "gain": out.gain, "h_next": h_next}.get(name)
         if value is None:
@@ -262,6 +295,12 @@ class PtacController(_base.SafeSlave):
         if bad:
             self.error(f"doStep refused: {bad}")
             return False
+        self._guard()
+        self._steps = (self._steps[1], float(step_size))
+        if self._guard_t is not None:  # estimators frozen
+            self._time = float(current_time) + float(step_size)
+            self._version += 1
+            return True
         est = _core.stepping.estimator_step(
             self._law,
             float(current_time),
@@ -285,6 +324,8 @@ class PtacController(_base.SafeSlave):
             "x": list(self._x),
             "time": self._time,
             "est": list(self._est),
+            "steps": list(self._steps),
+            "guard_t": self._guard_t,
             "initialized": self._initialized,
             "refused": self._refused,
         }
@@ -298,6 +339,8 @@ class PtacController(_base.SafeSlave):
         if len(x) != self._n or len(est) != self._q + 2:
             raise ValueError("the state's sizes are not this FMU's")
         time, initialized, refused = float(state["time"]), bool(state["initialized"]), str(state["refused"])
+        steps = tuple(None if h is None else float(h) for h in state["steps"])
+        guard_t = None if state["guard_t"] is None else float(state["guard_t"])
         old, self._p = self._p, p
         try:
             law = self._build_law() if initialized and not refused else None
@@ -305,6 +348,7 @@ class PtacController(_base.SafeSlave):
             self._p = old
             raise
         self._law, self._x, self._est, self._time = law, x, est, time
+        self._steps, self._guard_t = steps, guard_t
         self._initialized, self._refused = initialized, refused
         self._version += 1
         self._cache_key = None

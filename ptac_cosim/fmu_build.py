@@ -68,6 +68,10 @@ PARAM_DOCS = {
     "h_max": "largest recommended step h_next (also after T)",
     "gain_factor": "c of the gain rule h_next <= c / gain",
     "substeps": "minimum RK4 sub-steps of the estimators per communication step",
+    "fixed_step_guard": "end the prescribed-time phase early (u = 0, estimators frozen) when a constant "
+    "communication step gets too large for the sampled loop near T",
+    "guard_dtau": "the guard's limit: the next step (taken equal to the last two) may cover at most "
+    "1 - exp(-guard_dtau) of the remaining time T - t",
 }
 
 

@@ -316,7 +316,9 @@ def test_direct_feedthrough(open_fmu, scenario):
 
 # ---------------------------------------------------------------------------- 8: non-stop
 def test_non_stop_after_T(open_fmu):
-    ctrl = open_fmu("WingRockController", start={"h_max": 0.02})
+    # four equal steps to T: the fixed-step guard would end the phase at T/2 (its own tests:
+    # tests/test_fixed_step_guard.py); here the law itself must switch off at T
+    ctrl = open_fmu("WingRockController", start={"h_max": 0.02, "fixed_step_guard": False})
     T = 0.5
     h = 0.125  # binary-exact grid: t_k = k h, with t_4 = T exactly
     prev = None

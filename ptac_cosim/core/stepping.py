@@ -12,6 +12,10 @@
 * :func:`recommended_step` — the controller's ``h_next``: the τ-uniform rule
   h = (T − t)(1 − e^{−Δτ}) capped by the gain rule h ≤ c / K (K the total feedback gain,
   so that the sampled loop's fastest mode, about K·b·ρ̂ ≈ K, is resolved) and by h_max.
+* :func:`fixed_step_guard_trips` — the guard for importers that only offer a fixed
+  communication step: near T such a step covers an ever larger share of the remaining time
+  and the sampled loop loses stability; the guard says when to end the prescribed-time phase
+  early (u = 0, estimators frozen) instead.
 
 numpy-only at import; :func:`plant_step` imports scipy when first called.
 """
@@ -25,10 +29,12 @@ import numpy as np
 from .law import AdaptiveLaw
 from .plants import PlantModel
 
-__all__ = ["plant_step", "estimator_step", "recommended_step", "TAU_CAP"]
+__all__ = ["plant_step", "estimator_step", "recommended_step", "fixed_step_guard_trips", "TAU_CAP", "GUARD_DTAU"]
 
 #: How far into the remaining interval (in τ) a step that reaches T integrates the estimators.
 TAU_CAP = 6.0
+#: Default Δτ limit of the fixed-step guard (see :func:`fixed_step_guard_trips`).
+GUARD_DTAU = 0.3
 
 
 def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *, rtol: float = 1e-12) -> np.ndarray:
@@ -153,3 +159,48 @@ def recommended_step(
     if gain_value > 0 and math.isfinite(gain_value):
         h = min(h, gain_factor / gain_value)
     return h
+
+
+def fixed_step_guard_trips(
+    t: float,
+    T: float,
+    h_last: float | None,
+    h_prev: float | None,
+    *,
+    dtau_limit: float = GUARD_DTAU,
+    rel_tol: float = 1e-9,
+) -> bool:
+    """Whether a fixed-step importer's next step would be too large for the sampled loop at t.
+
+    The controller cannot see the importer's schedule, only the steps it is called with. When
+    the last two were equal (``h_last`` = ``h_prev`` within ``rel_tol``), it takes the next one
+    to be the same, and that step, measured in τ = ln T − ln(T − t), is
+
+        Δτ_next = −ln(1 − h_last / (T − t))     (∞ once h_last ≥ T − t).
+
+    The guard trips when Δτ_next > ``dtau_limit``, i.e. when h_last > (T − t)(1 − e^{−Δτ_limit}).
+    The loop gain grows like k μ = k/(T − t), so a fixed step h has h·k μ → ∞ approaching T.
+    τ-uniform, hinted or any other shrinking schedule never has two equal steps near T, so it
+    never trips the guard.
+
+    Parameters
+    ----------
+    t : float
+        The time the next step starts at.
+    T : float
+        The prescribed time.
+    h_last, h_prev : float or None
+        The last two communication steps (None before there are two).
+    dtau_limit : float
+        Largest admitted Δτ of the next step (> 0).
+
+    Returns
+    -------
+    bool
+        True if the prescribed-time phase should end now (only for t < T).
+    """
+    if h_last is None or h_prev is None or not t < T or h_last <= 0:
+        return False
+    if abs(h_last - h_prev) > rel_tol * max(h_last, h_prev):
+        return False
+    return h_last > (T - t) * -math.expm1(-dtau_limit)

@@ -1,0 +1,86 @@
+"""The controller FMU in a fixed-step importer: residual at T and max|u|, guard on and off.
+
+A tool that only offers a constant communication step h runs the controller FMU with that h
+up to T. The controller's fixed-step guard ends the prescribed-time phase early (u = 0,
+estimators frozen) once the next step would cover more than 1 − e^{−guard_dtau} of the
+remaining time. This script co-simulates both paper examples with h = T/100, T/1000, T/10000,
+with the guard on (default guard_dtau) and off, and prints a Markdown table: where the guard
+ended the phase, ‖x‖ at T (the last point before T and at T), max|u| before T, and the run's
+status.
+
+    python benchmarks/fixed_step_guard.py [--divisions 100,1000,10000] [--fmu-dir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ptac_cosim.cosim import CONTROLLER, default_record, scenario_system
+from ptac_cosim.scenario import load_scenario
+from ptac_cosim.schedules import make_schedule
+
+
+def run_fixed(name: str, division: int, guard: bool, fmu_dir: Path, guard_dtau: float | None = None) -> dict:
+    scn = load_scenario(name)
+    T = scn.params.T
+    system = scenario_system(scn, fmu_dir=fmu_dir)
+    system.start_values[CONTROLLER]["fixed_step_guard"] = guard
+    if guard_dtau is not None:
+        system.start_values[CONTROLLER]["guard_dtau"] = guard_dtau
+    h = T / division
+    sched = make_schedule("fixed", T=T, delta=scn.delta, dtau=0.1, h_max=h, h=h, prescribed=True)
+    t0 = time.perf_counter()
+    res = system.run(sched, stop_time=scn.stop_time, record=default_record(system))
+    wall = time.perf_counter() - t0
+    d = res.data
+    states = [c.input for c in system.connections if c.target == CONTROLLER]
+    x = np.column_stack([d[f"{CONTROLLER}.{s}"] if f"{CONTROLLER}.{s}" in d.dtype.names else d[s] for s in states])
+    norm = np.linalg.norm(x, axis=1)
+    t = d["time"]
+    u = d["u"] if "u" in d.dtype.names else d[f"{CONTROLLER}.u"]
+    before = t < T
+    at_T = np.flatnonzero(np.isclose(t, T, rtol=1e-12, atol=0))
+    msgs = [r.message for r in res.logs.get(CONTROLLER, []) if "fixed-step guard" in r.message]
+    tripped = float(msgs[0].split("t = ")[1].split(" ")[0]) if msgs else math.nan
+    return {
+        "status": res.status,
+        "guard_t": tripped,
+        "x_T": float(norm[at_T[0]]) if at_T.size else math.nan,
+        "x_before": float(norm[before][-1]),
+        "max_u": float(np.max(np.abs(u[before]))) if np.all(np.isfinite(u[before])) else math.inf,
+        "x0": float(norm[0]),
+        "steps": res.steps,
+        "wall": wall,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--divisions", default="100,1000,10000")
+    ap.add_argument("--examples", default="wing-rock,benchmark")
+    ap.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"))
+    args = ap.parse_args()
+    print("| example | h | guard | ended at t | ‖x(T)‖/‖x(0)‖ | max\\|u\\| before T | status | steps | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in args.examples.split(","):
+        T = load_scenario(name).params.T
+        for division in (int(v) for v in args.divisions.split(",")):
+            for guard in (True, False):
+                r = run_fixed(name, division, guard, args.fmu_dir)
+                ended = f"{r['guard_t']:.6g}" if math.isfinite(r["guard_t"]) else "—"
+                xt = r["x_T"] if math.isfinite(r["x_T"]) else r["x_before"]
+                print(
+                    f"| {name} | T/{division} | {'on' if guard else 'off'} | {ended} | {xt / r['x0']:.3e} | "
+                    f"{r['max_u']:.4g} | {r['status']} | {r['steps']} | {r['wall']:.1f} |",
+                    flush=True,
+                )
+            del T
+
+
+if __name__ == "__main__":
+    main()
