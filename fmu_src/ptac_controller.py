@@ -251,7 +251,7 @@ class PtacController(_base.SafeSlave):
         """(LawOutput, h_next) at the current time and inputs, cached until either changes."""
         key = (self._version, self._time)
         if self._cache_key != key:
-            out = self._law.evaluate(self._time, np.array(self._x), np.array(self._est))
+            out = self._law.evaluate_point(self._time, self._x, self._est)
             h_next = _core.stepping.recommended_step(
                 self._law,
                 self._time,

@@ -457,7 +457,7 @@ def test_generated_code_imports_only_numpy_and_runs_without_sympy(cache_dir: Pat
     for path in paths:
         tree = ast.parse(Path(path).read_text())
         imports = [a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names]
-        assert imports == ["numpy"], (path, imports)
+        assert imports == ["math", "numpy"], (path, imports)  # the standard library math and numpy only
         assert not any(isinstance(node, ast.ImportFrom) for node in ast.walk(tree)), path
     script = textwrap.dedent(
         """

@@ -145,6 +145,43 @@ class GainFunction:
             out[1:] = 0.0
         return out
 
+    def mu_point(self, t: float, order: int) -> list[float]:
+        """:meth:`mu_derivatives` at one time, as Python floats (the FMUs' fast path)."""
+        if self.mode == "prescribed":
+            mu = 1.0 / (self.T - t)
+            out, fact, power = [], 1.0, mu
+            for j in range(order + 1):
+                out.append(fact * power)
+                fact *= j + 1
+                power *= mu
+            return out
+        if self.mode == "exponential":
+            mu = math.exp(self.rate * t)
+            return [self.rate**j * mu for j in range(order + 1)]
+        if self.mode == "super-exponential":
+            # μ^(j) = P_j(g)·μ with g = e^{ct}, P_0 = 1, P_{j+1}(g) = c·g·(P_j'(g) + P_j(g))
+            c = self.rate
+            g = math.exp(c * t)
+            mu = math.exp(g)
+            poly = [1.0]  # coefficients of P_j in powers of g
+            out = []
+            for _ in range(order + 1):
+                value = 0.0
+                for coeff in reversed(poly):
+                    value = value * g + coeff
+                out.append(value * mu)
+                deriv = [i * a for i, a in enumerate(poly)][1:]
+                summed = [a + (deriv[i] if i < len(deriv) else 0.0) for i, a in enumerate(poly)]
+                poly = [0.0] + [c * a for a in summed]
+            return out
+        return [1.0] + [0.0] * order
+
+    def eps_point(self, t: float, order: int) -> list[float]:
+        """:meth:`eps_derivatives` at one time, as Python floats."""
+        eps = self.eps0 * math.exp(-self.eps_decay * t)
+        lam = -self.eps_decay
+        return [lam**j * eps for j in range(order + 1)]
+
     def mu(self, t: np.ndarray | float) -> np.ndarray:
         """μ(t)."""
         return self.mu_derivatives(t, 0)[0]

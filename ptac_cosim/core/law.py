@@ -20,13 +20,14 @@ This module is numpy-only: it is bundled into the controller FMU.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import ParameterError
 from .params import ControllerParams
 
-__all__ = ["AdaptiveLaw", "LawOutput"]
+__all__ = ["AdaptiveLaw", "LawOutput", "PointOutput"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,18 @@ class LawOutput:
     diag: np.ndarray
     est_dot: np.ndarray
     active: np.ndarray
+
+
+class PointOutput(NamedTuple):
+    """:class:`LawOutput` at one point, in Python floats (:meth:`AdaptiveLaw.evaluate_point`)."""
+
+    u: float
+    ubar: float
+    gain: float
+    mu: float
+    diag: list[float]
+    est_dot: list[float]
+    active: bool
 
 
 class AdaptiveLaw:
@@ -92,6 +105,8 @@ class AdaptiveLaw:
         self.q = q
         self._gamma = params.gamma_matrix
         self._k = np.asarray(params.k, dtype=float)
+        self._k_list = [float(v) for v in params.k]
+        self._gamma_list = [[float(v) for v in row] for row in self._gamma]
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -146,6 +161,56 @@ class AdaptiveLaw:
             est_dot=np.where(active, est_dot, zero),
             active=active,
         )
+
+    def _evaluate_point(
+        self, x: list[float], theta_hat: list[float], delta_hat: float, mu: list[float], eps: list[float]
+    ) -> tuple[float, float, list[float], list[float], float]:
+        """:meth:`_evaluate` at one point in Python floats; this default goes through it.
+
+        Subclasses with a float implementation override it; it may raise ArithmeticError or
+        ValueError (overflow, a domain error), and :meth:`evaluate_point` then falls back.
+        """
+        ubar, gain, diag, theta_dot, delta_dot = self._evaluate(
+            np.asarray(x, dtype=float),
+            np.asarray(theta_hat, dtype=float),
+            np.asarray(delta_hat, dtype=float),
+            np.asarray(mu, dtype=float),
+            np.asarray(eps, dtype=float),
+        )
+        return float(ubar), float(gain), [float(v) for v in diag], [float(v) for v in theta_dot], float(delta_dot)
+
+    def evaluate_point(self, t: float, x, est) -> PointOutput:
+        """:meth:`evaluate` at one point (floats, sequences of floats), in Python floats.
+
+        The same values as :meth:`evaluate` to rounding; an order of magnitude faster for one
+        point — what the controller FMU and the estimator integrator evaluate. Non-finite
+        intermediate values (where a float path would raise) give what :meth:`evaluate` gives.
+        """
+        p = self.params
+        t = float(t)
+        q = self.q
+        if not t < p.gain.horizon:
+            return PointOutput(0.0, 0.0, 0.0, 0.0, [0.0] * len(self.diagnostic_names), [0.0] * (q + 2), False)
+        x = [float(v) for v in x]
+        est = [float(v) for v in est]
+        theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
+        try:
+            mu = p.gain.mu_point(t, self.mu_order)
+            eps = p.gain.eps_point(t, self.mu_order)
+            ubar, gain, diag, theta_dot, delta_dot = self._evaluate_point(x, theta_hat, delta_hat, mu, eps)
+        except (ArithmeticError, ValueError):
+            out = self.evaluate(t, np.asarray(x), np.asarray(est))
+            return PointOutput(
+                float(out.u),
+                float(out.ubar),
+                float(out.gain),
+                float(out.mu),
+                [float(v) for v in out.diag],
+                [float(v) for v in out.est_dot],
+                bool(out.active),
+            )
+        rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
+        return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True)
 
     def control(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
         """u(t, x, est) ([new controller])."""

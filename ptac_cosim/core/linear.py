@@ -60,3 +60,7 @@ class LinearFeedbackLaw(AdaptiveLaw):
         v = np.tensordot(self._k, x, axes=(0, 0))
         zero = np.zeros_like(v)
         return -v, np.full_like(v, self._norm), v[None], np.zeros_like(theta_hat), zero
+
+    def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        v = sum(k * xi for k, xi in zip(self._k_list, x, strict=True))
+        return -v, self._norm, [v], [0.0] * len(theta_hat), 0.0

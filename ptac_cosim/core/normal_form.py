@@ -20,6 +20,7 @@ This module is numpy-only: it is bundled into the controller FMU.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from types import ModuleType
 
@@ -103,6 +104,21 @@ class FilterCoefficients:
             out = out + term
         return out
 
+    @staticmethod
+    def _eval_point(p: Poly, mu: list[float]) -> float:
+        out = 0.0
+        for m, c in p.items():
+            term = c
+            for j, e in enumerate(m):
+                if e:
+                    term *= mu[j] ** e
+            out += term
+        return out
+
+    def evaluate_point(self, mu: list[float]) -> tuple[list[float], list[float]]:
+        """:meth:`evaluate` at one time, in Python floats (``mu`` = [μ, μ̇, ...])."""
+        return [self._eval_point(p, mu) for p in self.c], [self._eval_point(p, mu) for p in self.cdot]
+
     def evaluate(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """c_j and ċ_j at μ^(0..order), each of shape ``(n,) + mu.shape[1:]``."""
         mu = np.asarray(mu, dtype=float)
@@ -137,9 +153,11 @@ class NormalFormLaw(AdaptiveLaw):
         *,
         n: int,
         q: int,
+        regressor_point: Callable[[list[float]], list[float]] | None = None,
     ) -> None:
         super().__init__(params, n, q)
         self.regressor = regressor
+        self.regressor_point = regressor_point
         self.filter = FilterCoefficients(self._k[:-1])
         self.mu_order = self.filter.order
 
@@ -153,7 +171,9 @@ class NormalFormLaw(AdaptiveLaw):
         def phi_n(x: np.ndarray) -> np.ndarray:
             return np.asarray(module.regressors(x), dtype=float)[n - 1]
 
-        return cls(phi_n, params, n=n, q=int(module.Q))
+        point = getattr(module, "regressors_point", None)
+        phi_n_point = None if point is None else (lambda x: point(x)[n - 1])
+        return cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -175,3 +195,21 @@ class NormalFormLaw(AdaptiveLaw):
         theta_dot = np.einsum("ab,b...->a...", self._gamma, phi) * s
         delta_dot = self.params.gamma_delta * s * s * ff / n_phi
         return ubar, gain, s[None], theta_dot, delta_dot
+
+    def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        if self.regressor_point is None:
+            return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
+        n = self.n
+        c, cdot = self.filter.evaluate_point(mu)
+        s = sum(cj * xj for cj, xj in zip(c, x, strict=True))
+        psi0 = sum(cj * xj for cj, xj in zip(cdot, x, strict=True)) + sum(c[j] * x[j + 1] for j in range(n - 1))
+        phi = [float(v) for v in self.regressor_point(x)]
+        ff = sum(v * v for v in phi)
+        psi = psi0 + sum(v * th for v, th in zip(phi, theta_hat, strict=True))
+        e = eps[0]
+        n_phi = math.sqrt(s * s * ff + e * e)
+        gain = self._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(s * s * psi * psi + e * e)
+        ubar = -gain * s
+        theta_dot = [sum(g * v for g, v in zip(row, phi, strict=True)) * s for row in self._gamma_list]
+        delta_dot = self.params.gamma_delta * s * s * ff / n_phi
+        return ubar, gain, [s], theta_dot, delta_dot

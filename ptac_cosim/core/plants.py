@@ -49,6 +49,13 @@ def _sgn_sin(omega: float, t: np.ndarray | float, branch: float | None) -> np.nd
     return np.sign(np.sin(omega * np.asarray(t, dtype=float))) if branch is None else np.asarray(branch, float)
 
 
+def _sgn_point(omega: float, t: float, branch: float | None) -> float:
+    if branch is not None:
+        return float(branch)
+    v = math.sin(omega * t)
+    return float((v > 0) - (v < 0))
+
+
 def _switches(omega: float, t0: float, t1: float) -> np.ndarray:
     """Instants mπ/ω strictly inside (t0, t1)."""
     if omega == 0 or t1 <= t0:
@@ -102,6 +109,13 @@ class PlantModel:
     def dynamics(self, t, x, u, branch: float | None = None) -> np.ndarray:
         """ẋ = f(t, x, u) — vectorised over trailing axes of x (shape ``(n,) + S``)."""
         raise NotImplementedError
+
+    def dynamics_point(self, t: float, x, u: float, branch: float | None = None) -> list[float]:
+        """:meth:`dynamics` at one point, in Python floats (what the plant FMUs integrate).
+
+        This default goes through :meth:`dynamics`; the paper's plants override it.
+        """
+        return [float(v) for v in self.dynamics(t, np.asarray(x, dtype=float), u, branch)]
 
     @property
     def nominal_theta(self) -> tuple[float, ...]:
@@ -186,6 +200,17 @@ class Benchmark(PlantModel):
         bu = self.b(t, branch) * np.asarray(u, dtype=float)
         return np.stack(np.broadcast_arrays(x[1] + th * x[0], x[2], bu))
 
+    def dynamics_point(self, t, x, u, branch=None):
+        x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
+        sgn = _sgn_point(self.w_sgn, t, branch)
+        th = (
+            self.theta0
+            + self.a_cos * math.cos(self.w_cos * x1 * t)
+            + self.a_sin * math.sin(x3 * x3 * t)
+            + self.a_sgn * sgn
+        )
+        return [x2 + th * x1, x3, (self.b0 + self.b_amp * math.cos(self.b_omega * t)) * u]
+
 
 @dataclass(frozen=True)
 class WingRock(PlantModel):
@@ -230,6 +255,13 @@ class WingRock(PlantModel):
         th = self.theta(t, x, branch)
         bu = self.b(t, branch) * np.asarray(u, dtype=float)
         return np.stack(np.broadcast_arrays(x[1], bu + th[0] * x[0] + th[1] * x[1]))
+
+    def dynamics_point(self, t, x, u, branch=None):
+        x1, x2 = float(x[0]), float(x[1])
+        sgn = _sgn_point(self.omega, t, branch)
+        scale = 1.0 + self.a_theta * sgn
+        b = self.b0 + self.b_amp * sgn * math.cos(t)
+        return [x2, b * u + self.theta1 * scale * x1 + self.theta2 * scale * x2]
 
 
 PLANTS: dict[str, type[PlantModel]] = {cls.name: cls for cls in (Benchmark, WingRock)}

@@ -1,8 +1,8 @@
 """What the FMUs do inside one communication step, and the step they recommend.
 
 * :func:`plant_step` — a plant over [t, t + h] with u held: the step is split at the plant's
-  switching instants and each smooth piece integrated with scipy's DOP853 at rtol 1e-12, the
-  sign of the sgn(·) terms frozen on the piece.
+  switching instants and each smooth piece integrated with DOP853 at rtol 1e-12, the sign of
+  the sgn(·) terms frozen on the piece.
 * :func:`estimator_step` — the three estimators over [t, t + h] with the measured x held:
   classical RK4 on a fixed sub-grid whose points come from a counter (never ``t += h``).
   For the prescribed-time mode the sub-grid is uniform in τ = ln T − ln(T − t), where the
@@ -40,12 +40,17 @@ GUARD_DTAU = 0.3
 def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *, rtol: float = 1e-12) -> np.ndarray:
     """Integrate the plant over [t, t + h] with u held; returns x(t + h).
 
+    Each smooth piece (between switching instants) is integrated with the Hairer–Wanner
+    DOP853 code (``scipy.integrate.ode``, Fortran) on the plant's float right-hand side
+    :meth:`~ptac_cosim.core.plants.PlantModel.dynamics_point` — the method of ``solve_ivp``'s
+    DOP853 without its per-step Python overhead (ten times faster for these small systems).
     The absolute tolerance is rtol·max(‖x‖∞, 1e-300) of the state at the start of each
     piece, so the accuracy is relative to the state's size even as it goes to 0.
     """
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import ode
 
     x = np.asarray(x, dtype=float)
+    u = float(u)
     t_end = t + h
     cuts = plant.switching_times(t, t_end)
     bounds = [t, *cuts.tolist(), t_end]
@@ -54,29 +59,27 @@ def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *
             continue
         branch = plant.branch(a, b)
         atol = rtol * max(float(np.max(np.abs(x))), 1e-300)
-        sol = solve_ivp(
-            lambda s, y, br=branch: plant.dynamics(s, y, u, br),
-            (a, b),
-            x,
-            method="DOP853",
-            rtol=rtol,
-            atol=atol,
-        )
-        if not sol.success:
-            raise RuntimeError(f"plant integration failed on [{a!r}, {b!r}]: {sol.message}")
-        x = sol.y[:, -1]
+        solver = ode(lambda s, y, br=branch: plant.dynamics_point(s, y, u, br))
+        solver.set_integrator("dop853", rtol=rtol, atol=atol, nsteps=1_000_000)
+        solver.set_initial_value(x, a)
+        y = solver.integrate(b)
+        if not solver.successful() or not np.all(np.isfinite(y)):
+            raise RuntimeError(f"plant integration failed on [{a!r}, {b!r}] (DOP853 status {solver.get_return_code()})")
+        x = np.array(y, dtype=float)
     return x
 
 
-def _rk4(f, s0: float, s1: float, y: np.ndarray, m: int) -> np.ndarray:
+def _rk4(f, s0: float, s1: float, y: list[float], m: int) -> list[float]:
+    """Classical RK4 on lists of floats, m equal sub-steps from a counter."""
     ds = (s1 - s0) / m
+    half, sixth = 0.5 * ds, ds / 6.0
     for j in range(m):
         s = s0 + j * ds
         k1 = f(s, y)
-        k2 = f(s + 0.5 * ds, y + 0.5 * ds * k1)
-        k3 = f(s + 0.5 * ds, y + 0.5 * ds * k2)
-        k4 = f(s + ds, y + ds * k3)
-        y = y + (ds / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        k2 = f(s + half, [a + half * b for a, b in zip(y, k1, strict=True)])
+        k3 = f(s + half, [a + half * b for a, b in zip(y, k2, strict=True)])
+        k4 = f(s + ds, [a + ds * b for a, b in zip(y, k3, strict=True)])
+        y = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
     return y
 
 
@@ -105,11 +108,13 @@ def estimator_step(
     dtau_sub, h_sub : float
         Largest sub-step in τ (prescribed-time mode) or in t (other modes).
     """
-    x = np.asarray(x, dtype=float)
+    x = [float(v) for v in np.asarray(x, dtype=float).ravel()]
     est = np.asarray(est, dtype=float)
     gain = law.params.gain
     if h <= 0:
         return est
+    y0 = [float(v) for v in est]
+    point = law.evaluate_point
     if gain.mode == "prescribed":
         T = gain.T
         if t >= T:
@@ -119,13 +124,13 @@ def estimator_step(
         tau1 = tau0 + (TAU_CAP if t + h >= T else -math.log1p(-h / remaining))
         m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
 
-        def f(tau: float, y: np.ndarray) -> np.ndarray:
-            s_t = -T * math.expm1(-tau)
-            return T * math.exp(-tau) * law.estimator_rhs(s_t, x, y)
+        def f(tau: float, y: list[float]) -> list[float]:
+            scale = T * math.exp(-tau)  # dt/dτ = T − t
+            return [scale * v for v in point(-T * math.expm1(-tau), x, y).est_dot]
 
-        return _rk4(f, tau0, tau1, est, m)
+        return np.array(_rk4(f, tau0, tau1, y0, m))
     m = max(substeps, math.ceil(h / h_sub))
-    return _rk4(lambda s, y: law.estimator_rhs(s, x, y), t, t + h, est, m)
+    return np.array(_rk4(lambda s, y: point(s, x, y).est_dot, t, t + h, y0, m))
 
 
 def recommended_step(

@@ -46,6 +46,7 @@ class StrictFeedbackLaw(AdaptiveLaw):
         super().__init__(params, int(module.N), int(module.Q))
         self.module = module
         self.mu_order = int(module.MU_ORDER)
+        self._point = getattr(module, "evaluate_point", None)  # absent from older cached modules
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -61,6 +62,14 @@ class StrictFeedbackLaw(AdaptiveLaw):
             np.asarray(out["theta_hat_dot"], dtype=float),
             np.asarray(out["delta_hat_dot"], dtype=float),
         )
+
+    def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        if self._point is None:
+            return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
+        z, ubar, gain, theta_dot, delta_dot = self._point(
+            x, theta_hat, delta_hat, mu, eps, self._k_list, self._gamma_list, self.params.gamma_delta
+        )
+        return ubar, gain, z, theta_dot, delta_dot
 
 
 class HuaLaw(StrictFeedbackLaw):

@@ -74,6 +74,11 @@ evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
     k (N,), Gamma (Q, Q), gamma_delta scalar. Returns a dict: z (N, ...), alpha (N-1, ...),
     Psi, gain (K, with ubar = -K z_N), ubar, theta_hat_dot (Q, ...) = Gamma sum_i w_i z_i,
     delta_hat_dot = gamma_delta sum_i z_i^2 w_i'w_i / N_i, w (N, Q, ...).
+
+evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
+    The same at one point, in Python floats (sequences in, floats out; about ten times
+    faster than evaluate on 0-d arrays): (z, ubar, gain, theta_hat_dot, delta_hat_dot).
+    Raises ArithmeticError or ValueError where evaluate would give inf or nan.
 """
 
 _HUA_DOC = """
@@ -102,6 +107,10 @@ def _stack(values, shape):
 
 def _stack2(rows, shape):
     return np.stack([_stack(row, shape) for row in rows])
+
+
+def _sign(v):
+    return (v > 0) - (v < 0)
 """
 
 _EVALUATE_PROLOGUE = [
@@ -146,13 +155,19 @@ def _source(value: Any) -> str:
 class _Body:
     lines: list[str]
     used: set[sympy.Symbol]
+    math_lines: list[str]
 
 
-def _body(law: LawGraph) -> _Body:
-    flat = [atom for value in law.outputs.values() for atom in _flatten(value)]
+_POINT_OUTPUTS = ("z", "ubar", "gain", "theta_hat_dot", "delta_hat_dot")
+
+
+def _body(law: LawGraph, outputs: Sequence[str] | None = None) -> _Body:
+    names = list(law.outputs) if outputs is None else list(outputs)
+    flat = [atom for name in names for atom in _flatten(law.outputs[name])]
     assignments = law.graph.assignments(flat)
     lines = [f"    {print_assignment(s, e)}" for s, e in assignments]
-    return _Body(lines=lines, used=law.graph.leaves_used(assignments, flat))
+    math_lines = [f"    {print_assignment(s, e, 'math')}" for s, e in assignments]
+    return _Body(lines=lines, used=law.graph.leaves_used(assignments, flat), math_lines=math_lines)
 
 
 def _unpack(symbols: Sequence[sympy.Symbol], array: str, used: set[sympy.Symbol]) -> list[str]:
@@ -167,6 +182,13 @@ def _regressors_function(law: LawGraph, body: _Body) -> list[str]:
         *_unpack(law.leaves["x"], "x", body.used),
         *body.lines,
         f"    return _stack2({_source(law.outputs['phi'])}, x.shape[1:])",
+        "",
+        "",
+        "def regressors_point(x):",
+        '    """phi_i(x) at one point, in Python floats: a list of N lists of Q floats."""',
+        *_unpack(law.leaves["x"], "x", body.used),
+        *body.math_lines,
+        f"    return {_point_source(law.outputs['phi'])}",
     ]
 
 
@@ -203,6 +225,52 @@ def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
         f'        "delta_hat_dot": _full({_source(o["delta_hat_dot"])}, shape),',
         f'        "w": _stack2({_source(o["w"])}, shape),',
         "    }",
+    ]
+
+
+def _point_source(value: Any) -> str:
+    """Source of a nested list of atoms as nested lists of Python floats (``+0.0`` for literals)."""
+    if isinstance(value, list):
+        return "[" + ", ".join(_point_source(v) for v in value) + "]"
+    return atom_source(value) if value.is_Symbol else repr(float(value))
+
+
+def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
+    """``evaluate_point``: the same law at one point, in Python floats (``math``)."""
+    body = _body(law, _POINT_OUTPUTS)
+    leaves, o, used = law.leaves, law.outputs, body.used
+
+    def unpack(symbols, array):
+        return [f"    {s.name} = {array}[{i}]" for i, s in enumerate(symbols) if s in used]
+
+    gamma = [
+        f"    {s.name} = Gamma[{a}][{b}]"
+        for a, row in enumerate(leaves["Gamma"])
+        for b, s in enumerate(row)
+        if s in used
+    ]
+    scalars = [
+        f"    {leaves[name].name} = {name}"
+        for name in ("delta_hat", "gamma_delta")
+        if leaves[name] in used and leaves[name].name != name
+    ]
+    return [
+        "def evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta):",
+        '    """The law at one point, in Python floats: ``evaluate`` for sequences of floats.',
+        "",
+        "    Returns (z, ubar, gain, theta_hat_dot, delta_hat_dot) with z and theta_hat_dot lists.",
+        "    Raises ArithmeticError or ValueError where ``evaluate`` would return inf or nan.",
+        '    """',
+        *unpack(leaves["x"], "x"),
+        *unpack(leaves["theta_hat"], "theta_hat"),
+        *unpack(leaves["mu"][: mu_order + 1], "mu"),
+        *unpack(leaves["eps"][: mu_order + 1], "eps"),
+        *unpack(leaves["k"], "k"),
+        *gamma,
+        *scalars,
+        *body.math_lines,
+        f"    return ({_point_source(o['z'])}, {_point_source(o['ubar'])}, {_point_source(o['gain'])}, "
+        f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])})",
     ]
 
 
@@ -250,6 +318,7 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
         body = _body(law)
         mu_order = _mu_order(law, body.used)
         functions += ["", "", *_evaluate_function(law, body, mu_order)]
+        functions += ["", "", *_evaluate_point_function(law, mu_order)]
         assignments += len(body.lines)
         nodes += len(law.graph)
     title, section = {
@@ -270,6 +339,8 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
     )
     header = [
         doc,
+        "",
+        "import math",
         "",
         "import numpy as np",
         "",

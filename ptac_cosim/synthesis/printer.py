@@ -3,7 +3,9 @@
 Every graph node (see :mod:`ptac_cosim.synthesis.graph`) is an ``Add`` of atoms or
 ``c*atom`` terms, a ``Mul`` of atoms, a ``Pow`` of atoms or one whitelisted function of an
 atom; atoms are symbols and numbers. That is all this printer needs to know, so it writes
-plain Python with ``np.<function>`` calls and float literals (``repr`` round-trips).
+plain Python with ``np.<function>`` calls and float literals (``repr`` round-trips) — or, with
+``lib="math"``, ``math.<function>`` calls for the scalar evaluation of one point (Python
+floats: an order of magnitude faster than numpy 0-d arrays).
 """
 
 from __future__ import annotations
@@ -22,6 +24,17 @@ _NUMPY_FUNCTIONS = {
     sympy.Abs: "np.abs",
     sympy.sign: "np.sign",
 }
+_MATH_FUNCTIONS = {
+    sympy.sin: "math.sin",
+    sympy.cos: "math.cos",
+    sympy.tan: "math.tan",
+    sympy.exp: "math.exp",
+    sympy.log: "math.log",
+    sympy.tanh: "math.tanh",
+    sympy.Abs: "abs",
+    sympy.sign: "_sign",
+}
+_LIBS = {"np": _NUMPY_FUNCTIONS, "math": _MATH_FUNCTIONS}
 _HALF = sympy.Rational(1, 2)
 
 
@@ -46,8 +59,13 @@ def _term(term: sympy.Expr) -> tuple[bool, str]:
     return False, term.name
 
 
-def print_expression(expr: sympy.Expr) -> str:
-    """Python/numpy source of one shallow graph expression (see :mod:`.graph`)."""
+def print_expression(expr: sympy.Expr, lib: str = "np") -> str:
+    """Python source of one shallow graph expression (see :mod:`.graph`).
+
+    ``lib`` is ``"np"`` (numpy, any shape) or ``"math"`` (Python floats; ``sign`` prints as
+    ``_sign``, which the module defines).
+    """
+    functions = _LIBS[lib]
     if expr.is_Symbol or expr.is_Number:
         return atom_source(expr)
     if expr.is_Add:
@@ -70,20 +88,20 @@ def print_expression(expr: sympy.Expr) -> str:
         base, exponent = (atom_source(a) for a in expr.args)
         e = expr.args[1]
         if e == _HALF:
-            return f"np.sqrt({base})"
+            return f"{lib}.sqrt({base})"
         if e == -_HALF:
-            return f"1.0/np.sqrt({base})"
+            return f"1.0/{lib}.sqrt({base})"
         if e == -1:
             return f"1.0/{base}"
         if e.is_Integer:
             return f"{base}**{int(e)}" if e > 0 else f"{base}**({int(e)})"
         return f"{base}**{exponent}"
-    name = _NUMPY_FUNCTIONS.get(expr.func)
+    name = functions.get(expr.func)
     if name is None:
         raise TypeError(f"cannot print {expr}")
     return f"{name}({atom_source(expr.args[0])})"
 
 
-def print_assignment(symbol: sympy.Symbol, expr: sympy.Expr) -> str:
-    """``v_k = <numpy source>``."""
-    return f"{symbol.name} = {print_expression(expr)}"
+def print_assignment(symbol: sympy.Symbol, expr: sympy.Expr, lib: str = "np") -> str:
+    """``v_k = <source>`` (see :func:`print_expression`)."""
+    return f"{symbol.name} = {print_expression(expr, lib)}"
