@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, campaign_cli
 from .core.errors import ExpressionError, ParameterError
 
 __all__ = ["main"]
@@ -89,10 +89,11 @@ def _parser() -> argparse.ArgumentParser:
     _add_scenario_args(run, allow_all=False)
     run.add_argument(
         "--schedule",
-        choices=["tau", "fixed", "hinted"],
+        choices=["tau", "fixed", "hinted", "error"],
         help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
         "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
-        "capped by --h-max (default: the scenario's [cosim] schedule)",
+        "capped by --h-max; error: steps in tau chosen by step doubling with rollback (FMU state), "
+        "first dtau = --dtau (default: the scenario's [cosim] schedule)",
     )
     run.add_argument("--dtau", type=float, help="delta-tau of the tau schedule (default: the scenario's)")
     run.add_argument("--h-max", type=float, dest="h_max", help="largest step (default: the scenario's)")
@@ -198,6 +199,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="warn instead of failing on violated theorem conditions (--controller)",
     )
+    campaign_cli.add_parser(sub)
     return parser
 
 
@@ -400,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
         "compare": _cmd_compare,
         "validate": _cmd_validate,
         "build": _cmd_build,
+        "campaign": campaign_cli.command,
     }
     try:
         return commands[args.command](args)

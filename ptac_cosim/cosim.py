@@ -39,7 +39,7 @@ from .reference import CHECKPOINT_FRACTIONS, CHECKPOINT_LABELS, ReferenceResult,
 from .scenario import Scenario, load_scenario, parse_override
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
-__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_targets", "Progress"]
+__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_system", "fmu_targets", "Progress"]
 
 CONTROLLER, PLANT = "controller", "plant"
 
@@ -154,10 +154,23 @@ def scenario_system(
     ctrl_t, plant_t = fmu_targets(scn, base or scn)
     ctrl_path = build_fmu(ctrl_t, fmu_dir).path
     plant_path = Path(plant_fmu) if plant_fmu is not None else build_fmu(plant_t, fmu_dir).path
-    fmus = {CONTROLLER: ctrl_path, PLANT: plant_path}
     start = {CONTROLLER: controller_start_values(scn.params)}
     if plant_fmu is None:
         start[PLANT] = plant_start_values(scn)
+    return fmu_system(ctrl_path, plant_path, start_values=start, connect=connect)
+
+
+def fmu_system(
+    controller: str | Path,
+    plant: str | Path,
+    *,
+    start_values: dict | None = None,
+    connect: list[str] | None = None,
+) -> CoSimulation:
+    """A controller FMU and a plant FMU, already built, connected by name (x1..xn → controller
+    inputs, u → plant input), ``connect`` pairs ``OUT=IN`` adding or replacing connections."""
+    fmus = {CONTROLLER: Path(controller), PLANT: Path(plant)}
+    start = dict(start_values or {})
     probe = CoSimulation(fmus, [], start_values=start)
     outs = {inst: {v for v, d in probe.variables[inst].items() if d.causality == "output"} for inst in fmus}
     ins = {inst: {v for v, d in probe.variables[inst].items() if d.causality == "input"} for inst in fmus}
@@ -364,6 +377,7 @@ def run(
     progress: bool = False,
     check_conditions: bool = True,
     base: Scenario | None = None,
+    system: CoSimulation | None = None,
 ) -> Result:
     """Co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master.
 
@@ -387,6 +401,11 @@ def run(
         With a loaded ``scenario``: the scenario file's own values, which the FMUs are built
         from (default: ``scenario`` itself), so that a variant of it reuses or names its FMUs
         as :func:`fmu_targets` says.
+    system : CoSimulation, optional
+        An existing system of this scenario's FMUs (:func:`scenario_system`, e.g. one that
+        keeps its instances across runs, :meth:`CoSimulation.keep_instances`): run on it, with
+        the scenario's controller parameters, plant data and x0 as start values, instead of
+        building and loading the FMUs anew. Not with ``plant``/``connect``.
     """
     if isinstance(scenario, Scenario):
         scn = scenario
@@ -396,13 +415,24 @@ def run(
         scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
         base = load_scenario(scenario, check_conditions=False)
     settings = CosimSettings.from_scenario(scn, schedule=schedule, dtau=dtau, h_max=h_max, h=h)
-    system = scenario_system(scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect)
+    start = None
+    if system is None:
+        system = scenario_system(scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect)
+    elif plant is not None or connect:
+        raise ConfigurationError("run(system=...) runs the scenario's own plant; wire plant/connect in scenario_system")
+    else:
+        start = {CONTROLLER: controller_start_values(scn.params), PLANT: plant_start_values(scn)}
     if plant is not None and scn.data.get("plant") != base.data.get("plant"):
         raise ConfigurationError(
             "--set plant.*: the plant values apply to the scenario's own plant FMU, not to --plant "
             f"{plant} (set its parameters in that FMU)"
         )
     sched = settings.make(scn)
+    if sched.error_controlled and "fixed_step_guard" in system.variables[CONTROLLER]:
+        # the master controls the step itself (and step doubling takes two equal half steps):
+        # the controller's guard for fixed-step importers does not apply
+        own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
+        start = {**(start or {}), CONTROLLER: {**own, "fixed_step_guard": False}}
     rec = list(record) if record else default_record(system)
     states = [f"{CONTROLLER}.{c.input}" for c in system.connections if c.target == CONTROLLER]
     rec = [*(x for x in states if x not in rec and _field(x) not in rec), *rec]  # the states are always recorded
@@ -412,7 +442,7 @@ def run(
         raise ConfigurationError(f"--record names {dup[0]!r} twice (as given and as controller.{dup[0]})")
     bar = Progress(0.0, scn.stop_time) if progress else None
     try:
-        result = system.run(sched, stop_time=scn.stop_time, record=rec, progress=bar)
+        result = system.run(sched, stop_time=scn.stop_time, record=rec, progress=bar, start_values=start)
     finally:
         if bar is not None:
             bar.close()

@@ -66,10 +66,18 @@ class FmuInstance:
         :meth:`free`) otherwise.
     echo : bool
         Also print each log message as it arrives.
+    model_description : fmpy ModelDescription, optional
+        The FMU's description, already read (read from ``path`` otherwise).
     """
 
     def __init__(
-        self, path: str | Path, instance_name: str, *, unzip_dir: str | Path | None = None, echo: bool = False
+        self,
+        path: str | Path,
+        instance_name: str,
+        *,
+        unzip_dir: str | Path | None = None,
+        echo: bool = False,
+        model_description=None,
     ) -> None:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import (  # the C allocator fmpy itself hands to FMUs
@@ -83,7 +91,8 @@ class FmuInstance:
 
         self.path = Path(path)
         self.name = instance_name
-        self.model_description = md = read_model_description(str(self.path))
+        md = model_description if model_description is not None else read_model_description(str(self.path))
+        self.model_description = md
         if md.coSimulation is None:
             raise ValueError(f"{self.path}: not a Co-Simulation FMU")
         self._own_unzip = unzip_dir is None
@@ -176,6 +185,22 @@ class FmuInstance:
     def do_step(self, t: float, h: float) -> None:
         """doStep; raises fmpy's FMICallException on Discard/Error/Fatal."""
         self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def terminate(self) -> None:
+        """fmi2Terminate, if initialised (the instance can then be reset or freed)."""
+        if self.initialized:
+            self.initialized = False
+            self.slave.terminate()
+
+    def reset(self) -> None:
+        """fmi2Reset: back to the state after instantiation, the log cleared.
+
+        Start values must be set again: a pythonfmu FMU re-creates its Python object, with the
+        defaults it was built with. Raises fmpy's FMICallException on a non-OK status.
+        """
+        self.log.clear()
+        self.initialized = False
+        self.slave.reset()
 
     def free(self) -> None:
         """terminate (if initialised) and free the instance; remove its extracted copy if owned."""

@@ -10,7 +10,9 @@ low-level API:
    controller–plant loop, plant x(t_k) → controller inputs, then the controller's u(x(t_k))
    (direct feedthrough) → plant input; then the point is recorded;
 3. the schedule proposes t_{k+1}; every instance steps doStep(t_k, t_{k+1} − t_k);
-4. terminate and free every instance, also when a step failed.
+4. terminate and free every instance, also when a step failed — or, for a system that
+   keeps its instances (:meth:`CoSimulation.keep_instances`, a campaign's workers), terminate
+   them and reset (``fmi2Reset``) or re-instantiate them at the next run.
 
 Failures are reported, never raised through: a Discard (fmpy raises ``FMICallException`` with
 status 2) is a clean stop at the last successful time; an Error or Fatal status — or an
@@ -21,9 +23,12 @@ time. Whatever was recorded until then is kept in the result.
 
 from __future__ import annotations
 
+import math
+import shutil
+import tempfile
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +92,8 @@ class CoSimResult:
         Named instants the grid landed on exactly (e.g. the end of the prescribed phase).
     logs : dict
         Every message each instance logged.
+    step_counts : dict
+        For an error-controlled schedule: accepted, rejected and forced steps.
     """
 
     data: np.ndarray
@@ -97,6 +104,7 @@ class CoSimResult:
     schedule: str
     marks: dict = field(default_factory=dict)
     logs: dict = field(default_factory=dict)
+    step_counts: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -205,9 +213,70 @@ class CoSimulation:
             if key in fed:
                 raise ConfigurationError(f"{c.target}.{c.input} is fed twice: by {fed[key]} and by {c}")
             fed[key] = c
-        for name, values in self.start_values.items():
+        self._check_start_values(self.start_values)
+        self._reuse: str | None = None  # None | "reset" | "reinstantiate"
+        self._kept: dict[str, FmuInstance] = {}
+        self._unzip: dict[str, Path] = {}
+        self._own_unzip: list[Path] = []
+
+    def _check_start_values(self, start_values: Mapping[str, Mapping]) -> None:
+        for name, values in start_values.items():
             for var in values:
                 self._var(name, var, ("parameter", "input", "local", "calculatedParameter"), "settable variable")
+
+    # ------------------------------------------------------------------ instance reuse
+    REUSE = ("reset", "reinstantiate")
+
+    def keep_instances(self, how: str = "reset", *, unzip_dirs: Mapping[str, str | Path] | None = None) -> CoSimulation:
+        """Reuse the FMUs across :meth:`run` calls (a campaign runs many scenarios on one system).
+
+        Each FMU is extracted once (or taken from ``unzip_dirs``, instance → extracted FMU
+        directory, which stay the caller's); then
+
+        * ``"reset"``: the instances are kept after a run (terminated) and reset with
+          ``fmi2Reset`` at the next, then set up, given their start values and initialised
+          again — a run that failed with an Error frees them instead, the next run
+          instantiating afresh;
+        * ``"reinstantiate"``: each run instantiates and frees its instances, from the
+          extracted copy.
+
+        :meth:`close` frees what is kept and removes what this system extracted.
+
+        Returns
+        -------
+        CoSimulation
+            ``self``.
+        """
+        from fmpy import extract
+
+        if how not in self.REUSE:
+            raise ValueError(f"keep_instances: how = {how!r}: must be one of {', '.join(self.REUSE)}")
+        self._reuse = how
+        given = {name: Path(d) for name, d in (unzip_dirs or {}).items()}
+        for name, path in self.fmus.items():
+            if name in self._unzip:
+                continue
+            if name in given:
+                self._unzip[name] = given[name]
+            else:
+                self._unzip[name] = Path(extract(str(path), unzipdir=tempfile.mkdtemp(prefix="ptac_fmu_")))
+                self._own_unzip.append(self._unzip[name])
+        return self
+
+    def close(self) -> None:
+        """Free the kept instances and remove the FMU copies this system extracted."""
+        kept, self._kept = self._kept, {}
+        for inst in kept.values():
+            inst.free()
+        for path in self._own_unzip:
+            shutil.rmtree(path, ignore_errors=True)
+        self._own_unzip, self._unzip, self._reuse = [], {}, None
+
+    def __enter__(self) -> CoSimulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def unconnected_inputs(self) -> list[str]:
         """Inputs no connection feeds (they keep their start values)."""
@@ -245,6 +314,7 @@ class CoSimulation:
         record: Sequence[str] = (),
         progress: Callable[[float], None] | None = None,
         max_steps: int = 10_000_000,
+        start_values: Mapping[str, Mapping] | None = None,
     ) -> CoSimResult:
         """Run from ``start_time`` to ``stop_time`` with the schedule; returns the result.
 
@@ -258,7 +328,15 @@ class CoSimulation:
             Called with the current time after every step.
         max_steps : int
             Safety bound on the number of steps (a run that needs more ends as failed).
+        start_values : mapping, optional
+            Instance name → {variable: value} for this run, in place of the system's
+            ``start_values`` (an instance not named gets the system's).
         """
+        if start_values is not None:
+            self._check_start_values(start_values)
+            start_values = {**self.start_values, **{k: dict(v) for k, v in start_values.items()}}
+        else:
+            start_values = self.start_values
         schedule.start(start_time, stop_time)
         recorded = [(name, *self.resolve(name)) for name in record]
         field_names = ["time", *(name for name, _, _ in recorded), "h"]
@@ -271,7 +349,7 @@ class CoSimulation:
         wall = _time.perf_counter()
         t = float(start_time)
         try:
-            self._initialize(instances, start_time, stop_time)
+            self._initialize(instances, start_time, stop_time, start_values)
             while True:
                 outputs = self._exchange(instances, t)
                 row = [t, *(outputs[(inst, var)] for _, inst, var in recorded)]
@@ -279,15 +357,13 @@ class CoSimulation:
                     rows.append((*row, 0.0))
                     break
                 flat = {var: value for (inst, var), value in outputs.items()}
-                try:
-                    t_next = schedule.next_time(steps, t, flat)
-                except (KeyError, ValueError) as exc:
-                    raise _Stop(Failure("error", "master", "schedule", t, str(exc))) from None
-                if not t_next > t:
-                    raise _Stop(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
-                rows.append((*row, t_next - t))
-                for name in self.order:
-                    self._call(instances[name], "doStep", t, lambda inst, t=t, h=t_next - t: inst.do_step(t, h))
+                if schedule.error_controlled and schedule.controls(t):
+                    t_next = self._controlled_step(instances, schedule, steps, t, flat)
+                    rows.append((*row, t_next - t))
+                else:
+                    t_next = self._propose(schedule, steps, t, flat)
+                    rows.append((*row, t_next - t))
+                    self._step_all(instances, t, t_next)
                 steps += 1
                 t = t_next
                 if progress is not None:
@@ -298,8 +374,7 @@ class CoSimulation:
             failure = stop.failure
         finally:
             logs = {name: list(inst.log) for name, inst in instances.items()}
-            for inst in instances.values():
-                inst.free()
+            self._release(instances, failure)
         status = (
             "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
         )
@@ -314,12 +389,88 @@ class CoSimulation:
             schedule=schedule.describe(),
             marks=schedule.marks,
             logs=logs,
+            step_counts=dict(getattr(schedule, "counts", {})),
         )
 
-    def _initialize(self, instances: dict, start_time: float, stop_time: float) -> None:
+    @staticmethod
+    def _propose(schedule: StepSchedule, steps: int, t: float, flat: Mapping[str, float]) -> float:
+        try:
+            t_next = schedule.next_time(steps, t, flat)
+        except (KeyError, ValueError) as exc:
+            raise _Stop(Failure("error", "master", "schedule", t, str(exc))) from None
+        if not t_next > t:
+            raise _Stop(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
+        return t_next
+
+    def _step_all(self, instances: dict, t: float, t_next: float) -> None:
         for name in self.order:
+            self._call(instances[name], "doStep", t, lambda inst, t=t, h=t_next - t: inst.do_step(t, h))
+
+    def _controlled_step(self, instances: dict, schedule, steps: int, t: float, flat: Mapping[str, float]) -> float:
+        """One error-controlled step (:class:`~ptac_cosim.schedules.ErrorControlled`): step
+        doubling with rollback through fmi2Get/SetFMUstate; returns the accepted next point.
+
+        Every FMU's state is saved at t (after the exchange); the proposed step is taken once,
+        then from the saved state as two half steps (with an exchange between them); the two
+        results' outputs give the error. A rejected step restores the saved state and retries
+        with the schedule's smaller Δτ; a Discard on a trial step counts as a rejection.
+        """
+        saved = {}
+        try:
+            for name in self.order:
+                saved[name] = self._call(instances[name], "getFMUstate", t, lambda i: i.slave.getFMUstate())
+
+            def restore() -> None:
+                for name in self.order:
+                    self._call(instances[name], "setFMUstate", t, lambda i, s=saved[name]: i.slave.setFMUstate(s))
+
+            while True:
+                t_next = self._propose(schedule, steps, t, flat)
+                mid = t + 0.5 * (t_next - t)
+                try:
+                    self._step_all(instances, t, t_next)
+                    full = self._exchange(instances, t_next)
+                    restore()
+                    self._step_all(instances, t, mid)
+                    self._exchange(instances, mid)
+                    self._step_all(instances, mid, t_next)
+                    half = self._exchange(instances, t_next)
+                except _Stop as stop:
+                    if stop.failure.kind != "discard":
+                        raise
+                    restore()
+                    if not schedule.reject(math.inf):
+                        raise
+                    continue
+                err = schedule.error(full, half)
+                if err <= 1.0 or not schedule.reject(err):
+                    schedule.accept(t_next, err, half)
+                    return t_next
+                restore()
+        finally:
+            for name, state in saved.items():
+                try:
+                    instances[name].slave.freeFMUstate(state)
+                except Exception:  # noqa: BLE001 - freeing is best effort
+                    pass
+
+    def _initialize(self, instances: dict, start_time: float, stop_time: float, start_values: Mapping) -> None:
+        for name in self.order:
+            kept = self._kept.pop(name, None)
+            if kept is not None:
+                instances[name] = kept
+                try:
+                    self._call(kept, "reset", start_time, lambda i: i.reset())
+                except _Stop as stop:  # whatever the status: free it, the next run instantiates afresh
+                    raise _Stop(replace(stop.failure, kind="error")) from None
+                continue
             try:
-                instances[name] = FmuInstance(self.fmus[name], name)
+                instances[name] = FmuInstance(
+                    self.fmus[name],
+                    name,
+                    unzip_dir=self._unzip.get(name),
+                    model_description=self.descriptions[name],
+                )
             except Exception as exc:  # noqa: BLE001 - any failure to load is reported
                 raise _Stop(Failure("error", name, "instantiate", start_time, str(exc))) from None
         for name in self.order:
@@ -330,10 +481,24 @@ class CoSimulation:
                 start_time,
                 lambda i: i.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
             )
-            self._call(inst, "setStartValues", start_time, lambda i, n=name: i.set(self.start_values.get(n, {})))
+            self._call(inst, "setStartValues", start_time, lambda i, n=name: i.set(start_values.get(n, {})))
             self._call(inst, "enterInitializationMode", start_time, lambda i: i.slave.enterInitializationMode())
             self._call(inst, "exitInitializationMode", start_time, lambda i: i.slave.exitInitializationMode())
             inst.initialized = True
+
+    def _release(self, instances: dict, failure: Failure | None) -> None:
+        """After a run: keep the instances for the next (``reset`` reuse, no Error), else free them."""
+        keep = self._reuse == "reset" and (failure is None or failure.kind == "discard")
+        for name, inst in instances.items():
+            if keep:
+                try:
+                    inst.terminate()
+                except Exception:  # noqa: BLE001 - an instance that cannot terminate is freed
+                    inst.free()
+                    continue
+                self._kept[name] = inst
+            else:
+                inst.free()
 
     def _exchange(self, instances: dict, t: float) -> dict:
         """Gauss–Seidel exchange at t; returns every output (and recorded value) by (instance, name)."""

@@ -13,6 +13,11 @@ exact and reproducible (a test asserts it).
   where a fixed step needs ``1/δ``.
 * :class:`Hinted` — honours the controller's ``h_next`` output, capped by ``h_max``,
   landing exactly on ``T(1 − δ)``, then onto T and on by ``h_max``.
+* :class:`ErrorControlled` — steps in τ whose size follows an estimate of the step error
+  (step doubling, with rollback through the FMUs' get/set FMU state): the master tries a
+  step, compares one full step with two half steps, accepts or rejects it and lets the
+  schedule grow or shrink Δτ. Where the error allows it the steps grow; where it does not
+  they shrink — in τ, so the schedule stays T-aware.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from collections.abc import Mapping
 from .core.errors import ParameterError
 from .core.gains import check_finite
 
-__all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "make_schedule", "SCHEDULES"]
+__all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "ErrorControlled", "make_schedule", "SCHEDULES"]
 
 
 #: Smallest δ: T(1 − δ) and the last τ points before it must stay distinct in double precision.
@@ -76,6 +81,10 @@ class StepSchedule:
 
     def describe(self) -> str:
         return self.name
+
+    #: Whether the master estimates each step's error and asks :meth:`controls` (see
+    #: :class:`ErrorControlled`); the other schedules are open-loop.
+    error_controlled = False
 
 
 class Fixed(StepSchedule):
@@ -262,13 +271,147 @@ class Hinted(StepSchedule):
         return f"hinted(h_max = {self.h_max:g}{tail})"
 
 
-SCHEDULES = ("tau", "fixed", "hinted")
+class ErrorControlled(_PrescribedPhases):
+    """Δτ chosen by step doubling: accept a step when its error estimate is within tolerance.
+
+    The master (:meth:`~ptac_cosim.master.CoSimulation.run`) saves every FMU's state, takes
+    the proposed step h once and, from the saved state, as two steps of h/2; the difference
+    of the two results — every real output of every FMU at t + h — is the error estimate of
+    the co-simulation step (the exchange is first order: the local error of a held input is
+    O(h²), and the two-half-step result is kept). With
+
+        err = max_i |a_i − b_i| / (rtol·max(|a_i|, |b_i|) + atol·peak_i)
+
+    (peak_i the largest |value| of output i so far), the step is accepted if err ≤ 1, and the
+    next Δτ is Δτ·min(growth, max(0.2, 0.9 err^{−1/2})); a rejected step is retried with the
+    smaller Δτ. A Discard from an FMU on a trial step counts as a rejection (Δτ / 4).
+
+    Parameters
+    ----------
+    T, delta : float
+        Prescribed time and the end of the prescribed phase T(1 − δ): the controlled phase
+        lands on it exactly; then one step onto T and the non-stop phase by h_max, unchecked.
+    h_max : float
+        Largest step.
+    rtol, atol : float
+        Relative tolerance, and the absolute one relative to each output's peak.
+    dtau0, dtau_min, dtau_max : float
+        First Δτ, and the bounds of Δτ (a step needing less than dtau_min is taken anyway
+        and counted in ``forced``).
+    growth : float
+        Largest growth factor of Δτ from one step to the next.
+    ignore : tuple of str
+        Outputs left out of the error (by default the controller's step hint ``h_next``).
+
+    Attributes
+    ----------
+    counts : dict
+        ``accepted``, ``rejected``, ``forced`` steps of the controlled phase.
+    """
+
+    name = "error"
+    error_controlled = True
+
+    def __init__(
+        self,
+        *,
+        T: float,
+        delta: float,
+        h_max: float,
+        rtol: float = 1e-2,
+        atol: float = 1e-4,
+        dtau0: float = 0.05,
+        dtau_min: float = 1e-4,
+        dtau_max: float = 2.0,
+        growth: float = 2.0,
+        ignore: tuple[str, ...] = ("h_next",),
+    ) -> None:
+        super().__init__(T, delta, h_max)
+        self.rtol = _positive("rtol", rtol)
+        self.atol = _positive("atol", atol)
+        self.dtau_min = _positive("dtau_min", dtau_min)
+        self.dtau_max = _positive("dtau_max", dtau_max)
+        self.dtau0 = min(max(_positive("dtau0", dtau0), self.dtau_min), self.dtau_max)
+        self.growth = _positive("growth", growth)
+        if not self.growth > 1:
+            raise ParameterError("growth", growth, "must be > 1")
+        self.ignore = tuple(ignore)
+
+    def _reset(self) -> None:
+        super()._reset()
+        self.dtau = self.dtau0
+        self._peak: dict = {}
+        self._done = False
+        self.counts = {"accepted": 0, "rejected": 0, "forced": 0}
+
+    def controls(self, t: float) -> bool:
+        """Whether the step starting at t is error-controlled (before T(1 − δ))."""
+        return not self._done and t < self.t_end
+
+    def _next(self, k, t, outputs):
+        if self._done or t >= self.t_end:
+            self._done = True
+            return self._next_tail(t)
+        h = min(self.h_max, (self.T - t) * -math.expm1(-self.dtau))
+        nxt = t + h
+        if nxt >= self.t_end or (self.t_end - nxt) < 1e-3 * h:
+            return self.t_end
+        return nxt
+
+    def error(self, full: Mapping, half: Mapping) -> float:
+        """The scaled error of a trial step (≤ 1: acceptable), from both results' outputs."""
+        worst = 0.0
+        for key, b in half.items():
+            name = key[-1] if isinstance(key, tuple) else key
+            if name in self.ignore:
+                continue
+            a = full[key]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                return math.inf
+            peak = max(self._peak.get(key, 0.0), abs(a), abs(b))
+            scale = self.rtol * max(abs(a), abs(b)) + self.atol * peak
+            if scale > 0:
+                worst = max(worst, abs(a - b) / scale)
+            elif a != b:
+                return math.inf
+        return worst
+
+    def accept(self, t_next: float, err: float, half: Mapping) -> None:
+        """Record an accepted step (its result ``half``) and choose the next Δτ."""
+        self.counts["accepted"] += 1
+        for key, v in half.items():
+            if math.isfinite(v):
+                self._peak[key] = max(self._peak.get(key, 0.0), abs(v))
+        factor = self.growth if err == 0 else min(self.growth, max(0.2, 0.9 * err**-0.5))
+        self.dtau = min(self.dtau_max, max(self.dtau_min, self.dtau * factor))
+        if t_next >= self.t_end:
+            self._done = True
+
+    def reject(self, err: float) -> bool:
+        """Shrink Δτ after a rejected step; False when Δτ is already at dtau_min (take it anyway)."""
+        if self.dtau <= self.dtau_min:
+            self.counts["forced"] += 1
+            return False
+        self.counts["rejected"] += 1
+        factor = 0.25 if not math.isfinite(err) else max(0.2, 0.9 * err**-0.5)
+        self.dtau = max(self.dtau_min, self.dtau * min(factor, 0.9))
+        return True
+
+    def describe(self) -> str:
+        return (
+            f"error(rtol = {self.rtol:g}, atol = {self.atol:g}, h_max = {self.h_max:g}, delta = {self.delta:g}; "
+            f"steps accepted {self.counts['accepted']}, rejected {self.counts['rejected']})"
+        )
+
+
+SCHEDULES = ("tau", "fixed", "hinted", "error")
 
 
 def make_schedule(
     kind: str, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None, prescribed: bool = True
 ) -> StepSchedule:
-    """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``) or ``hinted``.
+    """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``), ``hinted`` or
+    ``error`` (error-controlled, first Δτ = ``dtau``; default tolerances).
 
     ``prescribed`` tells whether the controller runs the prescribed-time mode (μ = 1/(T − t));
     the τ-uniform schedule exists only for it.
@@ -281,4 +424,8 @@ def make_schedule(
         return Fixed(h if h is not None else h_max)
     if kind == "hinted":
         return Hinted(h_max, T=T, delta=delta) if prescribed else Hinted(h_max)
+    if kind == "error":
+        if not prescribed:
+            raise ParameterError("schedule", kind, "is for the prescribed-time mode only (it steps in tau)")
+        return ErrorControlled(T=T, delta=delta, h_max=h_max, dtau0=dtau)
     raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")

@@ -1,0 +1,322 @@
+"""Campaigns: the same table on a local process pool and on a dask LocalCluster, a worker
+killed mid-campaign, ``--resume`` after an interrupt, failed runs as rows, bad input.
+
+The campaigns are short wing-rock runs (x(0) in [-0.3, 0.3]², θ₁ scaled, b₀ on a grid, δ = 1e-3, stop at
+T) on two workers; the FMUs are built once per session. A worker is killed with the
+campaign's fault-injection hook (``PTAC_CAMPAIGN_KILL``: that run's worker SIGKILLs itself).
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ptac_cosim import campaign as cp
+from ptac_cosim import cosim
+from ptac_cosim.core.errors import ParameterError
+from ptac_cosim.fmu_build import build_all, scenario_targets
+from ptac_cosim.scenario import ScenarioError, load_scenario
+
+SPEC = """
+[campaign]
+name = "test-mc"
+scenario = "wing-rock"
+samples = 10
+seed = 7
+tol = 1e-6
+checkpoints = [0.5, 0.9]
+
+[set]
+"simulation.delta" = 1e-3
+"simulation.stop_time" = 0.5
+
+[vary.x0]
+kind = "uniform"
+low = -0.3
+high = 0.3
+
+[vary."plant.params.theta1"]
+kind = "uniform"
+low = 0.8
+high = 1.2
+scale = true
+
+[grid]
+"plant.params.b0" = [2.0, 2.2]
+"""
+#: the columns that differ between two executions of the same runs
+VOLATILE = {"wall_time", "attempts", "worker"}
+
+
+def _table(out: Path) -> tuple[list[str], list[list[str]]]:
+    """runs.csv: header and rows (strings, sorted by run), volatile columns dropped."""
+    with (out / "runs.csv").open(newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    keep = [i for i, c in enumerate(header) if c not in VOLATILE]
+    return [header[i] for i in keep], sorted(([r[i] for i in keep] for r in body), key=lambda r: int(r[0]))
+
+
+def _run_ids(out: Path) -> list[int]:
+    with (out / "runs.csv").open(newline="") as f:
+        return sorted(int(r["run"]) for r in csv.DictReader(f))
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("campaign_fmus")
+    build_all(out, targets=scenario_targets(load_scenario("wing-rock")), progress=None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def spec_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("campaign_spec") / "test-mc.toml"
+    path.write_text(SPEC)
+    return path
+
+
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory, spec_file, fmu_dir) -> cp.CampaignResult:
+    """The 20-run campaign on the local process pool (2 workers)."""
+    out = tmp_path_factory.mktemp("campaign_pool")
+    return cp.run_campaign(spec_file, workers=2, out=out, fmu_dir=fmu_dir, progress=False)
+
+
+def test_pool_campaign_table_and_summary(reference):
+    r = reference
+    assert r.executed == 20 and len(r.rows) == 20, r.summary()
+    assert [row["run"] for row in r.rows] == list(range(20))
+    assert {row["status"] for row in r.rows} == {"finished"}, r.summary()
+    assert all(row["met"] for row in r.rows), r.verdict()
+    assert r.verdict().startswith("all 20 runs met the prescribed-time property"), r.verdict()
+    for row in r.rows:  # inputs within their distributions; grid point by run id
+        assert -0.3 <= row["x0[1]"] <= 0.3 and -0.3 <= row["x0[2]"] <= 0.3
+        assert -26.6667 * 1.2 <= row["plant.params.theta1"] <= -26.6667 * 0.8
+        assert row["plant.params.b0"] == (2.0, 2.2)[row["run"] // 10] and row["grid"] == row["run"] // 10
+        assert np.isclose(row["xnorm_0"], np.hypot(row["x0[1]"], row["x0[2]"]), rtol=1e-12)
+        assert 0 < row["settling_time"] < row["t_end"] == pytest.approx(0.5 * (1 - 1e-3))
+        assert row["xnorm_end"] <= 1e-6 * max(1.0, row["xnorm_0"])
+        assert row["xnorm_0.9T"] < row["xnorm_0.5T"] and row["steps"] > 0 and row["attempts"] == 1
+    # common random numbers: sample j has the same x(0) and θ₁ at both grid points
+    for j in range(10):
+        a, b = r.rows[j], r.rows[10 + j]
+        assert (a["x0[1]"], a["plant.params.theta1"]) == (b["x0[1]"], b["plant.params.theta1"])
+    assert len({row["worker"] for row in r.rows}) == 2, "both workers ran"
+    text = r.summary()
+    assert "settling time" in text and "by grid point" in text and "worst" in text
+    png = r.plot()
+    assert png == r.out / "summary.png" and png.stat().st_size > 10_000
+    assert not (r.out / ".fmus").exists(), "the extracted FMUs are removed at the end"
+
+
+def test_dask_local_cluster_gives_the_same_table(reference, spec_file, fmu_dir, tmp_path):
+    pytest.importorskip("distributed")
+    r = cp.run_campaign(spec_file, workers=2, scheduler="local", out=tmp_path, fmu_dir=fmu_dir, progress=False)
+    assert r.executed == 20 and "dask LocalCluster" in r.backend
+    assert _table(tmp_path) == _table(reference.out)
+
+
+def test_killed_worker_is_replaced_and_its_run_retried_once(reference, spec_file, fmu_dir, tmp_path, monkeypatch):
+    monkeypatch.setenv(cp.KILL_ENV, "13")
+    r = cp.run_campaign(spec_file, workers=2, out=tmp_path, fmu_dir=fmu_dir, progress=False)
+    assert _run_ids(tmp_path) == list(range(20)), "every run exactly once"
+    assert _table(tmp_path) == _table(reference.out)
+    attempts = {row["run"]: row["attempts"] for row in r.rows}
+    assert attempts[13] == 2, attempts
+    assert r.executed == 20 and all(row["status"] == "finished" for row in r.rows)
+
+
+def test_run_whose_worker_always_dies_is_a_killed_row(spec_file, fmu_dir, tmp_path, monkeypatch):
+    spec = cp.load_campaign(spec_file)
+    spec = cp.campaign_from_dict({**spec.data, "campaign": {**spec.data["campaign"], "samples": 3}, "grid": {}})
+    monkeypatch.setenv(cp.KILL_ENV, "1*")
+    r = cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, progress=False)
+    assert _run_ids(tmp_path) == [0, 1, 2]
+    status = {row["run"]: row["status"] for row in r.rows}
+    assert status == {0: "finished", 1: "killed", 2: "finished"}, status
+    assert "died" in r.rows[1]["error"] and "run 1: killed" in r.verdict()
+
+
+def test_resume_runs_only_the_missing_runs(reference, spec_file, fmu_dir, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(reference.out, out)
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join(lines[:13]) + lines[13][:25])  # 12 rows and a torn one
+    with pytest.raises(ScenarioError, match="--resume"):
+        cp.run_campaign(spec_file, workers=2, out=out, fmu_dir=fmu_dir, progress=False)
+    r = cp.run_campaign(spec_file, workers=2, out=out, fmu_dir=fmu_dir, resume=True, progress=False)
+    assert r.executed == 8 and len(r.rows) == 20
+    assert _run_ids(out) == list(range(20))
+    assert _table(out) == _table(reference.out)
+    again = cp.run_campaign(spec_file, workers=2, out=out, fmu_dir=fmu_dir, resume=True, progress=False)
+    assert again.executed == 0 and len(again.rows) == 20
+
+
+def test_interrupted_campaign_keeps_its_rows_and_resumes(spec_file, fmu_dir, tmp_path, monkeypatch):
+    spec = cp.load_campaign(spec_file)
+    spec = cp.campaign_from_dict({**spec.data, "campaign": {**spec.data["campaign"], "samples": 6}, "grid": {}})
+    append = cp._RunTable.append
+    calls = []
+
+    def interrupting(self, row):  # Ctrl-C arrives once two rows are written
+        append(self, row)
+        calls.append(row["run"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cp._RunTable, "append", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, progress=False)
+    done = _run_ids(tmp_path)
+    assert 2 <= len(done) < 6 and sorted(calls) == done, (calls, done)
+    monkeypatch.setattr(cp._RunTable, "append", append)
+    r = cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, resume=True, progress=False)
+    assert r.executed == 6 - len(done)
+    assert _run_ids(tmp_path) == list(range(6))
+
+
+def test_failed_runs_are_rows_with_their_error(fmu_dir, tmp_path):
+    spec = cp.campaign_from_dict(
+        {
+            "campaign": {"scenario": "wing-rock", "samples": 6, "seed": 2},
+            "set": {"simulation.stop_time": 0.5},
+            "vary": {
+                "gamma_rho": {"kind": "normal", "mean": 0.0, "std": 0.01},  # < 0 for some: a ParameterError
+                "x0": {"kind": "uniform", "low": [9.0, 9.0], "high": [10.0, 10.0]},  # diverges at this schedule
+            },
+        }
+    )
+    r = cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, progress=False, trajectories=True)
+    assert _run_ids(tmp_path) == list(range(6))
+    by_status = {row["status"] for row in r.rows}
+    errors = [row for row in r.rows if row["status"] == "error"]
+    assert errors and all(row["error"].startswith("ParameterError: gamma_rho = -") for row in errors), errors
+    assert all(row["gamma_rho"] < 0 for row in errors)
+    sim_failures = [row for row in r.rows if row["status"] in ("discarded", "failed", "non-finite")]
+    assert sim_failures and all(row["error"] for row in sim_failures), by_status
+    assert not any(row["met"] for row in r.rows)
+    for row in r.rows:  # a trajectory for each run that ran (up to where it stopped), none for an exception
+        assert (tmp_path / "runs" / f"{row['run']:06d}.csv").is_file() == (row["status"] != "error"), row
+    verdict = r.verdict()
+    assert verdict.startswith("6 of 6 runs did not meet") and "run 0" in verdict and "gamma_rho" in verdict
+
+
+def test_bad_input_names_the_value_and_the_rule(spec_file, fmu_dir, tmp_path):
+    base = {"campaign": {"scenario": "wing-rock", "samples": 2}}
+
+    def spec(**tables):
+        return cp.campaign_from_dict({**base, **tables})
+
+    with pytest.raises(ParameterError, match=r"vary\.x0\.kind = 'gauss': unknown distribution.*uniform, normal"):
+        spec(vary={"x0": {"kind": "gauss", "low": 0, "high": 1}})
+    with pytest.raises(ScenarioError, match="'nosuch': no such scenario value"):
+        spec(vary={"nosuch": {"kind": "uniform", "low": 0, "high": 1}})
+    with pytest.raises(ScenarioError, match="'dtau' is ambiguous.*cosim.dtau.*validation.dtau"):
+        spec(grid={"dtau": [0.1, 0.2]})
+    with pytest.raises(ParameterError, match=r"vary\.x0\.low = 1: must be <= high = 0"):
+        spec(vary={"x0": {"kind": "uniform", "low": 1, "high": 0}})
+    with pytest.raises(ParameterError, match=r"must be a number or a list of 2"):
+        spec(vary={"x0": {"kind": "uniform", "low": [0, 0, 0], "high": 1}})
+    with pytest.raises(ParameterError, match="only a number or a list of numbers"):
+        spec(vary={"controller.form": {"kind": "uniform", "low": 0, "high": 1}})
+    with pytest.raises(ScenarioError, match="already set by set.x0"):
+        spec(set={"x0": [1.0, 0.0]}, vary={"x0": {"kind": "normal", "mean": 0, "std": 1}})
+    with pytest.raises(ParameterError, match=r"campaign\.samples = 0: must be an integer >= 1"):
+        cp.campaign_from_dict({"campaign": {"scenario": "wing-rock", "samples": 0}})
+    with pytest.raises(ScenarioError, match="unknown scenario 'no-such-plant'"):
+        cp.campaign_from_dict({"campaign": {"scenario": "no-such-plant"}})
+    with pytest.raises(ScenarioError, match="unknown field"):
+        cp.campaign_from_dict({"campaign": {"scenario": "wing-rock", "sample": 3}})
+    with pytest.raises(ScenarioError, match="unknown campaign 'nope'"):
+        cp.load_campaign("nope")
+    with pytest.raises(ParameterError, match=r"--workers = 0: must be an integer >= 1"):
+        cp.run_campaign(spec_file, workers=0, out=tmp_path / "w", fmu_dir=fmu_dir)
+    with pytest.raises(ScenarioError, match="grid point 1"):
+        cp.run_campaign(
+            spec(grid={"controller.params.T": [0.5, -1.0]}), out=tmp_path / "g", fmu_dir=fmu_dir, progress=False
+        )
+
+
+def test_unreachable_scheduler_is_a_parameter_error(spec_file, fmu_dir, tmp_path):
+    pytest.importorskip("distributed")
+    with pytest.raises(ParameterError, match=r"--scheduler = 'tcp://127.0.0.1:9': no dask scheduler reachable"):
+        cp.run_campaign(
+            spec_file, scheduler="tcp://127.0.0.1:9", out=tmp_path, fmu_dir=fmu_dir, progress=False, connect_timeout=1
+        )
+    assert not (tmp_path / ".fmus").exists() and not (tmp_path / ".attempts").exists(), "cleaned up after the error"
+
+
+def test_draws_depend_on_seed_and_run_only():
+    v = cp.Vary(key="x0", path=("plant", "x0"), kind="uniform", a=-10.0, b=10.0)
+    assert v.draw(5, 3, [0.0, 0.0]) == v.draw(5, 3, [0.0, 0.0])
+    assert v.draw(5, 3, [0.0, 0.0]) != v.draw(5, 4, [0.0, 0.0]) != v.draw(6, 3, [0.0, 0.0])
+    twin = cp.Vary(key="plant.x0", path=("plant", "x0"), kind="uniform", a=-10.0, b=10.0)
+    assert twin.draw(5, 3, [0.0, 0.0]) != v.draw(5, 3, [0.0, 0.0]), "one stream per quantity"
+    factor = cp.Vary(key="theta1", path=("plant", "params", "theta1"), kind="uniform", a=0.8, b=1.2, scale=True)
+    assert 0.8 * -26.0 >= factor.draw(5, 3, -26.0) >= 1.2 * -26.0  # a factor of the base value
+
+
+def test_shipped_campaign_stays_within_the_assumptions():
+    spec = cp.load_campaign("wing-rock-mc")
+    assert spec.n_runs == 1000 and "wing-rock-mc" in cp.campaign_names()
+    vary = {v.key: v for v in spec.vary}
+    assert vary["x0"].a == [-10.0, -10.0] and vary["x0"].b == [10.0, 10.0]
+    scn = load_scenario(spec.scenario, overrides=list(spec.fixed))
+    b_low = vary["plant.params.b0"].a * scn.plant.b0 - scn.plant.b_amp  # inf of b(t) over the campaign
+    assert scn.params.b_lower <= b_low, "Assumption 2: |b(t)| >= b_lower for every run"
+    for key in ("theta1", "theta2", "b0"):
+        v = vary[f"plant.params.{key}"]
+        assert v.scale and (v.a, v.b) == (0.8, 1.2), v
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning", "ignore::UserWarning")  # the diverging run, inside the FMUs
+def test_reset_reuse_matches_fresh_instances(fmu_dir):
+    from ptac_cosim.fmu_build import controller_start_values, plant_start_values
+    from ptac_cosim.schedules import Fixed
+
+    over = [("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)]
+    first = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])
+    diverging = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [10.0, 10.0])])
+    last = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [-0.3, 0.8])])
+    bad = {  # an FMU parameter the controller refuses at exitInitializationMode: an Error, the instances freed
+        cosim.CONTROLLER: {**controller_start_values(first.params), "substeps": 0},
+        cosim.PLANT: plant_start_values(first),
+    }
+    with cosim.scenario_system(first, fmu_dir=fmu_dir).keep_instances("reset") as system:
+        a = cosim.run(first, system=system)
+        refused = system.run(Fixed(0.01), stop_time=0.05, record=["u"], start_values=bad)
+        b = cosim.run(diverging, system=system)
+        c = cosim.run(last, system=system)
+        d = cosim.run(first, system=system)
+    assert refused.status == "failed" and "substeps" in str(refused.failure), refused.summary()
+    assert a.ok and c.ok and d.ok and not b.ok, [r.cosim.status for r in (a, b, c, d)]
+    assert np.array_equal(a.data, d.data), "the same scenario again on reset instances"
+    for scn, kept in ((first, a), (last, c)):
+        fresh = cosim.run(scn, fmu_dir=fmu_dir)
+        assert np.array_equal(fresh.data, kept.data), "a reset instance runs bit-identically to a fresh one"
+
+
+def test_command_line(reference, spec_file, fmu_dir, tmp_path, capsys):
+    import argparse
+
+    from ptac_cosim import campaign_cli, cli
+
+    parser = argparse.ArgumentParser(prog="ptac-cosim")
+    campaign_cli.add_parser(parser.add_subparsers(dest="command"))
+    out = tmp_path / "out"
+    shutil.copytree(reference.out, out)
+    argv = ["campaign", str(spec_file), "--out", str(out), "--resume", "--fmu-dir", str(fmu_dir), "--no-progress"]
+    assert campaign_cli.command(parser.parse_args(argv)) == 0  # every run is in runs.csv: nothing to run
+    text = capsys.readouterr().out
+    assert "all 20 runs met the prescribed-time property" in text and "summary.png" in text, text
+    with pytest.raises(ScenarioError, match="does not exist"):
+        campaign_cli.command(parser.parse_args(["campaign", str(tmp_path / "missing.toml")]))
+    if "campaign" not in cli._parser().format_help():
+        pytest.skip("ptac-cosim campaign is not wired into cli.py yet")
+    assert cli.main(["campaign", str(tmp_path / "missing.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
