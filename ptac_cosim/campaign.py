@@ -30,7 +30,8 @@ Every key names a scenario value by its dotted path or a unique suffix of it, as
 does (:func:`ptac_cosim.scenario.load_scenario` applies them as overrides); the schedule is
 the scenario's ``[cosim]`` table (``cosim.dtau``, ``cosim.h_max``, ``cosim.schedule``).
 Distributions: ``uniform`` (``low``, ``high``), ``normal`` (``mean``, ``std``),
-``loguniform`` (``low``, ``high`` > 0); bounds are scalars or lists as long as the value.
+``loguniform`` (``low``, ``high`` > 0), ``ball`` (``center``, ``radius``: uniform in the Euclidean
+ball); bounds are scalars or lists as long as the value.
 Other ``[campaign]`` fields: ``name``, ``mode``, ``checkpoints`` (fractions of T, default
 ``[0.5, 0.9, 1 - 1e-6]``), ``metrics`` (a subset of :data:`METRICS`, default all),
 ``trajectories`` (also write each run's trajectory) and ``check_conditions``.
@@ -111,7 +112,12 @@ __all__ = [
 
 #: Optional metric groups (``[campaign] metrics``); status, met, xnorm_0, xnorm_end and t_end are always there.
 METRICS = ("checkpoints", "settling_time", "max_u", "estimates", "steps", "wall_time")
-KINDS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "loguniform": ("low", "high")}
+KINDS = {
+    "uniform": ("low", "high"),
+    "normal": ("mean", "std"),
+    "loguniform": ("low", "high"),
+    "ball": ("center", "radius"),  # uniform in the Euclidean ball ‖v − center‖ ≤ radius
+}
 CAMPAIGN_KEYS = {
     "name",
     "description",
@@ -154,6 +160,11 @@ class Vary:
             v = rng.uniform(self.a, self.b, size=shape)
         elif self.kind == "normal":
             v = rng.normal(self.a, self.b, size=shape)
+        elif self.kind == "ball":
+            d = rng.normal(size=shape or (1,))
+            r = float(self.b) * rng.uniform() ** (1.0 / d.size)
+            v = np.asarray(self.a, dtype=float) + r * d / np.linalg.norm(d)
+            v = v if shape else v[0]
         else:
             v = np.exp(rng.uniform(np.log(self.a), np.log(self.b), size=shape))
         if self.scale:
@@ -307,7 +318,9 @@ def _vary(key: str, table: Any, base_scn, seen: dict) -> Vary:
             )
         values.append(v)
     a, b = (np.asarray(v, dtype=float) for v in values)
-    if kind != "normal" and not np.all(a <= b):
+    if kind == "ball" and not (b.ndim == 0 and b >= 0):
+        raise ParameterError(f"{where}.radius", values[1], "must be a number >= 0")
+    if kind in ("uniform", "loguniform") and not np.all(a <= b):
         raise ParameterError(f"{where}.low", values[0], f"must be <= high = {values[1]!r}")
     if kind == "normal" and not np.all(b >= 0):
         raise ParameterError(f"{where}.std", values[1], "must be >= 0")

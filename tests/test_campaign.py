@@ -274,6 +274,22 @@ def test_shipped_campaign_stays_within_the_assumptions():
         assert v.scale and (v.a, v.b) == (0.8, 1.2), v
 
 
+@pytest.mark.parametrize("name, b_terms", [("robust-wing-rock", ("b0",)), ("robust-benchmark", ("b0", "b_amp"))])
+def test_robustness_campaigns_stay_within_the_assumptions(name, b_terms):
+    spec = cp.load_campaign(name)
+    assert spec.n_runs == 1000
+    vary = {v.key: v for v in spec.vary}
+    assert vary["x0"].kind == "ball" and vary["x0"].b == 10.0 and not any(vary["x0"].a)  # ‖x(0)‖ ≤ 10
+    scn = load_scenario(spec.scenario, overrides=list(spec.fixed))
+    p = scn.plant
+    if "b_amp" in b_terms:  # b = b0 + b_amp cos(10 t)
+        b_low = vary["plant.params.b0"].a * p.b0 - vary["plant.params.b_amp"].b * p.b_amp
+    else:  # b = b0 + b_amp sgn(.) cos t
+        b_low = vary["plant.params.b0"].a * p.b0 - p.b_amp
+    assert 0 < scn.params.b_lower <= b_low + 1e-12, "Assumption 2: |b(t)| >= b_lower for every run"
+    assert scn.params.k[-1] > 1 / (scn.params.b_lower * scn.params.rho_hat0)
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning", "ignore::UserWarning")  # the diverging run, inside the FMUs
 def test_reset_reuse_matches_fresh_instances(fmu_dir):
     from ptac_cosim.fmu_build import controller_start_values, plant_start_values
@@ -320,3 +336,14 @@ def test_command_line(reference, spec_file, fmu_dir, tmp_path, capsys):
         pytest.skip("ptac-cosim campaign is not wired into cli.py yet")
     assert cli.main(["campaign", str(tmp_path / "missing.toml")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_ball_draws_stay_in_the_ball_and_fill_it():
+    from ptac_cosim.campaign import Vary
+
+    v = Vary(key="x0", path=("plant", "x0"), kind="ball", a=[1.0, -1.0, 0.0], b=10.0)
+    pts = np.array([v.draw(3, i, [0.2, 0.0, -0.2]) for i in range(3000)])
+    r = np.linalg.norm(pts - [1.0, -1.0, 0.0], axis=1)
+    assert r.max() <= 10.0 and r.max() > 9.8
+    assert abs(np.mean(r <= 5.0) - 0.125) < 0.03  # volume fraction (1/2)^3
+    assert v.draw(3, 7, [0.2, 0.0, -0.2]) == v.draw(3, 7, [0.2, 0.0, -0.2])  # deterministic
