@@ -428,7 +428,12 @@ def run(
             f"{plant} (set its parameters in that FMU)"
         )
     sched = settings.make(scn)
-    if sched.error_controlled and "fixed_step_guard" in system.variables[CONTROLLER]:
+    ctrl_vars = system.variables[CONTROLLER]
+    if settings.schedule == "hinted" and {"dtau", "h_max"} <= set(ctrl_vars):
+        # the controller's h_next follows the schedule's settings, not the FMU's defaults
+        own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
+        start = {**(start or {}), CONTROLLER: {**own, "dtau": settings.dtau, "h_max": settings.h_max}}
+    if sched.error_controlled and "fixed_step_guard" in ctrl_vars:
         # the master controls the step itself (and step doubling takes two equal half steps):
         # the controller's guard for fixed-step importers does not apply
         own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
