@@ -9,12 +9,19 @@ ended the phase, ‖x‖ at T (the last point before T and at T), max|u| before 
 status.
 
     python benchmarks/fixed_step_guard.py [--divisions 100,1000,10000] [--fmu-dir DIR]
+
+Each configuration runs in a fresh interpreter (``--cell``): pythonfmu FMUs instantiated and
+freed many times in one process have corrupted its heap here (the process died silently
+after some tens of instances).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -64,14 +71,25 @@ def main() -> None:
     ap.add_argument("--divisions", default="100,1000,10000")
     ap.add_argument("--examples", default="wing-rock,benchmark")
     ap.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"))
+    ap.add_argument("--cell", nargs=3, metavar=("EXAMPLE", "DIVISION", "GUARD"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.cell:  # one configuration, in this (fresh) interpreter: print its result as JSON
+        name, division, guard = args.cell
+        print(json.dumps(run_fixed(name, int(division), guard == "on", args.fmu_dir)))
+        return
     print("| example | h | guard | ended at t | ‖x(T)‖/‖x(0)‖ | max\\|u\\| before T | status | steps | wall [s] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for name in args.examples.split(","):
-        T = load_scenario(name).params.T
         for division in (int(v) for v in args.divisions.split(",")):
             for guard in (True, False):
-                r = run_fixed(name, division, guard, args.fmu_dir)
+                cmd = [sys.executable, __file__, "--fmu-dir", str(args.fmu_dir), "--cell", name, str(division)]
+                proc = subprocess.run([*cmd, "on" if guard else "off"], capture_output=True, text=True)
+                if proc.returncode != 0:
+                    print(
+                        f"| {name} | T/{division} | {'on' if guard else 'off'} | run failed (exit {proc.returncode}) |"
+                    )
+                    continue
+                r = json.loads(proc.stdout.strip().splitlines()[-1])
                 ended = f"{r['guard_t']:.6g}" if math.isfinite(r["guard_t"]) else "—"
                 xt = r["x_T"] if math.isfinite(r["x_T"]) else r["x_before"]
                 print(
@@ -79,7 +97,6 @@ def main() -> None:
                     f"{r['max_u']:.4g} | {r['status']} | {r['steps']} | {r['wall']:.1f} |",
                     flush=True,
                 )
-            del T
 
 
 if __name__ == "__main__":
