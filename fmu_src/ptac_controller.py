@@ -291,6 +291,9 @@ class PtacController(_base.SafeSlave):
         return value
 
     def step(self, current_time, step_size):
+        if current_time < 0:  # the laws start at t = 0 (the estimators' tau grid has no t < 0)
+            self.error(f"doStep refused: t = {current_time!r}: must be >= 0 (the law starts at t = 0)")
+            return False
         bad = self._x_error()
         if bad:
             self.error(f"doStep refused: {bad}")

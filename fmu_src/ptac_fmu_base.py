@@ -10,9 +10,18 @@ the embedded interpreter: later instantiations call freed objects. So these FMUs
   the variable and the rule) and the call returns normally;
 * ``doStep`` reports a refusal with Discard (``do_step`` returns False), the clean protocol
   pythonfmu offers for "I cannot go on";
+* a call in the wrong state of the FMI 2.0 state machine (setupExperiment or
+  enterInitializationMode once initialization began, exitInitializationMode outside
+  initialization mode — e.g. twice —, terminate before initialization, doStep or a set after
+  terminate) is logged as an Error and ignored, so it changes nothing (pythonfmu returns OK
+  from every call but doStep: it has no path to fmi2Error);
 * get/set of an unknown value reference or of a variable of another type is logged and
   ignored (reads give a neutral value);
-* a garbled serialized FMU state is logged and leaves the state as it was;
+* every value read is converted to its FMI type before it reaches pythonfmu (whose C code
+  crashes on a value of another type, e.g. a number for a String), and an output is never
+  handed back non-finite: such a read is logged and gives the neutral value;
+* a garbled serialized FMU state, or one whose values do not have the types of the
+  variables, is logged and leaves the state as it was;
 * a logged message has its ``%`` escaped (FMI loggers take a printf format string).
 
 Subclasses implement the hooks :meth:`on_setup`, :meth:`on_exit_init`, :meth:`step`,
@@ -25,28 +34,83 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 
-from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 __all__ = ["SafeSlave"]
 
 _KINDS = {Real: "Real", Integer: "Integer", Boolean: "Boolean", String: "String"}
 _NEUTRAL = {Real: 0.0, Integer: 0, Boolean: False, String: ""}
+#: Where a call is refused, by lifecycle state (for the messages).
+_WHERE = {
+    "instantiated": "before initialization",
+    "init": "in initialization mode",
+    "stepping": "after initialization",
+    "terminated": "after terminate",
+}
+
+
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` of an exception (or just its type)."""
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def _as_kind(kind, value):
+    """``value`` as a Python value of FMI type ``kind``; TypeError if it is not one.
+
+    pythonfmu's C code reads a Real with ``PyFloat_AsDouble``, an Integer with
+    ``PyLong_AsLong`` and a String with ``PyUnicode_AsEncodedString``: a value of another
+    type leaves a Python error pending or a NULL pointer behind (a crash), so nothing but
+    these types may reach it.
+    """
+    if kind is Real:
+        if isinstance(value, numbers.Real) and not isinstance(value, bool):
+            return float(value)
+    elif kind is Integer:
+        if isinstance(value, numbers.Integral) and not isinstance(value, bool) and -(2**31) <= value < 2**31:
+            return int(value)
+    elif kind is Boolean:
+        if isinstance(value, numbers.Integral):
+            return bool(value)
+    elif isinstance(value, str):
+        return value
+    raise TypeError(f"value {value!r} is not a{'n' if kind is Integer else ''} {_KINDS[kind]}")
 
 
 class SafeSlave(Fmi2Slave):
     """An Fmi2Slave whose FMI entry points never raise (see the module docstring).
 
-    It owns the lifecycle state every FMU here shares: whether the instance is initialised,
-    and why it refuses to step (``refuse``); ``doStep`` is refused before initialisation,
+    It owns the lifecycle state every FMU here shares: the FMI state (``lifecycle``:
+    instantiated, init, stepping or terminated; ``_initialized`` once initialization ended)
+    and why it refuses to step (``refuse``); ``doStep`` is refused outside the step mode,
     after a refusal, and for a non-finite time or step, before :meth:`step` is called.
     """
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._initialized = False
+        self._in_init = False
+        self._terminated = False
         self._refused = ""
+
+    @property
+    def lifecycle(self) -> str:
+        """The FMI state: ``instantiated``, ``init``, ``stepping`` or ``terminated``."""
+        if self._terminated:
+            return "terminated"
+        if self._initialized:
+            return "stepping"
+        return "init" if self._in_init else "instantiated"
+
+    def allowed(self, call: str, *states: str) -> bool:
+        """Whether ``call`` may run in the current state; logs the refusal (ignored) if not."""
+        state = self.lifecycle
+        if state in states:
+            return True
+        self.error(f"{call}: not allowed {_WHERE[state]} (ignored)")
+        return False
 
     def refuse(self, reason: str) -> None:
         """Refuse every later doStep with this reason (logged now, as an Error)."""
@@ -80,6 +144,17 @@ class SafeSlave(Fmi2Slave):
     def _failed(self, where: str, exc: BaseException) -> None:
         self.error(f"{where}: {exc}" if str(exc) else f"{where}: {type(exc).__name__}")
 
+    def _quiet(self, fn):
+        """Call ``fn()`` with every message it logs dropped; (result, exception or None)."""
+        queue = self.log_queue
+        mark = len(queue)
+        try:
+            return fn(), None
+        except Exception as exc:  # noqa: BLE001
+            return None, exc
+        finally:
+            del queue[mark:]
+
     # ------------------------------------------------------------------ hooks
     def on_setup(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         """setupExperiment."""
@@ -100,19 +175,40 @@ class SafeSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMI entry points
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        if not self.allowed("setupExperiment", "instantiated"):
+            return
+        for name, value, ok in (
+            ("startTime", start_time, math.isfinite(start_time)),
+            ("stopTime", stop_time, stop_time is None or stop_time >= start_time),
+            ("tolerance", tolerance, tolerance is None or (math.isfinite(tolerance) and tolerance > 0)),
+        ):
+            if not ok:
+                rule = {"startTime": "must be finite", "stopTime": "must be >= startTime"}.get(name, "must be > 0")
+                self.error(f"setupExperiment: {name} = {value!r}: {rule} (ignored)")
+                return
         try:
             self.on_setup(start_time, stop_time, tolerance)
         except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
             self._failed("setupExperiment", exc)
 
+    def enter_initialization_mode(self):
+        if self.allowed("enterInitializationMode", "instantiated"):
+            self._in_init = True
+
     def exit_initialization_mode(self):
+        if not self.allowed("exitInitializationMode", "init"):
+            return
+        self._in_init = False
         self._initialized = True
         try:
             self.on_exit_init()
-        except Exception as exc:  # noqa: BLE001
-            self._failed("exitInitializationMode", exc)
+        except Exception as exc:  # noqa: BLE001 - the instance cannot run: refuse every doStep
+            self.refuse(f"invalid parameter: exitInitializationMode failed: {_describe(exc)}")
 
     def do_step(self, current_time, step_size):
+        if self._terminated:
+            self.error("doStep: not allowed after terminate")
+            return False
         if not self._initialized:
             self.error("doStep before initialization (call exitInitializationMode first)")
             return False
@@ -124,12 +220,17 @@ class SafeSlave(Fmi2Slave):
             return False
         try:
             return bool(self.step(current_time, step_size))
+        except ArithmeticError as exc:  # an overflow in Python floats: what numpy would make inf
+            span = f"[{current_time!r}, +{step_size!r}]"
+            self.error(f"doStep refused: the step became non-finite over {span} ({_describe(exc)})")
+            return False
         except Exception as exc:  # noqa: BLE001
             self._failed(f"doStep(t = {current_time!r}, h = {step_size!r})", exc)
             return False
 
     def terminate(self):
-        pass
+        if self.allowed("terminate", "stepping"):
+            self._terminated = True
 
     def _get(self, call: str, vrs, kind):
         out = []
@@ -141,10 +242,26 @@ class SafeSlave(Fmi2Slave):
                 out.append(_NEUTRAL[kind])
                 continue
             try:
-                out.append(var.getter())
+                value = var.getter()
+            except ArithmeticError as exc:  # an overflow in Python floats: what numpy would make inf
+                neutral = _NEUTRAL[kind]
+                self.error(f"{call}({var.name}) = {_describe(exc)}: non-finite value refused (reads {neutral!r})")
+                out.append(neutral)
+                continue
             except Exception as exc:  # noqa: BLE001
                 self._failed(f"{call}({var.name})", exc)
                 out.append(_NEUTRAL[kind])
+                continue
+            try:
+                value = _as_kind(kind, value)
+            except TypeError as exc:
+                self.error(f"{call}({var.name}): {exc} (reads {_NEUTRAL[kind]!r})")
+                out.append(_NEUTRAL[kind])
+                continue
+            if kind is Real and var.causality == Fmi2Causality.output and not math.isfinite(value):
+                self.error(f"{call}({var.name}) = {value!r}: non-finite value refused (reads 0)")
+                value = 0.0
+            out.append(value)
         return out
 
     def _set(self, call: str, vrs, values, kind, convert):
@@ -153,6 +270,9 @@ class SafeSlave(Fmi2Slave):
             if not isinstance(var, kind):
                 what = "no variable" if var is None else f"variable {var.name!r} is not a {_KINDS[kind]}"
                 self.error(f"{call}: valueReference {vr}: {what} (ignored)")
+                continue
+            if self._terminated:
+                self.error(f"{call}({var.name}): not allowed after terminate (ignored)")
                 continue
             if var.setter is None:
                 self.error(f"{call}: {var.name} is not settable (causality {var.causality.name}) (ignored)")
@@ -198,10 +318,46 @@ class SafeSlave(Fmi2Slave):
         if not isinstance(state, dict) or not state:
             self.error("setFMUstate: not a state of this FMU (ignored)")
             return
+        for key, kind in (("initialized", bool), ("refused", str)):  # the lifecycle a state carries
+            if key in state and not isinstance(state[key], kind):
+                self.error(f"setFMUstate: not a state of this FMU ({key} = {state[key]!r}) (state unchanged)")
+                return
+        before, exc = self._quiet(self.fmu_state)
+        if exc is not None:
+            self._failed("getFMUstate", exc)
+            return
         try:
             self.restore_fmu_state(state)
         except Exception as exc:  # noqa: BLE001
-            self._failed("setFMUstate (state unchanged)", exc)
+            self._roll_back(before)
+            self.error(f"setFMUstate: not a state of this FMU ({_describe(exc)}) (state unchanged)")
+            return
+        bad = self._mistyped()
+        if bad:
+            self._roll_back(before)
+            self.error(f"setFMUstate: not a state of this FMU ({bad}) (state unchanged)")
+        elif self._initialized:
+            self._in_init = False
+
+    def _mistyped(self) -> str:
+        """The first parameter or input whose value is not of its FMI type ("" if none)."""
+        for var in self.vars.values():
+            if var.causality not in (Fmi2Causality.parameter, Fmi2Causality.input):
+                continue
+            value, exc = self._quiet(var.getter)
+            if exc is None:
+                try:
+                    _as_kind(type(var), value)
+                    continue
+                except TypeError as err:
+                    exc = err
+            return f"{var.name}: {exc}"
+        return ""
+
+    def _roll_back(self, state: dict) -> None:
+        _, exc = self._quiet(lambda: self.restore_fmu_state(state))
+        if exc is not None:  # only if the parameters no longer build the law (a refused instance never rebuilds)
+            self._failed("setFMUstate (rolling back)", exc)
 
     @staticmethod
     def _fmu_state_to_bytes(state):

@@ -15,6 +15,21 @@ the sgn(·) switching instants inside the step (scipy DOP853, rtol 1e-12). No ex
 reaches pythonfmu (see ``ptac_fmu_base``): invalid plant data at exitInitializationMode is
 logged as an Error and every later doStep is refused with Discard; a non-finite u, a
 non-finite step or a failed integration is refused with Discard and a logged message.
+
+A doStep is bounded in work, and refused (Discard, logged) rather than run when it is not:
+
+* at most :data:`MAX_SWITCHES` switching instants of sgn(sin(ω t)) in one step, and
+  |ω t| < 2**53 (beyond, the instants mπ/ω cannot be told apart in floating point);
+* at most :data:`MAX_EVALS` evaluations of the right-hand side in one step (a state driven
+  far out makes the cos(ω x t) terms oscillate so fast that DOP853 would take millions of
+  steps: minutes inside one call). Take smaller steps.
+
+The right-hand side is handed to the integrator through :class:`_Guarded`, which never
+raises: scipy's Fortran DOP853 (``scipy.integrate.ode``) does not stop on a Python exception
+in its callback — it calls it again, up to ``nsteps`` times (12 million calls here), and
+once segfaulted in a test — so an evaluation that fails (e.g. ``math.sin(inf)`` once the
+state overflowed) returns NaN instead, which makes the solver reject the step, and the
+failure is reported if the step cannot be completed.
 """
 
 from __future__ import annotations
@@ -29,6 +44,12 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Variability, Real
 
 CONFIG_NAME = "ptac_fmu.json"
+#: Switching instants of sgn(sin(ω t)) one doStep may cross.
+MAX_SWITCHES = 10_000
+#: Right-hand-side evaluations one doStep may take (about a second).
+MAX_EVALS = 200_000
+#: The plant parameter that is ω of sgn(sin(ω t)), by plant (for the messages).
+SWITCH_PARAM = {"benchmark": "w_sgn", "wing-rock": "omega"}
 # pythonfmu executes this module's code again, in the module's own namespace, at every
 # instantiation — after the first FMU's resources may be gone: read them only once.
 if "_CFG" not in globals():
@@ -38,6 +59,38 @@ if "_CFG" not in globals():
     _CFG = json.loads((_HERE / CONFIG_NAME).read_text())
 _base = importlib.import_module(_CFG["base"])
 _core = importlib.import_module(_CFG["core"])  # imports every core module at once
+
+
+class _Guarded:
+    """A plant model whose right-hand side never raises and is evaluated a bounded number of times.
+
+    Everything but :meth:`dynamics` and :meth:`dynamics_point` is the model's own. A failed
+    evaluation, and every evaluation past the budget, returns NaN (which DOP853 rejects).
+    """
+
+    def __init__(self, model, budget: int) -> None:
+        self._model = model
+        self.left = budget
+        self.failure = ""
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def _call(self, fn, nan):
+        if self.left <= 0:
+            return nan()
+        self.left -= 1
+        try:
+            return fn()
+        except Exception as exc:  # noqa: BLE001 - an exception must not reach the Fortran solver
+            self.failure = f"{type(exc).__name__}: {exc}"
+            return nan()
+
+    def dynamics_point(self, t, x, u, branch=None):
+        return self._call(lambda: self._model.dynamics_point(t, x, u, branch), lambda: [math.nan] * len(x))
+
+    def dynamics(self, t, x, u, branch=None):
+        return self._call(lambda: self._model.dynamics(t, x, u, branch), lambda: np.full(np.shape(x), math.nan))
 
 
 class PtacPlant(_base.SafeSlave):
@@ -125,19 +178,46 @@ class PtacPlant(_base.SafeSlave):
             return
         self._x = list(self._x0)
 
+    def _too_much(self, t: float, h: float) -> str:
+        """Why the step [t, t + h] is beyond the bounds of the module docstring ("" if it is not)."""
+        omega = abs(float(self._model.switch_omega))
+        name = SWITCH_PARAM.get(self._plant_name, "omega")
+        if omega * max(abs(t), abs(t + h)) >= 2.0**53:
+            return f"t = {t!r}: must keep |{name} t| < 2**53 ({name} = {omega!r}) to resolve the switching instants"
+        count = omega * h / math.pi
+        if count > MAX_SWITCHES:
+            return (
+                f"h = {h!r}: must hold at most {MAX_SWITCHES} switching instants of sgn(sin({name} t)) "
+                f"({name} = {omega!r}: {count:.3g} in this step; take smaller steps)"
+            )
+        return ""
+
     def step(self, current_time, step_size):
         if not math.isfinite(self._u):
             self.error(f"doStep refused: u = {self._u!r}: input must be finite")
             return False
-        try:
-            x = _core.stepping.plant_step(
-                self._model, float(current_time), float(step_size), np.array(self._x), self._u
-            )
-        except RuntimeError as exc:
-            self.error(f"doStep refused: {exc}")
+        t, h = float(current_time), float(step_size)
+        too_much = self._too_much(t, h)
+        if too_much:
+            self.error(f"doStep refused: {too_much}")
             return False
-        if not np.all(np.isfinite(x)):
-            self.error(f"doStep refused: the state became non-finite over [{current_time!r}, +{step_size!r}]")
+        model = _Guarded(self._model, MAX_EVALS)
+        try:
+            x = _core.stepping.plant_step(model, t, h, np.array(self._x), self._u)
+        except (RuntimeError, ArithmeticError, ValueError) as exc:
+            x, failure = None, str(exc)
+        else:
+            failure = "" if np.all(np.isfinite(x)) else "the state became non-finite"
+        if failure:
+            if model.left <= 0:
+                failure = f"needs more than {MAX_EVALS} right-hand-side evaluations (take smaller steps)"
+            elif model.failure:
+                failure = f"integration failed: the right-hand side cannot be evaluated ({model.failure})"
+            elif not failure.startswith("plant "):
+                failure = f"integration failed: {failure}"
+            else:
+                failure = failure[len("plant ") :]
+            self.error(f"doStep refused: plant {failure} over [{t!r}, {t!r} + {h!r}]")
             return False
         self._x = [float(v) for v in x]
         return True
@@ -158,6 +238,13 @@ class PtacPlant(_base.SafeSlave):
         data = {k: float(v) for k, v in state["data"].items()}
         if len(x) != self._n or len(x0) != self._n or set(data) != set(self._data):
             raise ValueError("the state is not this FMU's")
-        model = _core.plants.get_plant(self._plant_name, data)
+        initialized, refused = state["initialized"], state["refused"]
+        if not isinstance(initialized, bool) or not isinstance(refused, str):
+            raise ValueError("initialized and refused must be a bool and a str")
+        model = self._model
+        if initialized and not refused:  # a running instance: its state and data were valid
+            if not all(math.isfinite(v) for v in x):
+                raise ValueError(f"x = {x!r}: must be finite")
+            model = _core.plants.get_plant(self._plant_name, data)
         self._x, self._x0, self._u, self._data, self._model = x, x0, float(state["u"]), data, model
-        self._initialized, self._refused = bool(state["initialized"]), str(state["refused"])
+        self._initialized, self._refused = initialized, refused

@@ -15,6 +15,7 @@ This module is numpy-only: the controller FMU uses it to refuse bad parameters.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field, fields
 
@@ -200,7 +201,8 @@ class ControllerParams:
                     "rho_hat0", self.rho_hat0, f"Theorem condition sgn(rho_hat0) = sgn(b) = {self.b_sign:+d} violated"
                 )
             )
-        bound = 1.0 / (self.b_lower * abs(self.rho_hat0))
+        scale = self.b_lower * abs(self.rho_hat0)  # may underflow to 0 (b_lower = rho_hat0 = 1e-200)
+        bound = 1.0 / scale if scale > 0 else math.inf
         if form != "hua" and not self.k[-1] > bound:
             out.append(
                 ParameterError(

@@ -1,0 +1,916 @@
+"""Fuzzing harness for the FMUs: a call-sequence grammar, the worker that plays it, a client.
+
+A *sequence* is a list of FMI calls on one fresh instance of one FMU (JSON, so that it
+crosses a process boundary): parameters and inputs drawn from finite, huge, tiny,
+negative, zero, NaN and ±Inf values, step sizes from 1e-15 to 10 with steps landing on,
+across and past T, and calls in the wrong state (doStep before initialisation, a parameter
+set after it, unknown value references, exitInitializationMode twice, reset then go on,
+garbled FMU states ...). :func:`generate` draws one from a :class:`Chooser` — hypothesis'
+``data.draw`` in ``tests/test_fuzz.py``, a seeded :class:`random.Random` in
+``scripts/fuzz_fmus.py`` — so both use one grammar.
+
+The *worker* (``python tests/fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR``) reads
+one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.fmi.FmuInstance`,
+whose log callback keeps each instance's messages) and writes one JSON report a line. It
+checks, call by call, the properties of the fuzzing issue and lists every breach in the
+report's ``violations``:
+
+* the status is one FMI allows for the call here: OK for every call but ``doStep``
+  (pythonfmu has no other path: a refused get/set/lifecycle call returns OK and logs an
+  Error), OK or Discard for ``doStep``, Error for the unsupported ``cancelStep``; never
+  Fatal (after a Fatal the worker exits with status 3: the interpreter may be corrupted);
+* ``doStep`` is Discarded when it must be: outside the step mode (before initialisation,
+  after terminate or reset), for a non-finite t or h or h < 0, with a non-finite input;
+* every Discard logs an Error, and every logged Error names the variable (or the call) and
+  the rule it broke (:func:`classify`; a message of no known shape is a violation);
+* a call refused in the wrong state changes nothing (every output and the parameter read
+  the same before and after); ``reset`` restores the start values of the model description;
+* after every call, ``getReal`` of every output is finite.
+
+The client :class:`Worker` runs a worker subprocess, so that a crash (a segfault, an
+interpreter corrupted by a Fatal) ends the worker and not the caller: its exit status and
+the last sequence sent are reported instead of a report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import queue
+import random
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
+
+__all__ = [
+    "MODELS",
+    "SCENARIO_T",
+    "Var",
+    "ModelInfo",
+    "Chooser",
+    "RandomChooser",
+    "generate",
+    "classify",
+    "prepare",
+    "Worker",
+]
+
+T_ = TypeVar("T_")
+
+#: The fuzzed FMUs.
+MODELS = ("WingRockController", "BenchmarkController", "WingRock", "Benchmark")
+#: The prescribed time T of the loop each FMU belongs to (the plants have no T of their own).
+SCENARIO_T = {"WingRockController": 0.5, "WingRock": 0.5, "BenchmarkController": 2.0, "Benchmark": 2.0}
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+NAN, INF = float("nan"), float("inf")
+#: Values that break things: huge, tiny, subnormal, signed zero, NaN, ±Inf, ±max.
+SPECIAL = (0.0, -0.0, 1e300, -1e300, 1e-300, -1e-300, 5e-324, NAN, INF, -INF, 1.7976931348623157e308, -1.0, 1.0)
+STEP_SIZES = (1e-15, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.5, 1.0, 10.0)
+BAD_STEPS = (0.0, -1e-3, -1.0, NAN, INF, -INF)
+MODES = ("prescribed", "exponential", "super-exponential", "asymptotic")
+STRINGS = ("", "fastest", "PRESCRIBED", "%s%s%n", "θ̂ ∞", "x" * 300)
+INTS = (0, 1, -1, 2, 10, 10000, 10001, -(2**31), 2**31 - 1)
+#: Value references no variable has (2**32 - 1 arrives in Python as -1).
+UNKNOWN_VRS = (9999, 2**31 - 1, 2**32 - 1)
+
+
+# ---------------------------------------------------------------------------- model metadata
+@dataclass(frozen=True)
+class Var:
+    """One model variable, as the model description declares it."""
+
+    name: str
+    vr: int
+    type: str
+    causality: str
+    start: Any
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What the grammar and the oracle need to know of one FMU."""
+
+    model: str
+    variables: tuple[Var, ...]
+    T: float
+
+    @classmethod
+    def read(cls, fmu: str | Path) -> ModelInfo:
+        """Read an FMU's model description."""
+        from fmpy import read_model_description
+
+        md = read_model_description(str(fmu))
+        model = md.coSimulation.modelIdentifier
+        variables = tuple(
+            Var(v.name, int(v.valueReference), v.type, v.causality, _start(v.type, v.start)) for v in md.modelVariables
+        )
+        return cls(model, variables, SCENARIO_T.get(model, 1.0))
+
+    def of(self, causality: str) -> list[Var]:
+        """The variables of one causality (parameter, input, output)."""
+        return [v for v in self.variables if v.causality == causality]
+
+    def var(self, name: str) -> Var:
+        """A variable by name."""
+        return next(v for v in self.variables if v.name == name)
+
+    @property
+    def is_controller(self) -> bool:
+        return self.model.endswith("Controller")
+
+
+def _start(kind: str, start: str | None) -> Any:
+    if start is None:
+        return None
+    if kind == "Real":
+        return float(start)
+    if kind == "Integer":
+        return int(start)
+    if kind == "Boolean":
+        return start in ("true", "1", True)
+    return str(start)
+
+
+# ---------------------------------------------------------------------------- the grammar
+class Chooser(Protocol):
+    """Where the grammar's random decisions come from."""
+
+    def choice(self, options: Sequence[T_]) -> T_:
+        """One of ``options``."""
+        ...
+
+    def integer(self, lo: int, hi: int) -> int:
+        """An integer in [lo, hi]."""
+        ...
+
+    def uniform(self, lo: float, hi: float) -> float:
+        """A float in [lo, hi]."""
+        ...
+
+    def chance(self, p: float) -> bool:
+        """True with probability about p."""
+        ...
+
+
+class RandomChooser:
+    """A :class:`Chooser` over :class:`random.Random` (seeded: reproducible)."""
+
+    def __init__(self, rng: random.Random) -> None:
+        self.rng = rng
+
+    def choice(self, options: Sequence[T_]) -> T_:
+        return options[self.rng.randrange(len(options))]
+
+    def integer(self, lo: int, hi: int) -> int:
+        return self.rng.randint(lo, hi)
+
+    def uniform(self, lo: float, hi: float) -> float:
+        return self.rng.uniform(lo, hi)
+
+    def chance(self, p: float) -> bool:
+        return self.rng.random() < p
+
+
+def _real(c: Chooser, typical: float | None, p_special: float) -> float:
+    """A special value (probability p_special), else a plausible one around ``typical``."""
+    if c.chance(p_special):
+        return c.choice(SPECIAL)
+    base = typical if typical not in (None, 0.0) else 1.0
+    how = c.integer(0, 3)
+    if how == 0:
+        return float(base)
+    if how == 1:
+        return float(base) * c.choice((0.5, 2.0, -1.0, 10.0, 1e-3))
+    if how == 2:
+        return c.choice((-1.0, 1.0)) * 10.0 ** c.uniform(-6.0, 6.0)
+    return c.uniform(-1.0, 1.0) * abs(float(base))
+
+
+def _value(c: Chooser, var: Var, p_special: float) -> Any:
+    if var.type == "Real":
+        return _real(c, var.start, p_special)
+    if var.type == "Integer":
+        return var.start if var.start is not None and not c.chance(p_special) else c.choice(INTS)
+    if var.type == "Boolean":
+        return c.chance(0.5)
+    if var.name == "mode" and not c.chance(p_special):
+        return c.choice(MODES)
+    return c.choice((*STRINGS, *MODES))
+
+
+def _set_param(c: Chooser, info: ModelInfo, p_special: float) -> list:
+    var = c.choice(info.of("parameter"))
+    if c.chance(0.1):  # through the setter of another type
+        kind = c.choice([k for k in ("Real", "Integer", "Boolean", "String") if k != var.type])
+        fake = Var(var.name, var.vr, kind, var.causality, None)
+        return ["set", kind, var.vr, _value(c, fake, p_special)]
+    return ["set", var.type, var.vr, _value(c, var, p_special)]
+
+
+def _set_input(c: Chooser, info: ModelInfo, p_special: float) -> list:
+    var = c.choice(info.of("input"))
+    typical = 0.2 if info.is_controller else 1.0
+    return ["set", "Real", var.vr, _real(c, typical, p_special)]
+
+
+def _step(c: Chooser, info: ModelInfo) -> list:
+    t = None  # the master's current time
+    if c.chance(0.05):
+        t = c.choice((NAN, INF, -1.0, 1e300, info.T, 2 * info.T))
+    how = c.integer(0, 19)
+    if how < 12:
+        h: Any = c.choice(STEP_SIZES)
+    elif how < 15:
+        h = 10.0 ** c.uniform(-15.0, 1.0)
+    elif how < 17:
+        h = c.choice(("land", "cross", "near"))  # onto T, across T, to T(1 - 1e-12)
+    elif how < 19:
+        h = info.T * c.choice((0.01, 0.1, 0.25))
+    else:
+        h = c.choice(BAD_STEPS)
+    return ["step", t, h]
+
+
+def _get(c: Chooser, info: ModelInfo) -> list:
+    kind = c.choice(("Real", "Real", "Integer", "Boolean", "String"))
+    pool = [v.vr for v in info.variables if v.type == kind] or [info.variables[0].vr]
+    vrs = [c.choice(pool) for _ in range(c.integer(1, 3))]
+    if c.chance(0.2):
+        vrs.append(c.choice((*UNKNOWN_VRS, *(v.vr for v in info.variables))))
+    return ["get", kind, vrs]
+
+
+def _init(c: Chooser, info: ModelInfo, p_special: float) -> list[list]:
+    """setupExperiment, start values, enter/exit initialization mode (with the odd slip)."""
+    ops: list[list] = []
+    if c.chance(0.9):
+        start = 0.0 if c.chance(0.8) else c.choice((NAN, INF, -1.0, 0.1, 1e300))
+        stop = None if c.chance(0.6) else c.choice((1.0, 10.0, -1.0, NAN, INF))
+        tol = None if c.chance(0.8) else c.choice((1e-6, 0.0, -1.0, NAN))
+        ops.append(["setup", start, stop, tol])
+    for _ in range(c.integer(0, 3) if c.chance(0.5) else 0):
+        ops.append(_set_param(c, info, p_special))
+    if c.chance(0.1):
+        ops.append(_step(c, info))  # doStep before initialisation
+    if c.chance(0.1):
+        ops.append(["exit"])  # exit without enter
+    ops.append(["enter"])
+    if c.chance(0.2):
+        ops.append(_set_param(c, info, p_special))  # allowed in initialization mode
+    if c.chance(0.05):
+        ops.append(["enter"])  # enter twice
+    ops.append(["exit"])
+    return ops
+
+
+def generate(c: Chooser, info: ModelInfo, *, max_ops: int = 30) -> list[list]:
+    """One call sequence for one FMU (a JSON-serialisable list of calls).
+
+    Parameters
+    ----------
+    c : Chooser
+        The source of random decisions.
+    info : ModelInfo
+        The FMU the sequence is for.
+    max_ops : int
+        Upper bound on the number of calls after initialisation.
+    """
+    p_special = c.choice((0.0, 0.1, 0.5))  # how hostile this sequence's values are
+    ops = _init(c, info, p_special)
+    for _ in range(c.integer(1, max_ops)):
+        r = c.integer(0, 99)
+        if r < 34:
+            ops.append(_step(c, info))
+        elif r < 56:
+            ops.append(_set_input(c, info, p_special))
+        elif r < 64:
+            ops.append(_get(c, info))
+        elif r < 70:
+            ops.append(_set_param(c, info, p_special))  # after initialisation: refused
+        elif r < 73:
+            ops.append(["set", "Real", c.choice(UNKNOWN_VRS), c.choice(SPECIAL)])
+        elif r < 75:
+            ops.append(["set", "Real", c.choice(info.of("output")).vr, 1.0])  # not settable
+        elif r < 77:
+            ops.append(["exit"])  # exitInitializationMode twice
+        elif r < 78:
+            ops.append(["enter"])
+        elif r < 79:
+            ops.append(["setup", c.choice((0.0, 0.3, NAN)), None, None])
+        elif r < 84:
+            ops.append(["save"])
+        elif r < 88:
+            ops.append(["restore", c.integer(0, 3)])
+        elif r < 90:
+            ops.append(["serialize", c.integer(0, 3)])
+        elif r < 92:
+            ops.append(["corrupt", c.integer(0, 3), c.integer(0, 2**31 - 1)])
+        elif r < 94:
+            ops.append(["reset"])
+            if c.chance(0.7):
+                ops.extend(_init(c, info, p_special))
+        elif r < 96:
+            ops.append(["terminate"])
+        elif r < 97:
+            ops.append(["cancel"])
+        elif r < 98:
+            ops.append(["lastTime"])
+        else:
+            ops.append(["garbled", c.choice(("empty", "text", "list", "nan-x", "truncated"))])
+    return ops
+
+
+# ---------------------------------------------------------------------------- the refusal classifier
+_NUM = re.compile(r"[-+]?(?:\d+\.?\d*(?:e[-+]?\d+)?|nan|inf)\b", re.IGNORECASE)
+_PARAM_ERR = r"(?P<var>[A-Za-z_][\w\[\].]*) = (?P<val>.+?): (?P<rule>.+)"
+_VAR = r"(?P<var>[\w\[\]]+)"
+#: (kind of rule, pattern); the first match wins. ``var`` names the variable (or the call).
+_PATTERNS = [
+    (kind, re.compile(pattern))
+    for kind, pattern in [
+        ("lifecycle", r"^(?P<var>doStep) before initialization (?P<rule>\(call exitInitializationMode first\))$"),
+        ("lifecycle", r"^(?P<var>\w+): (?P<rule>not allowed (?:in|after|before) .+)$"),
+        ("lifecycle", r"^\w+\(" + _VAR + r"\): (?P<rule>not allowed (?:in|after|before) .+)$"),
+        ("step size", r"^(?P<var>doStep)\(t = .+?, h = .+?\): (?P<rule>t and h must be finite, h >= 0)$"),
+        ("invalid parameter", r"^(?:doStep refused: )?invalid parameter: " + _PARAM_ERR + "$"),
+        (
+            "non-finite input",
+            r"^(?:doStep refused|getReal\(\w+\)): (?P<var>\w+) = .+?: (?P<rule>input must be finite).*$",
+        ),
+        (
+            "non-finite result",
+            r"^doStep refused: the (?P<var>state|estimates|step) (?P<rule>became non-finite) over .+$",
+        ),
+        ("non-finite output", r"^getReal\(" + _VAR + r"\) = .+?: (?P<rule>non-finite value refused).*$"),
+        ("integration", r"^doStep refused: (?P<var>plant) (?P<rule>integration failed.+|needs .+)$"),
+        ("step domain", r"^doStep refused: " + _PARAM_ERR + "$"),
+        (
+            "fixed parameter",
+            r"^"
+            + _VAR
+            + r": (?P<rule>parameter \(variability fixed\) cannot be set after initialization) \(ignored\)$",
+        ),
+        ("not settable", r"^set\w+: " + _VAR + r" (?P<rule>is not settable) \(causality \w+\) \(ignored\)$"),
+        (
+            "unknown valueReference",
+            r"^(?:get|set)\w+: valueReference (?P<var>-?\d+): (?P<rule>no variable)(?: \(ignored\))?$",
+        ),
+        (
+            "wrong type",
+            r"^(?:get|set)\w+: valueReference -?\d+: variable '(?P<var>[^']+)' (?P<rule>is not a \w+)"
+            r"(?: \(ignored\))?$",
+        ),
+        ("wrong type", r"^(?:get|set)\w+\(" + _VAR + r"\): (?P<rule>value .+ is not an? \w+).*$"),
+        ("bad FMU state", r"^(?P<var>setFMUstate): (?P<rule>not a state of this FMU|.+\(state unchanged\)).*$"),
+        ("experiment", r"^(?P<var>setupExperiment): \w+ = .+?: (?P<rule>must be .+) \(ignored\)$"),
+        ("unsupported", r"^(?P<rule>FMI function not supported): (?P<var>\w+)$"),
+        ("status inquiry", r"^(?P<rule>Invalid status inquire) for (?P<var>\w+).*$"),
+    ]
+]
+
+
+def classify(message: str) -> tuple[str, str, str] | None:
+    """(kind of rule, variable or call, rule) of a refusal message, None if it names neither.
+
+    Parameters
+    ----------
+    message : str
+        A message the FMU logged with status Discard, Error or Fatal.
+    """
+    for kind, pattern in _PATTERNS:
+        m = pattern.match(message)
+        if m:
+            var, rule = m.group("var"), m.group("rule")
+            if var and rule:
+                return kind, var, _NUM.sub("#", rule)
+    return None
+
+
+# ---------------------------------------------------------------------------- the worker
+def _finite(v: Any) -> bool:
+    return isinstance(v, float) and math.isfinite(v)
+
+
+def _same(a: list, b: list) -> bool:
+    """Bitwise equality of two value lists (NaN equals NaN)."""
+    return len(a) == len(b) and all(repr(x) == repr(y) for x, y in zip(a, b, strict=True))
+
+
+class _Player:
+    """Plays one sequence on a fresh instance and checks every call (see the module docstring)."""
+
+    def __init__(self, fmu: Path, unzip_dir: Path, info: ModelInfo, name: str) -> None:
+        from ptac_cosim.fmi import FmuInstance
+
+        self.info = info
+        self.outputs = info.of("output")
+        self.out_vrs = [v.vr for v in self.outputs]
+        self.inputs = info.of("input")
+        self.by_vr = {v.vr: v for v in info.variables}
+        self.inst = FmuInstance(fmu, name, unzip_dir=unzip_dir)
+        self.slave = self.inst.slave
+        self.lifecycle = "instantiated"  # instantiated | init | stepping | terminated
+        self.time = 0.0  # the master's current communication point
+        self.start = 0.0
+        self.states: list[tuple[Any, bool]] = []  # (FMU state, its 'initialized' flag)
+        self.calls = 0
+        self.statuses = dict.fromkeys(STATUS[:5], 0)
+        self.refusals: list[dict] = []
+        self.violations: list[str] = []
+        self.fatal = False
+
+    # -------------------------------------------------------------- one FMI call
+    def call(self, label: str, fn, allowed: tuple[int, ...] = (OK,)) -> tuple[int, Any, list]:
+        """Run one FMI call: (status, return value, log records of the call); checks status and logs."""
+        from fmpy.fmi1 import FMICallException
+
+        before = len(self.inst.log)
+        value = None
+        try:
+            value = fn()
+            status = OK
+        except FMICallException as exc:
+            status = int(exc.status)
+        self.calls += 1
+        self.statuses[STATUS[min(status, FATAL)]] += 1
+        logs = self.inst.log[before:]
+        if status not in allowed:
+            self.violations.append(f"{label}: status {STATUS[status]} (allowed: {[STATUS[s] for s in allowed]})")
+        if status >= FATAL or any(r.status >= FATAL for r in logs):
+            self.fatal = True
+            self.violations.append(f"{label}: Fatal ({[r.message for r in logs]})")
+        refusals = [r for r in logs if r.status >= DISCARD]
+        if status == DISCARD and not refusals:
+            self.violations.append(f"{label}: Discard without a logged message")
+        for r in refusals:
+            what = classify(r.message)
+            kind = "Discard" if status == DISCARD else "Error"
+            if what is None:
+                self.violations.append(f"{label}: refusal names no variable and rule: {r.message!r}")
+                what = ("unclassified", "?", r.message)
+            self.refusals.append({"kind": kind, "call": label, "rule": what[0], "var": what[1], "detail": what[2]})
+        return status, value, logs
+
+    def outputs_now(self, label: str) -> list[float]:
+        """getReal of every output, each of which must be finite."""
+        _, values, _ = self.call(f"getReal(outputs) after {label}", lambda: self.slave.getReal(self.out_vrs))
+        values = list(values or [])
+        for var, v in zip(self.outputs, values, strict=False):
+            if not _finite(v):
+                self.violations.append(f"non-finite output {var.name} = {v!r} after {label}")
+        return values
+
+    def read(self, var: Var) -> list:
+        """The value of one variable, through the getter of its type (Strings decoded)."""
+        getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger, "Boolean": self.slave.getBoolean}
+        fn = getter.get(var.type, self.slave.getString)
+        _, value, _ = self.call(f"get{var.type}({var.name})", lambda: fn([var.vr]))
+        return [v.decode("utf-8", "replace") if isinstance(v, bytes) else v for v in value or []]
+
+    def expect_error(self, label: str, logs: list, *parts: str) -> None:
+        """A violation unless one of ``logs`` is an Error whose text contains every part."""
+        if not any(r.status == ERROR and all(p in r.message for p in parts) for r in logs):
+            self.violations.append(f"{label}: expected a logged Error with {parts}, got {[r.message for r in logs]}")
+
+    # -------------------------------------------------------------- the calls of the grammar
+    def play(self, ops: list[list]) -> None:
+        """Each call of the sequence, then every output read; stops after a Fatal."""
+        self.check_fresh("instantiate")
+        for i, op in enumerate(ops):
+            label = f"#{i} {op[0]}"
+            getattr(self, "op_" + op[0])(label, *op[1:])
+            if self.fatal:
+                return
+            self.outputs_now(label)
+            if self.fatal:
+                return
+
+    def check_fresh(self, label: str) -> None:
+        """A fresh (or reset) instance reads the start values of its model description."""
+        for var in self.info.of("parameter") + self.inputs:
+            got = self.read(var)
+            want = var.start if var.type != "Real" else float(var.start)
+            if got != [want]:
+                self.violations.append(f"{label}: {var.name} reads {got}, its start value is {want!r}")
+
+    def op_setup(self, label: str, start: float, stop: float | None, tol: float | None) -> None:
+        outs = self.outputs_now(label + " (before)")
+        _, _, logs = self.call(label, lambda: self.slave.setupExperiment(tolerance=tol, startTime=start, stopTime=stop))
+        bad = (
+            not math.isfinite(start)
+            or (stop is not None and not stop >= start)
+            or (tol is not None and not (math.isfinite(tol) and tol > 0))
+        )
+        if self.lifecycle != "instantiated":
+            self.expect_error(label, logs, "setupExperiment", "not allowed")
+            if not _same(outs, self.outputs_now(label)):
+                self.violations.append(f"{label}: a refused setupExperiment changed the outputs")
+        elif bad:
+            self.expect_error(label, logs, "setupExperiment", "must be")
+        else:
+            self.time = self.start = start
+
+    def op_enter(self, label: str) -> None:
+        _, _, logs = self.call(label, self.slave.enterInitializationMode)
+        if self.lifecycle == "instantiated":
+            self.lifecycle = "init"
+        else:
+            self.expect_error(label, logs, "enterInitializationMode", "not allowed")
+
+    def op_exit(self, label: str) -> None:
+        outs = self.outputs_now(label + " (before)")
+        _, _, logs = self.call(label, self.slave.exitInitializationMode)
+        if self.lifecycle == "init":
+            self.lifecycle = "stepping"
+            self.time = self.start
+        else:
+            self.expect_error(label, logs, "exitInitializationMode", "not allowed")
+            if not _same(outs, self.outputs_now(label)):
+                self.violations.append(f"{label}: a refused exitInitializationMode changed the outputs")
+
+    def op_set(self, label: str, kind: str, vr: int, value: Any) -> None:
+        var = self.by_vr.get(vr)
+        label = f"{label} set{kind}({var.name if var else vr} = {value!r})"
+        setter = {"Real": self.slave.setReal, "Integer": self.slave.setInteger, "Boolean": self.slave.setBoolean}
+        fn = setter.get(kind, self.slave.setString)
+        before = self.read(var) if var is not None else None
+        _, _, logs = self.call(label, lambda: fn([vr], [value]))
+        if var is None:
+            self.expect_error(label, logs, f"valueReference {vr - 2**32 if vr >= 2**31 else vr}: no variable")
+            return
+        after = self.read(var)
+        refused = False
+        if var.type != kind:
+            self.expect_error(label, logs, f"variable {var.name!r} is not a {kind}")
+            refused = True
+        elif self.lifecycle == "terminated":
+            self.expect_error(label, logs, var.name, "not allowed after terminate")
+            refused = True
+        elif var.causality == "output":
+            self.expect_error(label, logs, var.name, "is not settable")
+            refused = True
+        elif var.causality == "parameter" and self.lifecycle == "stepping":
+            self.expect_error(label, logs, var.name, "cannot be set after initialization")
+            refused = True
+        if refused and not _same(before, after):
+            self.violations.append(f"{label}: refused, yet {var.name} changed from {before} to {after}")
+
+    def op_get(self, label: str, kind: str, vrs: list[int]) -> None:
+        getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger, "Boolean": self.slave.getBoolean}
+        fn = getter.get(kind, self.slave.getString)
+        _, values, logs = self.call(f"{label} get{kind}({vrs})", lambda: fn(vrs))
+        values = list(values or [])
+        if len(values) != len(vrs):
+            self.violations.append(f"{label}: {len(values)} values for {len(vrs)} value references")
+        for vr, v in zip(vrs, values, strict=False):
+            var = self.by_vr.get(vr)
+            if var is None or var.type != kind:
+                self.expect_error(label, logs, "valueReference")
+            elif var.causality == "output" and kind == "Real" and not _finite(v):
+                self.violations.append(f"{label}: non-finite output {var.name} = {v!r}")
+
+    def op_step(self, label: str, t: float | None, h: Any) -> None:
+        t = self.time if t is None else t
+        if isinstance(h, str):
+            rest = self.info.T - t
+            h = {"land": rest, "cross": 1.5 * rest + 1e-3, "near": rest - 1e-12 * self.info.T}[h]
+            h = h if h > 0 else 1e-9
+        label = f"{label} doStep(t = {t!r}, h = {h!r})"
+        _, inputs, _ = self.call(f"{label} getReal(inputs)", lambda: self.slave.getReal([v.vr for v in self.inputs]))
+        inputs = list(inputs or [])
+        status, _, _ = self.call(label, lambda: self.slave.doStep(t, h), allowed=(OK, DISCARD))
+        must_refuse = (
+            self.lifecycle != "stepping"
+            or not (math.isfinite(t) and math.isfinite(h) and h >= 0)
+            or not all(math.isfinite(v) for v in inputs)
+        )
+        if must_refuse and status != DISCARD:
+            self.violations.append(f"{label}: not refused in {self.lifecycle} state with inputs {inputs}")
+        if status == OK and t == self.time:
+            self.time = t + h
+
+    def op_terminate(self, label: str) -> None:
+        _, _, logs = self.call(label, self.slave.terminate)
+        if self.lifecycle == "stepping":
+            self.lifecycle = "terminated"
+        else:
+            self.expect_error(label, logs, "terminate", "not allowed")
+
+    def op_reset(self, label: str) -> None:
+        self.call(label, self.slave.reset)
+        self.lifecycle, self.time, self.start = "instantiated", 0.0, 0.0
+        self.check_fresh(label)
+
+    def op_save(self, label: str) -> None:
+        _, state, _ = self.call(label, self.slave.getFMUstate)
+        if state is not None:
+            self.states.append((state, self.lifecycle in ("stepping", "terminated")))
+
+    def _restore(self, label: str, state: Any, initialized: bool) -> None:
+        _, _, logs = self.call(label, lambda: self.slave.setFMUstate(state))
+        if any(r.status >= ERROR for r in logs):
+            return  # refused: the state is unchanged
+        if self.lifecycle != "terminated":
+            init_mode = self.lifecycle == "init"
+            self.lifecycle = "stepping" if initialized else ("init" if init_mode else "instantiated")
+
+    def op_restore(self, label: str, k: int) -> None:
+        if self.states:
+            state, initialized = self.states[k % len(self.states)]
+            self._restore(label, state, initialized)
+
+    def op_serialize(self, label: str, k: int) -> None:
+        if not self.states:
+            return
+        state, initialized = self.states[k % len(self.states)]
+        _, blob, _ = self.call(label + " serialize", lambda: self.slave.serializeFMUstate(state))
+        if blob is None:
+            return
+        _, copy, _ = self.call(label + " deSerialize", lambda: self.slave.deSerializeFMUstate(blob))
+        if copy is not None:
+            self._restore(label + " setFMUstate", copy, initialized)
+            self.slave.freeFMUstate(copy)
+
+    def op_corrupt(self, label: str, k: int, seed: int) -> None:
+        """A serialized state with one value replaced (NaN, Infinity, a string, a list, null ...)."""
+        if not self.states:
+            return
+        state, _ = self.states[k % len(self.states)]
+        _, blob, _ = self.call(label + " serialize", lambda: self.slave.serializeFMUstate(state))
+        if blob is None:
+            return
+        doc = json.loads(bytes(blob).decode("utf-8"))
+        rng = random.Random(seed)
+        paths = list(_leaves(doc))
+        path = paths[rng.randrange(len(paths))]
+        new = rng.choice([NAN, INF, -INF, 1e308, -0.0, 0, 7, "junk", "%s%n", None, [], [1.0], {}, True, 2**70])
+        if path == ("refused",) and isinstance(new, str):
+            new = None  # any text is a valid reason: the FMU would rightly refuse with it
+        _put(doc, path, new)
+        initialized = bool(doc.get("initialized")) if isinstance(doc, dict) else False
+        self._inject(label, json.dumps(doc).encode("utf-8"), initialized)
+
+    def op_garbled(self, label: str, what: str) -> None:
+        blob = {
+            "empty": b"",
+            "text": b"not a state",
+            "list": b"[1, 2, 3]",
+            "nan-x": b'{"x": [NaN, Infinity], "initialized": true}',
+            "truncated": b'{"x": [0.1, ',
+        }[what]
+        self._inject(label, blob, True)
+
+    def _inject(self, label: str, blob: bytes, initialized: bool) -> None:
+        _, copy, _ = self.call(label + " deSerialize", lambda: self.slave.deSerializeFMUstate(blob))
+        if copy is not None:
+            self._restore(label + " setFMUstate", copy, initialized)
+            self.slave.freeFMUstate(copy)
+
+    def op_cancel(self, label: str) -> None:
+        self.call(label, self.slave.cancelStep, allowed=(ERROR,))
+
+    def op_lastTime(self, label: str) -> None:
+        self.call(label, lambda: self.slave.getRealStatus(2))  # fmi2LastSuccessfulTime
+
+    def free(self) -> None:
+        for state, _ in self.states:
+            try:
+                self.slave.freeFMUstate(state)
+            except Exception:  # noqa: BLE001 - the instance is going anyway
+                pass
+        self.inst.free()
+
+
+def _leaves(doc: Any, path: tuple = ()):
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _leaves(v, (*path, k))
+    elif isinstance(doc, list) and doc:
+        for i, v in enumerate(doc):
+            yield from _leaves(v, (*path, i))
+    else:
+        yield path
+
+
+def _put(doc: Any, path: tuple, value: Any) -> None:
+    for key in path[:-1]:
+        doc = doc[key]
+    if path:
+        doc[path[-1]] = value
+
+
+def play(job: dict, fmu_dir: Path, unzip_dir: Path, infos: dict[str, ModelInfo]) -> dict:
+    """Play one job ``{"id", "model", "ops"}``; the report (see :class:`Worker`)."""
+    model = job["model"]
+    info = infos.get(model) or infos.setdefault(model, ModelInfo.read(fmu_dir / f"{model}.fmu"))
+    start = time.perf_counter()
+    player = None
+    report: dict = {"id": job.get("id"), "model": model, "ops": len(job["ops"])}
+    try:
+        player = _Player(fmu_dir / f"{model}.fmu", unzip_dir / model, info, f"{model}-{job.get('id')}")
+        player.play(job["ops"])
+    except Exception:  # noqa: BLE001 - a harness failure is reported, not a crash
+        report["harness_error"] = traceback.format_exc()
+    finally:
+        if player is not None and not player.fatal:
+            try:
+                player.free()
+            except Exception:  # noqa: BLE001
+                report["harness_error"] = traceback.format_exc()
+    if player is not None:
+        report.update(
+            calls=player.calls,
+            statuses=player.statuses,
+            refusals=player.refusals,
+            violations=player.violations,
+            fatal=player.fatal,
+        )
+    report["seconds"] = time.perf_counter() - start
+    return report
+
+
+def worker_main(argv: list[str] | None = None) -> int:
+    """The worker: JSON jobs on stdin, one JSON report a line on stdout; 3 after a Fatal."""
+    parser = argparse.ArgumentParser(prog="fuzz_harness.py worker")
+    parser.add_argument("--fmu-dir", type=Path, required=True)
+    parser.add_argument("--unzip-dir", type=Path, required=True)
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore", RuntimeWarning)  # numpy overflow chatter of hostile values
+    infos: dict[str, ModelInfo] = {}
+    out = sys.stdout
+    sys.stdout = sys.stderr  # nothing but reports on the report channel
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        report = play(json.loads(line), args.fmu_dir, args.unzip_dir, infos)
+        out.write(json.dumps(report) + "\n")
+        out.flush()
+        if report.get("fatal"):
+            return 3
+    return 0
+
+
+# ---------------------------------------------------------------------------- the client side
+def prepare(root: Path, models: Sequence[str] = MODELS) -> tuple[Path, Path, dict[str, ModelInfo]]:
+    """Build the FMUs into ``root/fmus`` and extract each into ``root/unzipped``.
+
+    Returns
+    -------
+    fmu_dir, unzip_dir, infos
+    """
+    from fmpy import extract
+
+    from ptac_cosim.fmu_build import build_all
+
+    fmu_dir, unzip_dir = root / "fmus", root / "unzipped"
+    build_all(fmu_dir, only=list(models), progress=None)
+    infos = {}
+    for model in models:
+        shutil.rmtree(unzip_dir / model, ignore_errors=True)  # a stale copy would fuzz an old build
+        extract(str(fmu_dir / f"{model}.fmu"), unzipdir=str(unzip_dir / model))
+        infos[model] = ModelInfo.read(fmu_dir / f"{model}.fmu")
+    return fmu_dir, unzip_dir, infos
+
+
+@dataclass
+class Worker:
+    """A worker subprocess: :meth:`run` a job, get its report (or a crash record).
+
+    Parameters
+    ----------
+    fmu_dir, unzip_dir : Path
+        From :func:`prepare`.
+    timeout : float
+        Seconds one sequence may take; past it the worker is killed and the sequence
+        reported as a hang.
+    """
+
+    fmu_dir: Path
+    unzip_dir: Path
+    timeout: float = 120.0
+    proc: subprocess.Popen | None = field(default=None, init=False)
+    crashes: list[dict] = field(default_factory=list, init=False)
+    _lines: queue.Queue | None = field(default=None, init=False)
+    _stderr: Any = field(default=None, init=False)
+
+    def start(self) -> None:
+        """Start the subprocess (done by :meth:`run` when needed)."""
+        self._stderr = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
+        env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, "worker", "--fmu-dir", str(self.fmu_dir), "--unzip-dir", str(self.unzip_dir)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            text=True,
+            encoding="utf-8",
+            env=env,
+        )
+        lines: queue.Queue = queue.Queue()
+        self._lines = lines
+
+        def pump(stream, sink) -> None:
+            for line in stream:
+                sink.put(line)
+            sink.put(None)
+
+        threading.Thread(target=pump, args=(self.proc.stdout, lines), daemon=True).start()
+
+    def stderr_tail(self) -> str:
+        """The end of what the worker wrote on stderr (a crash's traceback, a fault handler dump)."""
+        if self._stderr is None:
+            return ""
+        self._stderr.flush()
+        self._stderr.seek(0)
+        return self._stderr.read()[-3000:]
+
+    def run(self, job: dict) -> dict:
+        """Play one job; its report, or ``{"crash": {...}}`` if the worker died or hung on it."""
+        if self.proc is None or self.proc.poll() is not None:
+            self.start()
+        assert self.proc is not None and self._lines is not None
+        try:
+            self.proc.stdin.write(json.dumps(job) + "\n")
+            self.proc.stdin.flush()
+            line = self._lines.get(timeout=self.timeout)
+            kind = "exit"
+        except queue.Empty:
+            line, kind = None, "hang"
+        except (BrokenPipeError, OSError):
+            line, kind = None, "exit"
+        if line is not None:
+            report = json.loads(line)
+            if report.get("fatal"):
+                self._reap("fatal", job)
+            return report
+        return {"id": job.get("id"), "model": job.get("model"), "crash": self._reap(kind, job)}
+
+    def _reap(self, kind: str, job: dict) -> dict:
+        assert self.proc is not None
+        if kind == "hang":
+            self.proc.kill()
+        try:
+            rc = self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        crash = {"kind": kind, "returncode": rc, "job": job, "stderr": self.stderr_tail()}
+        self.crashes.append(crash)
+        self.proc = None
+        return crash
+
+    def close(self) -> int:
+        """End the worker (EOF on its stdin); its exit status (0 if it was never started)."""
+        if self.proc is None:
+            return 0
+        self.proc.stdin.close()
+        try:
+            rc = self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self.proc = None
+        return rc
+
+    def __enter__(self) -> Worker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _exit_now(code: int) -> None:
+    """Flush and end the process without running the C-level exit handlers.
+
+    pythonfmu 0.7's library destructor (``onLibraryUnload`` → ``finalizePythonInterpreter``)
+    assigns to its global ``shared_ptr<PyState>`` after the C++ static destructors have
+    already destroyed it: a use-after-free at process exit (valgrind: "Invalid read ... in
+    finalizePythonInterpreter ... inside a block free'd"), which, depending on the heap
+    layout, aborts the process afterwards ("corrupted double-linked list" in libgfortran's
+    close_units). It happens in any process that loaded a pythonfmu FMU and has nothing to
+    do with the calls fuzzed here, so the worker skips those handlers: its exit status is
+    then about the sequences it played.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "worker":
+        sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+        _exit_now(worker_main(sys.argv[2:]))
+    raise SystemExit("usage: fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR")
