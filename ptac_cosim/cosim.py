@@ -428,16 +428,17 @@ def run(
             f"{plant} (set its parameters in that FMU)"
         )
     sched = settings.make(scn)
-    ctrl_vars = system.variables[CONTROLLER]
+    ctrl_vars, extra = system.variables[CONTROLLER], {}
     if settings.schedule == "hinted" and {"dtau", "h_max"} <= set(ctrl_vars):
         # the controller's h_next follows the schedule's settings, not the FMU's defaults
-        own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
-        start = {**(start or {}), CONTROLLER: {**own, "dtau": settings.dtau, "h_max": settings.h_max}}
+        extra.update(dtau=settings.dtau, h_max=settings.h_max)
     if sched.error_controlled and "fixed_step_guard" in ctrl_vars:
         # the master controls the step itself (and step doubling takes two equal half steps):
         # the controller's guard for fixed-step importers does not apply
+        extra["fixed_step_guard"] = False
+    if extra:
         own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
-        start = {**(start or {}), CONTROLLER: {**own, "fixed_step_guard": False}}
+        start = {**(start or {}), CONTROLLER: {**own, **extra}}
     rec = list(record) if record else default_record(system)
     states = [f"{CONTROLLER}.{c.input}" for c in system.connections if c.target == CONTROLLER]
     rec = [*(x for x in states if x not in rec and _field(x) not in rec), *rec]  # the states are always recorded

@@ -192,10 +192,12 @@ def _regressors_function(law: LawGraph, body: _Body) -> list[str]:
     ]
 
 
-def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
-    leaves, o, used = law.leaves, law.outputs, body.used
-    gamma = [
-        f"    {s.name} = Gamma[{a}, {b}]"
+def _leaf_lines(law: LawGraph, used: set[sympy.Symbol], mu_order: int, gamma: str) -> list[str]:
+    """Bind the leaves an evaluation body reads to its arguments (``gamma``: how to index
+    Gamma, ``"[{a}, {b}]"`` for an array, ``"[{a}][{b}]"`` for nested lists)."""
+    leaves = law.leaves
+    gamma_lines = [
+        f"    {s.name} = Gamma{gamma.format(a=a, b=b)}"
         for a, row in enumerate(leaves["Gamma"])
         for b, s in enumerate(row)
         if s in used
@@ -206,14 +208,21 @@ def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
         if leaves[name] in used and leaves[name].name != name
     ]
     return [
-        *_EVALUATE_PROLOGUE,
         *_unpack(leaves["x"], "x", used),
         *_unpack(leaves["theta_hat"], "theta_hat", used),
         *_unpack(leaves["mu"][: mu_order + 1], "mu", used),
         *_unpack(leaves["eps"][: mu_order + 1], "eps", used),
         *_unpack(leaves["k"], "k", used),
-        *gamma,
+        *gamma_lines,
         *scalars,
+    ]
+
+
+def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
+    o = law.outputs
+    return [
+        *_EVALUATE_PROLOGUE,
+        *_leaf_lines(law, body.used, mu_order, "[{a}, {b}]"),
         *body.lines,
         "    return {",
         f'        "z": _stack({_source(o["z"])}, shape),',
@@ -238,22 +247,7 @@ def _point_source(value: Any) -> str:
 def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
     """``evaluate_point``: the same law at one point, in Python floats (``math``)."""
     body = _body(law, _POINT_OUTPUTS)
-    leaves, o, used = law.leaves, law.outputs, body.used
-
-    def unpack(symbols, array):
-        return [f"    {s.name} = {array}[{i}]" for i, s in enumerate(symbols) if s in used]
-
-    gamma = [
-        f"    {s.name} = Gamma[{a}][{b}]"
-        for a, row in enumerate(leaves["Gamma"])
-        for b, s in enumerate(row)
-        if s in used
-    ]
-    scalars = [
-        f"    {leaves[name].name} = {name}"
-        for name in ("delta_hat", "gamma_delta")
-        if leaves[name] in used and leaves[name].name != name
-    ]
+    o = law.outputs
     return [
         "def evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta):",
         '    """The law at one point, in Python floats: ``evaluate`` for sequences of floats.',
@@ -261,13 +255,7 @@ def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
         "    Returns (z, ubar, gain, theta_hat_dot, delta_hat_dot) with z and theta_hat_dot lists.",
         "    Raises ArithmeticError or ValueError where ``evaluate`` would return inf or nan.",
         '    """',
-        *unpack(leaves["x"], "x"),
-        *unpack(leaves["theta_hat"], "theta_hat"),
-        *unpack(leaves["mu"][: mu_order + 1], "mu"),
-        *unpack(leaves["eps"][: mu_order + 1], "eps"),
-        *unpack(leaves["k"], "k"),
-        *gamma,
-        *scalars,
+        *_leaf_lines(law, body.used, mu_order, "[{a}][{b}]"),
         *body.math_lines,
         f"    return ({_point_source(o['z'])}, {_point_source(o['ubar'])}, {_point_source(o['gain'])}, "
         f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])})",
