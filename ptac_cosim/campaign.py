@@ -1170,7 +1170,9 @@ def run_campaign(
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ParameterError("--workers", workers, "must be an integer >= 1")
     workers = workers or os.cpu_count() or 1
-    out = Path(out) if out is not None else Path("out") / spec.name
+    # absolute: the workers load the extracted FMUs by file URI, which needs an absolute path
+    out = (Path(out) if out is not None else Path("out") / spec.name).resolve()
+    fmu_dir = Path(fmu_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     trajectories = spec.trajectories if trajectories is None else trajectories
     record = out / "campaign.json"

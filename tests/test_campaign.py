@@ -347,3 +347,21 @@ def test_ball_draws_stay_in_the_ball_and_fill_it():
     assert r.max() <= 10.0 and r.max() > 9.8
     assert abs(np.mean(r <= 5.0) - 0.125) < 0.03  # volume fraction (1/2)^3
     assert v.draw(3, 7, [0.2, 0.0, -0.2]) == v.draw(3, 7, [0.2, 0.0, -0.2])  # deterministic
+
+
+def test_relative_out_and_fmu_dir(fmu_dir, tmp_path, monkeypatch):
+    """Relative --out and --fmu-dir work from any directory (the workers get absolute paths)."""
+    import os
+
+    spec = cp.campaign_from_dict(
+        {
+            "campaign": {"scenario": "wing-rock", "samples": 2, "seed": 3},
+            "set": {"simulation.stop_time": 0.5, "simulation.delta": 1e-3},
+            "vary": {"x0": {"kind": "uniform", "low": -0.3, "high": 0.3}},
+        }
+    )
+    monkeypatch.chdir(tmp_path)
+    r = cp.run_campaign(spec, workers=1, out="rel-out", fmu_dir=os.path.relpath(fmu_dir), progress=False)
+    assert [row["status"] for row in r.rows] == ["finished", "finished"], r.rows
+    assert all(row["met"] for row in r.rows)
+    assert (tmp_path / "rel-out" / "runs.csv").is_file()
