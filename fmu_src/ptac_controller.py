@@ -256,6 +256,7 @@ class PtacController(_base.SafeSlave):
                 self._law,
                 self._time,
                 float(out.gain),
+                rho_hat=float(self._est[self._q + 1]),
                 dtau=float(self._p["dtau"]),
                 h_max=float(self._p["h_max"]),
                 gain_factor=float(self._p["gain_factor"]),

@@ -142,7 +142,7 @@ def controller_variant(
     (Scenario, dict)
         The variant, and keyword overrides of the co-simulation schedule for the controllers
         that are not prescribed-time and have no ``[modes.*.cosim]`` table of their own: the
-        ``hinted`` schedule (the controller's h_next, h <= c/K) capped by the scenario's h_max.
+        ``hinted`` schedule (the controller's h_next, h <= c/(b_lower |rho_hat| K)) capped by the scenario's h_max.
     """
     parse_controllers([controller])
     user = list(overrides or [])
@@ -156,7 +156,7 @@ def controller_variant(
     common = [("simulation.stop_time", horizon)]
     mode = None
     schedule: dict = {}
-    # not prescribed-time: follow the controller's stable-step hint h_next (h <= c/K), capped by h_max
+    # not prescribed-time: follow the controller's stable-step hint h_next (see core.stepping), capped by h_max
     hinted = {"schedule": "hinted", "h_max": float(base.data.get("cosim", {}).get("h_max", 0.01))}
     p = "controller.params."
     if controller == "hua":

@@ -66,7 +66,7 @@ PARAM_DOCS = {
     "check_conditions": "refuse (true) or only warn (false) on violated theorem conditions",
     "dtau": "delta-tau of the tau-uniform step rule of h_next",
     "h_max": "largest recommended step h_next (also after T)",
-    "gain_factor": "c of the gain rule h_next <= c / gain",
+    "gain_factor": "c of the gain rule h_next <= c / (b_lower * abs(rho_hat) * gain)",
     "substeps": "minimum RK4 sub-steps of the estimators per communication step",
     "fixed_step_guard": "end the prescribed-time phase early (u = 0, estimators frozen) when a constant "
     "communication step gets too large for the sampled loop near T",

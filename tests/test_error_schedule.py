@@ -129,9 +129,9 @@ def test_error_schedule_is_for_the_prescribed_mode():
 
 def test_hinted_schedule_takes_the_scenarios_step_settings(fmu_dir):
     # the controller's h_next follows the scenario's [cosim] dtau and h_max (0.2, 0.01 for wing
-    # rock): 170 steps to T(1 - 1e-9); with the FMU's own defaults (dtau 0.05) it took 450
+    # rock): 315 steps to T(1 - 1e-9); with dtau 0.05 (the FMU's own default) it takes 500
     r = cosim.run("wing-rock", schedule="hinted", fmu_dir=fmu_dir)
     T = r.scenario.params.T
     n = r.cosim.steps_to(T * (1 - 1e-9) * (1 - 1e-15))
-    assert r.ok and 0 < n <= 200, n
+    assert r.ok and 0 < n <= 350, n
     assert float(np.max(np.abs(r.data["h"]))) <= 0.01 + 1e-15

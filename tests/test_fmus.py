@@ -339,6 +339,28 @@ def test_non_stop_after_T(open_fmu):
     assert errors(ctrl) == []
 
 
+def test_h_next_is_the_tau_rule_capped_by_the_loop_gain_rule(open_fmu):
+    # h_next = min(h_max, (T - t)(1 - e^-dtau), c / (b_lower |rho_hat| K)): u = rho_hat ubar,
+    # ubar = -K z_n, so the sampled loop's fastest mode is |b| |rho_hat| K >= b_lower |rho_hat| K
+    b_lower, dtau, h_max, T = 1.8, 0.2, 0.01, 0.5
+    seen = set()
+    for c in (0.5, 1e3):  # with c = 1e3 the gain rule gives way to the tau rule near T
+        start = {"gain_factor": c, "b_lower": b_lower, "dtau": dtau, "h_max": h_max, "fixed_step_guard": False}
+        ctrl = open_fmu("WingRockController", start=start)
+        t, h = 0.0, 1e-3
+        for k in range(499):
+            x = (3.0 * np.exp(-5 * t), -2.0 * np.exp(-5 * t))  # large at first: the gain rule binds
+            ctrl.set({"x1": x[0], "x2": x[1]})
+            gain, rho_hat, h_next = ctrl.get_real(["gain", "rho_hat", "h_next"])
+            rules = {"h_max": h_max, "tau": (T - t) * -math.expm1(-dtau), "gain": c / (b_lower * abs(rho_hat) * gain)}
+            assert h_next == pytest.approx(min(rules.values()), rel=1e-12), (c, t, rules)
+            seen.add(min(rules, key=rules.get))
+            ctrl.do_step(t, h)
+            t = (k + 1) * h
+        assert errors(ctrl) == []
+    assert seen == {"h_max", "tau", "gain"}, seen  # each of the three rules was the binding one
+
+
 # ---------------------------------------------------------------------------- 9: bad input
 #: (model, start values, parts of the logged message: culprit and rule)
 BAD_PARAMETERS = {

@@ -10,8 +10,9 @@
   implementation), so a step that reaches T integrates up to T(1 − e^{−τ_cap}) of the
   remaining interval and freezes the estimates after it.
 * :func:`recommended_step` — the controller's ``h_next``: the τ-uniform rule
-  h = (T − t)(1 − e^{−Δτ}) capped by the gain rule h ≤ c / K (K the total feedback gain,
-  so that the sampled loop's fastest mode, about K·b·ρ̂ ≈ K, is resolved) and by h_max.
+  h = (T − t)(1 − e^{−Δτ}) capped by the gain rule h ≤ c / (b_lower·|ρ̂|·K) (K the total
+  feedback gain, u = −ρ̂ K z_n: the sampled loop's fastest mode is |b|·|ρ̂|·K, at least
+  b_lower·|ρ̂|·K) and by h_max.
 * :func:`fixed_step_guard_trips` — the guard for importers that only offer a fixed
   communication step: near T such a step covers an ever larger share of the remaining time
   and the sampled loop loses stability; the guard says when to end the prescribed-time phase
@@ -138,22 +139,34 @@ def recommended_step(
     t: float,
     gain_value: float,
     *,
+    rho_hat: float,
     dtau: float,
     h_max: float,
     gain_factor: float,
 ) -> float:
     """The communication step the controller recommends at t (its ``h_next`` output).
 
+    The gain rule keeps the sampled loop's fastest mode resolved. With u held over a step,
+    z_n moves by about −h·b·ρ̂·K·z_n ([new controller] u = ρ̂ ū, ū = −K z_n), so a step
+    with h·|b|·|ρ̂|·K > 2 overshoots and, with the estimators adapting on the overshoot,
+    diverges. b is known only through b_lower ≤ |b(t)| (Assumption 2), so the rule is
+
+        h ≤ c / (b_lower·|ρ̂|·K),
+
+    and c (``gain_factor``) must absorb the ratio |b|/b_lower.
+
     Parameters
     ----------
     gain_value : float
         The current total feedback gain K (ū = −K z_n).
+    rho_hat : float
+        The current estimate ρ̂ (u = ρ̂ ū).
     dtau : float
         Δτ of the τ-uniform rule h = (T − t)(1 − e^{−Δτ}) (prescribed-time mode only).
     h_max : float
         Upper bound, also the step recommended once the law is off.
     gain_factor : float
-        c of the gain rule h ≤ c / K.
+        c of the gain rule.
     """
     h = h_max
     g = law.params.gain
@@ -161,8 +174,9 @@ def recommended_step(
         if t >= g.T:
             return h_max
         h = min(h, (g.T - t) * -math.expm1(-dtau))
-    if gain_value > 0 and math.isfinite(gain_value):
-        h = min(h, gain_factor / gain_value)
+    loop = gain_value * abs(rho_hat) * law.params.b_lower
+    if loop > 0 and math.isfinite(loop):
+        h = min(h, gain_factor / loop)
     return h
 
 
