@@ -61,9 +61,12 @@ Metrics per run (norms are Euclidean, ‖x(0)‖ as recorded): ``xnorm_0``, ‖x
 checkpoints (``xnorm_0.5T`` ...) and at the end of the prescribed phase T(1 − δ)
 (``xnorm_end``, at ``t_end``; a mode without T uses fractions of the stop time and ends
 there), ``settling_time`` (log-interpolated between the recorded points, NaN if never
-settled), ``max_u``, the final estimates, ``steps``, ``wall_time``, ``status`` (``finished``,
-``discarded``, ``failed`` — as the master reports —, ``non-finite``, ``error`` for an exception,
-e.g. a parameter a draw made invalid, ``killed`` for a run whose worker died twice), ``met``,
+settled), ``max_u`` and ``u_0`` (|u| at the start), the final estimates, ``steps``,
+``step_over_hint`` (the largest ratio of a step to the controller's recommended step
+``h_next`` at its start: above 1, the schedule stepped past the sampled loop's stable step),
+``wall_time``, ``status`` (``finished``, ``discarded``, ``failed`` — as the master reports —,
+``non-finite``, ``error`` for an exception, e.g. a parameter a draw made invalid, ``killed``
+for a run whose worker died twice), ``met``,
 ``attempts``, ``worker`` (its process id) and ``error``.
 """
 
@@ -111,7 +114,7 @@ __all__ = [
 ]
 
 #: Optional metric groups (``[campaign] metrics``); status, met, xnorm_0, xnorm_end and t_end are always there.
-METRICS = ("checkpoints", "settling_time", "max_u", "estimates", "steps", "wall_time")
+METRICS = ("checkpoints", "settling_time", "max_u", "estimates", "steps", "step_over_hint", "wall_time")
 KINDS = {
     "uniform": ("low", "high"),
     "normal": ("mean", "std"),
@@ -477,8 +480,9 @@ def _columns(spec: CampaignSpec, inputs: list[str], estimates: list[str]) -> lis
         cols += [f"xnorm_{c:g}T" for c in spec.checkpoints]
     cols += ["xnorm_end", "t_end"]
     cols += [m for m in ("settling_time", "max_u") if m in spec.metrics]
+    cols += ["u_0"] if "max_u" in spec.metrics else []
     cols += estimates if "estimates" in spec.metrics else []
-    cols += [m for m in ("steps", "wall_time") if m in spec.metrics]
+    cols += [m for m in ("steps", "step_over_hint", "wall_time") if m in spec.metrics]
     return [*cols, "attempts", "worker", "error"]
 
 
@@ -486,6 +490,20 @@ def _input_items(key: str, value: Any) -> list[tuple[str, Any]]:
     if isinstance(value, list):
         return [(f"{key}[{i + 1}]", v) for i, v in enumerate(value)]
     return [(key, value)]
+
+
+def _step_over_hint(d: np.ndarray, t_end: float) -> float:
+    """max h_k / h_next(t_k) over the steps that start before t_end (NaN without an ``h_next``).
+
+    Above 1: the schedule took a step longer than the controller's stable-step recommendation
+    (:func:`~ptac_cosim.core.stepping.recommended_step`) at that point.
+    """
+    names = d.dtype.names or ()
+    if "h" not in names or "h_next" not in names:
+        return math.nan
+    h, hint = d["h"], d["h_next"]
+    keep = (d["time"] < t_end) & (h > 0) & (hint > 0) & np.isfinite(h) & np.isfinite(hint)
+    return float(np.max(h[keep] / hint[keep])) if keep.any() else math.nan
 
 
 def _metrics(result, task: RunTask) -> dict:
@@ -511,6 +529,7 @@ def _metrics(result, task: RunTask) -> dict:
         row[f"xnorm_{frac:g}T"] = at(frac * horizon)
     u = d["u"] if "u" in d.dtype.names else np.zeros(len(d))
     row["max_u"] = float(np.max(np.abs(u))) if len(d) else math.nan
+    row["u_0"] = float(abs(u[0])) if len(d) else math.nan
     if c.ok and not (math.isfinite(row["xnorm_end"]) and math.isfinite(row["max_u"])):
         row["status"] = "non-finite"
     row["settling_time"] = math.nan
@@ -528,6 +547,7 @@ def _metrics(result, task: RunTask) -> dict:
     for name in task.estimates:
         row[name] = float(d[name][-1]) if len(d) and name in d.dtype.names else math.nan
     row["steps"] = c.steps
+    row["step_over_hint"] = _step_over_hint(d, t_end)
     row["met"] = row["status"] == "finished" and row["xnorm_end"] <= task.tol * max(1.0, x0)
     row["error"] = str(c.failure) if c.failure is not None else ""
     if row["status"] == "non-finite":
@@ -940,6 +960,9 @@ class CampaignResult:
                 if r["status"] == "finished"
                 else f"{r['status']}: {r.get('error', '')}"
             )
+            soh = r.get("step_over_hint", math.nan)
+            if isinstance(soh, float) and math.isfinite(soh):
+                why += f" (largest step/h_next {soh:.3g})"
             lines.append(f"  run {r['run']}: {why}")
         return "\n".join(lines)
 

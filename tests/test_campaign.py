@@ -9,6 +9,7 @@ campaign's fault-injection hook (``PTAC_CAMPAIGN_KILL``: that run's worker SIGKI
 from __future__ import annotations
 
 import csv
+import math
 import shutil
 from pathlib import Path
 
@@ -365,3 +366,31 @@ def test_relative_out_and_fmu_dir(fmu_dir, tmp_path, monkeypatch):
     assert [row["status"] for row in r.rows] == ["finished", "finished"], r.rows
     assert all(row["met"] for row in r.rows)
     assert (tmp_path / "rel-out" / "runs.csv").is_file()
+
+
+def test_step_over_hint_is_the_largest_step_to_hint_ratio_before_t_end():
+    d = np.zeros(5, dtype=[("time", float), ("h_next", float), ("h", float)])
+    d["time"] = [0.0, 0.1, 0.2, 0.3, 0.4]
+    d["h"] = [0.1, 0.1, 0.1, 0.1, 0.0]
+    d["h_next"] = [0.2, 0.05, 0.1, 0.001, 0.3]  # the 0.3 -> 0.001 step starts at t_end: not counted
+    assert cp._step_over_hint(d, t_end=0.3) == pytest.approx(2.0)
+    assert math.isnan(cp._step_over_hint(d[["time", "h"]], t_end=0.3))  # no h_next recorded
+
+
+def test_diverged_runs_stepped_past_the_controllers_hint(fmu_dir, tmp_path):
+    # x(0) = [9, 9]..[10, 10] diverges at wing rock's default schedule (tau, dtau 0.2, h_max 0.01):
+    # the schedule steps far past h_next; the scenario's own x(0) does not
+    spec = cp.campaign_from_dict(
+        {
+            "campaign": {"scenario": "wing-rock", "samples": 2, "seed": 5},
+            "set": {"simulation.stop_time": 0.5},
+            "grid": {"x0": [[0.2, 0.0], [9.5, 9.5]]},
+        }
+    )
+    r = cp.run_campaign(spec, workers=1, out=tmp_path, fmu_dir=fmu_dir, progress=False)
+    small = [row for row in r.rows if row["xnorm_0"] < 1]
+    large = [row for row in r.rows if row["xnorm_0"] > 1]
+    assert all(row["met"] for row in small) and not any(row["met"] for row in large), r.rows
+    assert max(row["step_over_hint"] for row in small) < 10 < min(row["step_over_hint"] for row in large), r.rows
+    assert "largest step/h_next" in r.verdict(), r.verdict()
+    assert max(row["u_0"] for row in small) < 10 < min(row["u_0"] for row in large), r.rows  # |u(0)|
