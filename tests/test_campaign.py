@@ -19,7 +19,6 @@ import pytest
 from ptac_cosim import campaign as cp
 from ptac_cosim import cosim
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.fmu_build import build_all, scenario_targets
 from ptac_cosim.scenario import ScenarioError, load_scenario
 
 SPEC = """
@@ -65,13 +64,6 @@ def _table(out: Path) -> tuple[list[str], list[list[str]]]:
 def _run_ids(out: Path) -> list[int]:
     with (out / "runs.csv").open(newline="") as f:
         return sorted(int(r["run"]) for r in csv.DictReader(f))
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("campaign_fmus")
-    build_all(out, targets=scenario_targets(load_scenario("wing-rock")), progress=None)
-    return out
 
 
 @pytest.fixture(scope="session")

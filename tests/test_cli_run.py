@@ -16,8 +16,6 @@ from pathlib import Path
 import pytest
 
 from ptac_cosim.cli import main
-from ptac_cosim.fmu_build import build_all, scenario_targets
-from ptac_cosim.scenario import load_scenario
 
 #: a user's plant whose variables do not match the controller's (aileron; roll, roll_rate)
 MISMATCH_PLANT = """
@@ -43,14 +41,6 @@ class CliMismatchPlant(Fmi2Slave):
     def do_step(self, current_time, step_size):
         return True
 """
-
-
-@pytest.fixture(scope="session")
-def cli_fmu_dir(tmp_path_factory) -> Path:
-    """The wing-rock FMUs, built once."""
-    out = tmp_path_factory.mktemp("cli_fmus")
-    build_all(out, targets=scenario_targets(load_scenario("wing-rock")), progress=None)
-    return out
 
 
 @pytest.fixture(scope="session")
@@ -103,69 +93,69 @@ BAD_ARGS = {
 
 
 @pytest.mark.parametrize("case", list(BAD_ARGS))
-def test_run_invalid_input(capsys, cli_fmu_dir, tmp_path, case):
+def test_run_invalid_input(capsys, fmu_dir, tmp_path, case):
     args, parts = BAD_ARGS[case]
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    code, out, err = run_cli(capsys, *args, "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path / "out"))
+    code, out, err = run_cli(capsys, *args, "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "out"))
     assert_usage_error(code, out, err, *parts)
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
-def test_run_unknown_variable_in_connect(capsys, cli_fmu_dir, tmp_path):
-    plant = cli_fmu_dir / "WingRock.fmu"
+def test_run_unknown_variable_in_connect(capsys, fmu_dir, tmp_path):
+    plant = fmu_dir / "WingRock.fmu"
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--plant", str(plant), "--connect", "phi=x1",
-        "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "--connect phi=x1", "'phi'", "plant outputs: x1, x2")
 
 
-def test_run_connect_without_equals(capsys, cli_fmu_dir, tmp_path):
-    plant = cli_fmu_dir / "WingRock.fmu"
+def test_run_connect_without_equals(capsys, fmu_dir, tmp_path):
+    plant = fmu_dir / "WingRock.fmu"
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--plant", str(plant), "--connect", "x1",
-        "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "--connect 'x1'", "OUT=IN")
 
 
-def test_run_mismatched_plant_without_connect(capsys, cli_fmu_dir, mismatch_plant, tmp_path):
+def test_run_mismatched_plant_without_connect(capsys, fmu_dir, mismatch_plant, tmp_path):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--plant", str(mismatch_plant),
-        "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "unconnected inputs", "plant.aileron", "controller.x1", "--connect")
 
 
-def test_run_mismatched_plant_unknown_connect(capsys, cli_fmu_dir, mismatch_plant, tmp_path):
+def test_run_mismatched_plant_unknown_connect(capsys, fmu_dir, mismatch_plant, tmp_path):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--plant", str(mismatch_plant), "--connect", "roll=x1",
-        "--connect", "pitch=x2", "--connect", "u=aileron", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--connect", "pitch=x2", "--connect", "u=aileron", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "'pitch'", "roll, roll_rate")
 
 
-def test_run_delta_below_resolution(capsys, cli_fmu_dir, tmp_path):
+def test_run_delta_below_resolution(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--delta", "1e-17", "--no-reference",
-        "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "--delta")
 
 
-def test_run_plant_not_an_fmu(capsys, cli_fmu_dir, tmp_path):
+def test_run_plant_not_an_fmu(capsys, fmu_dir, tmp_path):
     bogus = tmp_path / "bogus.fmu"
     bogus.write_text("not an FMU")
     code, out, err = run_cli(
-        capsys, "run", "wing-rock", "--plant", str(bogus), "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        capsys, "run", "wing-rock", "--plant", str(bogus), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "bogus.fmu")
 
 
-def test_run_record_names_collide_after_prefix_strip(capsys, cli_fmu_dir, tmp_path):
+def test_run_record_names_collide_after_prefix_strip(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--record", "controller.u", "u", "--schedule", "fixed", "--h-max", "0.05",
-        "--no-reference", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code in (0, 2) and "Traceback" not in out + err
     if code == 2:
@@ -173,10 +163,10 @@ def test_run_record_names_collide_after_prefix_strip(capsys, cli_fmu_dir, tmp_pa
 
 
 @pytest.mark.parametrize("record", [["u"], ["plant.x1", "u"]], ids=["u", "plant.x1+u"])
-def test_run_record_without_states(capsys, cli_fmu_dir, tmp_path, record):
+def test_run_record_without_states(capsys, fmu_dir, tmp_path, record):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--record", *record, "--schedule", "fixed", "--h-max", "0.05",
-        "--no-reference", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code in (0, 2) and "Traceback" not in out + err
     if code == 0:
@@ -184,10 +174,10 @@ def test_run_record_without_states(capsys, cli_fmu_dir, tmp_path, record):
 
 
 @pytest.mark.filterwarnings("ignore:No artists with labels found")  # plotting.py: no estimates recorded
-def test_run_record_subset(capsys, cli_fmu_dir, tmp_path):
+def test_run_record_subset(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
         capsys, "run", "wing-rock", "--record", "x1", "x2", "u", "--schedule", "fixed", "--h-max", "0.05",
-        "--no-reference", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code == 0, out + err
     from fmpy.util import read_csv
@@ -195,19 +185,19 @@ def test_run_record_subset(capsys, cli_fmu_dir, tmp_path):
     assert read_csv(str(tmp_path / "wing-rock_cosim.csv")).dtype.names == ("time", "x1", "x2", "u", "h")
 
 
-def test_run_record_unknown_name(capsys, cli_fmu_dir, tmp_path):
+def test_run_record_unknown_name(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
-        capsys, "run", "wing-rock", "--record", "x1", "nope", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path),
+        capsys, "run", "wing-rock", "--record", "x1", "nope", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert_usage_error(code, out, err, "'nope'")
 
 
-def test_run_error_end_to_end_no_traceback(cli_fmu_dir, tmp_path):
+def test_run_error_end_to_end_no_traceback(fmu_dir, tmp_path):
     """The console script itself: one line, exit 2, no traceback."""
     exe = Path(sys.executable).with_name("ptac-cosim")
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "ptac_cosim.cli"]
     proc = subprocess.run(
-        [*cmd, "run", "wing-rock", "--dtau", "-0.1", "--fmu-dir", str(cli_fmu_dir), "--out", str(tmp_path)],
+        [*cmd, "run", "wing-rock", "--dtau", "-0.1", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -229,8 +219,8 @@ def test_run_help(capsys):
 
 
 # ---------------------------------------------------------------------------- happy path
-def test_run_wing_rock(capsys, cli_fmu_dir, tmp_path):
-    code, out, err = run_cli(capsys, "run", "wing-rock", "--out", str(tmp_path), "--fmu-dir", str(cli_fmu_dir))
+def test_run_wing_rock(capsys, fmu_dir, tmp_path):
+    code, out, err = run_cli(capsys, "run", "wing-rock", "--out", str(tmp_path), "--fmu-dir", str(fmu_dir))
     assert code == 0, out + err
     assert "Traceback" not in out + err and "error" not in err
     csv, png = tmp_path / "wing-rock_cosim.csv", tmp_path / "wing-rock_cosim.png"

@@ -18,17 +18,8 @@ import pytest
 
 from ptac_cosim import cosim
 from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import build_all, scenario_targets
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import ErrorControlled, make_schedule
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("error_fmus")
-    for name in ("wing-rock", "benchmark"):
-        build_all(out, targets=scenario_targets(load_scenario(name)), progress=None)
-    return out
 
 
 def test_loop_rollback_is_bit_identical(fmu_dir):

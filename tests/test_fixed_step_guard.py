@@ -11,11 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
 from ptac_cosim.cosim import CONTROLLER, default_record, scenario_system
-from ptac_cosim.fmu_build import build_all, scenario_targets
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
 
@@ -32,14 +30,6 @@ def test_guard_rule():
     assert not fixed_step_guard_trips(1.0, T, 0.01, 0.01)  # at or past T the law is off anyway
     assert fixed_step_guard_trips(0.9, T, 0.01, 0.01, dtau_limit=0.05)
     assert not fixed_step_guard_trips(0.9, T, 0.01, 0.01, dtau_limit=0.2)
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("guard_fmus")
-    for name in ("wing-rock", "benchmark"):
-        build_all(out, targets=scenario_targets(load_scenario(name)), progress=None)
-    return out
 
 
 def run_fixed(fmu_dir, name: str, division: int, **controller_start):
