@@ -87,7 +87,6 @@ import zlib
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from importlib import resources
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -96,7 +95,7 @@ import numpy as np
 
 from .core.errors import ParameterError
 from .fmu_build import DEFAULT_OUT
-from .scenario import ScenarioError, _leaf_paths, load_scenario
+from .scenario import ScenarioError, _leaf_paths, load_scenario, read_source, shipped_names
 
 __all__ = [
     "CampaignSpec",
@@ -236,8 +235,7 @@ class CampaignSpec:
 
 def campaign_names() -> list[str]:
     """Names of the campaigns shipped with the package."""
-    root = resources.files("ptac_cosim.campaigns")
-    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+    return shipped_names("ptac_cosim.campaigns")
 
 
 def _walk(tree: dict, prefix: str, *, stop: Callable[[Any], bool]) -> Iterator[tuple[str, Any]]:
@@ -428,24 +426,14 @@ def load_campaign(name_or_path: str | Path) -> CampaignSpec:
     ParameterError
         A value that breaks a rule (``samples`` < 1, ``low`` > ``high``, ...), naming it.
     """
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ScenarioError(f"campaign spec {str(path)!r} does not exist")
-        text, origin = path.read_text(), path
-    else:
-        res = resources.files("ptac_cosim.campaigns") / f"{name_or_path}.toml"
-        if not res.is_file():
-            raise ScenarioError(
-                f"unknown campaign {str(name_or_path)!r} (shipped: {', '.join(campaign_names())}; "
-                "or give a path to a .toml file)"
-            )
-        text, origin = res.read_text(), None
+    text, origin = read_source(
+        name_or_path, package="ptac_cosim.campaigns", kind="campaign", file_label="campaign spec"
+    )
     try:
         tree = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"campaign spec {name_or_path}: invalid TOML: {exc}") from None
-    return campaign_from_dict(tree, origin=origin, name=path.stem)
+    return campaign_from_dict(tree, origin=origin, name=Path(name_or_path).stem)
 
 
 # ---------------------------------------------------------------------------------------------- runs

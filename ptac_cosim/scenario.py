@@ -40,26 +40,45 @@ class ScenarioError(ValueError):
     """A scenario cannot be found, read or overridden as asked."""
 
 
-def scenario_names() -> list[str]:
-    """Names of the scenarios shipped with the package."""
-    root = resources.files("ptac_cosim.scenarios")
+def shipped_names(package: str) -> list[str]:
+    """Names of the TOML files shipped in ``package`` (without ``.toml``)."""
+    root = resources.files(package)
     return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-def _read(name_or_path: str | Path) -> tuple[dict, str]:
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return shipped_names("ptac_cosim.scenarios")
+
+
+def read_source(name_or_path: str | Path, *, package: str, kind: str, file_label: str) -> tuple[str, Path | None]:
+    """The text of a TOML file given by path, or of one shipped in ``package`` by name.
+
+    A name ending in ``.toml``, or naming an existing path, is a file; anything else is a
+    shipped name. Returns the text and the file's path (None for a shipped one).
+
+    Raises
+    ------
+    ScenarioError
+        ``{file_label} '...' does not exist``, or ``unknown {kind} '...'`` with the shipped names.
+    """
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
-            raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-        text, origin = path.read_text(), str(path)
-    else:
-        res = resources.files("ptac_cosim.scenarios") / f"{name_or_path}.toml"
-        if not res.is_file():
-            raise ScenarioError(
-                f"unknown scenario {str(name_or_path)!r} (shipped: {', '.join(scenario_names())}; "
-                "or give a path to a .toml file)"
-            )
-        text, origin = res.read_text(), f"{name_or_path} (shipped)"
+            raise ScenarioError(f"{file_label} {str(path)!r} does not exist")
+        return path.read_text(), path
+    res = resources.files(package) / f"{name_or_path}.toml"
+    if not res.is_file():
+        raise ScenarioError(
+            f"unknown {kind} {str(name_or_path)!r} (shipped: {', '.join(shipped_names(package))}; "
+            "or give a path to a .toml file)"
+        )
+    return res.read_text(), None
+
+
+def _read(name_or_path: str | Path) -> tuple[dict, str]:
+    text, path = read_source(name_or_path, package="ptac_cosim.scenarios", kind="scenario", file_label="scenario file")
+    origin = str(path) if path is not None else f"{name_or_path} (shipped)"
     try:
         return tomllib.loads(text), origin
     except tomllib.TOMLDecodeError as exc:
