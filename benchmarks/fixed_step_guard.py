@@ -4,11 +4,13 @@ A tool that only offers a constant communication step h runs the controller FMU 
 up to T. The controller's fixed-step guard ends the prescribed-time phase early (u = 0,
 estimators frozen) once the next step would cover more than 1 − e^{−guard_dtau} of the
 remaining time. This script co-simulates both paper examples with h = T/100, T/1000, T/10000,
-with the guard on (default guard_dtau) and off, and prints a Markdown table: where the guard
-ended the phase, ‖x‖ at T (the last point before T and at T), max|u| before T, and the run's
-status.
+with the guard on (default guard_dtau) and off, for each discretisation of the law (the
+step-aware default, ``implicit``, and ``emulation``), and prints a Markdown table: where the
+guard ended the phase, ‖x‖ at T (the last point before T and at T), max|u| before T, and the
+run's status.
 
-    python benchmarks/fixed_step_guard.py [--divisions 100,1000,10000] [--fmu-dir DIR]
+    python benchmarks/fixed_step_guard.py [--divisions 100,1000,10000] [--discretisations implicit,emulation]
+                                          [--fmu-dir DIR]
 
 Each configuration runs in a fresh interpreter (``--cell``): pythonfmu FMUs instantiated and
 freed many times in one process have corrupted its heap here (the process died silently
@@ -32,11 +34,19 @@ from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
 
 
-def run_fixed(name: str, division: int, guard: bool, fmu_dir: Path, guard_dtau: float | None = None) -> dict:
+def run_fixed(
+    name: str,
+    division: int,
+    guard: bool,
+    fmu_dir: Path,
+    guard_dtau: float | None = None,
+    discretisation: str = "implicit",
+) -> dict:
     scn = load_scenario(name)
     T = scn.params.T
     system = scenario_system(scn, fmu_dir=fmu_dir)
     system.start_values[CONTROLLER]["fixed_step_guard"] = guard
+    system.start_values[CONTROLLER]["discretisation"] = discretisation
     if guard_dtau is not None:
         system.start_values[CONTROLLER]["guard_dtau"] = guard_dtau
     h = T / division
@@ -70,33 +80,37 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--divisions", default="100,1000,10000")
     ap.add_argument("--examples", default="wing-rock,benchmark")
+    ap.add_argument("--discretisations", default="implicit,emulation")
     ap.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"))
-    ap.add_argument("--cell", nargs=3, metavar=("EXAMPLE", "DIVISION", "GUARD"), help=argparse.SUPPRESS)
+    ap.add_argument("--cell", nargs=4, metavar=("EXAMPLE", "DIVISION", "GUARD", "DISC"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.cell:  # one configuration, in this (fresh) interpreter: print its result as JSON
-        name, division, guard = args.cell
-        print(json.dumps(run_fixed(name, int(division), guard == "on", args.fmu_dir)))
+        name, division, guard, disc = args.cell
+        print(json.dumps(run_fixed(name, int(division), guard == "on", args.fmu_dir, discretisation=disc)))
         return
-    print("| example | h | guard | ended at t | ‖x(T)‖/‖x(0)‖ | max\\|u\\| before T | status | steps | wall [s] |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| example | discretisation | h | guard | ended at t | ‖x(T)‖/‖x(0)‖ | max\\|u\\| before T | status | steps "
+        "| wall [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name in args.examples.split(","):
-        for division in (int(v) for v in args.divisions.split(",")):
-            for guard in (True, False):
-                cmd = [sys.executable, __file__, "--fmu-dir", str(args.fmu_dir), "--cell", name, str(division)]
-                proc = subprocess.run([*cmd, "on" if guard else "off"], capture_output=True, text=True)
-                if proc.returncode != 0:
+        for disc in args.discretisations.split(","):
+            for division in (int(v) for v in args.divisions.split(",")):
+                for guard in (True, False):
+                    on = "on" if guard else "off"
+                    cmd = [sys.executable, __file__, "--fmu-dir", str(args.fmu_dir), "--cell", name, str(division)]
+                    proc = subprocess.run([*cmd, on, disc], capture_output=True, text=True)
+                    if proc.returncode != 0:
+                        print(f"| {name} | {disc} | T/{division} | {on} | run failed (exit {proc.returncode}) |")
+                        continue
+                    r = json.loads(proc.stdout.strip().splitlines()[-1])
+                    ended = f"{r['guard_t']:.6g}" if math.isfinite(r["guard_t"]) else "—"
+                    xt = r["x_T"] if math.isfinite(r["x_T"]) else r["x_before"]
                     print(
-                        f"| {name} | T/{division} | {'on' if guard else 'off'} | run failed (exit {proc.returncode}) |"
+                        f"| {name} | {disc} | T/{division} | {on} | {ended} | {xt / r['x0']:.3e} | "
+                        f"{r['max_u']:.4g} | {r['status']} | {r['steps']} | {r['wall']:.1f} |",
+                        flush=True,
                     )
-                    continue
-                r = json.loads(proc.stdout.strip().splitlines()[-1])
-                ended = f"{r['guard_t']:.6g}" if math.isfinite(r["guard_t"]) else "—"
-                xt = r["x_T"] if math.isfinite(r["x_T"]) else r["x_before"]
-                print(
-                    f"| {name} | T/{division} | {'on' if guard else 'off'} | {ended} | {xt / r['x0']:.3e} | "
-                    f"{r['max_u']:.4g} | {r['status']} | {r['steps']} | {r['wall']:.1f} |",
-                    flush=True,
-                )
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import numpy as np
 
 from .core.errors import ParameterError
 from .core.gains import check_finite
+from .core.sampled import DISCRETISATIONS
 from .fmu_build import (
     DEFAULT_OUT,
     build_fmu,
@@ -52,10 +53,17 @@ class CosimSettings:
     dtau: float = 0.15
     h_max: float = 0.02
     h: float | None = None
+    #: The controller's discretisation (None: the controller FMU's default, see
+    #: :data:`ptac_cosim.core.sampled.DISCRETISATIONS`).
+    discretisation: str | None = None
 
     def __post_init__(self) -> None:
         if self.schedule not in SCHEDULES:
             raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULES)}")
+        if self.discretisation is not None and self.discretisation not in DISCRETISATIONS:
+            raise ParameterError(
+                "discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}"
+            )
         for name in ("dtau", "h_max"):
             v = check_finite(name, getattr(self, name))
             if v <= 0:
@@ -66,7 +74,7 @@ class CosimSettings:
     @classmethod
     def from_scenario(cls, scn: Scenario, **overrides) -> CosimSettings:
         table = dict(scn.data.get("cosim", {}))
-        unknown = sorted(set(table) - {"schedule", "dtau", "h_max", "h"})
+        unknown = sorted(set(table) - {"schedule", "dtau", "h_max", "h", "discretisation"})
         if unknown:
             raise ParameterError(f"cosim.{unknown[0]}", table[unknown[0]], "unknown [cosim] setting")
         table.update({k: v for k, v in overrides.items() if v is not None})
@@ -429,9 +437,19 @@ def run(
         )
     sched = settings.make(scn)
     ctrl_vars, extra = system.variables[CONTROLLER], {}
-    if settings.schedule == "hinted" and {"dtau", "h_max"} <= set(ctrl_vars):
-        # the controller's h_next follows the schedule's settings, not the FMU's defaults
+    if settings.schedule in ("tau", "hinted", "error") and {"dtau", "h_max"} <= set(ctrl_vars):
+        # the controller's h_next (and the step-aware law's first step prediction) follows the
+        # schedule's settings, not the FMU's defaults
         extra.update(dtau=settings.dtau, h_max=settings.h_max)
+    discretisation = settings.discretisation
+    if discretisation is None and sched.error_controlled and "discretisation" in ctrl_vars:
+        # step doubling compares one step with two half steps after a rollback: a step-aware law,
+        # which must predict the length of each step, cannot tell them apart; emulate the law
+        discretisation = "emulation"
+    if discretisation is not None:
+        if "discretisation" not in ctrl_vars:
+            raise ConfigurationError("cosim.discretisation: this controller FMU has no discretisation parameter")
+        extra["discretisation"] = discretisation
     if sched.error_controlled and "fixed_step_guard" in ctrl_vars:
         # the master controls the step itself (and step doubling takes two equal half steps):
         # the controller's guard for fixed-step importers does not apply

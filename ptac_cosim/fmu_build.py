@@ -72,6 +72,13 @@ PARAM_DOCS = {
     "communication step gets too large for the sampled loop near T",
     "guard_dtau": "the guard's limit: the next step (taken equal to the last two) may cover at most "
     "1 - exp(-guard_dtau) of the remaining time T - t",
+    "discretisation": "how the law is sampled: implicit (step-aware: u chosen so that the driven error meets "
+    "the law's decay at the end of the step; estimators over the elapsed step) | emulation (the continuous "
+    "law at the sample, estimators over the coming step with x held)",
+    "rho_max": "projection bound of |rho_hat| (implicit discretisation)",
+    "chain_substeps": "RK4 sub-steps of the implicit law's nominal-chain prediction",
+    "b_upper": "known upper bound of |b(t)| (0: 2 b_lower); the implicit law removes at most "
+    "2/(1 + b_upper/b_lower) of the predicted error in one step",
 }
 
 
@@ -172,9 +179,15 @@ def _controller_defaults(p: ControllerParams) -> dict:
         "delta_hat0": p.delta_hat0,
         "rho_hat0": p.rho_hat0,
         "b_lower": p.b_lower,
+        "b_upper": p.b_upper,
         "b_sign": p.b_sign,
         "check_conditions": p.check_conditions,
     }
+
+
+def default_discretisation(form: str) -> str:
+    """The controller FMU's default discretisation: step-aware where the law allows it."""
+    return "implicit" if form in ("normal", "strict-feedback") else "emulation"
 
 
 def controller_start_values(p: ControllerParams) -> dict:
@@ -246,7 +259,7 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
         "q": q,
         "law": law_path.stem,
         "description": f"{_DESCRIPTIONS[spec.form]} ({spec.form}, n = {n}, q = {q}), spec {name}",
-        "defaults": _controller_defaults(params),
+        "defaults": {**_controller_defaults(params), "discretisation": default_discretisation(spec.form)},
         "outputs": outputs,
         "docs": docs,
     }

@@ -177,7 +177,8 @@ def test_failed_runs_are_rows_with_their_error(fmu_dir, tmp_path):
     spec = cp.campaign_from_dict(
         {
             "campaign": {"scenario": "wing-rock", "samples": 6, "seed": 2},
-            "set": {"simulation.stop_time": 0.5},
+            # the emulated law (the paper's law sampled and held) diverges from these x(0)
+            "set": {"simulation.stop_time": 0.5, "cosim.discretisation": "emulation"},
             "vary": {
                 "gamma_rho": {"kind": "normal", "mean": 0.0, "std": 0.01},  # < 0 for some: a ParameterError
                 "x0": {"kind": "uniform", "low": [9.0, 9.0], "high": [10.0, 10.0]},  # diverges at this schedule
@@ -290,7 +291,9 @@ def test_reset_reuse_matches_fresh_instances(fmu_dir):
 
     over = [("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)]
     first = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])
-    diverging = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [10.0, 10.0])])
+    diverging = load_scenario(  # the emulated law diverges from here
+        "wing-rock", overrides=[*over, ("plant.x0", [10.0, 10.0]), ("cosim.discretisation", "emulation")]
+    )
     last = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [-0.3, 0.8])])
     bad = {  # an FMU parameter the controller refuses at exitInitializationMode: an Error, the instances freed
         cosim.CONTROLLER: {**controller_start_values(first.params), "substeps": 0},
@@ -370,12 +373,12 @@ def test_step_over_hint_is_the_largest_step_to_hint_ratio_before_t_end():
 
 
 def test_diverged_runs_stepped_past_the_controllers_hint(fmu_dir, tmp_path):
-    # x(0) = [9, 9]..[10, 10] diverges at wing rock's default schedule (tau, dtau 0.2, h_max 0.01):
-    # the schedule steps far past h_next; the scenario's own x(0) does not
+    # x(0) = [9, 9]..[10, 10] diverges at wing rock's default schedule (tau, dtau 0.2, h_max 0.01)
+    # with the emulated law: the schedule steps far past h_next; the scenario's own x(0) does not
     spec = cp.campaign_from_dict(
         {
             "campaign": {"scenario": "wing-rock", "samples": 2, "seed": 5},
-            "set": {"simulation.stop_time": 0.5},
+            "set": {"simulation.stop_time": 0.5, "cosim.discretisation": "emulation"},
             "grid": {"x0": [[0.2, 0.0], [9.5, 9.5]]},
         }
     )

@@ -20,12 +20,31 @@ def wing_default(fmu_dir):
     return cosim.run("wing-rock", fmu_dir=fmu_dir)
 
 
+@pytest.fixture(scope="module")
+def wing_reference():
+    return simulate_reference(load_scenario("wing-rock"))
+
+
 def _index(result, t):
     return int(np.flatnonzero(result.data["time"] >= t * (1 - 1e-15))[0])
 
 
-def test_wing_rock_default_schedule_reaches_T(wing_default):
+def _total_variation(data, t_end):
+    """TV(u) on [0, t_end] of a held (co-simulation) or sampled (reference) u."""
+    u = data["u"][data["time"] <= t_end]
+    return float(np.sum(np.abs(np.diff(u))))
+
+
+# (discretisation, how far max|u| may be from the continuous reference's): the emulated law is the
+# continuous one at the samples; the step-aware one is gentler on the first, longest steps.
+DISCRETISATIONS = [("emulation", 0.05), (None, 0.15)]
+
+
+@pytest.mark.parametrize("discretisation, u_tol", DISCRETISATIONS, ids=["emulation", "default"])
+def test_wing_rock_default_schedule_reaches_T(fmu_dir, wing_default, wing_reference, discretisation, u_tol):
     r = wing_default
+    if discretisation is not None:
+        r = cosim.run("wing-rock", overrides=[("cosim.discretisation", discretisation)], fmu_dir=fmu_dir)
     assert r.ok, r.cosim.failure
     T = r.scenario.params.T
     x0 = np.max(np.abs(r.scenario.x0))
@@ -35,9 +54,9 @@ def test_wing_rock_default_schedule_reaches_T(wing_default):
     assert k <= 150, f"{k} communication steps to T(1 - 1e-9)"
     assert r.norm_inf()[k] <= 1e-9 * x0
     assert np.all(np.isfinite(r.data["u"]))
-    ref = simulate_reference(r.scenario)
+    ref = wing_reference
     umax, ref_umax = np.max(np.abs(r.data["u"])), np.max(np.abs(ref.data["u"]))
-    assert abs(umax - ref_umax) <= 0.05 * ref_umax
+    assert abs(umax - ref_umax) <= u_tol * ref_umax
     # the non-stop phase: u = 0 from T on, all the way to the stop time
     after = r.data["time"] >= T
     assert r.data["time"][-1] == 1.0
@@ -52,6 +71,27 @@ def test_benchmark_default_schedule_reaches_T(fmu_dir):
     k = _index(r, r.scenario.params.T * (1 - 1e-9))
     assert r.norm_inf()[k] <= 1e-6 * np.max(np.abs(r.scenario.x0))
     assert np.all(np.isfinite(r.data["u"]))
+
+
+@pytest.mark.parametrize("name", ["wing-rock", "benchmark"])
+def test_step_aware_default_matches_the_continuous_loop(fmu_dir, name):
+    """The default (step-aware) controller at the scenarios' default schedules: the prescribed-time
+    property to 1e-9, max|u| within 15 % of the continuous reference and no chatter: TV(u) on [0, T/2]
+    at most 1.2 times the reference's."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = cosim.run(name, fmu_dir=fmu_dir)
+    assert r.ok, r.cosim.failure
+    T = r.scenario.params.T
+    k = _index(r, T * (1 - 1e-9))
+    x = np.stack([r.data[f"x{i + 1}"] for i in range(r.scenario.plant.n)])
+    norm = np.linalg.norm(x, axis=0)
+    assert norm[k] <= 1e-9 * norm[0], norm[k] / norm[0]
+    ref = simulate_reference(r.scenario)
+    umax, ref_umax = np.max(np.abs(r.data["u"])), np.max(np.abs(ref.data["u"]))
+    assert abs(umax - ref_umax) <= 0.15 * ref_umax, (umax, ref_umax)
+    tv, ref_tv = _total_variation(r.data, T / 2), _total_variation(ref.data, T / 2)
+    assert tv <= 1.2 * ref_tv, (tv, ref_tv)
 
 
 def test_fixed_step_is_reported_honestly(fmu_dir):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
 from ptac_cosim.cosim import CONTROLLER, default_record, scenario_system
@@ -46,8 +47,9 @@ def run_fixed(fmu_dir, name: str, division: int, **controller_start):
     return scn, res, norm, guard
 
 
-def test_wing_rock_fixed_step_t_over_100_guard_on_stays_finite_and_bounded(fmu_dir):
-    scn, res, norm, guard = run_fixed(fmu_dir, "wing-rock", 100)
+@pytest.mark.parametrize("discretisation", ["emulation", "implicit"])
+def test_wing_rock_fixed_step_t_over_100_guard_on_stays_finite_and_bounded(fmu_dir, discretisation):
+    scn, res, norm, guard = run_fixed(fmu_dir, "wing-rock", 100, discretisation=discretisation)
     T, d = scn.params.T, res.data
     assert res.status == "finished"
     assert np.all(np.isfinite(d["u"])) and np.all(np.isfinite(norm))
@@ -61,20 +63,32 @@ def test_wing_rock_fixed_step_t_over_100_guard_on_stays_finite_and_bounded(fmu_d
         assert np.all(d[est][after] == d[est][after][0]), est  # estimators frozen
     near = (d["time"] >= 0.8 * T) & (d["time"] < T)
     assert np.max(np.abs(d["u"][near])) < 0.1 * np.max(np.abs(d["u"]))  # no growth of u near T
-    # the guard helps: the residual at T is smaller than with the guard off
-    _, res_off, norm_off, guard_off = run_fixed(fmu_dir, "wing-rock", 100, fixed_step_guard=False)
+    _, res_off, norm_off, guard_off = run_fixed(
+        fmu_dir, "wing-rock", 100, fixed_step_guard=False, discretisation=discretisation
+    )
     k_on = int(np.flatnonzero(np.isclose(d["time"], T))[0])
     k_off = int(np.flatnonzero(np.isclose(res_off.data["time"], T))[0])
-    assert guard_off == [] and norm[k_on] < 0.1 * norm_off[k_off]
+    assert guard_off == []
+    if discretisation == "emulation":  # the guard helps the emulated law: its residual at T is smaller
+        assert norm[k_on] < 0.1 * norm_off[k_off]
+    else:  # the step-aware law needs no guard at h = T/100: it ends closer to 0 without it
+        assert norm_off[k_off] < norm[k_on] < 1e-2 * norm[0]
 
 
 def test_benchmark_fixed_step_guard_off_blows_up_on_stays_safe(fmu_dir):
-    _, off, _, _ = run_fixed(fmu_dir, "benchmark", 100, fixed_step_guard=False)
+    _, off, _, _ = run_fixed(fmu_dir, "benchmark", 100, fixed_step_guard=False, discretisation="emulation")
     assert off.status == "discarded"  # the sampled loop diverged until a value went non-finite
-    scn, on, norm, guard = run_fixed(fmu_dir, "benchmark", 100)
-    assert on.status == "finished" and len(guard) == 1
-    assert np.all(np.isfinite(on.data["u"])) and np.max(np.abs(on.data["u"])) < 20.0
-    assert norm[-1] < norm[0]
+    for discretisation in ("emulation", "implicit"):
+        scn, on, norm, guard = run_fixed(fmu_dir, "benchmark", 100, discretisation=discretisation)
+        assert on.status == "finished" and len(guard) == 1
+        assert np.all(np.isfinite(on.data["u"])) and np.max(np.abs(on.data["u"])) < 20.0
+        assert norm[-1] < norm[0]
+
+
+def test_benchmark_fixed_step_step_aware_law_stays_bounded_without_the_guard(fmu_dir):
+    scn, off, norm, guard = run_fixed(fmu_dir, "benchmark", 100, fixed_step_guard=False)
+    assert off.status == "finished" and guard == []
+    assert np.all(np.isfinite(off.data["u"])) and norm[-1] < 1e-2 * norm[0]
 
 
 def test_shrinking_schedules_never_trip_the_guard(fmu_dir):

@@ -24,6 +24,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.util import read_csv, validate_signal
 from fmpy.validation import validate_fmu
 
+from ptac_cosim.core.sampled import SampledController, SamplingParams
 from ptac_cosim.core.stepping import estimator_step
 from ptac_cosim.crosscheck import write_cross_check
 from ptac_cosim.fmi import FmuInstance
@@ -257,13 +258,15 @@ def test_state_round_trip(open_fmu, model):
 
 # ---------------------------------------------------------------------------- 6: many instances
 def test_instances_side_by_side(open_fmu):
+    # emulated law: each step checked against the continuous law and the estimator step of core
     scn_a, scn_b = load_scenario("wing-rock"), load_scenario("wing-rock", overrides=[("T", 0.8)])
     bench = load_scenario("benchmark")
     laws = {"a": scn_a.build_law(), "b": scn_b.build_law(), "bench": bench.build_law()}
+    emulation = {"discretisation": "emulation"}
     ctrls = {
-        "a": open_fmu("WingRockController", "wr-a"),
-        "b": open_fmu("WingRockController", "wr-b", start={"T": 0.8}),
-        "bench": open_fmu("BenchmarkController", "bench"),
+        "a": open_fmu("WingRockController", "wr-a", start=emulation),
+        "b": open_fmu("WingRockController", "wr-b", start={"T": 0.8, **emulation}),
+        "bench": open_fmu("BenchmarkController", "bench", start=emulation),
     }
     plants = {"a": open_fmu("WingRock", "wing"), "bench": open_fmu("Benchmark", "bench-plant")}
     plants["b"] = plants["a"]  # controller b listens to the wing-rock loop of controller a
@@ -293,22 +296,36 @@ def test_instances_side_by_side(open_fmu):
 
 
 # ---------------------------------------------------------------------------- 7: feedthrough
+@pytest.mark.parametrize("discretisation", ["emulation", "implicit"])
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
-def test_direct_feedthrough(open_fmu, scenario):
+def test_direct_feedthrough(open_fmu, scenario, discretisation):
+    """u read after a set, with no doStep in between, is the law at the inputs just set: the
+    continuous law there (emulation), or core's sampled controller fed the same calls (implicit)."""
     ctrl_model, _ = SCENARIOS[scenario]
     law = load_scenario(scenario).build_law()
-    ctrl = open_fmu(ctrl_model)
+    ctrl = open_fmu(ctrl_model, start={"discretisation": discretisation})
+    mirror = SampledController(law, SamplingParams(discretisation=discretisation))
     h, t = 0.02, 0.0
     for k in range(4):
-        ctrl.set(input_values(ctrl_model, k))
+        values = input_values(ctrl_model, k)
+        ctrl.set(values)
+        for i, name in enumerate(ctrl.names("input")):
+            mirror.set_input(i, values[name])
         ctrl.do_step(k * h, h)
+        assert mirror.step(k * h, h) == ""
         t = k * h + h  # the FMU's time after the step, computed as it does
     xs = ctrl.names("input")
     seen = []
     for x in (np.linspace(0.3, -0.2, len(xs)), np.linspace(-0.05, 0.4, len(xs))):
         ctrl.set(dict(zip(xs, x, strict=True)))  # no doStep in between
         (u,) = ctrl.get_real(["u"])
-        expected = float(law.evaluate(t, x, np.array(estimates(ctrl))).u)
+        for i, v in enumerate(x):
+            mirror.set_input(i, float(v))
+        if discretisation == "emulation":
+            expected = float(law.evaluate(t, x, np.array(estimates(ctrl))).u)
+        else:
+            expected = mirror.output().u
+            assert estimates(ctrl) == mirror.estimates()  # the elapsed step integrated to the new x
         assert u == pytest.approx(expected, rel=1e-12, abs=0)
         seen.append(u)
     assert seen[0] != seen[1]

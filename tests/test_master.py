@@ -318,24 +318,42 @@ def test_discard_through_cosimulation_directly(test_fmus, fmu_dir, system):
 
 
 # ---------------------------------------------------------------------------- 3: Gauss–Seidel
-def test_gauss_seidel_direct_feedthrough(fmu_dir, system):
-    """u recorded at t_k is the law at x(t_k) (no one-step delay), and it is what the plant got."""
+@pytest.mark.parametrize("discretisation", ["emulation", "implicit"])
+def test_gauss_seidel_direct_feedthrough(fmu_dir, system, discretisation):
+    """u recorded at t_k is the controller's output at x(t_k) (no one-step delay), and it is what
+    the plant got: the continuous law there (emulation), or core's sampled controller fed the same
+    inputs and steps (implicit)."""
+    from ptac_cosim.core.sampled import SampledController, SamplingParams
+
     scn = load_scenario("wing-rock")
     law = scn.build_law()
     est_names = ["theta_hat_1", "theta_hat_2", "delta_hat", "rho_hat"]
     rec = ["plant.x1", "plant.x2", "controller.x1", "controller.x2", "u", "plant.u", *est_names]
     sched = TauUniform(0.2, 0.01, T=scn.params.T, delta=scn.delta)
-    res = system.run(sched, stop_time=scn.stop_time, record=rec)
+    start = {"controller": {**system.start_values["controller"], "discretisation": discretisation}}
+    res = system.run(sched, stop_time=scn.stop_time, record=rec, start_values=start)
     assert res.ok
     d = res.data
     np.testing.assert_array_equal(d["plant.x1"], d["controller.x1"])
     np.testing.assert_array_equal(d["plant.x2"], d["controller.x2"])
     np.testing.assert_array_equal(d["plant.u"], d["u"])
+    mirror = SampledController(law, SamplingParams(discretisation=discretisation))
+
+    def mirrored(x: np.ndarray) -> float:
+        for i, v in enumerate(x):
+            mirror.set_input(i, float(v))
+        return mirror.output().u
+
     for k, row in enumerate(d):
         x = np.array([row["plant.x1"], row["plant.x2"]])
         est = np.array([row[n] for n in est_names])
-        expected = float(law.evaluate(float(row["time"]), x, est).u)
+        if discretisation == "emulation":
+            expected = float(law.evaluate(float(row["time"]), x, est).u)
+        else:
+            expected = mirrored(x)
         assert row["u"] == pytest.approx(expected, rel=1e-12, abs=0), (k, row["time"])
+        if k + 1 < len(d):
+            assert mirror.step(float(row["time"]), float(d["time"][k + 1] - row["time"])) == ""
     # and not the law at the previous point's state (a one-step delay would match this instead)
     k = 5
     x_prev = np.array([d["plant.x1"][k - 1], d["plant.x2"][k - 1]])

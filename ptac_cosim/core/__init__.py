@@ -8,6 +8,9 @@ importing it imports every module at once, so that a bundled copy never needs it
 again after the first import.
 """
 
-from . import errors, gains, law, laws, linear, normal_form, params, plants, stepping, strict_feedback
+from . import errors, gains, law, laws, linear, normal_form, params, plants, sampled, stepping, strict_feedback
 
-__all__ = ["errors", "gains", "law", "laws", "linear", "normal_form", "params", "plants", "stepping", "strict_feedback"]
+__all__ = [
+    "errors", "gains", "law", "laws", "linear", "normal_form", "params", "plants", "sampled", "stepping",
+    "strict_feedback",
+]

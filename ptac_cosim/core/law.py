@@ -19,6 +19,7 @@ This module is numpy-only: it is bundled into the controller FMU.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -62,7 +63,14 @@ class LawOutput:
 
 
 class PointOutput(NamedTuple):
-    """:class:`LawOutput` at one point, in Python floats (:meth:`AdaptiveLaw.evaluate_point`)."""
+    """:class:`LawOutput` at one point, in Python floats (:meth:`AdaptiveLaw.evaluate_point`).
+
+    ``psi`` and ``ff`` are the two factors of the nonlinear damping of ū ([u-normal], [K]):
+    ψ (Ψ for Theorem 1) and φᵀφ (w_nᵀw_n), so that K = k_n μ + δ̂ ff/√(e²ff + ε²) +
+    ψ²/√(e²ψ² + ε²) with e = ``diag[-1]``. NaN where the law has no such terms or the float
+    path fell back to the vector one; the step-aware discretisation
+    (:mod:`~ptac_cosim.core.sampled`) reads them.
+    """
 
     u: float
     ubar: float
@@ -71,6 +79,8 @@ class PointOutput(NamedTuple):
     diag: list[float]
     est_dot: list[float]
     active: bool
+    psi: float = math.nan
+    ff: float = math.nan
 
 
 class AdaptiveLaw:
@@ -91,6 +101,9 @@ class AdaptiveLaw:
     #: Whether ρ̂ adapts ([d_rho]). The comparison laws (Hua et al.'s reduction, the linear
     #: baseline) take b as known: u = ρ̂(0) ū with ρ̂(0) = 1/b fixed, so they need γ_ρ = 0.
     adapts_rho: bool = True
+    #: Whether the law has the form ū = −(k_n μ + δ̂ ff/N + ψ²/√(e²ψ² + ε²)) e and a nominal
+    #: drift (:meth:`drift_point`): what the step-aware discretisation needs.
+    step_aware: bool = False
 
     def __init__(self, params: ControllerParams, n: int, q: int) -> None:
         if not self.adapts_rho and params.gamma_rho != 0:
@@ -162,13 +175,23 @@ class AdaptiveLaw:
             active=active,
         )
 
+    def drift_point(self, x: list[float], theta_hat: list[float]) -> list[float]:
+        """ẋ of the design model with u = 0 and θ = θ̂: [φ_iᵀθ̂ + x_{i+1}]_{i<n}, φ_nᵀθ̂.
+
+        The nominal chain the step-aware discretisation predicts the coming step on
+        ([system] with θ(t) → θ̂; b enters separately as b_lower·sgn(b)·u).
+        """
+        raise NotImplementedError(f"form {self.form!r} has no nominal drift")
+
     def _evaluate_point(
         self, x: list[float], theta_hat: list[float], delta_hat: float, mu: list[float], eps: list[float]
-    ) -> tuple[float, float, list[float], list[float], float]:
+    ) -> tuple:
         """:meth:`_evaluate` at one point in Python floats; this default goes through it.
 
-        Subclasses with a float implementation override it; it may raise ArithmeticError or
-        ValueError (overflow, a domain error), and :meth:`evaluate_point` then falls back.
+        Returns ``(ubar, gain, diag, theta_hat_dot, delta_hat_dot)``, optionally followed by
+        ``(psi, ff)`` (see :class:`PointOutput`). Subclasses with a float implementation
+        override it; it may raise ArithmeticError or ValueError (overflow, a domain error),
+        and :meth:`evaluate_point` then falls back.
         """
         ubar, gain, diag, theta_dot, delta_dot = self._evaluate(
             np.asarray(x, dtype=float),
@@ -197,7 +220,7 @@ class AdaptiveLaw:
         try:
             mu = p.gain.mu_point(t, self.mu_order)
             eps = p.gain.eps_point(t, self.mu_order)
-            ubar, gain, diag, theta_dot, delta_dot = self._evaluate_point(x, theta_hat, delta_hat, mu, eps)
+            ubar, gain, diag, theta_dot, delta_dot, *extra = self._evaluate_point(x, theta_hat, delta_hat, mu, eps)
         except (ArithmeticError, ValueError):
             out = self.evaluate(t, np.asarray(x), np.asarray(est))
             return PointOutput(
@@ -210,7 +233,7 @@ class AdaptiveLaw:
                 bool(out.active),
             )
         rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
-        return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True)
+        return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True, *extra)
 
     def control(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
         """u(t, x, est) ([new controller])."""

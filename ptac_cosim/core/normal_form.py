@@ -145,6 +145,7 @@ class NormalFormLaw(AdaptiveLaw):
     """
 
     form = "normal"
+    step_aware = True
 
     def __init__(
         self,
@@ -179,6 +180,13 @@ class NormalFormLaw(AdaptiveLaw):
     def diagnostic_names(self) -> tuple[str, ...]:
         return ("s",)
 
+    def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
+        if self.regressor_point is None:
+            phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
+        else:
+            phi = self.regressor_point(x)
+        return [*x[1:], sum(float(v) * th for v, th in zip(phi, theta_hat, strict=True))]
+
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         n = self.n
         c, cdot = self.filter.evaluate(mu)
@@ -212,4 +220,4 @@ class NormalFormLaw(AdaptiveLaw):
         ubar = -gain * s
         theta_dot = [sum(g * v for g, v in zip(row, phi, strict=True)) * s for row in self._gamma_list]
         delta_dot = self.params.gamma_delta * s * s * ff / n_phi
-        return ubar, gain, [s], theta_dot, delta_dot
+        return ubar, gain, [s], theta_dot, delta_dot, psi, ff

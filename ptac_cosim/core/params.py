@@ -86,6 +86,10 @@ class ControllerParams:
         δ̂(0) ≥ 0 and ρ̂(0) ≠ 0 with sgn(ρ̂(0)) = sgn(b).
     b_lower : float
         Known lower bound b_lower > 0 of |b(t)| (Assumption 2).
+    b_upper : float
+        Known upper bound of |b(t)| (≥ b_lower), or 0 for the default 2·b_lower. The continuous
+        law needs none; the step-aware discretisation is made robust to |b(t)| up to it
+        (:mod:`~ptac_cosim.core.sampled`).
     b_sign : {1, -1}
         Known sign of b(t).
     mode, T, rate, eps0, eps_decay
@@ -102,6 +106,7 @@ class ControllerParams:
     delta_hat0: float = 0.0
     rho_hat0: float = 1.0
     b_lower: float = 1.0
+    b_upper: float = 0.0
     b_sign: int = 1
     mode: str = "prescribed"
     T: float = 1.0
@@ -116,7 +121,7 @@ class ControllerParams:
         set_(self, "k", _vector("k", self.k))
         set_(self, "theta_hat0", _vector("theta_hat0", self.theta_hat0))
         set_(self, "Gamma", _gamma_matrix(self.Gamma, len(self.theta_hat0)))
-        for name in ("gamma_delta", "gamma_rho", "delta_hat0", "rho_hat0", "b_lower"):
+        for name in ("gamma_delta", "gamma_rho", "delta_hat0", "rho_hat0", "b_lower", "b_upper"):
             set_(self, name, check_finite(name, getattr(self, name)))
         if self.gamma_delta < 0:
             raise ParameterError("gamma_delta", self.gamma_delta, "must be >= 0 (γ_δ ≥ 0)")
@@ -128,6 +133,10 @@ class ControllerParams:
             raise ParameterError("rho_hat0", self.rho_hat0, "must be non-zero")
         if self.b_lower <= 0:
             raise ParameterError("b_lower", self.b_lower, "must be > 0 (|b(t)| ≥ b_lower > 0)")
+        if self.b_upper != 0 and not self.b_upper >= self.b_lower:
+            raise ParameterError(
+                "b_upper", self.b_upper, f"must be >= b_lower = {self.b_lower!r} (or 0 for 2 b_lower)"
+            )
         if self.b_sign not in (1, -1) or isinstance(self.b_sign, bool):
             raise ParameterError("b_sign", self.b_sign, "must be +1 or -1")
         set_(self, "b_sign", int(self.b_sign))
@@ -144,6 +153,11 @@ class ControllerParams:
     def n(self) -> int:
         """System order n (number of gains)."""
         return len(self.k)
+
+    @property
+    def b_ratio(self) -> float:
+        """max|b(t)|/b_lower as the controller knows it: b_upper/b_lower, 2 when b_upper = 0."""
+        return self.b_upper / self.b_lower if self.b_upper else 2.0
 
     @property
     def q(self) -> int:

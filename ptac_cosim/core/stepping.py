@@ -94,6 +94,7 @@ def estimator_step(
     substeps: int = 1,
     dtau_sub: float = 0.02,
     h_sub: float = 1e-3,
+    x_end: list[float] | np.ndarray | None = None,
 ) -> np.ndarray:
     """Integrate [θ̂, δ̂, ρ̂] over [t, t + h] with x held (RK4, counter-based sub-grid).
 
@@ -108,8 +109,25 @@ def estimator_step(
         Minimum number of RK4 sub-steps per communication step.
     dtau_sub, h_sub : float
         Largest sub-step in τ (prescribed-time mode) or in t (other modes).
+    x_end : sequence of float, optional
+        The measured x at t + h: x is then the straight line from ``x`` to it over the step
+        instead of held (the step-aware discretisation integrates the elapsed step from its
+        two samples, :mod:`~ptac_cosim.core.sampled`).
     """
     x = [float(v) for v in np.asarray(x, dtype=float).ravel()]
+    t_start = t
+    if x_end is None:
+
+        def x_at(s: float) -> list[float]:
+            return x
+
+    else:
+        dx = [float(b) - a for a, b in zip(x, np.asarray(x_end, dtype=float).ravel(), strict=True)]
+
+        def x_at(s: float) -> list[float]:
+            frac = (s - t_start) / h
+            return [a + frac * d for a, d in zip(x, dx, strict=True)]
+
     est = np.asarray(est, dtype=float)
     gain = law.params.gain
     if h <= 0:
@@ -127,11 +145,12 @@ def estimator_step(
 
         def f(tau: float, y: list[float]) -> list[float]:
             scale = T * math.exp(-tau)  # dt/dτ = T − t
-            return [scale * v for v in point(-T * math.expm1(-tau), x, y).est_dot]
+            s = -T * math.expm1(-tau)
+            return [scale * v for v in point(s, x_at(s), y).est_dot]
 
         return np.array(_rk4(f, tau0, tau1, y0, m))
     m = max(substeps, math.ceil(h / h_sub))
-    return np.array(_rk4(lambda s, y: point(s, x, y).est_dot, t, t + h, y0, m))
+    return np.array(_rk4(lambda s, y: point(s, x_at(s), y).est_dot, t, t + h, y0, m))
 
 
 def recommended_step(

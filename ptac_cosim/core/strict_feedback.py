@@ -39,6 +39,7 @@ class StrictFeedbackLaw(AdaptiveLaw):
     """
 
     form = "strict-feedback"
+    step_aware = True
 
     def __init__(self, module: ModuleType, params: ControllerParams) -> None:
         if module.FORM != self.form:
@@ -47,6 +48,7 @@ class StrictFeedbackLaw(AdaptiveLaw):
         self.module = module
         self.mu_order = int(module.MU_ORDER)
         self._point = getattr(module, "evaluate_point", None)  # absent from older cached modules
+        self._regressors_point = getattr(module, "regressors_point", None)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -66,10 +68,21 @@ class StrictFeedbackLaw(AdaptiveLaw):
     def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         if self._point is None:
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
-        z, ubar, gain, theta_dot, delta_dot = self._point(
+        z, ubar, gain, theta_dot, delta_dot, *extra = self._point(
             x, theta_hat, delta_hat, mu, eps, self._k_list, self._gamma_list, self.params.gamma_delta
         )
-        return ubar, gain, z, theta_dot, delta_dot
+        return (ubar, gain, z, theta_dot, delta_dot, *extra)
+
+    def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
+        if self._regressors_point is None:
+            phi = np.asarray(self.module.regressors(np.asarray(x, dtype=float)), dtype=float).tolist()
+        else:
+            phi = self._regressors_point(x)
+        n = self.n
+        return [
+            sum(float(v) * th for v, th in zip(phi[i], theta_hat, strict=True)) + (x[i + 1] if i < n - 1 else 0.0)
+            for i in range(n)
+        ]
 
 
 class HuaLaw(StrictFeedbackLaw):
@@ -91,3 +104,4 @@ class HuaLaw(StrictFeedbackLaw):
 
     form = "hua"
     adapts_rho = False
+    step_aware = False  # ū = −k_n μ z_n − Ψ: no damping terms to take at the step's end

@@ -102,7 +102,8 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     Returns
     -------
     LawGraph
-        The graph with outputs z, alpha, Psi, gain (K), ubar, theta_hat_dot, delta_hat_dot, w.
+        The graph with outputs z, alpha, Psi, gain (K), ubar, theta_hat_dot, delta_hat_dot, w,
+        wnwn (w_nᵀw_n).
 
     Raises
     ------
@@ -193,6 +194,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
         "theta_hat_dot": [g.dot(gamma[a], tau_theta) for a in range(q)],
         "delta_hat_dot": g.intern(gd_law * tau_delta),
         "w": w,
+        "wnwn": s_i,  # w_nᵀw_n, the δ̂ damping factor of [K]
     }
     leaves: dict[str, Any] = {
         "x": x,

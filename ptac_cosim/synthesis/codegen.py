@@ -77,7 +77,8 @@ evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
 
 evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
     The same at one point, in Python floats (sequences in, floats out; about ten times
-    faster than evaluate on 0-d arrays): (z, ubar, gain, theta_hat_dot, delta_hat_dot).
+    faster than evaluate on 0-d arrays): (z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi,
+    wnwn), wnwn = w_N'w_N.
     Raises ArithmeticError or ValueError where evaluate would give inf or nan.
 """
 
@@ -158,7 +159,7 @@ class _Body:
     math_lines: list[str]
 
 
-_POINT_OUTPUTS = ("z", "ubar", "gain", "theta_hat_dot", "delta_hat_dot")
+_POINT_OUTPUTS = ("z", "ubar", "gain", "theta_hat_dot", "delta_hat_dot", "Psi", "wnwn")
 
 
 def _body(law: LawGraph, outputs: Sequence[str] | None = None) -> _Body:
@@ -252,13 +253,15 @@ def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
         "def evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta):",
         '    """The law at one point, in Python floats: ``evaluate`` for sequences of floats.',
         "",
-        "    Returns (z, ubar, gain, theta_hat_dot, delta_hat_dot) with z and theta_hat_dot lists.",
+        "    Returns (z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi, wnwn) with z and theta_hat_dot",
+        "    lists (wnwn = w_n'w_n, the delta_hat damping factor of K).",
         "    Raises ArithmeticError or ValueError where ``evaluate`` would return inf or nan.",
         '    """',
         *_leaf_lines(law, body.used, mu_order, "[{a}][{b}]"),
         *body.math_lines,
         f"    return ({_point_source(o['z'])}, {_point_source(o['ubar'])}, {_point_source(o['gain'])}, "
-        f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])})",
+        f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])}, "
+        f"{_point_source(o['Psi'])}, {_point_source(o['wnwn'])})",
     ]
 
 

@@ -1,0 +1,529 @@
+"""The controller as a sampled-data system: what it does at each communication point.
+
+A co-simulation master (or any FMI importer) sets the measured x at t_k, reads u, and calls
+doStep(t_k, h); u is then held over [t_k, t_k + h]. How the continuous law of Theorems 1 and
+2 is turned into that held u, and how the estimators move between samples, is the
+*discretisation* — a controller parameter, implemented here once for every FMU target and for
+the sampled-data mode of the reference (:func:`ptac_cosim.reference.simulate_sampled`):
+
+``"emulation"``
+    The paper's law evaluated at the sample and held: u_k = ρ̂ ū(t_k, x_k, est_k); the
+    estimators integrated over the coming step with x held at x_k
+    (:func:`~ptac_cosim.core.stepping.estimator_step`). It tends to the continuous loop as
+    h → 0 and is what validation against the continuous reference uses.
+
+``"implicit"`` (the default)
+    Step-aware. The coordinate e the law drives (s for Theorem 2, z_n for Theorem 1) is
+    predicted at the end of the coming step on the nominal chain — θ(t) → θ̂ frozen,
+    b(t) → b_lower·sgn(b), RK4 sub-steps — as e⁺ = w + g·u (w: the chain under u = 0;
+    g = ∂e⁺/∂u). u is chosen so that e⁺ satisfies the law's own decay equation at the step's
+    end (backward Euler), with the damping terms of ū evaluated at e⁺:
+
+        e⁺ (1 + g ρ̂ k_n μ̄) + g ρ̂ [ψ² e⁺/√(ψ² e⁺² + ε²) + δ̂ F e⁺/√(F e⁺² + ε²)] = w,
+
+    μ̄ = Δτ/h the mean of μ over the step (prescribed-time mode), ψ and F = φᵀφ (w_nᵀw_n)
+    at the sample. The left side is increasing in e⁺, so the root lies in [0, w/(1 + gρ̂k_nμ̄)]
+    and a safeguarded Newton iteration finds it; u = (e⁺ − w)/g = −ρ̂ (k_n μ̄ + D(e⁺)) e⁺,
+    which is the paper's ρ̂ ū as h → 0.
+
+    The control is robust to the unknown input gain up to the known bound b_upper of |b(t)|
+    (:attr:`~ptac_cosim.core.params.ControllerParams.b_ratio` = b_upper/b_lower, 2 unless
+    b_upper is given): the real end value is e⁺ = w + r·(e⁺_model − w) with r = |b|/b_lower ∈
+    [1, b_ratio], so removing a fraction c of w leaves 1 − r c; u is capped to remove at most
+    c* = 2/(1 + b_ratio) of w in one step — the minimax choice, with |1 − r c*| ≤
+    (b_ratio − 1)/(b_ratio + 1). As h → 0 the cap never binds.
+
+    The estimators are integrated over the *elapsed* step once its second sample arrives,
+    with x held at that later sample (the backward rectangle rule, the mirror of emulation's
+    forward hold), so no estimate integrates a stale x over a step in which the control has
+    already moved it; ρ̂ is projected onto [ρ̂(0), ρ_max] (sgn b = +1; mirrored for −1), so it
+    stays monotone as the paper needs.
+
+**The step h.** In FMI 2.0 u is read (direct feedthrough) before doStep says how long it will
+be held. The implicit law predicts h from what the importer has done: the controller's own
+``h_next`` when the last step followed it; the last step again when the last two were equal (a
+fixed-step importer); the last step's Δτ again in the prescribed-time mode otherwise (a
+τ-uniform grid); before any step, min(h_max, (T − t)(1 − e^{−Δτ})) with the controller's
+``dtau`` and ``h_max``. A prediction longer than the real step makes u gentler (safe); a
+shorter one makes it stronger.
+
+The fixed-step guard and the non-stop phase (u = 0, estimators frozen for t ≥ T) hold in both
+discretisations.
+
+numpy-free apart from what :mod:`.stepping` needs: bundled into the controller FMU.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import ParameterError
+from .law import AdaptiveLaw, PointOutput
+from .stepping import GUARD_DTAU, TAU_CAP, estimator_step, fixed_step_guard_trips, recommended_step
+
+__all__ = ["DISCRETISATIONS", "SamplingParams", "SampledController", "SampleOutput", "implicit_control"]
+
+#: The discretisations of the law (see the module docstring); the first is the default.
+DISCRETISATIONS = ("implicit", "emulation")
+
+
+@dataclass(frozen=True)
+class SamplingParams:
+    """How the controller is sampled: its discretisation and its step rules, validated once.
+
+    Parameters
+    ----------
+    discretisation : {"implicit", "emulation"}
+        The held u and the estimators between samples (module docstring).
+    dtau, h_max, gain_factor : float
+        The ``h_next`` rules (:func:`~ptac_cosim.core.stepping.recommended_step`); ``dtau`` and
+        ``h_max`` also give the implicit law's first step prediction.
+    substeps : int
+        Minimum RK4 sub-steps of the estimators per communication step.
+    fixed_step_guard : bool
+        Whether the fixed-step guard may end the prescribed-time phase early.
+    guard_dtau : float
+        The guard's Δτ limit.
+    rho_max : float
+        Projection bound of |ρ̂| in the implicit discretisation (> |ρ̂(0)|).
+    chain_substeps : int
+        RK4 sub-steps of the nominal-chain prediction.
+    """
+
+    discretisation: str = DISCRETISATIONS[0]
+    dtau: float = 0.05
+    h_max: float = 0.05
+    gain_factor: float = 0.5
+    substeps: int = 1
+    fixed_step_guard: bool = True
+    guard_dtau: float = GUARD_DTAU
+    rho_max: float = 1e3
+    chain_substeps: int = 4
+
+    def __post_init__(self) -> None:
+        if self.discretisation not in DISCRETISATIONS:
+            raise ParameterError("discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}")
+        for name in ("dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, "must be finite and > 0")
+        for name, top in (("substeps", 10000), ("chain_substeps", 1000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 1 <= v <= top:
+                raise ParameterError(name, v, f"must be an integer in [1, {top}]")
+            object.__setattr__(self, name, int(v))
+        object.__setattr__(self, "fixed_step_guard", bool(self.fixed_step_guard))
+
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The parameter names, in declaration order (the FMU's stepping parameters)."""
+        return tuple(f.name for f in fields(cls))
+
+
+class SampleOutput(NamedTuple):
+    """What the controller outputs at a communication point (floats).
+
+    ``est`` is [θ̂, δ̂, ρ̂] at this point; ``point`` the law's evaluation there (None when the
+    law is off or the guard ended the phase).
+    """
+
+    u: float
+    mu: float
+    gain: float
+    diag: list[float]
+    h_next: float
+    est: list[float]
+    point: PointOutput | None
+
+
+def _tau_schedule_limit(dtau: float) -> float:
+    """The largest Δτ of a next step equal to the last, at the end of a τ schedule's h_max phase.
+
+    That phase steps h_max while (T − t)(1 − e^{−Δτ}) ≥ h_max, so at its last point
+    T − t ≥ h_max e^{−Δτ}/(1 − e^{−Δτ}) and a further h_max step would cover at most
+    −ln(2 − e^{Δτ}) in τ (∞ from Δτ = ln 2 on). The fixed-step guard must not trip there: the
+    schedule is about to shrink its steps, which the controller cannot see coming.
+    """
+    return -math.log(2.0 - math.exp(dtau)) if dtau < math.log(2.0) else math.inf
+
+
+def _damping(e: float, psi: float, ff: float, delta_hat: float, eps: float) -> tuple[float, float]:
+    """D(e) = ψ² e/√(ψ²e² + ε²) + δ̂ F e/√(F e² + ε²) and D'(e) ≥ 0."""
+    e2 = eps * eps
+    a2, b = psi * psi, delta_hat * ff
+    na = math.sqrt(a2 * e * e + e2)
+    nb = math.sqrt(ff * e * e + e2)
+    return a2 * e / na + b * e / nb, a2 * e2 / na**3 + b * e2 / nb**3
+
+
+def implicit_control(
+    w: float,
+    g: float,
+    *,
+    rho_hat: float,
+    k_mu: float,
+    psi: float,
+    ff: float,
+    delta_hat: float,
+    eps: float,
+    reach: float = 1.0,
+) -> tuple[float, float]:
+    """Solve the step-aware law for the end value e⁺ and return ``(u, e⁺)``.
+
+    Solves e⁺ (1 + gρ̂ k_n μ̄) + gρ̂ D(e⁺) = w (module docstring) by Newton's method kept
+    inside the bracket [0, w/(1 + gρ̂ k_n μ̄)] (bisection where a Newton step leaves it);
+    u = (e⁺ − w)/g.
+
+    Parameters
+    ----------
+    w, g : float
+        The predicted end value under u = 0 and its sensitivity to u (g ρ̂ > 0).
+    rho_hat, k_mu : float
+        ρ̂ and k_n μ̄.
+    psi, ff, delta_hat, eps : float
+        ψ, F = φᵀφ, δ̂ and ε of the damping terms.
+    """
+    G = g * rho_hat
+    a = 1.0 + G * k_mu
+    lo, hi = (0.0, w / a) if w >= 0 else (w / a, 0.0)
+    e = w / a
+    for _ in range(60):
+        d, dd = _damping(e, psi, ff, delta_hat, eps)
+        f = a * e + G * d - w
+        if f > 0:
+            hi = e
+        elif f < 0:
+            lo = e
+        else:
+            break
+        step = f / (a + G * dd)
+        new = e - step
+        if not lo < new < hi:
+            new = 0.5 * (lo + hi)
+        if abs(new - e) <= 1e-15 * max(abs(e), 1e-300) or hi - lo <= 1e-15 * max(abs(lo), abs(hi), 1e-300):
+            e = new
+            break
+        e = new
+    if reach < 1.0 and abs(w - e) > reach * abs(w):  # never remove more than ``reach`` of w in one step
+        e = (1.0 - reach) * w
+    return (e - w) / g, e
+
+
+class SampledController:
+    """The controller between communication points: inputs, outputs, doStep, state.
+
+    Parameters
+    ----------
+    law : AdaptiveLaw
+        The continuous law (Theorem 1 or 2, or a comparison law).
+    sampling : SamplingParams
+        Discretisation and step rules. ``"implicit"`` needs a law with
+        :attr:`~ptac_cosim.core.law.AdaptiveLaw.step_aware` (Hua et al.'s reduction and the
+        linear baseline are emulated).
+    t0 : float
+        Start time.
+
+    Raises
+    ------
+    ParameterError
+        ``discretisation = "implicit"`` for a law that is not step-aware.
+    """
+
+    def __init__(self, law: AdaptiveLaw, sampling: SamplingParams, t0: float = 0.0) -> None:
+        if sampling.discretisation == "implicit" and not law.step_aware:
+            raise ParameterError(
+                "discretisation", "implicit", f"needs the Theorem 1 or 2 law; form {law.form!r} is emulated only"
+            )
+        if sampling.rho_max <= abs(law.params.rho_hat0):
+            raise ParameterError("rho_max", sampling.rho_max, f"must be > |rho_hat0| = {abs(law.params.rho_hat0)!r}")
+        self.law = law
+        self.sampling = sampling
+        self.implicit = sampling.discretisation == "implicit"
+        self.time = float(t0)
+        self.x = [0.0] * law.n
+        est0 = [float(v) for v in law.params.initial_estimates]
+        #: emulation: est at ``time``; implicit: est at the anchor sample
+        self.est = est0
+        self.anchor: tuple[float, list[float]] | None = None  # (t_a, x_a) of ``est`` (implicit)
+        self.steps: tuple[float | None, float | None] = (None, None)  # (h_prev, h_last)
+        self.followed = False  # whether the last step was the h_next issued before it
+        self.guard_t: float | None = None
+        self.known_step: float | None = None  # the coming step's length, where the caller knows it
+        self.warnings: list[str] = []  # messages for the importer's log (the guard), taken by the caller
+        self._version = 0
+        self._cache_key: tuple | None = None
+        self._cache: SampleOutput | None = None
+
+    # ------------------------------------------------------------------ inputs
+    def set_input(self, i: int, value: float) -> None:
+        """Set the measured x_{i+1} (0-based ``i``)."""
+        self.x[i] = float(value)
+        self._version += 1
+
+    def x_error(self) -> str:
+        """Why the current inputs are refused ('' when they are finite)."""
+        for i, v in enumerate(self.x):
+            if not math.isfinite(v):
+                return f"x{i + 1} = {v!r}: input must be finite"
+        return ""
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def law_on(self) -> bool:
+        """Whether the law acts at the current time (before the horizon, guard not tripped)."""
+        return self.guard_t is None and self.time < self.law.params.gain.horizon
+
+    def estimates(self) -> list[float]:
+        """[θ̂, δ̂, ρ̂] at the current time (the implicit law: from the anchor to the current x)."""
+        if self.implicit and self.anchor is not None and not self.x_error():
+            return self.output().est
+        return list(self.est)
+
+    def output(self) -> SampleOutput:
+        """u, μ, K, the diagnostics, h_next and the estimates at the current time and inputs.
+
+        Cached until the inputs, the time or the state change. Call only with finite inputs
+        (:meth:`x_error`).
+        """
+        self._check_guard()
+        key = (self._version, self.time)
+        if self._cache_key != key:
+            self._cache = self._compute()
+            self._cache_key = key
+        return self._cache
+
+    def _current_estimates(self) -> list[float]:
+        if not self.implicit or self.anchor is None:
+            return list(self.est)
+        t_a, x_a = self.anchor
+        h = self.time - t_a
+        if h <= 0:
+            return list(self.est)
+        end = self.time if self.guard_t is None else min(self.time, self.guard_t)
+        if end <= t_a:
+            return list(self.est)
+        est = estimator_step(
+            self.law,
+            t_a,
+            end - t_a,
+            np.array(self._x_at(end, t_a, x_a)),
+            np.array(self.est),
+            substeps=self.sampling.substeps,
+        )
+        return self._project([float(v) for v in est])
+
+    def _x_at(self, t: float, t_a: float, x_a: list[float]) -> list[float]:
+        """x at t on the segment from the anchor sample to the current one."""
+        if t >= self.time:
+            return list(self.x)
+        frac = (t - t_a) / (self.time - t_a)
+        return [a + frac * (b - a) for a, b in zip(x_a, self.x, strict=True)]
+
+    def _project(self, est: list[float]) -> list[float]:
+        """ρ̂ onto [ρ̂(0), ρ_max] (b > 0) or [−ρ_max, ρ̂(0)] (b < 0)."""
+        rho0, top = self.law.params.rho_hat0, self.sampling.rho_max
+        lo, hi = (rho0, top) if self.law.params.b_sign > 0 else (-top, rho0)
+        est[-1] = min(max(est[-1], lo), hi)
+        return est
+
+    def _h_next(self, out: PointOutput, est: list[float]) -> float:
+        s = self.sampling
+        return recommended_step(
+            self.law, self.time, float(out.gain), rho_hat=float(est[-1]), dtau=s.dtau, h_max=s.h_max,
+            gain_factor=s.gain_factor,
+        )
+
+    def _compute(self) -> SampleOutput:
+        est = self._current_estimates()
+        h_max = self.sampling.h_max
+        n_diag = len(self.law.diagnostic_names)
+        if not self.law_on:
+            return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
+        out = self.law.evaluate_point(self.time, self.x, est)
+        if not out.active:
+            return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
+        h_next = self._h_next(out, est)
+        u = self._implicit_u(out, est, h_next) if self.implicit else out.u
+        return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
+
+    def oracle_output(self, h: float) -> SampleOutput:
+        """:meth:`output` with the coming step's length known (no prediction)."""
+        self.known_step = float(h)
+        self._version += 1
+        return self.output()
+
+    # ------------------------------------------------------------------ the step-aware law
+    def predicted_step(self, h_next: float) -> float:
+        """The step the importer is expected to take next (module docstring, "The step h")."""
+        s, g = self.sampling, self.law.params.gain
+        t = self.time
+        h_prev, h_last = self.steps
+        prescribed = g.mode == "prescribed"
+        if self.known_step is not None:
+            h = self.known_step
+        elif self.followed:
+            h = h_next
+        elif h_last is None:
+            h = s.h_max
+            if prescribed:
+                h = min(h, (g.T - t) * -math.expm1(-s.dtau))
+        elif h_prev is not None and abs(h_last - h_prev) <= 1e-9 * max(h_last, h_prev):
+            h = h_last
+        elif prescribed and t - h_last < g.T:
+            dtau_last = -math.log1p(-h_last / (g.T - (t - h_last)))
+            h = (g.T - t) * -math.expm1(-dtau_last)
+        else:
+            h = h_last
+        if prescribed:
+            h = min(h, (g.T - t) * -math.expm1(-TAU_CAP))
+        return h
+
+    def _implicit_u(self, out: PointOutput, est: list[float], h_next: float) -> float:
+        law, p = self.law, self.law.params
+        if not (math.isfinite(out.psi) and math.isfinite(out.ff) and math.isfinite(out.u)):
+            return out.u
+        t = self.time
+        h = self.predicted_step(h_next)
+        if not h > 0:
+            return out.u
+        q = law.q
+        theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
+        g_fn = p.gain
+        if g_fn.mode == "prescribed":
+            k_mu = p.k[-1] * -math.log1p(-h / (g_fn.T - t)) / h
+        else:
+            k_mu = p.k[-1] * g_fn.mu_point(t + h, 0)[0]
+        eps = g_fn.eps_point(t + h, 0)[0]
+        bu = p.b_lower * p.b_sign
+        try:
+            w = self._chain_end(t, h, theta_hat, est, 0.0)
+            u_probe = out.u if out.u != 0.0 else 1.0
+            g = (self._chain_end(t, h, theta_hat, est, bu * u_probe) - w) / u_probe
+        except (ArithmeticError, ValueError):
+            return out.u
+        if not math.isfinite(w):
+            return out.u
+        if not math.isfinite(g) or g * p.b_sign <= 0:
+            g = h * bu
+        # the real input gain is r·g with r = |b|/b_lower in [1, b_upper/b_lower]: the minimax cap
+        reach = 2.0 / (1.0 + p.b_ratio)
+        u, _ = implicit_control(
+            w, g, rho_hat=rho_hat, k_mu=k_mu, psi=out.psi, ff=out.ff, delta_hat=delta_hat, eps=eps, reach=reach
+        )
+        return u if math.isfinite(u) else out.u
+
+    def _chain_end(self, t: float, h: float, theta_hat: list[float], est: list[float], bu: float) -> float:
+        """e at t + h on the nominal chain from the current x with b·u = ``bu`` held (RK4)."""
+        law = self.law
+        m = self.sampling.chain_substeps
+        ds = h / m
+        y = list(self.x)
+        n = law.n
+
+        def f(y: list[float]) -> list[float]:
+            d = law.drift_point(y, theta_hat)
+            d[n - 1] += bu
+            return d
+
+        for _ in range(m):
+            k1 = f(y)
+            k2 = f([a + 0.5 * ds * b for a, b in zip(y, k1, strict=True)])
+            k3 = f([a + 0.5 * ds * b for a, b in zip(y, k2, strict=True)])
+            k4 = f([a + ds * b for a, b in zip(y, k3, strict=True)])
+            y = [
+                a + ds / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
+                for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
+            ]
+        return float(law.evaluate_point(t + h, y, est).diag[-1])
+
+    # ------------------------------------------------------------------ doStep
+    def _check_guard(self) -> None:
+        """End the prescribed-time phase early if a fixed step would now be too large (once)."""
+        s, p = self.sampling, self.law.params
+        if self.guard_t is not None or not s.fixed_step_guard or p.mode != "prescribed":
+            return
+        h_prev, h_last = self.steps
+        T, t = p.T, self.time
+        limit = max(s.guard_dtau, _tau_schedule_limit(s.dtau))
+        if fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
+            if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
+                self.est = self._current_estimates()
+                self.anchor = (t, list(self.x))
+            self.guard_t = t
+            self._version += 1
+            residual = math.sqrt(sum(v * v for v in self.x))
+            dtau = math.inf if h_last >= T - t else -math.log1p(-h_last / (T - t))
+            self.warnings.append(
+                f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
+                f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "
+                "prescribed-time phase ends "
+                f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
+                "(set fixed_step_guard = false to run on)"
+            )
+
+    def step(self, t: float, h: float) -> str:
+        """doStep(t, h): advance to t + h. Returns '' or the reason the step is refused."""
+        if t < 0:
+            return f"t = {t!r}: must be >= 0 (the law starts at t = 0)"
+        bad = self.x_error()
+        if bad:
+            return bad
+        self._check_guard()
+        h_next = self.output().h_next if self.guard_t is None else None
+        self.followed = h_next is not None and abs(h - h_next) <= 1e-12 * max(h, h_next)
+        self.steps = (self.steps[1], float(h))
+        self.known_step = None
+        if self.implicit:
+            est = self._current_estimates()
+            if not all(math.isfinite(v) for v in est):
+                return f"the estimates became non-finite over [{self.anchor[0]!r}, {t!r}]"
+            self.est, self.anchor = est, (float(t), list(self.x))
+        elif self.guard_t is None:
+            est = estimator_step(
+                self.law, float(t), float(h), np.array(self.x), np.array(self.est), substeps=self.sampling.substeps
+            )
+            if not np.all(np.isfinite(est)):
+                return f"the estimates became non-finite over [{t!r}, +{h!r}]"
+            self.est = [float(v) for v in est]
+        self.time = float(t) + float(h)
+        self._version += 1
+        return ""
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> dict:
+        """Every internal value, as plain data (the FMU state)."""
+        return {
+            "x": list(self.x),
+            "time": self.time,
+            "est": list(self.est),
+            "anchor": None if self.anchor is None else [self.anchor[0], list(self.anchor[1])],
+            "steps": list(self.steps),
+            "followed": self.followed,
+            "guard_t": self.guard_t,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s values (checked: sizes and types)."""
+        x = [float(v) for v in state["x"]]
+        est = [float(v) for v in state["est"]]
+        if len(x) != self.law.n or len(est) != self.law.q + 2:
+            raise ValueError("the state's sizes are not this FMU's")
+        anchor = state.get("anchor")
+        if anchor is not None:
+            anchor = (float(anchor[0]), [float(v) for v in anchor[1]])
+            if len(anchor[1]) != self.law.n:
+                raise ValueError("the state's sizes are not this FMU's")
+        steps = tuple(None if h is None else float(h) for h in state["steps"])
+        if len(steps) != 2:
+            raise ValueError("the state's step history is not two steps")
+        self.x, self.est, self.time = x, est, float(state["time"])
+        self.anchor, self.steps = anchor, steps  # type: ignore[assignment]
+        self.followed = bool(state.get("followed", False))
+        self.guard_t = None if state["guard_t"] is None else float(state["guard_t"])
+        self._version += 1
+        self._cache_key = None

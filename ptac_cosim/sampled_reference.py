@@ -1,0 +1,135 @@
+"""The sampled-data reference: the FMUs' closed loop without FMUs or a master.
+
+The plant is integrated exactly between communication points with u held
+(:func:`~ptac_cosim.core.stepping.plant_step`, DOP853 at rtol 1e-12, split at its switching
+instants), and the controller is the very object the controller FMU wraps
+(:class:`~ptac_cosim.core.sampled.SampledController`), stepped on the same schedules the
+master uses. So it gives the co-simulation's trajectory (to the plant integrator's
+tolerance) at a fraction of its cost, and it can do what an FMI importer cannot: tell the
+controller the real length of the coming step (``oracle_step``), which measures what the
+step-aware law's step prediction costs.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core.law import AdaptiveLaw
+from .core.sampled import SampledController, SamplingParams
+from .core.stepping import plant_step
+from .scenario import Scenario
+from .schedules import make_schedule
+
+__all__ = ["SampledResult", "simulate_sampled"]
+
+
+@dataclass
+class SampledResult:
+    """A sampled-data reference run.
+
+    Attributes
+    ----------
+    data : ndarray (structured)
+        ``time`` first, then x1..xn, u (held from each row's time on), the estimates, the
+        diagnostics, mu and h_next.
+    status : str
+        ``"finished"``, or why the run stopped (``"diverged: ..."``).
+    steps : int
+        Communication steps taken.
+    wall_time : float
+    """
+
+    data: np.ndarray
+    status: str
+    steps: int
+    wall_time: float = 0.0
+    stats: dict = field(default_factory=dict)
+
+
+def simulate_sampled(
+    scn: Scenario,
+    *,
+    law: AdaptiveLaw | None = None,
+    sampling: SamplingParams | None = None,
+    schedule: str = "tau",
+    dtau: float = 0.2,
+    h_max: float = 0.01,
+    h: float | None = None,
+    stop_time: float | None = None,
+    oracle_step: bool = False,
+    max_steps: int = 1_000_000,
+    blowup: float = 1e12,
+) -> SampledResult:
+    """Run the scenario's loop as the co-simulation does, without FMUs.
+
+    Parameters
+    ----------
+    scn : Scenario
+    law : AdaptiveLaw, optional
+        Default ``scn.build_law()``.
+    sampling : SamplingParams, optional
+        The controller's discretisation and step rules (default: the defaults, with the
+        schedule's ``dtau`` and ``h_max``, as ``ptac-cosim run`` hands them to the FMU).
+    schedule, dtau, h_max, h
+        As :func:`ptac_cosim.schedules.make_schedule`.
+    stop_time : float, optional
+        Default: the scenario's.
+    oracle_step : bool
+        Tell the controller each step's true length before it computes u (the implicit law
+        then needs no prediction).
+    max_steps : int
+        Budget of communication steps.
+    blowup : float
+        ‖x‖∞ beyond which the run is stopped as diverged.
+    """
+    law = law or scn.build_law()
+    if sampling is None:
+        sampling = SamplingParams(dtau=dtau, h_max=h_max)
+    p = scn.params
+    sched = make_schedule(
+        schedule, T=p.T, delta=scn.delta, dtau=dtau, h_max=h_max, h=h, prescribed=p.mode == "prescribed"
+    )
+    stop = scn.stop_time if stop_time is None else float(stop_time)
+    ctrl = SampledController(law, sampling)
+    x = np.array(scn.x0, dtype=float)
+    names = ["time", *(f"x{i + 1}" for i in range(law.n)), "u", *law.estimate_names, *law.diagnostic_names]
+    names += ["mu", "h_next"]
+    rows: list[list[float]] = []
+    sched.start(0.0, stop)
+    t, k, status = 0.0, 0, "finished"
+    start = _time.perf_counter()
+    while True:
+        for i, v in enumerate(x):
+            ctrl.set_input(i, float(v))
+        out = ctrl.output()
+        t_next = min(sched.next_time(k, t, {"h_next": out.h_next}), stop) if t < stop else t
+        if oracle_step and t_next > t:
+            out = ctrl.oracle_output(t_next - t)
+        rows.append([t, *x, out.u, *out.est, *out.diag, out.mu, out.h_next])
+        if not t < stop:
+            break
+        if k >= max_steps:
+            status = f"stopped: {max_steps} steps"
+            break
+        step = t_next - t
+        why = ctrl.step(t, step)
+        if why:
+            status = f"refused: {why}"
+            break
+        try:
+            x = plant_step(scn.plant, t, step, x, out.u)
+        except (RuntimeError, ArithmeticError, ValueError) as exc:
+            status = f"diverged: {exc}"
+            break
+        k += 1
+        t = t_next
+        if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > blowup:
+            status = f"diverged: ||x||inf > {blowup:g} at t = {t!r}"
+            rows.append([t, *x, math.nan, *out.est, *out.diag, out.mu, out.h_next])
+            break
+    data = np.array([tuple(r) for r in rows], dtype=[(nm, np.float64) for nm in names])
+    return SampledResult(data=data, status=status, steps=k, wall_time=_time.perf_counter() - start)

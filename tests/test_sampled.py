@@ -1,0 +1,163 @@
+"""The sampled controller (core.sampled): its two discretisations and the step-aware law's limits."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv
+
+from ptac_cosim import cosim
+from ptac_cosim.core.errors import ParameterError
+from ptac_cosim.core.linear import LinearFeedbackLaw
+from ptac_cosim.core.params import ControllerParams
+from ptac_cosim.core.sampled import SampledController, SamplingParams, implicit_control
+from ptac_cosim.reference import simulate_reference
+from ptac_cosim.sampled_reference import simulate_sampled
+from ptac_cosim.scenario import load_scenario
+
+DATA = Path(__file__).parent / "data" / "emulation"
+EXAMPLES = ("wing-rock", "benchmark")
+
+
+@pytest.fixture(scope="module")
+def laws():
+    out = {}
+    for name in EXAMPLES:
+        scn = load_scenario(name)
+        out[name] = (scn, scn.build_law())
+    return out
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"discretisation": "explicit"}, "discretisation"),
+        ({"substeps": 0}, "substeps"),
+        ({"chain_substeps": 2.5}, "chain_substeps"),
+        ({"rho_max": math.inf}, "rho_max"),
+        ({"dtau": -1.0}, "dtau"),
+    ],
+)
+def test_sampling_parameters_are_checked(kwargs, name):
+    with pytest.raises(ParameterError) as err:
+        SamplingParams(**kwargs)
+    assert err.value.name == name and str(err.value).startswith(f"{name} = ")
+
+
+def test_implicit_needs_a_step_aware_law():
+    params = ControllerParams(k=(1.0, 2.0), theta_hat0=(0.0, 0.0), gamma_rho=0.0, mode="asymptotic")
+    law = LinearFeedbackLaw(params, n=2, q=2)
+    with pytest.raises(ParameterError, match="discretisation = 'implicit': needs the Theorem 1 or 2 law"):
+        SampledController(law, SamplingParams())
+    ctrl = SampledController(law, SamplingParams(discretisation="emulation"))
+    ctrl.set_input(0, 1.0)
+    assert ctrl.output().u == -1.0
+
+
+def _residual(e, w, g, rho, k_mu, psi, ff, dh, eps):
+    G = g * rho
+    d = psi * psi * e / math.sqrt(psi * psi * e * e + eps * eps) + dh * ff * e / math.sqrt(ff * e * e + eps * eps)
+    return e * (1 + G * k_mu) + G * d - w
+
+
+def test_implicit_control_solves_the_backward_euler_equation():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        w = float(rng.normal() * 10 ** rng.uniform(-6, 3))
+        g = float(10 ** rng.uniform(-5, -1))
+        terms = dict(
+            rho_hat=float(rng.uniform(0.5, 50)),
+            k_mu=float(10 ** rng.uniform(0, 6)),
+            psi=float(rng.normal() * 10 ** rng.uniform(-3, 4)),
+            ff=float(10 ** rng.uniform(-3, 3)),
+            delta_hat=float(rng.uniform(0, 3)),
+            eps=0.1,
+        )
+        u, e = implicit_control(w, g, **terms)
+        a = 1 + g * terms["rho_hat"] * terms["k_mu"]
+        assert min(0.0, w / a) <= e <= max(0.0, w / a), "the root lies in [0, w/(1 + g rho k mu)]"
+        scale = abs(w) + abs(g * terms["rho_hat"]) * (abs(terms["psi"]) + terms["delta_hat"] * math.sqrt(terms["ff"]))
+        args = (terms["rho_hat"], terms["k_mu"], terms["psi"], terms["ff"], terms["delta_hat"], terms["eps"])
+        assert abs(_residual(e, w, g, *args)) <= 1e-9 * scale
+        assert u == (e - w) / g
+        u_cap, e_cap = implicit_control(w, g, **terms, reach=2 / 3)
+        assert abs(w - e_cap) <= (2 / 3) * abs(w) * (1 + 1e-12), "never more than reach of w removed"
+        assert abs(u_cap) <= abs(u) * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_step_aware_u_tends_to_the_continuous_u(laws, name):
+    """At random points, |u_implicit(h) − ρ̂ ū| falls at first order as h halves."""
+    scn, law = laws[name]
+    rng = np.random.default_rng(11)
+    T, q = scn.params.T, law.q
+    hs = [4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5]
+    ratios, worst = [], 0.0
+    for _ in range(20):
+        t = float(rng.uniform(0, 0.8 * T))
+        x = rng.uniform(-1, 1, law.n).tolist()
+        est = [*rng.uniform(-1, 1, q), float(rng.uniform(0, 0.5)), float(rng.uniform(1, 3))]
+        cont = law.evaluate_point(t, x, est).u
+        dist = []
+        for h in hs:
+            ctrl = SampledController(law, SamplingParams(), t0=t)
+            ctrl.est = list(est)
+            for i, v in enumerate(x):
+                ctrl.set_input(i, v)
+            dist.append(abs(ctrl.oracle_output(h).u - cont))
+        ratios += [a / b for a, b in zip(dist[:-1], dist[1:], strict=True) if b > 0]
+        worst = max(worst, dist[-1] / max(1.0, abs(cont)))
+    assert np.median(ratios) >= 1.8, ratios  # first order: halving h halves the difference
+    assert min(ratios) >= 1.5, ratios
+    assert worst <= 0.05, worst
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_emulation_reproduces_the_previous_controller_bit_for_bit(fmu_dir, name):
+    """``discretisation = emulation`` is the controller before the step-aware law, to the last bit
+    (tests/data/emulation: the co-simulation written by commit 0894d26)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = cosim.run(name, overrides=[("cosim.discretisation", "emulation")], fmu_dir=fmu_dir)
+    old = read_csv(str(DATA / f"{name}_cosim.csv"))
+    # h_next is the only output allowed to differ: the tau schedule now hands the controller its dtau
+    # and h_max too (before, only the hinted schedule did), and they enter h_next alone
+    fields = [f for f in old.dtype.names if f != "h_next"]
+    assert len(r.data) == len(old)
+    for f in fields:
+        np.testing.assert_array_equal(r.data[f], old[f], err_msg=f)
+
+
+def test_sampled_reference_is_the_cosimulation(fmu_dir):
+    """The sampled-data reference (no FMUs) and the co-simulation give the same trajectory."""
+    scn = load_scenario("wing-rock")
+    r = cosim.run(scn, fmu_dir=fmu_dir)
+    s = simulate_sampled(scn, dtau=0.2, h_max=0.01)
+    assert s.status == "finished" and len(s.data) == len(r.data)
+    np.testing.assert_array_equal(s.data["time"], r.data["time"])
+    for f in ("x1", "x2", "u", "theta_hat_1", "theta_hat_2", "delta_hat", "rho_hat", "s", "h_next"):
+        np.testing.assert_allclose(s.data[f], r.data[f], rtol=1e-9, atol=1e-12 * np.max(np.abs(r.data[f])), err_msg=f)
+
+
+def test_halving_the_steps_shrinks_the_distance_to_the_reference_at_first_order(fmu_dir):
+    """h_max and Δτ halved twice: the co-simulation's distance to the continuous reference over
+    [0, T/2] falls at first order or better — by at least 3.6 (first order: 4) over the two
+    halvings, and by more than 1.5 at each."""
+    scn = load_scenario("wing-rock")
+    ref = simulate_reference(scn, points_per_tau=800)
+    T = scn.params.T
+    dist = []
+    for dtau, h_max in ((0.2, 0.01), (0.1, 0.005), (0.05, 0.0025)):
+        r = cosim.run(scn, dtau=dtau, h_max=h_max, fmu_dir=fmu_dir)
+        on = r.data["time"] <= T / 2
+        t = r.data["time"][on]
+        gap = max(
+            float(np.max(np.abs(r.data[x][on] - np.interp(t, ref.data["time"], ref.data[x])))) for x in ("x1", "x2")
+        )
+        dist.append(gap)
+    assert dist[0] / dist[2] >= 3.6, dist
+    assert dist[0] / dist[1] > 1.5 and dist[1] / dist[2] > 1.5, dist
