@@ -25,8 +25,9 @@ class _UsageError(Exception):
 def _user_errors():
     from .baselines import DesignError
     from .scenario import ScenarioError
+    from .ssp import SspError
 
-    return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError)
+    return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError, SspError)
 
 
 def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True) -> None:
@@ -199,6 +200,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="warn instead of failing on violated theorem conditions (--controller)",
     )
+    _add_export_ssp_parser(sub)
     campaign_cli.add_parser(sub)
     return parser
 
@@ -284,6 +286,8 @@ def _cmd_run(args) -> int:
     from . import cosim
     from .master import ConfigurationError
 
+    if str(args.scenario).endswith(".ssp"):
+        return _cmd_run_ssp(args)
     if args.delta is not None and not 1e-12 <= args.delta < 1:
         raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
     for name in ("dtau", "h_max", "h"):
@@ -392,6 +396,97 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _add_export_ssp_parser(sub) -> None:
+    from .scenario import scenario_names
+    from .ssp import TARGETS
+
+    exp = sub.add_parser(
+        "export-ssp",
+        help="write a scenario's closed loop as an SSP 1.0 file (.ssp) for SSP-aware tools",
+        description="Write one .ssp archive: the scenario's controller and plant FMUs (built on demand) under "
+        "resources/, SystemStructure.ssd with the components, their connectors and connections, one parameter "
+        "set (.ssv: T, gains, estimator gains, x0, plant data ...) bound to each component, the default "
+        "experiment and the scenario's communication schedule as an annotation. Run it with ptac-cosim run "
+        "FILE.ssp, libcosim, fmpy's simulate_ssp or any SSP importer.",
+    )
+    exp.add_argument(
+        "scenario", help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml"
+    )
+    exp.add_argument("--mode", help="convergence mode; default: the scenario's")
+    exp.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a scenario value (as for run), e.g. T=0.6, plant.x0=[0.4,0] (repeatable)",
+    )
+    exp.add_argument(
+        "--no-check-conditions", action="store_true", help="warn instead of failing on violated theorem conditions"
+    )
+    exp.add_argument(
+        "--target", default="pythonfmu", help=f"FMU build target ({', '.join(TARGETS)}; default pythonfmu)"
+    )
+    exp.add_argument("--out", type=Path, metavar="FILE.ssp", help="the SSP file to write (default ./<scenario>.ssp)")
+    exp.add_argument(
+        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
+    )
+
+
+def _cmd_export_ssp(args) -> int:
+    from .ssp import export_scenario
+
+    path = export_scenario(
+        args.scenario,
+        args.out,
+        target=args.target,
+        mode=args.mode,
+        overrides=args.overrides,
+        fmu_dir=args.fmu_dir,
+        check_conditions=not args.no_check_conditions,
+    )
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_run_ssp(args) -> int:
+    """``ptac-cosim run FILE.ssp``: the system, its connections and parameters from the file."""
+    from .ssp_run import run_ssp
+
+    for given, option in ((args.mode, "--mode"), (args.plant, "--plant"), (args.connect, "--connect")):
+        if given:
+            raise _UsageError(
+                f"{option}: an SSP file brings its own components and connections; "
+                "set parameters with --set component.variable=VALUE"
+            )
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    if not Path(args.scenario).is_file():
+        raise _UsageError(f"{args.scenario}: no such SSP file")
+    result = run_ssp(
+        args.scenario,
+        overrides=args.overrides,
+        schedule=args.schedule,
+        dtau=args.dtau,
+        h_max=args.h_max,
+        h=args.h,
+        delta=args.delta,
+        record=args.record,
+        progress=True,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = Path(args.scenario).stem
+    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    print(result.summary())
+    if len(result.data) > 1 and result.states:
+        print(f"wrote {csv}\nwrote {result.plot(args.out / f'{stem}_cosim.png')}")
+    else:
+        print(f"wrote {csv}")
+    return 0 if result.ok else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ptac-cosim`` console script."""
     parser = _parser()
@@ -402,6 +497,7 @@ def main(argv: list[str] | None = None) -> int:
         "compare": _cmd_compare,
         "validate": _cmd_validate,
         "build": _cmd_build,
+        "export-ssp": _cmd_export_ssp,
         "campaign": campaign_cli.command,
     }
     try:

@@ -1,0 +1,319 @@
+"""SSP export and run (issue 14, items 1-2): the exported .ssp is valid SSP 1.0, libcosim and
+fmpy's simulate_ssp run it, ``ptac-cosim run FILE.ssp`` reproduces ``ptac-cosim run SCENARIO``,
+a user's own SSP system runs, and bad SSP input ends in one line and exit status 2."""
+
+from __future__ import annotations
+
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.util import read_csv
+
+from ptac_cosim.cli import main
+from ptac_cosim.master import Connection
+from ptac_cosim.ssp import SSD_NAME, read_ssp, write_ssp
+from ptac_cosim.ssp_run import is_ptac_controller, run_ssp
+
+XSD = Path(__file__).parent / "data" / "ssp-1.0"
+
+#: A user's roll plant with its own names (aileron; roll, roll_rate), wing-rock-like dynamics.
+USER_PLANT = """
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+
+
+class SspUserRoll(Fmi2Slave):
+    author = "a user"
+    description = "roll dynamics with the user's own names, for an SSP system"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.aileron = 0.0
+        self.roll = 0.2
+        self.roll_rate = 0.0
+        self.roll0 = 0.2
+        cont = Fmi2Variability.continuous
+        self.register_variable(Real("aileron", causality=Fmi2Causality.input, variability=cont))
+        self.register_variable(Real("roll0", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        for name in ("roll", "roll_rate"):
+            self.register_variable(
+                Real(name, causality=Fmi2Causality.output, variability=cont, initial=Fmi2Initial.exact)
+            )
+
+    def exit_initialization_mode(self):
+        self.roll = self.roll0
+
+    def _f(self, x1, x2):
+        return x2, 2.0 * self.aileron - 26.6667 * x1 + 0.67485 * x2
+
+    def do_step(self, current_time, step_size):
+        n = max(1, math.ceil(step_size / 1e-3))
+        h = step_size / n
+        x1, x2 = self.roll, self.roll_rate
+        for _ in range(n):
+            a1, b1 = self._f(x1, x2)
+            a2, b2 = self._f(x1 + 0.5 * h * a1, x2 + 0.5 * h * b1)
+            a3, b3 = self._f(x1 + 0.5 * h * a2, x2 + 0.5 * h * b2)
+            a4, b4 = self._f(x1 + h * a3, x2 + h * b3)
+            x1 += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            x2 += h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
+        self.roll, self.roll_rate = x1, x2
+        return True
+"""
+
+
+@pytest.fixture(scope="session")
+def exported(fmu_dir, tmp_path_factory) -> Path:
+    """wing-rock exported once through the CLI."""
+    out = tmp_path_factory.mktemp("ssp") / "wing-rock.ssp"
+    assert main(["export-ssp", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def user_plant(tmp_path_factory) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    src = tmp_path_factory.mktemp("ssp_user_src")
+    script = src / "ssp_user_roll.py"
+    script.write_text(textwrap.dedent(USER_PLANT).lstrip())
+    out = tmp_path_factory.mktemp("ssp_user_fmus")
+    return Path(FmuBuilder.build_FMU(script, dest=out, canGetAndSetFMUstate=True, canSerializeFMUstate=True))
+
+
+@pytest.fixture(scope="session")
+def user_ssp(fmu_dir, user_plant, tmp_path_factory) -> Path:
+    """A user's system: this project's controller as 'autopilot', the user's plant as 'aircraft'."""
+    return write_ssp(
+        tmp_path_factory.mktemp("user_ssp") / "roll.ssp",
+        name="roll",
+        components=[
+            ("aircraft", user_plant, {"roll0": 0.3}),
+            ("autopilot", fmu_dir / "WingRockController.fmu", {"T": 0.5, "k[1]": 3.0}),
+        ],
+        connections=[
+            Connection("aircraft", "roll", "autopilot", "x1"),
+            Connection("aircraft", "roll_rate", "autopilot", "x2"),
+            Connection("autopilot", "u", "aircraft", "aileron"),
+        ],
+        stop_time=0.8,
+    )
+
+
+def _schema(name: str):
+    import xmlschema
+
+    return xmlschema.XMLSchema(str(XSD / name))
+
+
+# ---------------------------------------------------------------------------- 1: the file
+def test_exported_ssp_is_valid_ssp_1_0(exported):
+    ssd_schema = _schema("SystemStructureDescription.xsd")
+    ssv_schema = _schema("SystemStructureParameterValues.xsd")
+    with zipfile.ZipFile(exported) as zf:
+        names = zf.namelist()
+        ssd = zf.read(SSD_NAME).decode()
+        ssd_schema.validate(ssd)
+        ssvs = [n for n in names if n.endswith(".ssv")]
+        assert sorted(ssvs) == ["resources/controller.ssv", "resources/plant.ssv"]
+        for member in ssvs:
+            ssv_schema.validate(zf.read(member).decode())
+        assert {"resources/WingRockController.fmu", "resources/WingRock.fmu"} <= set(names)
+        # the validator is not vacuous: a connector without its kind is rejected
+        assert not ssd_schema.is_valid(ssd.replace('kind="input"', "", 1))
+        controller_ssv = zf.read("resources/controller.ssv").decode()
+    system = read_ssp(exported)
+    assert system.stop_time == 1.0 and system.start_time == 0.0
+    assert system.schedule == {"schedule": "tau", "dtau": 0.2, "h_max": 0.01, "delta": 1e-9}
+    ctrl, plant = system.components["controller"], system.components["plant"]
+    assert ctrl.parameters["T"] == 0.5 and ctrl.parameters["mode"] == "prescribed"
+    assert ctrl.parameters["k[1]"] == 3.0 and ctrl.parameters["Gamma[2]"] == 1.0
+    assert ctrl.parameters["check_conditions"] is True and ctrl.parameters["b_sign"] == 1
+    assert plant.parameters["x0[1]"] == 0.2 and plant.parameters["theta1"] == -26.6667
+    assert '<ssv:Parameter name="T">' in controller_ssv
+    assert {str(c) for c in system.connections} == {
+        "plant.x1 -> controller.x1",
+        "plant.x2 -> controller.x2",
+        "controller.u -> plant.u",
+    }
+
+
+def test_export_overrides_go_to_the_parameter_set(fmu_dir, tmp_path):
+    out = tmp_path / "wr.ssp"
+    args = ["export-ssp", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(out)]
+    assert main([*args, "--set", "T=0.6", "--set", "plant.x0=[0.4,0]"]) == 0
+    system = read_ssp(out)
+    assert system.components["controller"].parameters["T"] == 0.6
+    assert system.components["plant"].parameters["x0[1]"] == 0.4
+
+
+def test_export_unknown_target(capsys, tmp_path):
+    assert main(["export-ssp", "wing-rock", "--target", "native", "--out", str(tmp_path / "x.ssp")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["ptac-cosim: error: --target native: unknown FMU target (available: pythonfmu)"]
+    assert not (tmp_path / "x.ssp").exists()
+
+
+def test_fmpy_simulate_ssp_runs_it(exported):
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(exported))  # fmpy validates the SSD and the bound .ssv files against SSP 1.0
+    assert [c.name for c in ssd.system.elements] == ["controller", "plant"]
+    res = simulate_ssp(str(exported), stop_time=0.3, step_size=1e-3)
+    # fmpy's simple master: Jacobi exchange, inputs 0 in the first step, the bindings not applied
+    x = np.hypot(res["plant.x1"], res["plant.x2"])
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(res["controller.u"]))
+    assert x[0] == pytest.approx(0.2, rel=1e-3)
+    np.testing.assert_array_equal(res["plant.u"], res["controller.u"])
+    assert np.max(np.abs(res["controller.u"])) > 1  # the controller acts (measured max|u| 9.6)
+    assert res["time"][-1] == pytest.approx(0.299)
+
+
+def test_libcosim_runs_it_like_our_fixed_step(exported):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_ssp_file(str(exported), step_size=int(1e5))  # 1e-4 s in ns
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    plant = ex.slave_index_from_instance_name("plant")
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(plant)}
+    assert ex.simulate_until(int(0.49e9))
+    theirs = float(np.linalg.norm(obs.last_real_values(plant, [refs["x1"], refs["x2"]])))
+    ours = run_ssp(exported, schedule="fixed", h=1e-4, stop_time=0.49, record=["plant.x1", "plant.x2"])
+    assert ours.ok and ours.data["time"][-1] == 0.49
+    mine = float(np.hypot(ours.data["plant.x1"][-1], ours.data["plant.x2"][-1]))
+    # measured: libcosim 1.31e-5, ours 1.08e-5 (from 0.2)
+    assert mine < 1e-3 * 0.2
+    print(f"libcosim ‖x(0.49)‖ = {theirs:.4e}, ptac-cosim fixed step {mine:.4e}")
+    assert 0.5 * mine <= theirs <= 2 * mine, (theirs, mine)
+
+
+# ---------------------------------------------------------------------------- 2: running it
+def test_run_ssp_equals_run_scenario(exported, fmu_dir, tmp_path, capsys):
+    assert main(["run", str(exported), "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert "controller: controller, T = 0.5 s" in out and "status finished" in out
+    assert main(["run", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "b"), "--no-reference"]) == 0
+    a = read_csv(str(tmp_path / "a" / "wing-rock_cosim.csv"))
+    b = read_csv(str(tmp_path / "b" / "wing-rock_cosim.csv"))
+    assert len(a) == len(b) and len(b) > 100
+    np.testing.assert_array_equal(a["time"], b["time"])
+    for name in b.dtype.names:
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-12, err_msg=name)
+    np.testing.assert_array_equal(a["plant.x1"], a["x1"])
+
+
+def test_run_ssp_set_overrides_the_file(exported):
+    result = run_ssp(exported, overrides=["controller.T=0.6", "x0[1]=0.1"])
+    assert result.ok and result.T == 0.6
+    assert result.cosim.marks["end_of_prescribed_phase"] == pytest.approx(0.6 * (1 - 1e-9), rel=1e-15)
+    assert result.data["x1"][0] == 0.1
+
+
+def test_users_ssp_runs_and_converges(user_ssp, tmp_path, capsys):
+    assert main(["run", str(user_ssp), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "controller: autopilot, T = 0.5 s" in out
+    d = read_csv(str(tmp_path / "roll_cosim.csv"))
+    assert d["time"][-1] == 0.8
+    assert d["x1"][0] == 0.3  # the parameter set's roll0, through the connection
+    np.testing.assert_array_equal(d["x1"], d["aircraft.roll"])
+    k = int(np.flatnonzero(d["time"] == 0.5 * (1 - 1e-9))[0])
+    x = np.maximum(np.abs(d["x1"]), np.abs(d["x2"]))
+    assert x[k] <= 1e-6 * 0.3, x[k]
+    assert np.all(np.isfinite(d["u"])) and np.max(np.abs(d["u"])) > 0
+
+
+def test_controller_recognised_by_model_description(fmu_dir, user_plant):
+    assert is_ptac_controller(read_model_description(str(fmu_dir / "WingRockController.fmu")))
+    assert is_ptac_controller(read_model_description(str(fmu_dir / "BenchmarkController.fmu")))
+    assert not is_ptac_controller(read_model_description(str(fmu_dir / "WingRock.fmu")))
+    assert not is_ptac_controller(read_model_description(str(user_plant)))
+
+
+def test_system_without_our_controller_runs_fixed_step(user_plant, tmp_path):
+    path = write_ssp(
+        tmp_path / "open.ssp",
+        name="open",
+        components=[("a", user_plant, {}), ("b", user_plant, {"roll0": 0.0})],
+        connections=[Connection("a", "roll", "b", "aileron"), Connection("b", "roll", "a", "aileron")],
+        stop_time=0.2,
+    )
+    result = run_ssp(path)
+    assert result.ok and result.controller is None
+    assert result.cosim.schedule == "fixed(h = 0.0002)"
+    assert len(result.data) == 1001 and result.data["time"][-1] == 0.2
+    with pytest.raises(ValueError, match="no controller FMU of this project"):
+        run_ssp(path, schedule="tau")
+
+
+# ---------------------------------------------------------------------------- bad input
+def _rewrite(src: Path, dst: Path, *, drop: str | None = None, edit=None) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.namelist():
+            if item == drop:
+                continue
+            data = zin.read(item)
+            if item == SSD_NAME and edit is not None:
+                data = edit(data.decode()).encode()
+            zout.writestr(item, data)
+    return dst
+
+
+BAD_SSP = {
+    "malformed SSD": (
+        {"edit": lambda s: s.replace("</ssd:Connections>", "")},
+        ["SystemStructure.ssd: malformed XML"],
+    ),
+    "missing FMU": (
+        {"drop": "resources/WingRock.fmu"},
+        ["Component 'plant'", "'resources/WingRock.fmu' is not in the archive"],
+    ),
+    "unknown connector": (
+        {"edit": lambda s: s.replace('endConnector="x2"', 'endConnector="pitch"')},
+        ["connection plant.x2 -> controller.pitch", "no connector 'pitch'"],
+    ),
+    "unknown element": (
+        {
+            "edit": lambda s: s.replace(
+                'startElement="plant" startConnector="x1"', 'startElement="wing" startConnector="x1"'
+            )
+        },
+        ["unknown element 'wing'"],
+    ),
+    "missing parameter set": (
+        {"drop": "resources/plant.ssv"},
+        ["Component 'plant': parameter set 'resources/plant.ssv' is not in the archive"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SSP))
+def test_bad_ssp_is_one_line_exit_2(exported, tmp_path, capsys, case):
+    how, parts = BAD_SSP[case]
+    bad = _rewrite(exported, tmp_path / "bad.ssp", **how)
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ptac-cosim: error: "), err
+    assert "Traceback" not in out + err
+    for part in parts:
+        assert part in lines[0], (part, lines[0])
+
+
+def test_run_ssp_refuses_scenario_options(exported, capsys):
+    assert main(["run", str(exported), "--plant", "x.fmu"]) == 2
+    assert "--plant: an SSP file brings its own components" in capsys.readouterr().err
+    assert main(["run", "/no/such.ssp"]) == 2
+    assert "/no/such.ssp: no such SSP file" in capsys.readouterr().err
+    assert main(["run", str(exported), "--set", "nope=1"]) == 2
+    assert "--set nope: no component binds a parameter 'nope'" in capsys.readouterr().err
