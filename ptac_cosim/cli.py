@@ -193,7 +193,8 @@ def _parser() -> argparse.ArgumentParser:
         "--cross-check",
         type=Path,
         metavar="DIR",
-        help="also write FMI cross-check folders (<Model>.fmu, _in.csv, _ref.csv, _ref.opt, ReadMe) into DIR",
+        help="also write the fmi-cross-check tree DIR/fmus/2.0/cs/<platform>/ptac-cosim/<version>/<Model>/ "
+        "(<Model>.fmu, _in.csv, _ref.csv: the FMU's own fmpy run with _in.csv, _ref.opt, ReadMe.md)",
     )
     build.add_argument(
         "--no-check-conditions",

@@ -25,7 +25,7 @@ from fmpy.util import read_csv, validate_signal
 from fmpy.validation import validate_fmu
 
 from ptac_cosim.core.stepping import estimator_step
-from ptac_cosim.crosscheck import write_cross_check
+from ptac_cosim.crosscheck import tree_dir, write_cross_check, write_references
 from ptac_cosim.fmi import FmuInstance
 from ptac_cosim.fmu_build import build_all, default_targets
 from ptac_cosim.scenario import load_scenario
@@ -70,9 +70,17 @@ def unzipped(fmus, tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def cross_check(fmus, tmp_path_factory) -> Path:
-    """The cross-check folders of both scenarios, written once."""
+    """The cross-check tree of both scenarios, written once (its root)."""
     out = tmp_path_factory.mktemp("cross-check")
     write_cross_check(out, fmu_dir=fmus, progress=None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def mono_refs(tmp_path_factory) -> Path:
+    """The monolithic reference per FMU (what ptac_cosim/references/ holds), written once."""
+    out = tmp_path_factory.mktemp("mono-refs")
+    write_references(out)
     return out
 
 
@@ -186,11 +194,13 @@ def test_build_is_incremental(fmus, tmp_path):
 
 # ---------------------------------------------------------------------------- 3: cross-check
 @pytest.mark.parametrize("model", MODELS)
-def test_cross_check_replay(cross_check, model):
-    folder = cross_check / model
+def test_cross_check_replay(cross_check, mono_refs, model):
+    """The FMU alone, driven by its _in.csv on the StepSize grid, reproduces the monolithic
+    reference (the closed loop it was recorded from) within the bands."""
+    folder = tree_dir(cross_check) / model
     opt = dict(line.split(",", 1) for line in (folder / f"{model}_ref.opt").read_text().splitlines())
     stop, step = float(opt["StopTime"]), float(opt["StepSize"])
-    ref = read_csv(str(folder / f"{model}_ref.csv"))
+    ref = read_csv(str(mono_refs / f"{model}_ref.csv"))
     res = simulate_fmu(
         str(folder / f"{model}.fmu"),
         start_time=float(opt["StartTime"]),
@@ -203,6 +213,61 @@ def test_cross_check_replay(cross_check, model):
         assert np.all(np.isfinite(res[name])), name
         _, _, _, outside = validate_signal(res["time"], res[name], ref["time"], ref[name])
         assert not outside.any(), f"{model}.{name}: {outside.sum()} samples outside the band"
+
+
+def test_cross_check_tree_is_conformant(cross_check, tmp_path):
+    """fmpy's vendor-repository check finds every FMU in the fmi-cross-check layout, no problem."""
+    import fmpy
+    from fmpy.cross_check.validate_vendor_repo import validate_repo
+
+    fmu_count, result_count, problems = validate_repo(str(cross_check))
+    assert (fmu_count, result_count, problems) == (len(MODELS), 0, [])
+    root = cross_check / "fmus" / "2.0" / "cs" / fmpy.platform / "ptac-cosim"
+    assert sorted(p.name for p in root.glob("*/*")) == sorted(MODELS)
+    for model in MODELS:
+        folder = tree_dir(cross_check) / model
+        names = {p.name for p in folder.iterdir()}
+        assert names == {f"{model}{s}" for s in (".fmu", "_in.csv", "_ref.csv", "_ref.opt")} | {"ReadMe.md"}
+        for csv in folder.glob("*.csv"):
+            assert csv.stat().st_size < 1e6, csv
+            assert csv.read_text().splitlines()[0].startswith('"time",'), csv
+    # the check can fail: a _ref.csv naming a variable the FMU does not have
+    bad = tmp_path / "bad-tree"
+    shutil.copytree(tree_dir(cross_check) / "WingRock", tree_dir(bad) / "WingRock")
+    (tree_dir(bad) / "WingRock" / "WingRock_ref.csv").write_text('"time","nope"\n0,1\n1,2\n')
+    assert validate_repo(str(bad))[2] != []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_cross_check_ref_is_the_fmus_own_run_to_stop_time(cross_check, model):
+    """_ref.csv is this FMU's simulation with _in.csv (fmpy), ending exactly at StopTime, and
+    fmpy's validate_result accepts an importer's run of it."""
+    from fmpy.cross_check import validate_result
+    from fmpy.cross_check.validate_vendor_repo import read_csv as xc_read_csv
+    from fmpy.util import read_ref_opt_file
+
+    folder = tree_dir(cross_check) / model
+    opt = read_ref_opt_file(str(folder / f"{model}_ref.opt"))
+    ref = xc_read_csv(str(folder / f"{model}_ref.csv"))
+    assert ref["time"][0] == opt["StartTime"] and ref["time"][-1] == opt["StopTime"]  # exactly
+    res = simulate_fmu(
+        str(folder / f"{model}.fmu"),
+        start_time=opt["StartTime"],
+        stop_time=opt["StopTime"],
+        output_interval=opt["StepSize"],
+        input=xc_read_csv(str(folder / f"{model}_in.csv")),
+        output=list(ref.dtype.names[1:]),
+    )
+    assert res["time"][-1] == opt["StopTime"]
+    np.testing.assert_array_equal(res["time"], ref["time"])
+    for name in ref.dtype.names[1:]:
+        scale = max(1.0, float(np.max(np.abs(ref[name]))))
+        np.testing.assert_allclose(res[name], ref[name], rtol=1e-10, atol=1e-10 * scale, err_msg=name)
+    assert validate_result(res, ref, opt["StartTime"], opt["StopTime"]) is None
+    # the check can fail: a run that stops short of StopTime (2.9999999999999996 for 3) is rejected
+    short = res[:-1].copy()
+    short["time"][-1] = np.nextafter(opt["StopTime"], 0)
+    assert "before the stop time" in validate_result(short, ref, opt["StartTime"], opt["StopTime"])
 
 
 # ---------------------------------------------------------------------------- 4: closed loop
