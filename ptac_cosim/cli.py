@@ -435,7 +435,7 @@ def _add_export_ssp_parser(sub) -> None:
 
 
 def _cmd_export_ssp(args) -> int:
-    from .ssp import export_scenario
+    from .ssp_export import export_scenario
 
     path = export_scenario(
         args.scenario,

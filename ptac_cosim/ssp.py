@@ -4,7 +4,7 @@ An ``.ssp`` file is a zip archive holding ``SystemStructure.ssd`` (the system: c
 their connectors, the connections, parameter bindings, a default experiment), parameter sets
 (``.ssv``) and the components' FMUs, here all under ``resources/``.
 
-:func:`export_scenario` (``ptac-cosim export-ssp SCENARIO``) writes a scenario's controller FMU
+:func:`ptac_cosim.ssp_export.export_scenario` (``ptac-cosim export-ssp SCENARIO``) writes a scenario's controller FMU
 and plant FMU, one parameter set per component (the scenario's values: the controller's T,
 gains, estimator gains and initial estimates; the plant's data and x0) bound to it, the
 connections x1..xn → controller, u → plant, the DefaultExperiment (start 0, the scenario's stop
@@ -21,24 +21,13 @@ missing FMU in the archive, a connection naming an unknown element or connector 
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
 
-from . import __version__
 from .master import Connection
 
-__all__ = [
-    "SspError",
-    "SspComponent",
-    "SspSystem",
-    "read_ssp",
-    "write_ssp",
-    "export_scenario",
-    "TARGETS",
-    "SCHEDULE_ANNOTATION",
-]
+__all__ = ["SspError", "SspComponent", "SspSystem", "read_ssp", "TARGETS", "SCHEDULE_ANNOTATION", "NS", "PTAC_NS"]
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -56,14 +45,14 @@ SCHEDULE_ANNOTATION = "org.ptac-cosim.schedule"
 #: FMU build targets of ``export-ssp --target`` (a native target can be added here).
 TARGETS = ("pythonfmu",)
 SCHEDULE_KEYS = ("schedule", "dtau", "h_max", "h", "delta")
-_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 
 
 class SspError(ValueError):
     """An SSP file that cannot be read or run as asked (one line naming the element)."""
 
 
-def _q(prefix: str, tag: str) -> str:
+def qname(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
 
 
@@ -142,14 +131,14 @@ def _value(kind: str, text: str | None, where: str):
 
 
 def _parameter_set(root: ET.Element, where: str) -> dict:
-    if root.tag != _q("ssv", "ParameterSet"):
+    if root.tag != qname("ssv", "ParameterSet"):
         raise SspError(f"{where}: the root element is <{root.tag}>, not <ssv:ParameterSet>")
     values = {}
     for p in root.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
         if not name:
             raise SspError(f"{where}: a <ssv:Parameter> has no name")
-        typed = [c for c in p if c.tag in {_q("ssv", t) for t in _TYPES}]
+        typed = [c for c in p if c.tag in {qname("ssv", t) for t in VALUE_TYPES}]
         if len(typed) != 1:
             raise SspError(f"{where}: parameter {name!r} must have exactly one type element")
         kind = typed[0].tag.split("}", 1)[1]
@@ -212,7 +201,7 @@ def read_ssp(path: str | Path) -> SspSystem:
         raise SspError(f"{path}: not an SSP archive (not a zip file)")
     with zipfile.ZipFile(path) as zf:
         root = _parse(zf, SSD_NAME, "the system structure")
-        if root.tag != _q("ssd", "SystemStructureDescription"):
+        if root.tag != qname("ssd", "SystemStructureDescription"):
             raise SspError(f"{SSD_NAME}: the root element is <{root.tag}>, not <ssd:SystemStructureDescription>")
         system = root.find("ssd:System", NS)
         if system is None:
@@ -270,188 +259,3 @@ def read_ssp(path: str | Path) -> SspSystem:
                         elif s.get(key) is not None:
                             schedule[key] = _float_attr(s, key, f"{SSD_NAME}: annotation {SCHEDULE_ANNOTATION}")
     return SspSystem(path, sys_name, components, connections, start, stop, schedule)
-
-
-# ---------------------------------------------------------------------------- writing
-def _xml_value(kind: str, value) -> str:
-    if kind == "Real":
-        return repr(float(value))
-    if kind in ("Integer", "Enumeration"):
-        return str(int(value))
-    if kind == "Boolean":
-        return "true" if value else "false"
-    return str(value)
-
-
-def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
-    root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=name)
-    params = ET.SubElement(root, _q("ssv", "Parameters"))
-    for var, value in values.items():
-        kind = variables[var].type
-        p = ET.SubElement(params, _q("ssv", "Parameter"), name=var)
-        ET.SubElement(p, _q("ssv", kind if kind != "Enumeration" else "Integer"), value=_xml_value(kind, value))
-    ET.indent(root)
-    return ET.tostring(root, encoding="utf-8", xml_declaration=True)
-
-
-def write_ssp(
-    out: str | Path,
-    *,
-    name: str,
-    components: Sequence[tuple[str, str | Path, Mapping]],
-    connections: Sequence[Connection],
-    start_time: float = 0.0,
-    stop_time: float | None = None,
-    schedule: Mapping | None = None,
-    description: str | None = None,
-) -> Path:
-    """Write an ``.ssp`` archive of FMU components.
-
-    Parameters
-    ----------
-    out : str or Path
-        The ``.ssp`` file to write.
-    name : str
-        The system's name.
-    components : sequence of (name, fmu, parameters)
-        Each component's name, its ``.fmu`` file (stored as ``resources/<file name>``) and the
-        parameter values (variable → value) of its parameter set ``resources/<name>.ssv``.
-        Its connectors are the FMU's inputs and outputs.
-    connections : sequence of Connection
-    start_time, stop_time : float
-        The DefaultExperiment.
-    schedule : mapping, optional
-        The communication schedule (``schedule``, ``dtau``, ``h_max``, ``h``, ``delta``) as a
-        :data:`SCHEDULE_ANNOTATION` annotation.
-    description : str, optional
-
-    Returns
-    -------
-    Path
-    """
-    from fmpy import read_model_description
-
-    out = Path(out)
-    root = ET.Element(
-        _q("ssd", "SystemStructureDescription"),
-        version="1.0",
-        name=name,
-        generationTool=f"ptac-cosim {__version__}",
-    )
-    system = ET.SubElement(
-        root, _q("ssd", "System"), name=name, **({"description": description} if description else {})
-    )
-    elements = ET.SubElement(system, _q("ssd", "Elements"))
-    files: dict[str, bytes] = {}
-    for comp_name, fmu, values in components:
-        fmu = Path(fmu)
-        md = read_model_description(str(fmu))
-        variables = {v.name: v for v in md.modelVariables}
-        unknown = sorted(set(values) - set(variables))
-        if unknown:
-            raise SspError(f"component {comp_name!r}: {fmu.name} has no variable {unknown[0]!r}")
-        source = f"resources/{fmu.name}"
-        files[source] = fmu.read_bytes()
-        c = ET.SubElement(elements, _q("ssd", "Component"), name=comp_name, type=FMU_TYPE, source=source)
-        conns = ET.SubElement(c, _q("ssd", "Connectors"))
-        for v in md.modelVariables:
-            if v.causality in ("input", "output"):
-                k = ET.SubElement(conns, _q("ssd", "Connector"), name=v.name, kind=v.causality)
-                ET.SubElement(k, _q("ssc", v.type if v.type in _TYPES[:4] else "Integer"))
-        if values:
-            ssv = f"resources/{comp_name}.ssv"
-            files[ssv] = _write_ssv(f"{comp_name} parameters", values, variables)
-            binding = ET.SubElement(ET.SubElement(c, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
-            binding.set("type", "application/x-ssp-parameter-set")
-            binding.set("source", ssv)
-    wires = ET.SubElement(system, _q("ssd", "Connections"))
-    for k in connections:
-        ET.SubElement(
-            wires,
-            _q("ssd", "Connection"),
-            startElement=k.source,
-            startConnector=k.output,
-            endElement=k.target,
-            endConnector=k.input,
-        )
-    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(float(start_time)))
-    if stop_time is not None:
-        experiment.set("stopTime", repr(float(stop_time)))
-    if schedule:
-        notes = ET.SubElement(root, _q("ssd", "Annotations"))
-        note = ET.SubElement(notes, _q("ssc", "Annotation"), type=SCHEDULE_ANNOTATION)
-        ET.SubElement(
-            note,
-            f"{{{PTAC_NS}}}Schedule",
-            {k: (v if isinstance(v, str) else repr(float(v))) for k, v in schedule.items() if v is not None},
-        )
-    ET.indent(root)
-    ssd = ET.tostring(root, encoding="utf-8", xml_declaration=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.name}.partial")
-    with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr(SSD_NAME, ssd)
-        for member, data in files.items():
-            zf.writestr(member, data)
-    partial.replace(out)
-    return out
-
-
-def export_scenario(
-    scenario: str | Path,
-    out: str | Path | None = None,
-    *,
-    target: str = "pythonfmu",
-    mode: str | None = None,
-    overrides: list | None = None,
-    fmu_dir: str | Path | None = None,
-    check_conditions: bool = True,
-) -> Path:
-    """Write a scenario's closed loop as one ``.ssp`` file (``ptac-cosim export-ssp``).
-
-    Parameters
-    ----------
-    scenario : str or Path
-        A shipped scenario name or a scenario ``.toml``.
-    out : str or Path, optional
-        The ``.ssp`` file (default ``<scenario>.ssp``).
-    target : str
-        The FMU build target; only ``pythonfmu`` exists (see :data:`TARGETS`).
-    mode, overrides, check_conditions
-        As for ``ptac-cosim run`` (``--mode``, ``--set``, ``--no-check-conditions``).
-    fmu_dir : str or Path, optional
-        Where the FMUs are built, on demand (default ``build/fmus``).
-
-    Returns
-    -------
-    Path
-        The written file.
-
-    Raises
-    ------
-    SspError
-        An unknown target.
-    """
-    from .cosim import CONTROLLER, PLANT, CosimSettings, scenario_system
-    from .fmu_build import DEFAULT_OUT
-    from .scenario import load_scenario, parse_override
-
-    if target not in TARGETS:
-        raise SspError(f"--target {target}: unknown FMU target (available: {', '.join(TARGETS)})")
-    pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
-    scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
-    base = load_scenario(scenario, check_conditions=False)
-    system = scenario_system(scn, base=base, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT)
-    settings = CosimSettings.from_scenario(scn)
-    schedule = {"schedule": settings.schedule, "dtau": settings.dtau, "h_max": settings.h_max, "h": settings.h}
-    schedule["delta"] = scn.delta
-    out = Path(out) if out is not None else Path(f"{scn.name}.ssp")
-    return write_ssp(
-        out,
-        name=scn.name,
-        description=scn.data.get("description"),
-        components=[(n, system.fmus[n], system.start_values.get(n, {})) for n in (CONTROLLER, PLANT)],
-        connections=system.connections,
-        stop_time=scn.stop_time,
-        schedule=schedule,
-    )

@@ -15,7 +15,8 @@ from fmpy.util import read_csv
 
 from ptac_cosim.cli import main
 from ptac_cosim.master import Connection
-from ptac_cosim.ssp import SSD_NAME, read_ssp, write_ssp
+from ptac_cosim.ssp import SSD_NAME, read_ssp
+from ptac_cosim.ssp_export import write_ssp
 from ptac_cosim.ssp_run import is_ptac_controller, run_ssp
 
 XSD = Path(__file__).parent / "data" / "ssp-1.0"

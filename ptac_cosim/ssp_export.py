@@ -1,0 +1,200 @@
+"""Writing SSP 1.0 files: :func:`write_ssp` for any FMU components, :func:`export_scenario` for a
+scenario's closed loop (``ptac-cosim export-ssp``); see :mod:`ptac_cosim.ssp` for the layout."""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from . import __version__
+from .master import Connection
+from .ssp import FMU_TYPE, PTAC_NS, SCHEDULE_ANNOTATION, SSD_NAME, TARGETS, VALUE_TYPES, SspError, qname
+
+__all__ = ["write_ssp", "export_scenario"]
+
+
+def _xml_value(kind: str, value) -> str:
+    if kind == "Real":
+        return repr(float(value))
+    if kind in ("Integer", "Enumeration"):
+        return str(int(value))
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
+    root = ET.Element(qname("ssv", "ParameterSet"), version="1.0", name=name)
+    params = ET.SubElement(root, qname("ssv", "Parameters"))
+    for var, value in values.items():
+        kind = variables[var].type
+        p = ET.SubElement(params, qname("ssv", "Parameter"), name=var)
+        ET.SubElement(p, qname("ssv", kind if kind != "Enumeration" else "Integer"), value=_xml_value(kind, value))
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def write_ssp(
+    out: str | Path,
+    *,
+    name: str,
+    components: Sequence[tuple[str, str | Path, Mapping]],
+    connections: Sequence[Connection],
+    start_time: float = 0.0,
+    stop_time: float | None = None,
+    schedule: Mapping | None = None,
+    description: str | None = None,
+) -> Path:
+    """Write an ``.ssp`` archive of FMU components.
+
+    Parameters
+    ----------
+    out : str or Path
+        The ``.ssp`` file to write.
+    name : str
+        The system's name.
+    components : sequence of (name, fmu, parameters)
+        Each component's name, its ``.fmu`` file (stored as ``resources/<file name>``) and the
+        parameter values (variable → value) of its parameter set ``resources/<name>.ssv``.
+        Its connectors are the FMU's inputs and outputs.
+    connections : sequence of Connection
+    start_time, stop_time : float
+        The DefaultExperiment.
+    schedule : mapping, optional
+        The communication schedule (``schedule``, ``dtau``, ``h_max``, ``h``, ``delta``) as a
+        :data:`SCHEDULE_ANNOTATION` annotation.
+    description : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    from fmpy import read_model_description
+
+    out = Path(out)
+    root = ET.Element(
+        qname("ssd", "SystemStructureDescription"),
+        version="1.0",
+        name=name,
+        generationTool=f"ptac-cosim {__version__}",
+    )
+    system = ET.SubElement(
+        root, qname("ssd", "System"), name=name, **({"description": description} if description else {})
+    )
+    elements = ET.SubElement(system, qname("ssd", "Elements"))
+    files: dict[str, bytes] = {}
+    for comp_name, fmu, values in components:
+        fmu = Path(fmu)
+        md = read_model_description(str(fmu))
+        variables = {v.name: v for v in md.modelVariables}
+        unknown = sorted(set(values) - set(variables))
+        if unknown:
+            raise SspError(f"component {comp_name!r}: {fmu.name} has no variable {unknown[0]!r}")
+        source = f"resources/{fmu.name}"
+        files[source] = fmu.read_bytes()
+        c = ET.SubElement(elements, qname("ssd", "Component"), name=comp_name, type=FMU_TYPE, source=source)
+        conns = ET.SubElement(c, qname("ssd", "Connectors"))
+        for v in md.modelVariables:
+            if v.causality in ("input", "output"):
+                k = ET.SubElement(conns, qname("ssd", "Connector"), name=v.name, kind=v.causality)
+                ET.SubElement(k, qname("ssc", v.type if v.type in VALUE_TYPES[:4] else "Integer"))
+        if values:
+            ssv = f"resources/{comp_name}.ssv"
+            files[ssv] = _write_ssv(f"{comp_name} parameters", values, variables)
+            bindings = ET.SubElement(c, qname("ssd", "ParameterBindings"))
+            binding = ET.SubElement(bindings, qname("ssd", "ParameterBinding"))
+            binding.set("type", "application/x-ssp-parameter-set")
+            binding.set("source", ssv)
+    wires = ET.SubElement(system, qname("ssd", "Connections"))
+    for k in connections:
+        ET.SubElement(
+            wires,
+            qname("ssd", "Connection"),
+            startElement=k.source,
+            startConnector=k.output,
+            endElement=k.target,
+            endConnector=k.input,
+        )
+    experiment = ET.SubElement(root, qname("ssd", "DefaultExperiment"), startTime=repr(float(start_time)))
+    if stop_time is not None:
+        experiment.set("stopTime", repr(float(stop_time)))
+    if schedule:
+        notes = ET.SubElement(root, qname("ssd", "Annotations"))
+        note = ET.SubElement(notes, qname("ssc", "Annotation"), type=SCHEDULE_ANNOTATION)
+        ET.SubElement(
+            note,
+            f"{{{PTAC_NS}}}Schedule",
+            {k: (v if isinstance(v, str) else repr(float(v))) for k, v in schedule.items() if v is not None},
+        )
+    ET.indent(root)
+    ssd = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(f".{out.name}.partial")
+    with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(SSD_NAME, ssd)
+        for member, data in files.items():
+            zf.writestr(member, data)
+    partial.replace(out)
+    return out
+
+
+def export_scenario(
+    scenario: str | Path,
+    out: str | Path | None = None,
+    *,
+    target: str = "pythonfmu",
+    mode: str | None = None,
+    overrides: list | None = None,
+    fmu_dir: str | Path | None = None,
+    check_conditions: bool = True,
+) -> Path:
+    """Write a scenario's closed loop as one ``.ssp`` file (``ptac-cosim export-ssp``).
+
+    Parameters
+    ----------
+    scenario : str or Path
+        A shipped scenario name or a scenario ``.toml``.
+    out : str or Path, optional
+        The ``.ssp`` file (default ``<scenario>.ssp``).
+    target : str
+        The FMU build target; only ``pythonfmu`` exists (see :data:`TARGETS`).
+    mode, overrides, check_conditions
+        As for ``ptac-cosim run`` (``--mode``, ``--set``, ``--no-check-conditions``).
+    fmu_dir : str or Path, optional
+        Where the FMUs are built, on demand (default ``build/fmus``).
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    SspError
+        An unknown target.
+    """
+    from .cosim import CONTROLLER, PLANT, CosimSettings, scenario_system
+    from .fmu_build import DEFAULT_OUT
+    from .scenario import load_scenario, parse_override
+
+    if target not in TARGETS:
+        raise SspError(f"--target {target}: unknown FMU target (available: {', '.join(TARGETS)})")
+    pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
+    scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
+    base = load_scenario(scenario, check_conditions=False)
+    system = scenario_system(scn, base=base, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT)
+    settings = CosimSettings.from_scenario(scn)
+    schedule = {"schedule": settings.schedule, "dtau": settings.dtau, "h_max": settings.h_max, "h": settings.h}
+    schedule["delta"] = scn.delta
+    out = Path(out) if out is not None else Path(f"{scn.name}.ssp")
+    return write_ssp(
+        out,
+        name=scn.name,
+        description=scn.data.get("description"),
+        components=[(n, system.fmus[n], system.start_values.get(n, {})) for n in (CONTROLLER, PLANT)],
+        connections=system.connections,
+        stop_time=scn.stop_time,
+        schedule=schedule,
+    )
