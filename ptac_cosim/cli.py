@@ -171,6 +171,7 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    _add_validate_system_args(val)
 
     build = sub.add_parser(
         "build",
@@ -358,6 +359,8 @@ def _cmd_validate(args) -> int:
     from .scenario import scenario_names
     from .validate import validate_scenario, write_junit
 
+    if _user_systems(args):
+        return _cmd_validate_systems(args)
     names = args.scenarios or scenario_names()
     if args.references is not None and not args.references.is_dir():
         raise _UsageError(f"--references {args.references}: no such directory")
@@ -395,6 +398,78 @@ def _cmd_build(args) -> int:
 
         write_cross_check(args.cross_check, fmu_dir=args.out)
     return 0
+
+
+def _add_validate_system_args(val) -> None:
+    """``validate``'s options for a user's system (an ``.ssp`` SCENARIO argument, or FMUs)."""
+    val.description += (
+        " A user's system instead: SYSTEM.ssp, or --controller FMU --plant FMU [--connect OUT=IN ...], run by "
+        "the master (tau schedule with this project's controller), checked with validate_fmu, run finished, "
+        "--reference REF.csv within --rtol/--atol (or fmpy's bands without them) and the prescribed-time property "
+        "(--set validation.x_tol=...)."
+    )
+    val.add_argument("--controller", type=Path, metavar="FMU", help="a controller FMU (a user's system, with --plant)")
+    val.add_argument("--plant", type=Path, metavar="FMU", help="a plant FMU (a user's system, with --controller)")
+    val.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="OUT=IN",
+        help="wire --plant and --controller, e.g. roll=x1, u=aileron (repeatable; default: equal names)",
+    )
+    val.add_argument("--reference", type=Path, metavar="REF.csv", help="a reference trajectory of the user's system")
+    val.add_argument("--rtol", type=float, help="relative tolerance of the comparison with --reference")
+    val.add_argument("--atol", type=float, help="absolute tolerance of the comparison with --reference")
+    val.add_argument("--stop-time", type=float, help="stop time (default: the SSP's, else the reference's end)")
+
+
+def _user_systems(args) -> bool:
+    ssp = [s for s in args.scenarios if s.endswith(".ssp")]
+    own = args.controller is not None or args.plant is not None
+    if not ssp and not own:
+        for option in ("reference", "rtol", "atol", "stop_time"):
+            if getattr(args, option) is not None:
+                raise _UsageError(f"--{option.replace('_', '-')} is for a user's system: give SYSTEM.ssp or --plant")
+        if args.connect:
+            raise _UsageError("--connect wires --controller and --plant; give both")
+        return False
+    if len(ssp) != len(args.scenarios) or (ssp and own) or len(ssp) > 1:
+        raise _UsageError("validate one user's system at a time: SYSTEM.ssp, or --controller FMU --plant FMU")
+    if own and (args.controller is None or args.plant is None):
+        raise _UsageError("a user's system of FMUs needs both --controller FMU and --plant FMU")
+    if args.references is not None:
+        raise _UsageError("--references DIR is for the shipped scenarios; give a user's system --reference REF.csv")
+    return True
+
+
+def _cmd_validate_systems(args) -> int:
+    import tempfile
+
+    from .validate import write_junit
+    from .validate_user import system_ssp, validate_system
+
+    with tempfile.TemporaryDirectory(prefix="ptac_validate_") as tmp:
+        if args.scenarios:
+            path, label = Path(args.scenarios[0]), Path(args.scenarios[0]).name
+        else:
+            path, label = Path(tmp) / "system.ssp", f"{args.controller.name}+{args.plant.name}"
+            system_ssp(args.controller, args.plant, path, connect=args.connect, stop_time=args.stop_time)
+        checks = validate_system(
+            path,
+            reference=args.reference,
+            rtol=args.rtol,
+            atol=args.atol,
+            overrides=args.overrides,
+            stop_time=args.stop_time,
+            label=label,
+        )
+    for c in checks:
+        print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
+    failed = [c for c in checks if not c.passed]
+    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
+    if args.junit is not None:
+        print(f"wrote {write_junit(checks, args.junit)}")
+    return 0 if not failed else 1
 
 
 def _add_export_ssp_parser(sub) -> None:

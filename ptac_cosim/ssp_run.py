@@ -193,7 +193,7 @@ def run_ssp(
             settings[key] = value
     stop = stop_time if stop_time is not None else system.stop_time
     if stop is None:
-        raise SspError(f"{system.path.name}: no DefaultExperiment stopTime; give the stop time")
+        raise SspError(f"{system.path.name}: no DefaultExperiment stopTime; give the stop time (validate --stop-time)")
     tmp = Path(tempfile.mkdtemp(prefix="ptac_ssp_"))
     try:
         fmus = system.extract(tmp)

@@ -28,7 +28,7 @@ import numpy as np
 from .core.errors import ParameterError
 from .core.gains import check_finite
 
-__all__ = ["Check", "ValidationSettings", "validate_scenario", "write_junit", "reference_dir"]
+__all__ = ["Check", "ValidationSettings", "validate_scenario", "write_junit", "reference_dir", "property_checks"]
 
 
 def reference_dir() -> Path:
@@ -136,19 +136,46 @@ def validate_scenario(
                 bad.append(f"{sig}: {int(np.count_nonzero(out))} samples outside the band (first at t = {first:.6g})")
         return (not bad), "; ".join(bad) or f"{', '.join(settings.band_signals)} within the reference bands"
 
-    def end_index():
+    add("reference bands", bands)
+    if scn.is_prescribed:
         t_end = result.cosim.marks.get("end_of_prescribed_phase")
-        if t_end is None or not len(d) or d["time"][-1] < t_end:
-            return None
-        return int(np.flatnonzero(d["time"] >= t_end)[0])
-
-    def prescribed_time(k):
         x0 = float(np.max(np.abs(scn.x0)))
-        ratio = float(result.norm_inf()[k]) / x0
+        for check_name, fn in property_checks(d, result.norm_inf(), x0, t_end, scn.params.T, settings):
+            add(check_name, fn)
+    return checks
+
+
+def property_checks(
+    data: np.ndarray, xinf: np.ndarray, x0: float, t_end: float | None, T: float, settings: ValidationSettings
+) -> list:
+    """The prescribed-time property checks of a run, as (name, check) pairs; each check returns
+    (passed, message).
+
+    Parameters
+    ----------
+    data : ndarray (structured)
+        The recorded run (``time``, ``u``, the estimates ``theta_hat_*``, ``delta_hat``, ``rho_hat``).
+    xinf : ndarray
+        ‖x‖∞ at every recorded point.
+    x0 : float
+        ‖x(0)‖∞.
+    t_end : float or None
+        T(1 − δ), where the grid ends the prescribed phase (None: not marked).
+    T : float
+    settings : ValidationSettings
+        ``x_tol``, ``u_tol``, ``settle_tol``.
+    """
+    d = data
+    k = None
+    if t_end is not None and len(d) and d["time"][-1] >= t_end:
+        k = int(np.flatnonzero(d["time"] >= t_end)[0])
+
+    def prescribed_time():
+        ratio = float(xinf[k]) / x0
         ok = ratio <= settings.x_tol
         return ok, f"‖x(T(1-δ))‖∞ = {ratio:.3e}·‖x(0)‖∞ ({'≤' if ok else '>'} x_tol = {settings.x_tol:g})"
 
-    def control(k):
+    def control():
         u = d["u"]
         if not np.all(np.isfinite(u)):
             return False, "u is not finite everywhere"
@@ -157,8 +184,8 @@ def validate_scenario(
         ok = ratio <= settings.u_tol
         return ok, f"|u(T(1-δ))| = {ratio:.3e}·max|u| ({'≤' if ok else '>'} u_tol = {settings.u_tol:g}), u finite"
 
-    def settled(k):
-        last = (d["time"] >= 0.99 * scn.params.T) & (np.arange(len(d)) <= k)
+    def settled():
+        last = (d["time"] >= 0.99 * T) & (np.arange(len(d)) <= k)
         names = [n for n in d.dtype.names if n.startswith(("theta_hat", "delta_hat", "rho_hat"))]
         changes = {n: float(np.ptp(d[n][last])) for n in names}
         worst = max(changes, key=changes.get)
@@ -169,19 +196,17 @@ def validate_scenario(
             f"({'≤' if ok else '>'} settle_tol = {settings.settle_tol:g})",
         )
 
-    add("reference bands", bands)
-    if scn.is_prescribed:
-        k = end_index()
-        for check_name, fn in (
+    def missed():
+        return False, "the run did not reach T(1 - delta)"
+
+    return [
+        (name, missed if k is None else fn)
+        for name, fn in (
             ("prescribed-time property: states", prescribed_time),
             ("prescribed-time property: control", control),
             ("estimates settled", settled),
-        ):
-            add(
-                check_name,
-                (lambda: (False, "the run did not reach T(1 - delta)")) if k is None else (lambda fn=fn: fn(k)),
-            )
-    return checks
+        )
+    ]
 
 
 def write_junit(checks: list[Check], path: Path) -> Path:

@@ -318,3 +318,159 @@ def test_run_ssp_refuses_scenario_options(exported, capsys):
     assert "/no/such.ssp: no such SSP file" in capsys.readouterr().err
     assert main(["run", str(exported), "--set", "nope=1"]) == 2
     assert "--set nope: no component binds a parameter 'nope'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- 4: validating a user's system
+def _junit(path: Path) -> dict:
+    import xml.etree.ElementTree as ET
+
+    cases = ET.parse(path).getroot().findall(".//testcase")
+    return {c.get("name"): c.find("failure") for c in cases}
+
+
+@pytest.fixture(scope="module")
+def user_reference(user_ssp, tmp_path_factory) -> Path:
+    """The user's own reference: a run of their system, as ``ptac-cosim run`` writes it."""
+    out = tmp_path_factory.mktemp("user_ref")
+    assert main(["run", str(user_ssp), "--out", str(out)]) == 0
+    return out / "roll_cosim.csv"
+
+
+def _perturbed(src: Path, dst: Path, column: str, shift: float) -> Path:
+    lines = src.read_text().splitlines()
+    names = [h.strip('"') for h in lines[0].split(",")]
+    col = names.index(column)
+    rows = []
+    for line in lines[1:]:
+        cells = line.split(",")
+        if 0.1 < float(cells[0]) < 0.2:
+            cells[col] = repr(float(cells[col]) + shift)
+        rows.append(",".join(cells))
+    dst.write_text("\n".join([lines[0], *rows]) + "\n")
+    return dst
+
+
+def test_validate_users_ssp_passes_with_its_own_reference(user_ssp, user_reference, tmp_path, capsys):
+    junit = tmp_path / "report.xml"
+    args = ["validate", str(user_ssp), "--reference", str(user_reference), "--rtol", "1e-9", "--atol", "1e-12"]
+    assert main([*args, "--junit", str(junit)]) == 0, capsys.readouterr().out
+    out = capsys.readouterr().out
+    cases = _junit(junit)
+    assert set(cases) == {
+        "validate_fmu aircraft",
+        "validate_fmu autopilot",
+        "co-simulation finished",
+        "reference tolerances",
+        "prescribed-time property: states",
+        "prescribed-time property: control",
+        "estimates settled",
+    }
+    assert all(f is None for f in cases.values()), out
+    assert "0 failed" in out and "|error| = 0.000e+00" in out
+    # without tolerances: fmpy's bands, as for the shipped scenarios
+    assert main(["validate", str(user_ssp), "--reference", str(user_reference)]) == 0
+    assert "reference bands" in capsys.readouterr().out
+
+
+def test_validate_users_ssp_fails_on_a_perturbed_reference(user_ssp, user_reference, tmp_path, capsys):
+    bad = _perturbed(user_reference, tmp_path / "ref.csv", "x1", 1e-2)  # x1 is about 0.1 there
+    junit = tmp_path / "report.xml"
+    args = ["validate", str(user_ssp), "--reference", str(bad), "--rtol", "1e-3", "--atol", "1e-9"]
+    assert main([*args, "--junit", str(junit)]) == 1
+    cases = _junit(junit)
+    failure = cases["reference tolerances"]
+    assert failure is not None and "worst x1" in failure.get("message"), failure
+    assert "outside the tolerance" in failure.get("message")
+    assert cases["co-simulation finished"] is None and cases["prescribed-time property: states"] is None
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_validate_users_ssp_fails_when_a_tolerance_is_tightened(user_ssp, user_reference, tmp_path, capsys):
+    # the reference as another tool would write it: values to 8 significant digits (within 1e-7,
+    # not 1e-12), the time exact
+    lines = user_reference.read_text().splitlines()
+    rounded = [",".join([t, *(f"{float(v):.8g}" for v in rest)]) for t, *rest in (x.split(",") for x in lines[1:])]
+    other = tmp_path / "ref8.csv"
+    other.write_text("\n".join([lines[0], *rounded]) + "\n")
+    loose = ["validate", str(user_ssp), "--reference", str(other), "--rtol", "1e-7", "--atol", "1e-30"]
+    assert main(loose) == 0, capsys.readouterr().out
+    capsys.readouterr()
+    junit = tmp_path / "tight.xml"
+    tight = ["validate", str(user_ssp), "--reference", str(other), "--rtol", "1e-12", "--atol", "0"]
+    assert main([*tight, "--junit", str(junit)]) == 1
+    assert _junit(junit)["reference tolerances"] is not None
+    junit2 = tmp_path / "xtol.xml"
+    args = ["validate", str(user_ssp), "--set", "validation.x_tol=1e-60", "--junit", str(junit2)]
+    assert main(args) == 1
+    failure = _junit(junit2)["prescribed-time property: states"]
+    assert failure is not None and "x_tol = 1e-60" in failure.get("message")
+
+
+def test_validate_users_fmus_with_connect(fmu_dir, user_plant, user_reference, tmp_path, capsys):
+    ref = read_csv(str(user_reference))
+    sub = tmp_path / "ref.csv"
+    sub.write_text(
+        '"time","x1","x2","u"\n'
+        + "".join(",".join(repr(float(r[n])) for n in ("time", "x1", "x2", "u")) + "\n" for r in ref)
+    )
+    args = ["validate", "--controller", str(fmu_dir / "WingRockController.fmu"), "--plant", str(user_plant)]
+    args += ["--connect", "roll=x1", "--connect", "roll_rate=x2", "--connect", "u=aileron"]
+    args += ["--set", "plant.roll0=0.3", "--reference", str(sub), "--rtol", "1e-9", "--atol", "1e-12"]
+    junit = tmp_path / "report.xml"
+    assert main([*args, "--junit", str(junit)]) == 0, capsys.readouterr().out
+    cases = _junit(junit)
+    assert "validate_fmu plant" in cases and cases["reference tolerances"] is None
+    # the roll0 of the user's SSP matters: without it the run leaves the reference
+    assert main(args[:-8] + ["--reference", str(sub), "--rtol", "1e-3", "--atol", "1e-6"]) == 1
+
+
+BAD_VALIDATE = {
+    "malformed SSD": (
+        lambda p, tmp: [
+            str(_rewrite(p["ssp"], tmp / "bad.ssp", edit=lambda s: s.replace("<ssd:Elements>", "<ssd:Elements")))
+        ],
+        "SystemStructure.ssd: malformed XML",
+    ),
+    "missing FMU": (
+        lambda p, tmp: [str(_rewrite(p["ssp"], tmp / "bad.ssp", drop="resources/SspUserRoll.fmu"))],
+        "Component 'aircraft': its FMU 'resources/SspUserRoll.fmu' is not in the archive",
+    ),
+    "unknown connector": (
+        lambda p, tmp: [
+            str(
+                _rewrite(
+                    p["ssp"], tmp / "bad.ssp", edit=lambda s: s.replace('startConnector="roll"', 'startConnector="yaw"')
+                )
+            )
+        ],
+        "connection aircraft.yaw -> autopilot.x1: element 'aircraft' has no connector 'yaw'",
+    ),
+    "missing reference": (lambda p, tmp: [str(p["ssp"]), "--reference", str(tmp / "none.csv")], "no such file"),
+    "rtol without reference": (lambda p, tmp: [str(p["ssp"]), "--rtol", "1e-3"], "give --reference REF.csv"),
+    "negative atol": (lambda p, tmp: [str(p["ssp"]), "--reference", "x.csv", "--atol", "-1"], "--atol"),
+    "unknown connect": (
+        lambda p, tmp: ["--controller", str(p["ctrl"]), "--plant", str(p["plant"]), "--connect", "roll=pitch"],
+        "--connect roll=pitch: 'roll' must be an output of one FMU and 'pitch' an input of the other",
+    ),
+    "unconnected inputs": (
+        lambda p, tmp: ["--controller", str(p["ctrl"]), "--plant", str(p["plant"]), "--stop-time", "1"],
+        "unconnected inputs: controller.x1, controller.x2, plant.aileron",
+    ),
+    "not an FMU": (
+        lambda p, tmp: ["--controller", str(p["ssp"]), "--plant", str(p["plant"])],
+        "is not a readable FMU",
+    ),
+    "plant without controller": (lambda p, tmp: ["--plant", str(p["plant"])], "needs both --controller"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_VALIDATE))
+def test_validate_bad_user_input_is_one_line_exit_2(user_ssp, user_plant, fmu_dir, tmp_path, capsys, case):
+    make, part = BAD_VALIDATE[case]
+    paths = {"ssp": user_ssp, "plant": user_plant, "ctrl": fmu_dir / "WingRockController.fmu"}
+    assert main(["validate", *make(paths, tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ptac-cosim: error: "), err
+    assert "Traceback" not in out + err
+    assert part in lines[0], lines[0]
