@@ -149,6 +149,8 @@ def _parameter_set(root: ET.Element, where: str) -> dict:
 def _bindings(zf: zipfile.ZipFile, element: ET.Element, where: str) -> dict:
     values: dict = {}
     for b in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        if b.find("ssd:ParameterMapping", NS) is not None:
+            raise SspError(f"{where}: parameter mappings (ssd:ParameterMapping) are not supported")
         prefix = b.get("prefix", "")
         if b.get("source"):
             src = b.get("source")
@@ -242,6 +244,9 @@ def read_ssp(path: str | Path) -> SspSystem:
                     raise SspError(f"{SSD_NAME}: connection {text}: unknown element {elem!r}")
                 if conn not in components[elem].connectors:
                     raise SspError(f"{SSD_NAME}: connection {text}: element {elem!r} has no connector {conn!r}")
+            transformed = [c.tag.split("}", 1)[-1] for c in k if "Transformation" in c.tag]
+            if transformed:
+                raise SspError(f"{SSD_NAME}: connection {text}: {transformed[0]} is not supported")
             connections.append(Connection(ends[0][0], ends[0][1], ends[1][0], ends[1][1]))
         experiment = root.find("ssd:DefaultExperiment", NS)
         start, stop = 0.0, None

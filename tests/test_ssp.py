@@ -291,6 +291,15 @@ BAD_SSP = {
         },
         ["unknown element 'wing'"],
     ),
+    "transformation": (
+        {
+            "edit": lambda s: s.replace(
+                'endConnector="x2" />',
+                'endConnector="x2"><ssc:LinearTransformation factor="2.0" /></ssd:Connection>',
+            )
+        },
+        ["connection plant.x2 -> controller.x2: LinearTransformation is not supported"],
+    ),
     "missing parameter set": (
         {"drop": "resources/plant.ssv"},
         ["Component 'plant': parameter set 'resources/plant.ssv' is not in the archive"],
