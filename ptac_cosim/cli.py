@@ -88,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
         "comparison with the monolithic reference.",
     )
     _add_scenario_args(run, allow_all=False)
+    _add_run_ssp_help(run)
     run.add_argument(
         "--schedule",
         choices=["tau", "fixed", "hinted", "error"],
@@ -152,7 +153,12 @@ def _parser() -> argparse.ArgumentParser:
         "|u| <= u_tol max|u|, estimates settled. Tolerances come from the scenario's [validation] table "
         "(override with --set validation.x_tol=...). Exit status 0 only when every check passes.",
     )
-    val.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenarios to validate (default: all shipped)")
+    val.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO",
+        help="scenarios to validate (default: all shipped), or one user's SYSTEM.ssp",
+    )
     val.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report")
     val.add_argument(
         "--set",
@@ -398,6 +404,15 @@ def _cmd_build(args) -> int:
 
         write_cross_check(args.cross_check, fmu_dir=args.out)
     return 0
+
+
+def _add_run_ssp_help(run) -> None:
+    """``run FILE.ssp``: say so in ``run --help``."""
+    run.description += (
+        " Or run an SSP system: ptac-cosim run FILE.ssp takes the components, connections and parameter "
+        "bindings from the file (--set component.variable=VALUE overrides one), on the tau schedule when the "
+        "system holds this project's controller FMU, else a fixed step; writes <out>/<file>_cosim.csv and .png."
+    )
 
 
 def _add_validate_system_args(val) -> None:
