@@ -82,6 +82,8 @@ class SspResult:
         The component that is this project's controller FMU (None: fixed-step system).
     T, delta : float or None
         The prescribed time and δ of the controller (None without one, or not prescribed).
+    mode : str or None
+        The controller's convergence mode (None without one).
     states : list of str
         The recorded fields that are the measured states (the controller's inputs).
     """
@@ -92,6 +94,7 @@ class SspResult:
     T: float | None
     delta: float | None
     states: list
+    mode: str | None = None
 
     @property
     def data(self) -> np.ndarray:
@@ -116,11 +119,12 @@ class SspResult:
     def summary(self) -> str:
         d = self.data
         lines = [f"SSP system {self.system.name} ({self.system.path.name}), {len(self.system.components)} components"]
-        lines.append(
-            f"  controller: {self.controller}, T = {self.T:g} s"
-            if self.controller and self.T is not None
-            else "  no prescribed-time controller of this project: fixed step"
-        )
+        if self.controller is None:
+            lines.append("  no controller FMU of this project: fixed step")
+        elif self.T is not None:
+            lines.append(f"  controller: {self.controller}, T = {self.T:g} s")
+        else:
+            lines.append(f"  controller: {self.controller}, mode {self.mode}")
         lines.append(f"  {self.cosim.summary()}")
         if len(d) and self.states:
             x = self.norm_inf()
@@ -251,7 +255,7 @@ def run_ssp(
             names = [n.split(".", 1)[1] if n.startswith(f"{ctrl}.") else n for n in result.data.dtype.names]
             result.data.dtype.names = tuple(names)
             states = [s.split(".", 1)[1] for s in states]
-        return SspResult(result, system, ctrl, T if prescribed else None, dl if prescribed else None, states)
+        return SspResult(result, system, ctrl, T if prescribed else None, dl if prescribed else None, states, mode)
     except ConfigurationError as exc:
         raise SspError(f"{Path(path).name}: {exc}") from None
     finally:

@@ -199,13 +199,16 @@ def test_libcosim_runs_it_like_our_fixed_step(exported):
 
 
 # ---------------------------------------------------------------------------- 2: running it
-def test_run_ssp_equals_run_scenario(exported, fmu_dir, tmp_path, capsys):
-    assert main(["run", str(exported), "--out", str(tmp_path / "a")]) == 0
+@pytest.mark.parametrize("scenario", ["wing-rock", "benchmark"])
+def test_run_ssp_equals_run_scenario(scenario, fmu_dir, tmp_path, capsys):
+    ssp = tmp_path / f"{scenario}.ssp"
+    assert main(["export-ssp", scenario, "--fmu-dir", str(fmu_dir), "--out", str(ssp)]) == 0
+    assert main(["run", str(ssp), "--out", str(tmp_path / "a")]) == 0
     out = capsys.readouterr().out
-    assert "controller: controller, T = 0.5 s" in out and "status finished" in out
-    assert main(["run", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "b"), "--no-reference"]) == 0
-    a = read_csv(str(tmp_path / "a" / "wing-rock_cosim.csv"))
-    b = read_csv(str(tmp_path / "b" / "wing-rock_cosim.csv"))
+    assert "controller: controller, T = " in out and "status finished" in out
+    assert main(["run", scenario, "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "b"), "--no-reference"]) == 0
+    a = read_csv(str(tmp_path / "a" / f"{scenario}_cosim.csv"))
+    b = read_csv(str(tmp_path / "b" / f"{scenario}_cosim.csv"))
     assert len(a) == len(b) and len(b) > 100
     np.testing.assert_array_equal(a["time"], b["time"])
     for name in b.dtype.names:
