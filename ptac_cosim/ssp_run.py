@@ -7,7 +7,8 @@ description (:func:`is_ptac_controller`) — the master follows the T-aware τ s
 mode read from the controller's parameter set (else its FMU's start values), the schedule's
 settings from the file's :data:`~ptac_cosim.ssp.SCHEDULE_ANNOTATION` (else the defaults of
 :class:`ptac_cosim.cosim.CosimSettings`); otherwise a fixed step. The Gauss–Seidel order puts
-the controller first (its u is a direct feedthrough of x), then the file's order.
+the controller first (its u is a direct feedthrough of x), then the file's order. Inputs that no
+connection feeds keep their start values (the controller's must all be connected).
 """
 
 from __future__ import annotations
@@ -205,15 +206,18 @@ def run_ssp(
         for comp, values in parse_ssp_overrides(system, overrides or []).items():
             start.setdefault(comp, {}).update(values)
         probe = CoSimulation(fmus, system.connections, start_values=start)
-        missing = probe.unconnected_inputs()
-        if missing:
-            raise SspError(f"{system.path.name}: unconnected inputs: {', '.join(missing)}")
         ctrl = _controller_of(probe)
         T = mode = None
         if ctrl is not None:
+            missing = [m for m in probe.unconnected_inputs() if m.startswith(f"{ctrl}.")]
+            if missing:
+                raise SspError(f"{system.path.name}: the controller's inputs {', '.join(missing)} are not connected")
             starts = {v.name: v.start for v in probe.descriptions[ctrl].modelVariables}
             mode = str(start[ctrl].get("mode", starts["mode"]))
-            T = float(start[ctrl].get("T", starts["T"]))
+            try:
+                T = float(start[ctrl].get("T", starts["T"]))
+            except (TypeError, ValueError):
+                raise SspError(f"{ctrl}.T = {start[ctrl].get('T')!r}: not a number") from None
         prescribed = mode == "prescribed"
         default_kind = "tau" if prescribed else ("hinted" if ctrl else "fixed")
         kind = settings.get("schedule", default_kind)

@@ -303,6 +303,15 @@ BAD_SSP = {
         },
         ["connection plant.x2 -> controller.x2: LinearTransformation is not supported"],
     ),
+    "controller input not connected": (
+        {
+            "edit": lambda s: s.replace(
+                '<ssd:Connection startElement="plant" startConnector="x2" endElement="controller" endConnector="x2" />',
+                "",
+            )
+        },
+        ["the controller's inputs controller.x2 are not connected"],
+    ),
     "missing parameter set": (
         {"drop": "resources/plant.ssv"},
         ["Component 'plant': parameter set 'resources/plant.ssv' is not in the archive"],
@@ -330,6 +339,8 @@ def test_run_ssp_refuses_scenario_options(exported, capsys):
     assert "/no/such.ssp: no such SSP file" in capsys.readouterr().err
     assert main(["run", str(exported), "--set", "nope=1"]) == 2
     assert "--set nope: no component binds a parameter 'nope'" in capsys.readouterr().err
+    assert main(["run", str(exported), "--set", "controller.T=abc"]) == 2
+    assert "controller.T = 'abc': not a number" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------------- 4: validating a user's system
