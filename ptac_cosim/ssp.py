@@ -231,6 +231,12 @@ def read_ssp(path: str | Path) -> SspSystem:
             components[name] = SspComponent(name, source, connectors, _bindings(zf, c, label))
         if not components:
             raise SspError(f"{SSD_NAME}: system {sys_name!r} has no components")
+        # the system's own bindings name component.variable; they override the components' own
+        for name, value in _bindings(zf, system, f"{SSD_NAME}: System {sys_name!r}").items():
+            comp, _, var = name.partition(".")
+            if comp not in components or not var:
+                raise SspError(f"{SSD_NAME}: System {sys_name!r}: parameter {name!r} names no component.variable")
+            components[comp].parameters[var] = value
         connections = []
         for k in system.findall("ssd:Connections/ssd:Connection", NS):
             ends = [(k.get("startElement"), k.get("startConnector")), (k.get("endElement"), k.get("endConnector"))]

@@ -223,6 +223,23 @@ def test_run_ssp_set_overrides_the_file(exported):
     assert result.data["x1"][0] == 0.1
 
 
+def test_system_level_binding_overrides_the_components(exported, tmp_path):
+    inline = (
+        "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+        '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
+        'name="system"><ssv:Parameters><ssv:Parameter name="controller.T"><ssv:Real value="0.6" /></ssv:Parameter>'
+        "</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+    )
+    path = _rewrite(
+        exported, tmp_path / "sys.ssp", edit=lambda s: s.replace("<ssd:Elements>", inline + "<ssd:Elements>")
+    )
+    with zipfile.ZipFile(path) as zf:
+        _schema("SystemStructureDescription.xsd").validate(zf.read(SSD_NAME).decode())
+    assert read_ssp(path).components["controller"].parameters["T"] == 0.6
+    result = run_ssp(path, stop_time=0.7)
+    assert result.ok and result.T == 0.6 and result.cosim.marks["end_of_prescribed_phase"] > 0.59
+
+
 def test_users_ssp_runs_and_converges(user_ssp, tmp_path, capsys):
     assert main(["run", str(user_ssp), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
