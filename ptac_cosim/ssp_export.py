@@ -56,7 +56,8 @@ def write_ssp(
     name : str
         The system's name.
     components : sequence of (name, fmu, parameters)
-        Each component's name, its ``.fmu`` file (stored as ``resources/<file name>``) and the
+        Each component's name, its ``.fmu`` file (stored as ``resources/<file name>``, or
+        ``resources/<component>/<file name>`` when another FMU has that name) and the
         parameter values (variable → value) of its parameter set ``resources/<name>.ssv``.
         Its connectors are the FMU's inputs and outputs.
     connections : sequence of Connection
@@ -92,8 +93,11 @@ def write_ssp(
         unknown = sorted(set(values) - set(variables))
         if unknown:
             raise SspError(f"component {comp_name!r}: {fmu.name} has no variable {unknown[0]!r}")
+        data = fmu.read_bytes()
         source = f"resources/{fmu.name}"
-        files[source] = fmu.read_bytes()
+        if files.get(source, data) != data:  # another FMU of the same file name
+            source = f"resources/{comp_name}/{fmu.name}"
+        files[source] = data
         c = ET.SubElement(elements, qname("ssd", "Component"), name=comp_name, type=FMU_TYPE, source=source)
         conns = ET.SubElement(c, qname("ssd", "Connectors"))
         for v in md.modelVariables:

@@ -514,3 +514,26 @@ def test_validate_bad_user_input_is_one_line_exit_2(user_ssp, user_plant, fmu_di
     assert len(lines) == 1 and lines[0].startswith("ptac-cosim: error: "), err
     assert "Traceback" not in out + err
     assert part in lines[0], lines[0]
+
+
+def test_write_ssp_keeps_two_fmus_of_one_file_name(fmu_dir, tmp_path):
+    import shutil
+
+    for sub, model in (("a", "WingRock"), ("b", "Benchmark")):
+        (tmp_path / sub).mkdir()
+        shutil.copy(fmu_dir / f"{model}.fmu", tmp_path / sub / "Plant.fmu")
+    path = write_ssp(
+        tmp_path / "two.ssp",
+        name="two",
+        components=[("p1", tmp_path / "a" / "Plant.fmu", {}), ("p2", tmp_path / "b" / "Plant.fmu", {})],
+        connections=[],
+        stop_time=1.0,
+    )
+    system = read_ssp(path)
+    assert {n: c.source for n, c in system.components.items()} == {
+        "p1": "resources/Plant.fmu",
+        "p2": "resources/p2/Plant.fmu",
+    }
+    fmus = system.extract(tmp_path / "x")
+    assert read_model_description(str(fmus["p1"])).modelName == "WingRock"
+    assert read_model_description(str(fmus["p2"])).modelName == "Benchmark"
