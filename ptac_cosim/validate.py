@@ -12,7 +12,9 @@ checks, with the tolerances of the scenario's ``[validation]`` table:
   |u| ≤ u_tol·max|u| there, the estimates settled (their change over the last 1 % of [0, T]
   at most settle_tol).
 
-Each check is one JUnit test case; the exit status is 0 only when all pass.
+Each check is one JUnit test case; the exit status is 0 only when all pass. A user's own
+system (an ``.ssp`` file, or a controller and a plant FMU) is validated by
+:mod:`ptac_cosim.validate_user`, with the same property checks (:func:`property_checks`).
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from fmpy.util import read_csv, validate_signal
 from fmpy.validation import validate_fmu
 
 from ptac_cosim.core.stepping import estimator_step
-from ptac_cosim.crosscheck import tree_dir, write_cross_check, write_references
+from ptac_cosim.crosscheck import tree_dir, write_references
 from ptac_cosim.fmi import FmuInstance
 from ptac_cosim.fmu_build import build_all, default_targets
 from ptac_cosim.scenario import load_scenario
@@ -70,9 +70,12 @@ def unzipped(fmus, tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def cross_check(fmus, tmp_path_factory) -> Path:
-    """The cross-check tree of both scenarios, written once (its root)."""
+    """The cross-check tree of both scenarios, written once (its root) by ``ptac-cosim build
+    --cross-check`` (every FMU is up to date in ``fmus``: nothing is rebuilt)."""
+    from ptac_cosim.cli import main
+
     out = tmp_path_factory.mktemp("cross-check")
-    write_cross_check(out, fmu_dir=fmus, progress=None)
+    assert main(["build", "--out", str(fmus), "--cross-check", str(out)]) == 0
     return out
 
 
