@@ -25,8 +25,9 @@ class _UsageError(Exception):
 def _user_errors():
     from .baselines import DesignError
     from .scenario import ScenarioError
+    from .ssp import SspError
 
-    return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError)
+    return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError, SspError)
 
 
 def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True) -> None:
@@ -87,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
         "comparison with the monolithic reference.",
     )
     _add_scenario_args(run, allow_all=False)
+    _add_run_ssp_help(run)
     run.add_argument(
         "--schedule",
         choices=["tau", "fixed", "hinted", "error"],
@@ -151,7 +153,12 @@ def _parser() -> argparse.ArgumentParser:
         "|u| <= u_tol max|u|, estimates settled. Tolerances come from the scenario's [validation] table "
         "(override with --set validation.x_tol=...). Exit status 0 only when every check passes.",
     )
-    val.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenarios to validate (default: all shipped)")
+    val.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO",
+        help="scenarios to validate (default: all shipped), or one user's SYSTEM.ssp",
+    )
     val.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report")
     val.add_argument(
         "--set",
@@ -170,6 +177,7 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    _add_validate_system_args(val)
 
     build = sub.add_parser(
         "build",
@@ -192,13 +200,15 @@ def _parser() -> argparse.ArgumentParser:
         "--cross-check",
         type=Path,
         metavar="DIR",
-        help="also write FMI cross-check folders (<Model>.fmu, _in.csv, _ref.csv, _ref.opt, ReadMe) into DIR",
+        help="also write the fmi-cross-check tree DIR/fmus/2.0/cs/<platform>/ptac-cosim/<version>/<Model>/ "
+        "(<Model>.fmu, _in.csv, _ref.csv: the FMU's own fmpy run with _in.csv, _ref.opt, ReadMe.md)",
     )
     build.add_argument(
         "--no-check-conditions",
         action="store_true",
         help="warn instead of failing on violated theorem conditions (--controller)",
     )
+    _add_export_ssp_parser(sub)
     campaign_cli.add_parser(sub)
     return parser
 
@@ -284,6 +294,8 @@ def _cmd_run(args) -> int:
     from . import cosim
     from .master import ConfigurationError
 
+    if str(args.scenario).endswith(".ssp"):
+        return _cmd_run_ssp(args)
     if args.delta is not None and not 1e-12 <= args.delta < 1:
         raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
     for name in ("dtau", "h_max", "h"):
@@ -353,6 +365,8 @@ def _cmd_validate(args) -> int:
     from .scenario import scenario_names
     from .validate import validate_scenario, write_junit
 
+    if _user_systems(args):
+        return _cmd_validate_systems(args)
     names = args.scenarios or scenario_names()
     if args.references is not None and not args.references.is_dir():
         raise _UsageError(f"--references {args.references}: no such directory")
@@ -392,6 +406,178 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _add_run_ssp_help(run) -> None:
+    """``run FILE.ssp``: say so in ``run --help``."""
+    run.description += (
+        " Or run an SSP system: ptac-cosim run FILE.ssp takes the components, connections and parameter "
+        "bindings from the file (--set component.variable=VALUE overrides one), on the tau schedule when the "
+        "system holds this project's controller FMU, else a fixed step; writes <out>/<file>_cosim.csv and .png."
+    )
+
+
+def _add_validate_system_args(val) -> None:
+    """``validate``'s options for a user's system (an ``.ssp`` SCENARIO argument, or FMUs)."""
+    val.description += (
+        " A user's system instead: SYSTEM.ssp, or --controller FMU --plant FMU [--connect OUT=IN ...], run by "
+        "the master (tau schedule with this project's controller), checked with validate_fmu, run finished, "
+        "--reference REF.csv within --rtol/--atol (or fmpy's bands without them) and the prescribed-time property "
+        "(--set validation.x_tol=...)."
+    )
+    val.add_argument("--controller", type=Path, metavar="FMU", help="a controller FMU (a user's system, with --plant)")
+    val.add_argument("--plant", type=Path, metavar="FMU", help="a plant FMU (a user's system, with --controller)")
+    val.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="OUT=IN",
+        help="wire --plant and --controller, e.g. roll=x1, u=aileron (repeatable; default: equal names)",
+    )
+    val.add_argument("--reference", type=Path, metavar="REF.csv", help="a reference trajectory of the user's system")
+    val.add_argument("--rtol", type=float, help="relative tolerance of the comparison with --reference")
+    val.add_argument("--atol", type=float, help="absolute tolerance of the comparison with --reference")
+    val.add_argument("--stop-time", type=float, help="stop time (default: the SSP's, else the reference's end)")
+
+
+def _user_systems(args) -> bool:
+    ssp = [s for s in args.scenarios if s.endswith(".ssp")]
+    own = args.controller is not None or args.plant is not None
+    if not ssp and not own:
+        for option in ("reference", "rtol", "atol", "stop_time"):
+            if getattr(args, option) is not None:
+                raise _UsageError(f"--{option.replace('_', '-')} is for a user's system: give SYSTEM.ssp or --plant")
+        if args.connect:
+            raise _UsageError("--connect wires --controller and --plant; give both")
+        return False
+    if len(ssp) != len(args.scenarios) or (ssp and own) or len(ssp) > 1:
+        raise _UsageError("validate one user's system at a time: SYSTEM.ssp, or --controller FMU --plant FMU")
+    if own and (args.controller is None or args.plant is None):
+        raise _UsageError("a user's system of FMUs needs both --controller FMU and --plant FMU")
+    if args.references is not None:
+        raise _UsageError("--references DIR is for the shipped scenarios; give a user's system --reference REF.csv")
+    return True
+
+
+def _cmd_validate_systems(args) -> int:
+    import tempfile
+
+    from .validate import write_junit
+    from .validate_user import system_ssp, validate_system
+
+    with tempfile.TemporaryDirectory(prefix="ptac_validate_") as tmp:
+        if args.scenarios:
+            path, label = Path(args.scenarios[0]), Path(args.scenarios[0]).name
+        else:
+            path, label = Path(tmp) / "system.ssp", f"{args.controller.name}+{args.plant.name}"
+            system_ssp(args.controller, args.plant, path, connect=args.connect, stop_time=args.stop_time)
+        checks = validate_system(
+            path,
+            reference=args.reference,
+            rtol=args.rtol,
+            atol=args.atol,
+            overrides=args.overrides,
+            stop_time=args.stop_time,
+            label=label,
+        )
+    for c in checks:
+        print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
+    failed = [c for c in checks if not c.passed]
+    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
+    if args.junit is not None:
+        print(f"wrote {write_junit(checks, args.junit)}")
+    return 0 if not failed else 1
+
+
+def _add_export_ssp_parser(sub) -> None:
+    from .scenario import scenario_names
+    from .ssp import TARGETS
+
+    exp = sub.add_parser(
+        "export-ssp",
+        help="write a scenario's closed loop as an SSP 1.0 file (.ssp) for SSP-aware tools",
+        description="Write one .ssp archive: the scenario's controller and plant FMUs (built on demand) under "
+        "resources/, SystemStructure.ssd with the components, their connectors and connections, one parameter "
+        "set (.ssv: T, gains, estimator gains, x0, plant data ...) bound to each component, the default "
+        "experiment and the scenario's communication schedule as an annotation. Run it with ptac-cosim run "
+        "FILE.ssp, libcosim, fmpy's simulate_ssp or any SSP importer.",
+    )
+    exp.add_argument(
+        "scenario", help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml"
+    )
+    exp.add_argument("--mode", help="convergence mode; default: the scenario's")
+    exp.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a scenario value (as for run), e.g. T=0.6, plant.x0=[0.4,0] (repeatable)",
+    )
+    exp.add_argument(
+        "--no-check-conditions", action="store_true", help="warn instead of failing on violated theorem conditions"
+    )
+    exp.add_argument(
+        "--target", default="pythonfmu", help=f"FMU build target ({', '.join(TARGETS)}; default pythonfmu)"
+    )
+    exp.add_argument("--out", type=Path, metavar="FILE.ssp", help="the SSP file to write (default ./<scenario>.ssp)")
+    exp.add_argument(
+        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
+    )
+
+
+def _cmd_export_ssp(args) -> int:
+    from .ssp_export import export_scenario
+
+    path = export_scenario(
+        args.scenario,
+        args.out,
+        target=args.target,
+        mode=args.mode,
+        overrides=args.overrides,
+        fmu_dir=args.fmu_dir,
+        check_conditions=not args.no_check_conditions,
+    )
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_run_ssp(args) -> int:
+    """``ptac-cosim run FILE.ssp``: the system, its connections and parameters from the file."""
+    from .ssp_run import run_ssp
+
+    for given, option in ((args.mode, "--mode"), (args.plant, "--plant"), (args.connect, "--connect")):
+        if given:
+            raise _UsageError(
+                f"{option}: an SSP file brings its own components and connections; "
+                "set parameters with --set component.variable=VALUE"
+            )
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    if not Path(args.scenario).is_file():
+        raise _UsageError(f"{args.scenario}: no such SSP file")
+    result = run_ssp(
+        args.scenario,
+        overrides=args.overrides,
+        schedule=args.schedule,
+        dtau=args.dtau,
+        h_max=args.h_max,
+        h=args.h,
+        delta=args.delta,
+        record=args.record,
+        progress=True,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = Path(args.scenario).stem
+    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    print(result.summary())
+    if len(result.data) > 1 and result.states:
+        print(f"wrote {csv}\nwrote {result.plot(args.out / f'{stem}_cosim.png')}")
+    else:
+        print(f"wrote {csv}")
+    return 0 if result.ok else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ptac-cosim`` console script."""
     parser = _parser()
@@ -402,6 +588,7 @@ def main(argv: list[str] | None = None) -> int:
         "compare": _cmd_compare,
         "validate": _cmd_validate,
         "build": _cmd_build,
+        "export-ssp": _cmd_export_ssp,
         "campaign": campaign_cli.command,
     }
     try:
