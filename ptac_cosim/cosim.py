@@ -40,7 +40,17 @@ from .reference import CHECKPOINT_FRACTIONS, CHECKPOINT_LABELS, ReferenceResult,
 from .scenario import Scenario, load_scenario, parse_override
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
-__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_system", "fmu_targets", "Progress"]
+__all__ = [
+    "run",
+    "Result",
+    "Comparison",
+    "CosimSettings",
+    "scenario_system",
+    "fmu_system",
+    "fmu_targets",
+    "Progress",
+    "schedule_start_values",
+]
 
 CONTROLLER, PLANT = "controller", "plant"
 
@@ -369,6 +379,41 @@ class Result:
         return "\n".join(lines)
 
 
+def schedule_start_values(
+    ctrl_vars, sched: StepSchedule, kind: str, dtau: float, h_max: float, discretisation: str | None = None
+) -> dict:
+    """The controller FMU's start values a schedule implies (for the variables the FMU has).
+
+    * ``dtau`` and ``h_max`` for the τ, hinted and error-controlled schedules: the controller's
+      ``h_next`` and the step-aware law's first step prediction follow the schedule's settings,
+      not the FMU's defaults.
+    * ``discretisation``: as asked; for the error-controlled schedule ``emulation`` unless asked
+      otherwise — step doubling compares one step with two half steps after a rollback, which a
+      step-aware law, predicting the length of each step, cannot tell apart.
+    * ``fixed_step_guard = false`` for the error-controlled schedule: the master controls the step
+      itself (and step doubling takes two equal half steps), the guard for fixed-step importers
+      does not apply.
+
+    Raises
+    ------
+    ConfigurationError
+        A discretisation asked of a controller FMU that has none.
+    """
+    names = set(ctrl_vars)
+    extra: dict = {}
+    if kind in ("tau", "hinted", "error") and {"dtau", "h_max"} <= names:
+        extra.update(dtau=dtau, h_max=h_max)
+    if discretisation is None and sched.error_controlled and "discretisation" in names:
+        discretisation = "emulation"
+    if discretisation is not None:
+        if "discretisation" not in names:
+            raise ConfigurationError("cosim.discretisation: this controller FMU has no discretisation parameter")
+        extra["discretisation"] = discretisation
+    if sched.error_controlled and "fixed_step_guard" in names:
+        extra["fixed_step_guard"] = False
+    return extra
+
+
 def run(
     scenario: str | Path | Scenario,
     *,
@@ -436,24 +481,9 @@ def run(
             f"{plant} (set its parameters in that FMU)"
         )
     sched = settings.make(scn)
-    ctrl_vars, extra = system.variables[CONTROLLER], {}
-    if settings.schedule in ("tau", "hinted", "error") and {"dtau", "h_max"} <= set(ctrl_vars):
-        # the controller's h_next (and the step-aware law's first step prediction) follows the
-        # schedule's settings, not the FMU's defaults
-        extra.update(dtau=settings.dtau, h_max=settings.h_max)
-    discretisation = settings.discretisation
-    if discretisation is None and sched.error_controlled and "discretisation" in ctrl_vars:
-        # step doubling compares one step with two half steps after a rollback: a step-aware law,
-        # which must predict the length of each step, cannot tell them apart; emulate the law
-        discretisation = "emulation"
-    if discretisation is not None:
-        if "discretisation" not in ctrl_vars:
-            raise ConfigurationError("cosim.discretisation: this controller FMU has no discretisation parameter")
-        extra["discretisation"] = discretisation
-    if sched.error_controlled and "fixed_step_guard" in ctrl_vars:
-        # the master controls the step itself (and step doubling takes two equal half steps):
-        # the controller's guard for fixed-step importers does not apply
-        extra["fixed_step_guard"] = False
+    extra = schedule_start_values(
+        system.variables[CONTROLLER], sched, settings.schedule, settings.dtau, settings.h_max, settings.discretisation
+    )
     if extra:
         own = (start or {}).get(CONTROLLER, system.start_values.get(CONTROLLER, {}))
         start = {**(start or {}), CONTROLLER: {**own, **extra}}

@@ -188,7 +188,7 @@ def run_ssp(
         The file cannot be read, or overrides or the schedule do not fit it.
     """
     from .core.errors import ParameterError
-    from .cosim import CosimSettings, Progress
+    from .cosim import CosimSettings, Progress, schedule_start_values
     from .schedules import make_schedule
 
     system = read_ssp(path)
@@ -238,13 +238,13 @@ def run_ssp(
             prescribed=prescribed,
         )
         if ctrl is not None:
-            extra = {}
-            if kind == "hinted":
-                extra.update(
-                    dtau=float(settings.get("dtau", base.dtau)), h_max=float(settings.get("h_max", base.h_max))
-                )
-            if sched.error_controlled:
-                extra["fixed_step_guard"] = False
+            extra = schedule_start_values(
+                [v.name for v in probe.descriptions[ctrl].modelVariables],
+                sched,
+                kind,
+                float(settings.get("dtau", base.dtau)),
+                float(settings.get("h_max", base.h_max)),
+            )
             start[ctrl] = {**start.get(ctrl, {}), **extra}
         order = [ctrl, *(n for n in fmus if n != ctrl)] if ctrl else list(fmus)
         sim = CoSimulation(fmus, system.connections, order=order, start_values=start)
