@@ -22,7 +22,10 @@ the embedded interpreter: later instantiations call freed objects. So these FMUs
   handed back non-finite: such a read is logged and gives the neutral value;
 * a garbled serialized FMU state, or one whose values do not have the types of the
   variables, is logged and leaves the state as it was;
-* a logged message has its ``%`` escaped (FMI loggers take a printf format string).
+* a logged message has its ``%`` escaped (FMI loggers take a printf format string);
+* a Python warning raised inside :meth:`step` (e.g. scipy's ``UserWarning: dop853: step
+  size becomes too small``) is logged with status Warning (``<Category>: <message>``), never
+  printed on the importer's stderr.
 
 Subclasses implement the hooks :meth:`on_setup`, :meth:`on_exit_init`, :meth:`step`,
 :meth:`fmu_state` and :meth:`restore_fmu_state`.
@@ -35,6 +38,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+import warnings
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
@@ -134,6 +138,15 @@ class SafeSlave(Fmi2Slave):
         """Log a message with status Warning."""
         self.log(message, Fmi2Status.warning)
 
+    def _log_warnings(self, caught) -> None:
+        """Log each distinct warning caught during a call once, with status Warning."""
+        seen = set()
+        for w in caught:
+            text = f"{w.category.__name__}: {w.message}"
+            if text not in seen:
+                seen.add(text)
+                self.warning(text)
+
     def settable(self, name: str) -> bool:
         """Whether a parameter of variability fixed may be set now; logs the refusal if not."""
         if self._initialized:
@@ -219,7 +232,12 @@ class SafeSlave(Fmi2Slave):
             self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
             return False
         try:
-            return bool(self.step(current_time, step_size))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    return bool(self.step(current_time, step_size))
+                finally:
+                    self._log_warnings(caught)
         except ArithmeticError as exc:  # an overflow in Python floats: what numpy would make inf
             span = f"[{current_time!r}, +{step_size!r}]"
             self.error(f"doStep refused: the step became non-finite over {span} ({_describe(exc)})")

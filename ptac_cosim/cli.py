@@ -7,6 +7,7 @@ bad override) end in one line on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -29,11 +30,14 @@ def _user_errors():
     return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError)
 
 
-def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True) -> None:
+def _add_scenario_args(
+    p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True, optional: bool = False
+) -> None:
     from .scenario import scenario_names
 
     p.add_argument(
         "scenario",
+        nargs="?" if optional else None,
         help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml",
     )
     modes = "prescribed | exponential | super-exponential | asymptotic" + (" | all" if allow_all else "")
@@ -54,6 +58,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode
         help="warn instead of failing when the theorems' sufficient conditions are violated",
     )
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: ./out)")
+
+
+def _default_text(key: str, table: str = "[cosim]") -> str:
+    """``default: the scenario's [cosim] dtau, else 0.15`` — the built-in default from its one place."""
+    from .scenario import describe_default
+
+    return f"default: the scenario's {table} {key.split('.', 1)[1]}, else {describe_default(key)}"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -86,20 +97,31 @@ def _parser() -> argparse.ArgumentParser:
         "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv and .png, prints a summary and the "
         "comparison with the monolithic reference.",
     )
-    _add_scenario_args(run, allow_all=False)
+    _add_scenario_args(run, allow_all=False, optional=True)
+    dflt = _default_text
     run.add_argument(
         "--schedule",
         choices=["tau", "fixed", "hinted", "error"],
         help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
         "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
         "capped by --h-max; error: steps in tau chosen by step doubling with rollback (FMU state), "
-        "first dtau = --dtau (default: the scenario's [cosim] schedule)",
+        f"first dtau = --dtau ({dflt('cosim.schedule')})",
     )
-    run.add_argument("--dtau", type=float, help="delta-tau of the tau schedule (default: the scenario's)")
-    run.add_argument("--h-max", type=float, dest="h_max", help="largest step (default: the scenario's)")
+    run.add_argument("--dtau", type=float, help=f"delta-tau of the tau schedule ({dflt('cosim.dtau')})")
+    run.add_argument("--h-max", type=float, dest="h_max", help=f"largest step ({dflt('cosim.h_max')})")
     run.add_argument("--h", type=float, help="step of the fixed schedule (default: --h-max)")
-    run.add_argument("--delta", type=float, help="the prescribed phase ends at T(1 - delta) (default 1e-9)")
-    run.add_argument("--plant", type=Path, metavar="PATH.fmu", help="a plant FMU of your own instead of the scenario's")
+    run.add_argument(
+        "--delta",
+        type=float,
+        help=f"the prescribed phase ends at T(1 - delta) ({dflt('simulation.delta', '[simulation]')})",
+    )
+    run.add_argument(
+        "--plant",
+        type=Path,
+        metavar="PATH.fmu",
+        help="a plant FMU of your own instead of the scenario's; --set NAME=VALUE then also sets its "
+        "parameters by the FMU's own names (NAME=[a,b,c] sets NAME[1]..NAME[3])",
+    )
     run.add_argument(
         "--connect",
         action="append",
@@ -112,7 +134,8 @@ def _parser() -> argparse.ArgumentParser:
         "--record",
         nargs="+",
         metavar="NAME",
-        help="variables to record (default: states, u, estimates, mu, diagnostics, h_next)",
+        help="variables to record (default: states, u, estimates, mu, diagnostics, h_next); "
+        "give the scenario before --record or end the list with --",
     )
     run.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
@@ -280,10 +303,31 @@ def _cmd_reference(args) -> int:
     return 0
 
 
+def _plain(message: str) -> str:
+    """A theorem condition's rule in plain words: ``k_1 > n - 1 + 1 = 2`` reads ``k_1 > 2``."""
+    return re.sub(r"(k_\d+ > )n - \d+ \+ 1 = ", r"\1", message)
+
+
+def _scenario_from_record(args) -> None:
+    """``--record x1 u wing-rock``: the greedy --record list took the scenario; take it back."""
+    from .scenario import scenario_names
+
+    if args.scenario is not None:
+        return
+    last = args.record[-1] if args.record else None
+    if last is not None and (last in scenario_names() or last.endswith(".toml")):
+        args.scenario = last
+        args.record = args.record[:-1] or None
+        return
+    raise _UsageError("run needs a SCENARIO (give it before --record, or end the --record list with --)")
+
+
 def _cmd_run(args) -> int:
     from . import cosim
     from .master import ConfigurationError
+    from .scenario import scenario_name
 
+    _scenario_from_record(args)
     if args.delta is not None and not 1e-12 <= args.delta < 1:
         raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
     for name in ("dtau", "h_max", "h"):
@@ -295,6 +339,8 @@ def _cmd_run(args) -> int:
     if args.connect and args.plant is None:
         raise _UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
     overrides = list(args.overrides) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    stem = scenario_name(args.scenario) if args.mode is None else f"{scenario_name(args.scenario)}_{args.mode}"
+    csv = args.out / f"{stem}_cosim.csv"
     try:
         result = cosim.run(
             args.scenario,
@@ -310,24 +356,35 @@ def _cmd_run(args) -> int:
             fmu_dir=args.fmu_dir,
             progress=True,
             check_conditions=not args.no_check_conditions,
+            csv=csv,
+            notify=lambda text: print(f"\nptac-cosim: warning: {text}", file=sys.stderr, flush=True),
         )
     except ConfigurationError as exc:
         raise _UsageError(str(exc)) from None
-    scn = result.scenario
+    except KeyboardInterrupt:
+        if csv.is_file():
+            print(f"\nptac-cosim: the trajectory up to the interruption is in {csv}", file=sys.stderr)
+        raise
+    for message in result.fmu_messages():
+        print(f"ptac-cosim: {message}", file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
-    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    csv = result.to_csv(csv)
     print(result.summary())
+    comparison = None
+    if result.ok and not args.no_reference and result.own_plant:
+        comparison = result.compare(result.reference())  # the figure then draws the reference under it
     if len(result.data) > 1:
         png = result.plot(args.out / f"{stem}_cosim.png")
         print(f"wrote {csv}\nwrote {png}")
     else:
         print(f"wrote {csv}")
-    if result.ok and not args.no_reference and result.own_plant:
-        print(result.compare(result.reference()).table())
+    if comparison is not None:
+        print(comparison.table())
     elif not result.own_plant:
         print("(no reference comparison for a plant from outside the package)")
-    return 0 if result.ok else 1
+    verdict = result.verdict(comparison)
+    print(verdict.line())
+    return 0 if verdict.met else 1
 
 
 def _cmd_compare(args) -> int:
@@ -407,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return commands[args.command](args)
     except _user_errors() as exc:
-        print(f"ptac-cosim: error: {exc}", file=sys.stderr)
+        print(f"ptac-cosim: error: {_plain(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ptac-cosim: interrupted", file=sys.stderr)

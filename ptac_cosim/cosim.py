@@ -36,7 +36,7 @@ from .fmu_build import (
 )
 from .master import ConfigurationError, Connection, CoSimResult, CoSimulation
 from .reference import CHECKPOINT_FRACTIONS, CHECKPOINT_LABELS, ReferenceResult, simulate_reference
-from .scenario import Scenario, load_scenario, parse_override
+from .scenario import DEFAULTS, Scenario, ScenarioError, external_plant_path, load_scenario, parse_override
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
 __all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_system", "fmu_targets", "Progress"]
@@ -46,12 +46,18 @@ CONTROLLER, PLANT = "controller", "plant"
 
 @dataclass(frozen=True)
 class CosimSettings:
-    """The schedule of a run (the scenario's ``[cosim]`` table, then overrides)."""
+    """The schedule of a run: the built-in defaults (:data:`~ptac_cosim.scenario.DEFAULTS`),
+    then the scenario's ``[cosim]`` table, then overrides.
 
-    schedule: str = "tau"
-    dtau: float = 0.15
-    h_max: float = 0.02
-    h: float | None = None
+    ``sources`` says, for each setting, where its value came from (``default``, ``[cosim]``
+    or ``given``).
+    """
+
+    schedule: str = DEFAULTS["cosim.schedule"]
+    dtau: float = DEFAULTS["cosim.dtau"]
+    h_max: float = DEFAULTS["cosim.h_max"]
+    h: float | None = DEFAULTS["cosim.h"]
+    sources: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         if self.schedule not in SCHEDULES:
@@ -69,8 +75,24 @@ class CosimSettings:
         unknown = sorted(set(table) - {"schedule", "dtau", "h_max", "h"})
         if unknown:
             raise ParameterError(f"cosim.{unknown[0]}", table[unknown[0]], "unknown [cosim] setting")
-        table.update({k: v for k, v in overrides.items() if v is not None})
-        return cls(**table)
+        given = {k: v for k, v in overrides.items() if v is not None}
+        sources = {
+            k: "given" if k in given else "[cosim]" if k in table else "default"
+            for k in ("schedule", "dtau", "h_max", "h")
+        }
+        table.update(given)
+        return cls(**table, sources=sources)
+
+    def describe(self) -> str:
+        """The settings and where each came from, e.g. ``schedule tau ([cosim]), dtau 0.2 ([cosim]) ...``."""
+        parts = []
+        for name in ("schedule", "dtau", "h_max", "h"):
+            value = getattr(self, name)
+            if name == "h" and (value is None and self.schedule != "fixed"):
+                continue
+            text = "h_max" if value is None else (f"{value:g}" if isinstance(value, float) else str(value))
+            parts.append(f"{name} {text} ({self.sources.get(name, 'default')})")
+        return ", ".join(parts)
 
     def make(self, scn: Scenario) -> StepSchedule:
         return make_schedule(
@@ -94,12 +116,17 @@ class Progress:
         self.last = 0.0
         self.shown = False
         self.steps = 0
+        self.t = t0
 
     def __call__(self, t: float) -> None:
         self.steps += 1
+        self.t = t
         now = _time.perf_counter()
         if now - self.start < self.after or now - self.last < 0.1:
             return
+        self._draw(t, now)
+
+    def _draw(self, t: float, now: float) -> None:
         self.last, self.shown = now, True
         frac = min(1.0, max(0.0, (t - self.t0) / (self.t1 - self.t0)))
         bar = "#" * int(30 * frac)
@@ -107,7 +134,9 @@ class Progress:
         self.stream.flush()
 
     def close(self) -> None:
+        """End the bar: drawn once more at the last time reached (100 % for a finished run)."""
         if self.shown:
+            self._draw(self.t, _time.perf_counter())
             self.stream.write("\n")
             self.stream.flush()
 
@@ -151,10 +180,17 @@ def scenario_system(
     """The controller FMU (built on demand) and a plant FMU — the scenario's, or ``plant_fmu`` —
     connected by name (x1..xn → controller inputs, u → plant input), ``connect`` pairs
     ``OUT=IN`` adding or replacing connections."""
+    start = {CONTROLLER: controller_start_values(scn.params)}
+    if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
+        ctrl_t = controller_target(scn.name, scn.controller_spec(), (base or scn).params)
+        plant_path = Path(plant_fmu) if plant_fmu is not None else scn.external.path
+        connect = [*scn.external.connect, *(connect or [])]
+        if plant_fmu is None:
+            start[PLANT] = dict(scn.external.start)
+        return fmu_system(build_fmu(ctrl_t, fmu_dir).path, plant_path, start_values=start, connect=connect)
     ctrl_t, plant_t = fmu_targets(scn, base or scn)
     ctrl_path = build_fmu(ctrl_t, fmu_dir).path
     plant_path = Path(plant_fmu) if plant_fmu is not None else build_fmu(plant_t, fmu_dir).path
-    start = {CONTROLLER: controller_start_values(scn.params)}
     if plant_fmu is None:
         start[PLANT] = plant_start_values(scn)
     return fmu_system(ctrl_path, plant_path, start_values=start, connect=connect)
@@ -199,6 +235,16 @@ def fmu_system(
             f"unconnected inputs: {', '.join(missing)} — the plant's variables do not match the controller's; "
             "wire them with --connect OUT=IN"
         )
+    measured = {c.output for c in system.connections if c.source == PLANT and c.target == CONTROLLER}
+    real_outs = sorted(v for v, d in probe.variables[PLANT].items() if d.causality == "output" and d.type == "Real")
+    extra = [v for v in real_outs if v not in measured]
+    if extra:
+        n = sum(1 for c in system.connections if c.target == CONTROLLER)
+        raise ConfigurationError(
+            f"the plant FMU {Path(plant).name} has {len(real_outs)} outputs ({', '.join(real_outs)}), the controller "
+            f"measures n = {n} states ({', '.join(sorted(ins[CONTROLLER]))}): {', '.join(extra)} would go unused — "
+            "a plant of another order needs a controller of that order ([controller] n and phi)"
+        )
     return system
 
 
@@ -213,28 +259,102 @@ def _field(name: str) -> str:
     return name.split(".", 1)[1] if name.startswith(f"{CONTROLLER}.") else name
 
 
+#: Signals whose co-simulated trajectory integrates a held input (the estimators see x held over
+#: each communication step), so they drift from the continuous reference.
+ESTIMATES = ("theta_hat", "delta_hat", "rho_hat")
+
+#: Relative difference of max|u| from the reference's above which the verdict fails.
+MAX_U_RTOL = 0.1
+
+
+def _signal_note(name: str, out: int, total: int, deviation: float) -> str:
+    dev = f"off by up to {deviation:.2%} of its peak"
+    if out == 0:
+        return f"within the band ({dev})"
+    if name.startswith(ESTIMATES):
+        why = "the estimators integrate x held over each step, the reference a continuous x; not in the verdict"
+    elif name == "u":
+        why = "u is held over each step and computed from the sampled x"
+    else:
+        why = "the sampled loop leaves the continuous one's trajectory"
+    return f"{out} of {total} samples outside the band, {dev}: {why}"
+
+
 @dataclass
 class Comparison:
-    """Co-simulation vs the monolithic reference: fmpy bands per signal and norms at checkpoints."""
+    """Co-simulation vs the monolithic reference: fmpy bands per signal and norms at checkpoints.
+
+    Attributes
+    ----------
+    bands : dict
+        Signal → (samples outside fmpy's ``validate_signal`` band, samples).
+    checkpoints : list
+        (label, t on the co-simulation grid or None when no grid point is near, ‖x‖ co-sim,
+        ‖x‖ reference at that time).
+    max_u : tuple
+        (co-sim, reference, relative difference).
+    deviation : dict
+        Signal → largest |co-sim − reference| over the reference's peak |value|.
+    x_tol : float or None
+        The scenario's tolerance x_tol (‖x(T(1 − δ))‖∞ ≤ x_tol·‖x(0)‖∞), with ``x0`` for the note.
+    """
 
     bands: dict  # signal -> (samples outside, samples)
-    checkpoints: list  # (label, t_cosim, ‖x‖ cosim, ‖x‖ reference)
+    checkpoints: list  # (label, t_cosim or None, ‖x‖ cosim, ‖x‖ reference)
     max_u: tuple  # (cosim, reference, relative error)
+    deviation: dict = field(default_factory=dict)
+    x_tol: float | None = None
+    x0: float | None = None
 
     @property
     def within_bands(self) -> bool:
         return all(out == 0 for out, _ in self.bands.values())
 
     def table(self) -> str:
+        """The comparison, one line per signal saying what being outside the band means here."""
         lines = ["comparison with the monolithic reference (fmpy validate_signal bands):"]
         for name, (out, total) in self.bands.items():
-            lines.append(f"  {name:<14} {'within bands' if out == 0 else f'{out} of {total} samples outside'}")
-        lines.append(f"  {'checkpoint':<12} {'t (co-sim)':>16} {'‖x‖ co-sim':>13} {'‖x‖ reference':>14}")
+            lines.append(f"  {name:<12} {_signal_note(name, out, total, self.deviation.get(name, math.nan))}")
+        lines.append(f"  {'checkpoint':<12} {'t (co-sim)':>16} {'‖x‖₂ co-sim':>13} {'‖x‖₂ reference':>14}")
         for label, t, xc, xr in self.checkpoints:
-            lines.append(f"  {label:<12} {t:>16.12g} {xc:>13.4e} {xr:>14.4e}")
+            if t is None:
+                lines.append(f"  {label:<12} {'—':>16} {'not reached':>13} {xr:>14.4e}  (no grid point near it)")
+            else:
+                lines.append(f"  {label:<12} {t:>16.12g} {xc:>13.4e} {xr:>14.4e}")
+        reached = [c for c in self.checkpoints if c[1] is not None]
+        if reached and self.x_tol is not None and self.x0:
+            label, _, xc, xr = reached[-1]
+            bound = self.x_tol * self.x0
+            if xc <= bound and xr <= bound:
+                lines.append(
+                    f"  at {label} both are below x_tol·‖x(0)‖ = {bound:.3g}; the sampled loop (u held over each "
+                    "step) decays faster near T than the continuous one, which does not matter for the property"
+                )
+            elif xc > bound >= xr:
+                lines.append(f"  at {label} the co-simulation is above x_tol·‖x(0)‖ = {bound:.3g}, the reference below")
         c, r, e = self.max_u
         lines.append(f"  max|u|: co-sim {c:.6g}, reference {r:.6g}, relative difference {e:.2%}")
         return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a run did what the theory promises, check by check.
+
+    Attributes
+    ----------
+    met : bool
+        Every check passed.
+    checks : tuple of (name, passed, text)
+    """
+
+    met: bool
+    checks: tuple
+
+    def line(self) -> str:
+        """One line: ``verdict: met — ...`` or ``verdict: NOT met — ...`` (the failed checks first)."""
+        ordered = sorted(self.checks, key=lambda c: c[1])
+        return f"verdict: {'met' if self.met else 'NOT met'} — " + "; ".join(text for _, _, text in ordered)
 
 
 @dataclass
@@ -246,6 +366,8 @@ class Result:
     settings: CosimSettings
     own_plant: bool = True
     _reference: ReferenceResult | None = field(default=None, repr=False)
+    notes: list = field(default_factory=list)
+    fmu_files: dict = field(default_factory=dict)
 
     @property
     def data(self) -> np.ndarray:
@@ -303,7 +425,7 @@ class Result:
         d, r = self.data, reference.data
         stop = min(d["time"][-1], r["time"][-1])
         keep = d["time"] <= stop
-        bands = {}
+        bands, deviation = {}, {}
         for name in [
             *self.state_names(),
             "u",
@@ -313,6 +435,9 @@ class Result:
                 continue
             _, _, _, out = validate_signal(d["time"][keep], d[name][keep], r["time"].copy(), r[name])
             bands[name] = (int(np.count_nonzero(out)), int(np.count_nonzero(keep)))
+            peak = float(np.max(np.abs(r[name]))) if len(r) else 0.0
+            diff = np.abs(d[name][keep] - np.interp(d["time"][keep], r["time"], r[name]))
+            deviation[name] = float(np.max(diff)) / peak if peak > 0 and diff.size else 0.0
         checkpoints = []
         scn = self.scenario
         if scn.is_prescribed:
@@ -324,16 +449,103 @@ class Result:
         for label, t in marks:
             k = self.at(t)
             tc = float(d["time"][k])
-            ref_x = [np.interp(tc, r["time"], r[n]) for n in self.state_names()]
-            checkpoints.append((label, tc, float(norm[k]), float(np.linalg.norm(ref_x))))
+            if self._near(tc, t):
+                ref_x = [np.interp(tc, r["time"], r[n]) for n in self.state_names()]
+                checkpoints.append((label, tc, float(norm[k]), float(np.linalg.norm(ref_x))))
+            else:  # the grid jumps over it (or the run stopped before): not shown as if reached
+                ref_x = [np.interp(t, r["time"], r[n]) for n in self.state_names()]
+                checkpoints.append((label, None, math.nan, float(np.linalg.norm(ref_x))))
         cu, ru = float(np.max(np.abs(d["u"]))), float(np.max(np.abs(r["u"])))
-        return Comparison(bands=bands, checkpoints=checkpoints, max_u=(cu, ru, abs(cu - ru) / ru if ru else math.inf))
+        return Comparison(
+            bands=bands,
+            checkpoints=checkpoints,
+            max_u=(cu, ru, abs(cu - ru) / ru if ru else math.inf),
+            deviation=deviation,
+            x_tol=self.x_tol(),
+            x0=self.x0_inf(),
+        )
+
+    def _near(self, t_grid: float, t: float) -> bool:
+        """Whether a grid point at t_grid ≤ t stands for the checkpoint t: within half the time
+        left to T (prescribed mode, t < T) or 10 % of t, and not past the end of the run."""
+        d = self.data
+        if not len(d) or d["time"][-1] < t:
+            return False
+        T = self.scenario.params.T
+        span = 0.5 * (T - t) if self.scenario.is_prescribed and t < T else 0.1 * abs(t)
+        return t - t_grid <= span
+
+    def x_tol(self) -> float:
+        """The scenario's tolerance x_tol of the prescribed-time property (its ``[validation]`` table)."""
+        from .validate import ValidationSettings
+
+        return ValidationSettings.from_scenario(self.scenario).x_tol
+
+    def verdict(self, comparison: Comparison | None = None, *, max_u_rtol: float = MAX_U_RTOL) -> Verdict:
+        """Did the run do what the theory promises?
+
+        * prescribed-time mode: ‖x(T(1 − δ))‖∞ ≤ x_tol·‖x(0)‖∞ at the first grid point at or
+          after T(1 − δ); for the infinite-horizon modes the same bound at the stop time
+          (x_tol: the scenario's ``[validation]`` tolerance);
+        * with a ``comparison``: max|u| within ``max_u_rtol`` of the reference's.
+
+        A run that stopped (Discard, Error) before that time does not meet it.
+        """
+        scn, d, checks = self.scenario, self.data, []
+        x_tol, x0 = self.x_tol(), self.x0_inf()
+        if scn.is_prescribed:
+            t_check, where = scn.params.T * (1 - scn.delta), "T(1 − δ)"
+        else:
+            t_check, where = scn.stop_time, f"the stop time {scn.stop_time:g} s"
+        idx = np.flatnonzero(d["time"] >= t_check * (1 - 1e-15)) if len(d) else np.zeros(0, int)
+        if not idx.size:
+            reached = float(d["time"][-1]) if len(d) else 0.0
+            text = f"the run stopped at t = {reached:.9g} s, before {where} = {t_check:.12g}"
+            checks.append(("property", False, text))
+        else:
+            k = int(idx[0])
+            ratio = float(self.norm_inf()[k]) / x0 if x0 else math.inf
+            ok = bool(ratio <= x_tol)
+            at = where if d["time"][k] == t_check else f"{where} (first grid point after it, t = {d['time'][k]:.9g})"
+            checks.append(
+                ("property", ok, f"‖x‖∞ at {at} = {ratio:.3e}·‖x(0)‖∞ {'≤' if ok else '>'} x_tol = {x_tol:g}")
+            )
+        if not self.ok:
+            checks.append(("finished", False, f"the run {self.cosim.status} ({self.cosim.failure})"))
+        if comparison is not None:
+            c, r, e = comparison.max_u
+            ok = bool(e <= max_u_rtol)
+            checks.append(
+                (
+                    "max|u|",
+                    ok,
+                    f"max|u| {c:.6g} against the reference's {r:.6g}: {e:.1%} {'≤' if ok else '>'} {max_u_rtol:.0%}",
+                )
+            )
+        return Verdict(met=all(c[1] for c in checks), checks=tuple(checks))
+
+    def fmu_messages(self, level: int = 1) -> list[str]:
+        """The FMUs' log records at ``level`` (1: Warning) and above, each distinct one once,
+        attributed to its instance and FMU file."""
+        from .fmi import STATUS_NAMES
+
+        seen, out = set(), []
+        for inst, records in self.cosim.logs.items():
+            for rec in records:
+                if rec.status < level or (inst, rec.status, rec.message) in seen:
+                    continue
+                seen.add((inst, rec.status, rec.message))
+                where = f"{inst} FMU ({self.fmu_files[inst]})" if inst in self.fmu_files else f"{inst} FMU"
+                out.append(f"{where} {STATUS_NAMES[rec.status].lower()}: {rec.message}")
+        return out
 
     def summary(self) -> str:
         scn, d, c = self.scenario, self.data, self.cosim
         x0 = self.x0_inf()
         lines = [
             f"scenario {scn.name} — mode {scn.mode}, T = {scn.params.T:g} s, stop time {scn.stop_time:g} s",
+            f"  settings: {self.settings.describe()}; delta {scn.delta:g}"
+            + ("" if "delta" in scn.data.get("simulation", {}) else " (default)"),
             f"  {c.summary()}",
         ]
         if len(d):
@@ -361,6 +573,10 @@ class Result:
         return "\n".join(lines)
 
 
+#: The step-over-hint ratio (master's step / the controller's ``h_next``) above which a run warns.
+HINT_FACTOR = 10.0
+
+
 def run(
     scenario: str | Path | Scenario,
     *,
@@ -378,6 +594,9 @@ def run(
     check_conditions: bool = True,
     base: Scenario | None = None,
     system: CoSimulation | None = None,
+    csv: str | Path | None = None,
+    notify=None,
+    hint_factor: float = HINT_FACTOR,
 ) -> Result:
     """Co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master.
 
@@ -406,27 +625,52 @@ def run(
         keeps its instances across runs, :meth:`CoSimulation.keep_instances`): run on it, with
         the scenario's controller parameters, plant data and x0 as start values, instead of
         building and loading the FMUs anew. Not with ``plant``/``connect``.
+    csv : path, optional
+        Write the trajectory to this CSV file as the run goes (flushed twice a second), so
+        that a stopped run keeps what it computed.
+    notify : callable, optional
+        Called with a warning text as soon as it arises (a step more than ``hint_factor``
+        times the controller's ``h_next``); the result's ``notes`` keep it as well.
+    hint_factor : float
+        See ``notify``.
+
+    Raises
+    ------
+    ParameterError, ScenarioError
+        Invalid input, a violated theorem condition (with ``check_conditions``) or a
+        controller order that is not the plant's — found before any FMU runs.
+    ConfigurationError
+        The FMUs cannot be wired (unknown variable, unconnected input, a plant with more
+        outputs than the controller measures).
     """
+    plant_starts: dict = {}
     if isinstance(scenario, Scenario):
         scn = scenario
         base = base or scenario
     else:
         pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
+        plant_path = Path(plant) if plant is not None else external_plant_path(scenario)
+        if plant_path is not None:
+            pairs, plant_starts = split_plant_overrides(pairs, plant_path, external=plant is None)
         scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
         base = load_scenario(scenario, check_conditions=False)
+        check_before_run(scn, check_conditions=check_conditions)
     settings = CosimSettings.from_scenario(scn, schedule=schedule, dtau=dtau, h_max=h_max, h=h)
     start = None
+    own_plant = plant is None and scn.external is None
+    if plant is not None and scn.data.get("plant") != base.data.get("plant"):
+        raise ConfigurationError(
+            "--set plant.*: the plant values apply to the scenario's own plant FMU, not to --plant "
+            f"{plant} (set that FMU's own variables by name: {', '.join(settable_variables(plant)) or 'it has none'})"
+        )
     if system is None:
         system = scenario_system(scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect)
+        if plant_starts:
+            start = {PLANT: {**system.start_values.get(PLANT, {}), **plant_starts}}
     elif plant is not None or connect:
         raise ConfigurationError("run(system=...) runs the scenario's own plant; wire plant/connect in scenario_system")
     else:
         start = {CONTROLLER: controller_start_values(scn.params), PLANT: plant_start_values(scn)}
-    if plant is not None and scn.data.get("plant") != base.data.get("plant"):
-        raise ConfigurationError(
-            "--set plant.*: the plant values apply to the scenario's own plant FMU, not to --plant "
-            f"{plant} (set its parameters in that FMU)"
-        )
     sched = settings.make(scn)
     ctrl_vars, extra = system.variables[CONTROLLER], {}
     if settings.schedule == "hinted" and {"dtau", "h_max"} <= set(ctrl_vars):
@@ -447,11 +691,146 @@ def run(
     if dup:
         raise ConfigurationError(f"--record names {dup[0]!r} twice (as given and as controller.{dup[0]})")
     bar = Progress(0.0, scn.stop_time) if progress else None
+    # the step onto T (u held for T·delta by design) and the non-stop phase (u = 0) are not checked
+    until = scn.params.T * (1 - scn.delta) if scn.is_prescribed else math.inf
+    watch = _RowWatch(csv, notify=notify, factor=hint_factor, until=until)
     try:
-        result = system.run(sched, stop_time=scn.stop_time, record=rec, progress=bar, start_values=start)
+        result = system.run(sched, stop_time=scn.stop_time, record=rec, progress=bar, start_values=start, on_row=watch)
     finally:
+        watch.close()
         if bar is not None:
             bar.close()
     names = [_field(n) for n in result.data.dtype.names]
     result.data.dtype.names = tuple(names)
-    return Result(cosim=result, scenario=scn, settings=settings, own_plant=plant is None)
+    notes = [watch.note] if watch.note else []
+    files = {name: path.name for name, path in system.fmus.items()}
+    return Result(cosim=result, scenario=scn, settings=settings, own_plant=own_plant, notes=notes, fmu_files=files)
+
+
+class _RowWatch:
+    """Watches the recorded rows as they come: writes them to a CSV file (flushed as the run
+    goes, so an interrupted run keeps its trajectory) and notes, once, a step larger than
+    ``factor`` times the controller's ``h_next``."""
+
+    def __init__(
+        self, csv: str | Path | None, *, notify=None, factor: float = HINT_FACTOR, until: float = math.inf
+    ) -> None:
+        self.path = Path(csv) if csv is not None else None
+        self.until = until
+        self.file = None
+        self.notify, self.factor = notify, factor
+        self.note = ""
+        self._cols: tuple[int, int] | None = None
+        self._last_flush = 0.0
+
+    def __call__(self, names, row) -> None:
+        if self._cols is None:
+            fields = [_field(n) for n in names]
+            self._cols = (fields.index("h"), fields.index("h_next")) if "h_next" in fields else (-1, -1)
+            if self.path is not None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self.file = open(self.path, "w")  # noqa: SIM115 - closed in close()
+                self.file.write(",".join(f'"{n}"' for n in fields) + "\n")
+        if self.file is not None:
+            self.file.write(",".join(str(float(v)) for v in row) + "\n")
+            now = _time.perf_counter()
+            if now - self._last_flush > 0.5:
+                self.file.flush()
+                self._last_flush = now
+        hi, ni = self._cols
+        if not self.note and ni >= 0 and float(row[0]) < self.until * (1 - 1e-15):
+            h, hint = float(row[hi]), float(row[ni])
+            if hint > 0 and h > self.factor * hint:
+                self.note = (
+                    f"the master's step h = {h:.3g} at t = {float(row[0]):.9g} is {h / hint:.3g}× the controller's "
+                    f"recommended h_next = {hint:.3g} (more than {self.factor:g}×): the sampled loop may diverge; "
+                    "use --schedule hinted or a smaller --dtau/--h-max"
+                )
+                if self.notify is not None:
+                    self.notify(self.note)
+
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+
+
+def settable_variables(fmu: str | Path) -> list[str]:
+    """The variables of an FMU a start value can be given to (parameters and inputs), by name."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is a configuration error
+        raise ConfigurationError(f"{fmu} is not a readable FMU: {exc}") from None
+    return [v.name for v in md.modelVariables if v.causality in ("parameter", "input")]
+
+
+def split_plant_overrides(pairs: list, fmu: str | Path, *, external: bool) -> tuple[list, dict]:
+    """Split ``--set`` pairs into scenario overrides and start values of a plant FMU of one's own.
+
+    A name (optionally prefixed ``plant.`` or ``plant.start.``) that is a parameter or input of
+    the FMU — or, given a list of m values, the base of its ``NAME[1]..NAME[m]`` — becomes a
+    start value of that FMU, checked against its model description; every other pair stays a
+    scenario override.
+
+    Parameters
+    ----------
+    pairs : list of (name, value)
+    fmu : path of the plant FMU
+    external : bool
+        The FMU is the scenario's own ``[plant] fmu`` (then a ``plant.*`` name the FMU lacks
+        is an error here; else it is left to the scenario, which refuses it for ``--plant``).
+
+    Returns
+    -------
+    (scenario pairs, {FMU variable: value})
+    """
+    names = settable_variables(fmu)
+    known = set(names)
+    scenario_pairs, starts = [], {}
+    for name, value in pairs:
+        key, qualified = name, False
+        for prefix in ("plant.start.", "plant."):
+            if key.startswith(prefix):
+                key, qualified = key[len(prefix) :], True
+                break
+        indexed = sorted(
+            int(v[len(key) + 1 : -1]) for v in known if v.startswith(f"{key}[") and v[len(key) + 1 : -1].isdigit()
+        )
+        if key in known:
+            if isinstance(value, (list, dict)):
+                raise ParameterError(name, value, f"must be one number (the FMU variable {key})")
+            starts[key] = value
+        elif indexed and isinstance(value, list):
+            if len(value) != len(indexed) or indexed != list(range(1, len(indexed) + 1)):
+                raise ParameterError(
+                    name, value, f"must be a list of {len(indexed)} numbers (the FMU's {key}[1]..{key}[{len(indexed)}])"
+                )
+            starts.update({f"{key}[{i}]": v for i, v in zip(indexed, value, strict=True)})
+        elif qualified and external:
+            raise ScenarioError(
+                f"--set {name}: the plant FMU {Path(fmu).name} has no parameter or input {key!r} "
+                f"(its settable variables: {', '.join(names) or 'none'})"
+            )
+        else:
+            scenario_pairs.append((name, value))
+    return scenario_pairs, starts
+
+
+def check_before_run(scn: Scenario, *, check_conditions: bool = True) -> None:
+    """What can be checked before any FMU runs: the controller's order against the plant's and,
+    with ``check_conditions``, the theorem's sufficient conditions.
+
+    Raises
+    ------
+    ParameterError
+        The first violated condition, or ``controller.n`` against the plant order.
+    """
+    n = scn.controller.get("n")
+    if scn.plant is not None and n is not None and n != scn.plant.n:
+        raise ParameterError("controller.n", n, f"must equal the plant order {scn.plant.n}")
+    if check_conditions:
+        violations = scn.params.theorem_violations(scn.form) if scn.form else []
+        if violations:
+            raise violations[0]

@@ -131,6 +131,18 @@ class CoSimResult:
         return "\n".join(lines)
 
 
+class _Rows(list):
+    """The recorded rows, handing each one to a callback as it is appended."""
+
+    def __init__(self, rows: list, names: Sequence[str], callback: Callable[[Sequence[str], tuple], None]) -> None:
+        super().__init__(rows)
+        self._names, self._callback = tuple(names), callback
+
+    def append(self, row: tuple) -> None:
+        super().append(row)
+        self._callback(self._names, row)
+
+
 class _Stop(Exception):
     def __init__(self, failure: Failure) -> None:
         self.failure = failure
@@ -315,6 +327,7 @@ class CoSimulation:
         progress: Callable[[float], None] | None = None,
         max_steps: int = 10_000_000,
         start_values: Mapping[str, Mapping] | None = None,
+        on_row: Callable[[Sequence[str], tuple], None] | None = None,
     ) -> CoSimResult:
         """Run from ``start_time`` to ``stop_time`` with the schedule; returns the result.
 
@@ -331,6 +344,10 @@ class CoSimulation:
         start_values : mapping, optional
             Instance name → {variable: value} for this run, in place of the system's
             ``start_values`` (an instance not named gets the system's).
+        on_row : callable, optional
+            Called with the field names and each recorded row as soon as it is recorded
+            (``time``, the recorded values, ``h``), e.g. to write the trajectory as the run
+            goes, so that an interrupted run keeps what it computed.
         """
         if start_values is not None:
             self._check_start_values(start_values)
@@ -343,6 +360,8 @@ class CoSimulation:
         if len(set(field_names)) != len(field_names):
             raise ConfigurationError(f"duplicate recorded names: {field_names}")
         rows: list[tuple] = []
+        if on_row is not None:
+            rows = _Rows(rows, field_names, on_row)
         instances: dict[str, FmuInstance] = {}
         failure: Failure | None = None
         steps = 0
@@ -379,6 +398,7 @@ class CoSimulation:
             "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
         )
         dtype = np.dtype([(name, np.float64) for name in field_names])
+        rows = list(rows)
         data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
         return CoSimResult(
             data=data,

@@ -6,6 +6,20 @@ A scenario is a TOML file — shipped ones (``benchmark``, ``wing-rock``) live i
 ``[simulation]`` (``stop_time``, ``delta``) and optional ``[modes.<mode>]`` tables that a
 ``--mode`` choice deep-merges over the rest.
 
+A scenario can instead describe a plant FMU of its own (no shipped model)::
+
+    [plant]
+    fmu = "pendulum.fmu"                  # path, relative to the scenario file
+    connect = ["theta=x1", "omega=x2", "u=torque"]   # OUT=IN pairs (default: equal names)
+    [plant.start]                         # start values, by the FMU's own variable names
+    theta0 = 0.5
+
+Its ``[controller.params]`` must then give ``b_lower`` and ``b_sign`` (they describe the plant's
+b(t), which the theorems rely on: there is no shipped model to take them from).
+
+Values a scenario may leave out take the built-in defaults of :data:`DEFAULTS` (the only
+place they are written).
+
 Overrides (the CLI's ``--set name=value``) name a value by its dotted path
 (``controller.params.T``) or by any unique suffix of it (``T``, ``params.k``, ``x0``); the
 value is read as a TOML value (``1e-3``, ``[1, 0]``, ``true``) or else taken as a string.
@@ -15,7 +29,7 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -27,6 +41,8 @@ from .core.params import ControllerParams
 from .core.plants import PlantModel, get_plant
 
 __all__ = [
+    "DEFAULTS",
+    "ExternalPlant",
     "Scenario",
     "load_scenario",
     "scenario_names",
@@ -38,6 +54,79 @@ __all__ = [
 
 class ScenarioError(ValueError):
     """A scenario cannot be found, read or overridden as asked."""
+
+
+#: Built-in defaults of the values a scenario may leave out (dotted path -> value). ``None``
+#: for ``simulation.stop_time`` means 2T, for ``cosim.h`` the fixed schedule's step h_max.
+DEFAULTS: dict[str, Any] = {
+    "simulation.stop_time": None,
+    "simulation.delta": 1e-9,
+    "cosim.schedule": "tau",
+    "cosim.dtau": 0.15,
+    "cosim.h_max": 0.02,
+    "cosim.h": None,
+}
+
+
+def describe_default(key: str) -> str:
+    """A default of :data:`DEFAULTS` as text (``2T`` / ``h_max`` for the ``None`` ones)."""
+    value = DEFAULTS[key]
+    if value is None:
+        return {"simulation.stop_time": "2T", "cosim.h": "h_max"}[key]
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+@dataclass(frozen=True)
+class ExternalPlant:
+    """A plant FMU a scenario names by path (``[plant] fmu = ...``), not a shipped model.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.fmu`` file (relative paths are taken from the scenario file's folder).
+    connect : tuple of str
+        ``OUT=IN`` connection pairs (added to the connections by equal names).
+    start : dict
+        Start values by the FMU's own variable names.
+    """
+
+    path: Path
+    connect: tuple[str, ...] = ()
+    start: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_table(cls, table: dict, origin: str, base_dir: Path) -> ExternalPlant:
+        unknown = sorted(set(table) - {"fmu", "connect", "start"})
+        if unknown:
+            raise ScenarioError(
+                f"scenario {origin}: [plant] with fmu = ... takes fmu, connect and [plant.start], not {unknown[0]!r}"
+            )
+        path = Path(str(table["fmu"])).expanduser()
+        if not path.is_absolute():
+            path = base_dir / path
+        if not path.is_file():
+            raise ScenarioError(f"scenario {origin}: plant.fmu = {str(table['fmu'])!r}: no such FMU file ({path})")
+        connect = table.get("connect", [])
+        if not isinstance(connect, list) or not all(isinstance(c, str) for c in connect):
+            raise ScenarioError(f'scenario {origin}: plant.connect must be a list of "OUT=IN" strings')
+        start = table.get("start", {})
+        if not isinstance(start, dict):
+            raise ScenarioError(f"scenario {origin}: plant.start must be a table of FMU variable = value")
+        return cls(path=path, connect=tuple(connect), start=dict(start))
+
+
+def external_plant_path(name_or_path: str | Path) -> Path | None:
+    """The plant FMU a scenario file names (``[plant] fmu``), None for a shipped model."""
+    tree, origin = _read(name_or_path)
+    table = tree.get("plant", {})
+    if not isinstance(table, dict) or "fmu" not in table:
+        return None
+    return ExternalPlant.from_table(table, origin, _base_dir(name_or_path)).path
+
+
+def _base_dir(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
+    return path.resolve().parent if path.is_file() else Path.cwd()
 
 
 def shipped_names(package: str) -> list[str]:
@@ -83,6 +172,12 @@ def _read(name_or_path: str | Path) -> tuple[dict, str]:
         return tomllib.loads(text), origin
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario {origin}: invalid TOML: {exc}") from None
+
+
+def scenario_name(name_or_path: str | Path) -> str:
+    """A scenario's name: its ``name`` value, else the file's stem (output files are named by it)."""
+    tree, _ = _read(name_or_path)
+    return str(tree.get("name", Path(str(name_or_path)).stem))
 
 
 def available_modes(name_or_path: str | Path) -> list[str]:
@@ -168,17 +263,21 @@ class Scenario:
     controller : dict
         The controller spec table (form, n, phi / phi_n).
     stop_time, delta : float
+    external : ExternalPlant or None
+        The plant FMU the scenario names instead of a shipped model (``plant`` is then None
+        and ``x0`` empty: the FMU's start values hold the initial state).
     """
 
     name: str
     mode: str
     data: dict
-    plant: PlantModel
+    plant: PlantModel | None
     x0: tuple[float, ...]
     params: ControllerParams
     controller: dict
     stop_time: float
     delta: float
+    external: ExternalPlant | None = None
 
     @property
     def form(self) -> str:
@@ -203,7 +302,7 @@ class Scenario:
         from .synthesis import load_law_module
 
         law = law_from_module(load_law_module(self.controller_spec(), verbose=verbose), self.params)
-        if law.n != self.plant.n:
+        if self.plant is not None and law.n != self.plant.n:
             raise ParameterError("controller.n", law.n, f"must equal the plant order {self.plant.n}")
         return law
 
@@ -225,7 +324,7 @@ def load_controller_file(path: str | Path, *, check_conditions: bool = True):
         raise ScenarioError(f"controller file {origin}: missing table [controller]")
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
-    if isinstance(tree.get("plant"), dict):
+    if isinstance(tree.get("plant"), dict) and "fmu" not in tree["plant"]:
         plant = get_plant(str(tree["plant"].get("model")), tree["plant"].get("params", {}))
         cparams.setdefault("b_lower", plant.b_lower)
         cparams.setdefault("b_sign", plant.b_sign)
@@ -269,19 +368,33 @@ def load_scenario(
         if not isinstance(tree.get(key), dict):
             raise ScenarioError(f"scenario {origin}: missing table [{key}]")
     plant_tab = tree["plant"]
-    plant = get_plant(str(plant_tab.get("model")), plant_tab.get("params", {}))
-    x0 = plant_tab.get("x0", list(plant.x0_default))
-    if not isinstance(x0, list) or len(x0) != plant.n:
-        raise ParameterError("plant.x0", x0, f"must be a list of n = {plant.n} numbers")
-    x0 = tuple(check_finite(f"plant.x0[{i}]", v) for i, v in enumerate(x0, start=1))
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
-    cparams.setdefault("b_lower", plant.b_lower)
-    cparams.setdefault("b_sign", plant.b_sign)
+    external = None
+    if "fmu" in plant_tab:
+        if "model" in plant_tab:
+            raise ScenarioError(f"scenario {origin}: [plant] names both a model and an fmu; give one")
+        external = ExternalPlant.from_table(plant_tab, origin, _base_dir(name_or_path))
+        plant, x0 = None, ()
+        for key, what in (("b_lower", "a lower bound of |b(t)|"), ("b_sign", "the sign of b(t), 1 or -1")):
+            if key not in cparams:
+                raise ScenarioError(
+                    f"scenario {origin}: [controller.params] needs {key} ({what} of the plant FMU, which the "
+                    "theorem relies on; there is no shipped model to take it from)"
+                )
+    else:
+        plant = get_plant(str(plant_tab.get("model")), plant_tab.get("params", {}))
+        x0 = plant_tab.get("x0", list(plant.x0_default))
+        if not isinstance(x0, list) or len(x0) != plant.n:
+            raise ParameterError("plant.x0", x0, f"must be a list of n = {plant.n} numbers")
+        x0 = tuple(check_finite(f"plant.x0[{i}]", v) for i, v in enumerate(x0, start=1))
+        cparams.setdefault("b_lower", plant.b_lower)
+        cparams.setdefault("b_sign", plant.b_sign)
     params = ControllerParams.from_mapping(cparams, check_conditions=check_conditions)
     sim = tree["simulation"]
-    stop_time = check_finite("simulation.stop_time", sim.get("stop_time", 2 * params.T))
-    delta = check_finite("simulation.delta", sim.get("delta", 1e-9))
+    stop_default = DEFAULTS["simulation.stop_time"]
+    stop_time = check_finite("simulation.stop_time", sim.get("stop_time", stop_default or 2 * params.T))
+    delta = check_finite("simulation.delta", sim.get("delta", DEFAULTS["simulation.delta"]))
     if not 1e-12 <= delta < 1:
         raise ParameterError(
             "simulation.delta",
@@ -303,4 +416,5 @@ def load_scenario(
         controller=ctrl,
         stop_time=stop_time,
         delta=delta,
+        external=external,
     )
