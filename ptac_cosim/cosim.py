@@ -397,12 +397,15 @@ class Result:
         return int(idx[-1]) if idx.size else 0
 
     def to_csv(self, path: str | Path) -> Path:
+        """Write the trajectory as CSV (its folder created if missing); returns the path."""
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         return self.cosim.to_csv(path)
 
     def plot(self, path: str | Path) -> Path:
         from .plotting import plot_cosim
 
         scn = self.scenario
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         return plot_cosim(
             self.data,
             Path(path),

@@ -1,0 +1,322 @@
+"""What a new user meets first: the run's verdict and exit status, input refused before any
+FMU runs, the FMUs' warnings shown once (and a third-party warning never printed raw), a plant
+FMU of one's own described by a scenario, and the README's Python snippet in an empty folder.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from fmpy.util import read_csv
+
+from ptac_cosim.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_error_line(code: int, err: str, *parts: str) -> str:
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ptac-cosim: error: "), err
+    for part in parts:
+        assert part in lines[0], (part, lines[0])
+    return lines[0]
+
+
+# ---------------------------------------------------------------------------- verdict and exit status
+def test_failing_fixed_step_run_exits_1_with_verdict_and_guard_warning(capsys, fmu_dir, tmp_path):
+    code, out, err = run_cli(
+        capsys, "run", "wing-rock", "--schedule", "fixed", "--h", "0.1",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code == 1, out + err
+    verdict = [line for line in out.splitlines() if line.startswith("verdict:")]
+    assert len(verdict) == 1 and verdict[0].startswith("verdict: NOT met"), out
+    assert "> x_tol = 1e-09" in verdict[0] and "max|u| 36.6" in verdict[0], verdict[0]
+    # the guard's warning, logged by the controller FMU, is printed once by the CLI, with its FMU
+    guard = [line for line in err.splitlines() if "fixed-step guard" in line]
+    assert len(guard) == 1, err
+    assert guard[0].startswith("ptac-cosim: controller FMU (WingRockController.fmu) warning: fixed-step guard: at t = ")
+    # the checkpoints the fixed grid jumps over are not printed as if reached
+    labels = ("0.9T", "0.99T", "T(1-1e-3)", "T(1-1e-6)", "T(1-δ)")
+    rows = {line.split()[0]: line for line in out.splitlines() if line.strip().split(" ")[0] in labels}
+    for label in labels:
+        assert "not reached" in rows[label], rows
+    assert (tmp_path / "wing-rock_cosim.csv").is_file()
+
+
+def test_met_run_exits_0_with_verdict(capsys, fmu_dir, tmp_path):
+    code, out, err = run_cli(capsys, "run", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path))
+    assert code == 0, out + err
+    verdict = out.strip().splitlines()[-1]
+    assert verdict.startswith("verdict: met — ‖x‖∞ at T(1 − δ) = "), verdict
+    assert "≤ x_tol = 1e-09" in verdict and "0.0% ≤ 10%" in verdict
+    assert "settings: schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 ([cosim])" in out
+    # one line per signal that says what being outside the band means
+    assert re.search(r"theta_hat_1 +\d+ of \d+ samples outside the band, off by up to .*held over each step", out)
+    assert "decays faster near T than the continuous one" in out
+    assert "warning" not in err
+
+
+def test_api_result_has_the_verdict(fmu_dir):
+    from ptac_cosim import cosim
+
+    r = cosim.run("wing-rock", schedule="fixed", h=0.1, fmu_dir=fmu_dir)
+    v = r.verdict()
+    assert r.ok and not v.met
+    assert [c[0] for c in v.checks] == ["property"]
+    assert any("fixed-step guard" in m for m in r.fmu_messages())
+
+
+# ---------------------------------------------------------------------------- refused before any FMU runs
+def test_condition_violation_is_one_line_exit_2_nothing_written(capsys, fmu_dir, tmp_path):
+    out_dir = tmp_path / "out"
+    code, out, err = run_cli(
+        capsys, "run", "wing-rock", "--set", "k=[0.5,3]", "--fmu-dir", str(fmu_dir), "--out", str(out_dir)
+    )
+    line = one_error_line(code, err, "k[1] = 0.5")
+    assert line.endswith("Theorem condition k_1 > 2 violated"), line
+    assert out == "" and not out_dir.exists()
+
+
+def test_dimension_mismatch_is_one_line_exit_2_nothing_written(capsys, fmu_dir, tmp_path):
+    out_dir = tmp_path / "out"
+    code, out, err = run_cli(
+        capsys, "run", "wing-rock", "--plant", str(fmu_dir / "Benchmark.fmu"),
+        "--fmu-dir", str(fmu_dir), "--out", str(out_dir),
+    )  # fmt: skip
+    one_error_line(code, err, "Benchmark.fmu has 3 outputs (x1, x2, x3)", "n = 2", "x3")
+    assert out == "" and not out_dir.exists()
+
+
+def test_record_list_does_not_take_the_scenario(capsys, fmu_dir, tmp_path):
+    code, out, err = run_cli(
+        capsys, "run", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path), "--no-reference", "--record", "x1", "u",
+        "wing-rock",
+    )  # fmt: skip
+    assert code == 0, out + err
+    assert set(read_csv(str(tmp_path / "wing-rock_cosim.csv")).dtype.names) == {"time", "x1", "x2", "u", "h"}
+
+
+# ---------------------------------------------------------------------------- warnings inside an FMU
+CAPTURE = """
+import sys
+from ptac_cosim.fmi import FmuInstance
+
+inst = FmuInstance(sys.argv[1], "plant")
+inst.initialize(0.0, 1.0, {"x0[1]": 1.0, "x0[2]": 1.0})
+inst.set({"u": 1e300})  # so stiff that DOP853's step size underflows
+try:
+    inst.do_step(0.0, 0.01)
+except Exception as exc:  # fmpy's FMICallException: the step is refused (Discard)
+    print("refused:", type(exc).__name__)
+for rec in inst.log:
+    print("LOG", rec.status, rec.message)
+inst.free()
+"""
+
+
+def test_third_party_warning_inside_an_fmu_goes_to_its_log_not_stderr(fmu_dir):
+    proc = subprocess.run(
+        [sys.executable, "-W", "default", "-c", CAPTURE, str(fmu_dir / "WingRock.fmu")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "UserWarning" not in proc.stderr and "dop853" not in proc.stderr, proc.stderr
+    assert "LOG 1 UserWarning: dop853: step size becomes too small" in proc.stdout, proc.stdout
+    assert "refused:" in proc.stdout
+
+
+# ---------------------------------------------------------------------------- a plant of one's own
+#: A user's third-order plant (q1' = q2, q2' = q3, q3' = force - 2 q1), initial state q0[1..3].
+USER_PLANT = """
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+
+
+class UserTriplePlant(Fmi2Slave):
+    author = "a user"
+    description = "a chain of three integrators with a position feedback, the user's own names"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.force = 0.0
+        self.q = [0.0, 0.0, 0.0]
+        self.q0 = [0.0, 0.0, 0.0]
+        cont = Fmi2Variability.continuous
+        self.register_variable(Real("force", causality=Fmi2Causality.input, variability=cont))
+        for i in range(3):
+            self.register_variable(
+                Real(
+                    f"q0[{i + 1}]",
+                    causality=Fmi2Causality.parameter,
+                    variability=Fmi2Variability.fixed,
+                    getter=lambda i=i: self.q0[i],
+                    setter=lambda v, i=i: self._set_q0(i, v),
+                )
+            )
+            self.register_variable(
+                Real(
+                    f"q{i + 1}",
+                    causality=Fmi2Causality.output,
+                    variability=cont,
+                    initial=Fmi2Initial.exact,
+                    getter=lambda i=i: self.q[i],
+                )
+            )
+
+    def _set_q0(self, i, v):
+        self.q0[i] = float(v)
+        self.q[i] = float(v)
+
+    def _f(self, q):
+        return [q[1], q[2], self.force - 2.0 * q[0]]
+
+    def do_step(self, current_time, step_size):
+        n = max(1, math.ceil(step_size / 1e-4))
+        h = step_size / n
+        q = list(self.q)
+        for _ in range(n):
+            k1 = self._f(q)
+            k2 = self._f([a + 0.5 * h * b for a, b in zip(q, k1)])
+            k3 = self._f([a + 0.5 * h * b for a, b in zip(q, k2)])
+            k4 = self._f([a + h * b for a, b in zip(q, k3)])
+            q = [a + h / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(q, k1, k2, k3, k4)]
+        self.q = q
+        return all(math.isfinite(v) for v in q)
+"""
+
+USER_SCENARIO = """
+name = "triple"
+description = "a user's third-order plant FMU, no shipped model"
+
+[plant]
+fmu = "{fmu}"
+connect = ["q1=x1", "q2=x2", "q3=x3", "u=force"]
+
+[controller]
+form = "normal"
+n = 3
+phi_n = ["x1"]
+
+[controller.params]
+mode = "prescribed"
+T = 1.0
+k = [4.0, 3.0, 3.0]
+Gamma = [1.0]
+gamma_delta = 0.01
+gamma_rho = 0.01
+eps0 = 0.1
+eps_decay = 0.0
+theta_hat0 = [0.0]
+delta_hat0 = 0.0
+rho_hat0 = 1.0
+{b_lower}b_sign = 1
+
+[simulation]
+stop_time = 1.2
+delta = 1e-6
+
+[cosim]
+schedule = "tau"
+dtau = 0.1
+h_max = 0.005
+
+[validation]
+x_tol = 1e-4
+"""
+
+
+@pytest.fixture(scope="module")
+def user_plant(tmp_path_factory) -> Path:
+    """The user's plant FMU, built once."""
+    from pythonfmu.builder import FmuBuilder
+
+    src = tmp_path_factory.mktemp("user_src")
+    script = src / "user_triple_plant.py"
+    script.write_text(textwrap.dedent(USER_PLANT).lstrip())
+    out = tmp_path_factory.mktemp("user_fmus")
+    return Path(FmuBuilder.build_FMU(script, dest=out))
+
+
+def write_scenario(folder: Path, fmu: Path, *, b_lower: bool = True) -> Path:
+    path = folder / "triple.toml"
+    text = USER_SCENARIO.replace("{fmu}", str(fmu)).replace("{b_lower}", "b_lower = 1.0\n" if b_lower else "")
+    path.write_text(text)
+    return path
+
+
+def test_user_plant_fmu_from_a_scenario_with_set_initial_state(capsys, user_plant, fmu_dir, tmp_path):
+    scenario = write_scenario(tmp_path, user_plant)
+    code, out, err = run_cli(
+        capsys, "run", str(scenario), "--set", "q0=[0.3,-0.2,0.1]", "--fmu-dir", str(fmu_dir),
+        "--out", str(tmp_path / "out"),
+    )  # fmt: skip
+    assert "Traceback" not in out + err
+    data = read_csv(str(tmp_path / "out" / "triple_cosim.csv"))
+    assert (data["x1"][0], data["x2"][0], data["x3"][0]) == (0.3, -0.2, 0.1)
+    assert "status finished" in out and "no reference comparison" in out
+    assert code == 0, out + err
+    assert out.strip().splitlines()[-1].startswith("verdict: met"), out
+    # an unknown FMU variable is refused by name, with the FMU's own names
+    code, out, err = run_cli(
+        capsys, "run", str(scenario), "--set", "plant.nope=1", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)
+    )
+    one_error_line(code, err, "plant.nope", "q0[1], q0[2], q0[3]")
+    code, out, err = run_cli(
+        capsys, "run", str(scenario), "--set", "q0=[1,2]", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)
+    )
+    one_error_line(code, err, "q0 = [1, 2]", "3 numbers")
+
+
+def test_user_plant_scenario_without_b_lower(capsys, user_plant, fmu_dir, tmp_path):
+    scenario = write_scenario(tmp_path, user_plant, b_lower=False)
+    code, out, err = run_cli(capsys, "run", str(scenario), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "o"))
+    one_error_line(code, err, "needs b_lower", "plant FMU")
+    assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------------------- the README
+def readme_python_snippet() -> str:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 1, blocks
+    return blocks[0]
+
+
+def test_readme_snippet_runs_in_an_empty_folder(tmp_path):
+    work = tmp_path / "empty"
+    work.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-c", readme_python_snippet()], capture_output=True, text=True, cwd=work, timeout=600
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "verdict: met" in proc.stdout
+    assert (work / "out" / "wing-rock.csv").is_file() and (work / "out" / "wing-rock.png").is_file()
+    assert (work / "build" / "fmus" / "WingRockController.fmu").is_file()
+
+
+def test_readme_links_stay_inside_the_repository():
+    text = (ROOT / "README.md").read_text()
+    targets = re.findall(r"\]\(([^)\s]+)", text)
+    assert targets, "no links found"
+    for target in targets:
+        assert "://" not in target and not target.startswith(".."), target
+        assert (ROOT / target.split("#", 1)[0]).exists(), target
+    assert "issue" not in text.lower()
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
