@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import time
 from pathlib import Path
 
 from . import __version__, campaign_cli
@@ -277,30 +278,65 @@ def _cmd_reference(args) -> int:
     horizon = max(s.stop_time for s in scns)
     scns = [_load(args, m, [("simulation.stop_time", horizon)]) for m in modes]
     runs = []
-    for scn in scns:
+    start = time.perf_counter()
+    for i, scn in enumerate(scns, start=1):
+        print(
+            f"[{i}/{len(scns)}] mode {scn.mode}: simulating to {scn.stop_time:g} s "
+            f"({time.perf_counter() - start:.0f} s so far) ...",
+            file=sys.stderr,
+            flush=True,
+        )
         result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
         csv = args.out / f"{scn.name}_{scn.mode}_reference.csv"
         write_csv(csv, result.data)
         print(result.summary())
         print(f"wrote {csv}")
         runs.append((scn.mode, result))
+    print(f"[done] {len(scns)} modes in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+    from .plotting import SIGNAL_LABELS
+
     png = plot_modes(
         [(m, r.data) for m, r in runs],
         args.out / f"{base.name}_modes_reference.png",
         title=f"{base.name}: the convergence modes (reference)",
+        T=base.params.T,
+        labels=SIGNAL_LABELS.get(base.plant.name) if base.plant is not None else None,
     )
     print(f"wrote {png}\n")
     times = [t for t in COMPARISON_TIMES if t <= horizon]
-    print("‖x(t)‖ by mode:")
+    print("‖x(t)‖₂ by mode:")
     print(f"  {'mode':<18}" + "".join(f"t = {t:<10g}" for t in times))
     for mode, result in runs:
         print(f"  {mode:<18}" + "".join(f"{result.norm_at(t):<14.4e}" for t in times))
     print("paper's ordering (prescribed < super-exponential < exponential < asymptotic):")
     for t in times:
-        norms = [r.norm_at(t) for _, r in runs]
-        holds = all(a <= b for a, b in zip(norms, norms[1:], strict=False))
-        print(f"  t = {t:g} s: {'holds' if holds else 'does not hold'}")
+        print(f"  t = {t:g} s: {_ordering(runs, t, base.params.T)}")
     return 0
+
+
+def _ordering(runs: list, t: float, T: float) -> str:
+    """Whether ‖x(t)‖ follows the paper's ordering of the modes at t, and why not where it does not."""
+    import numpy as np
+
+    norms = [(mode, r.norm_at(t)) for mode, r in runs]
+    broken = [(a, b) for a, b in zip(norms, norms[1:], strict=False) if a[1] > b[1]]
+    if not broken:
+        return "holds"
+    reasons = []
+    for (ma, na), (mb, nb) in broken:
+        if ma == "prescribed" and t >= T:
+            why = (
+                "after T the prescribed-time law is off (u = 0) and x stays at its residual, while the "
+                f"{mb} law keeps driving x down"
+            )
+        else:
+            mus = {m: float(np.interp(t, r.data["time"], r.data["mu"])) for m, r in runs if m in (ma, mb)}
+            why = (
+                f"the gains differ early: mu(t) = {mus[ma]:.3g} ({ma}) against {mus[mb]:.3g} ({mb}); the paper's "
+                "ordering is about the rate as t grows, not every instant"
+            )
+        reasons.append(f"{ma} {na:.3g} > {mb} {nb:.3g}: {why}")
+    return "does not hold — " + "; ".join(reasons)
 
 
 def _plain(message: str) -> str:

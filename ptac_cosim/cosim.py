@@ -402,15 +402,22 @@ class Result:
         return self.cosim.to_csv(path)
 
     def plot(self, path: str | Path) -> Path:
+        """The figure of the run (with the reference under it once :meth:`reference` ran)."""
         from .plotting import plot_cosim
 
         scn = self.scenario
         Path(path).parent.mkdir(parents=True, exist_ok=True)
+        from .plotting import SIGNAL_LABELS
+
+        plant = scn.plant.name if scn.plant is not None else None
         return plot_cosim(
             self.data,
             Path(path),
-            title=f"{scn.name}: co-simulation, mode {scn.mode}, {self.cosim.schedule}",
+            title=f"{scn.name}: co-simulation, mode {scn.mode}, {self.cosim.schedule}"
+            + (" — grey: the monolithic reference" if self._reference is not None else ""),
             T=scn.params.T if scn.is_prescribed else None,
+            reference=self._reference.data if self._reference is not None else None,
+            labels=SIGNAL_LABELS.get(plant) if self.own_plant else None,
         )
 
     def reference(self) -> ReferenceResult:

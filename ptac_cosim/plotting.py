@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_result", "plot_modes", "plot_cosim", "plot_compare"]
+__all__ = ["plot_result", "plot_modes", "plot_cosim", "plot_compare", "SIGNAL_LABELS", "signal_label"]
 
 
 def _plt():
@@ -65,31 +65,50 @@ def plot_result(data: np.ndarray, path: Path, *, title: str, T: float | None = N
     return path
 
 
-def plot_modes(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: str) -> Path:
-    """The modes on shared axes (paper Figs. 6–9): x1, x2, u, ‖x‖ (log), estimates."""
+def plot_modes(
+    runs: Sequence[tuple[str, np.ndarray]],
+    path: Path,
+    *,
+    title: str,
+    T: float | None = None,
+    labels: dict | None = None,
+) -> Path:
+    """The modes on shared axes (paper Figs. 6–9), one quantity per axis.
+
+    Row 1, on [0, 2T] where the prescribed-time mode acts: each state, u and ‖x‖∞ (log), T
+    marked. Row 2, the same window: each estimate on its own axis. Row 3, the long run over
+    the whole horizon: ‖x‖∞ (log).
+    """
     plt = _plt()
     first = runs[0][1]
-    states = _names(first, ("x",))
+    states = _state_names(first)
     estimates = _names(first, ("theta_hat", "delta_hat", "rho_hat"))
-    panels = [*states, "u", "norm", *estimates]
-    cols = 3
-    rows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(14, 3.4 * rows), constrained_layout=True, sharex=True)
-    for ax, panel in zip(axes.flat, panels, strict=False):
-        for label, data in runs:
-            t = data["time"]
+    horizon = max(float(d["time"][-1]) for _, d in runs if len(d))
+    window = min(2 * T, horizon) if T is not None else horizon
+    rows = [([*states, "u", "norm"], window), (estimates, window), (["norm"], horizon)]
+    rows = [(panels, end) for panels, end in rows if panels]
+    fig = plt.figure(figsize=(15, 3.2 * len(rows)), constrained_layout=True)
+    subfigs = np.atleast_1d(fig.subfigures(len(rows), 1))
+    for r, (sub, (panels, end)) in enumerate(zip(subfigs, rows, strict=True)):
+        axes = np.atleast_1d(sub.subplots(1, len(panels)))
+        sub.suptitle(f"t in [0, {end:g}] s" + (" (the whole run)" if r == len(rows) - 1 and end > window else ""))
+        for ax, panel in zip(axes, panels, strict=True):
+            for label, data in runs:
+                keep = data["time"] <= end
+                t = data["time"][keep]
+                if panel == "norm":
+                    ax.semilogy(t, np.maximum(_norm_inf(data, states)[keep], 1e-300), label=label)
+                else:
+                    ax.plot(t, data[panel][keep], label=label)
             if panel == "norm":
-                norm = np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1)
-                ax.semilogy(t, np.maximum(norm, 1e-300), label=label)
+                ax.set(title="‖x(t)‖∞ (log)", ylabel="‖x‖∞ = max_i |x_i|")
             else:
-                ax.plot(t, data[panel], label=label)
-        ax.set(title="‖x(t)‖ (log)" if panel == "norm" else panel)
-        ax.grid(alpha=0.3)
-    for ax in axes.flat[len(panels) :]:
-        ax.set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    axes.flat[0].legend()
+                ax.set(title=panel, ylabel=signal_label(panel, labels))
+            ax.set(xlabel="t [s]", xlim=(0, end))
+            _mark_T_labelled(ax, T if T is not None and T <= end else None)
+            ax.grid(alpha=0.3)
+        if r == 0:
+            axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -139,50 +158,128 @@ def plot_compare(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: s
     return Path(path)
 
 
-def plot_cosim(data: np.ndarray, path: Path, *, title: str, T: float | None = None) -> Path:
-    """A co-simulation: states, u, estimates, ‖x‖ and the step size h (log axes); for the
-    prescribed-time mode also ‖x‖ and h against the time to go T − t (log–log)."""
+#: Axis labels of the plants' signals (their physical meaning and unit), by plant name; a
+#: signal not listed is labelled by its name. ``core`` holds the models; their labels live here.
+SIGNAL_LABELS: dict[str, dict[str, str]] = {
+    "wing-rock": {
+        "x1": "x1: roll angle φ [rad]",
+        "x2": "x2: roll rate p [rad/s]",
+        "u": "u: aileron input C_δA [–]",
+    },
+    "benchmark": {"x1": "x1 [–]", "x2": "x2 [–]", "x3": "x3 [–]", "u": "u [–]"},
+}
+#: The estimates' labels.
+ESTIMATE_LABELS = {"delta_hat": "δ̂ (disturbance bound estimate)", "rho_hat": "ρ̂ (estimate of 1/b)"}
+
+
+def signal_label(name: str, labels: dict | None = None) -> str:
+    """The axis label of a signal: the plant's table, the estimates' names, else the name."""
+    if labels and name in labels:
+        return labels[name]
+    if name in ESTIMATE_LABELS:
+        return ESTIMATE_LABELS[name]
+    if name.startswith("theta_hat_"):
+        return f"θ̂{name.rsplit('_', 1)[1]} (parameter estimate)"
+    return name
+
+
+def _mark_T_labelled(ax, T: float | None) -> None:
+    if T is None:
+        return
+    ax.axvline(T, color="0.35", lw=0.9, ls="--")
+    ax.annotate(
+        f"T = {T:g} s", xy=(T, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
+        textcoords="offset points", fontsize=8, color="0.25",
+    )  # fmt: skip
+
+
+def _norm_inf(data: np.ndarray, states: list[str]) -> np.ndarray:
+    return np.max(np.abs(np.column_stack([data[n] for n in states])), axis=1)
+
+
+def _spans_decades(y: np.ndarray) -> bool:
+    """Positive values whose range covers more than two decades (then a log axis reads better)."""
+    y = y[np.isfinite(y)]
+    if not y.size or np.any(y <= 0):
+        return False
+    return bool(np.max(y) / np.min(y) > 100.0)
+
+
+def _state_names(data: np.ndarray) -> list[str]:
+    return [n for n in data.dtype.names if n.startswith("x") and n[1:].isdigit()]
+
+
+def plot_cosim(
+    data: np.ndarray,
+    path: Path,
+    *,
+    title: str,
+    T: float | None = None,
+    reference: np.ndarray | None = None,
+    labels: dict | None = None,
+) -> Path:
+    """A co-simulation, one quantity per axis.
+
+    Row 1: each state and u (drawn as held: steps-post), the monolithic ``reference`` (when
+    given) in grey under them. Row 2: ‖x‖∞ (log, with the reference's), the step size h (log)
+    and, for the prescribed-time mode, ‖x‖∞ and h against the time to go T − t (log–log).
+    Row 3: each estimate on its own axis (log where it spans decades). T is marked and
+    labelled; ``labels`` gives the signals' axis labels (see :data:`SIGNAL_LABELS`).
+    """
     plt = _plt()
     t = data["time"]
-    states = [n for n in data.dtype.names if n.startswith("x") and n[1:].isdigit()]
+    states = _state_names(data)
     estimates = _names(data, ("theta_hat", "delta_hat", "rho_hat"))
-    norm = np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1)
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
-    ax = axes[0, 0]
-    for name in states:
-        ax.plot(t, data[name], ".-", ms=2, label=name)
-    ax.set(xlabel="t [s]", title="states")
-    ax.legend()
-    ax = axes[0, 1]
-    ax.plot(t, data["u"], ".-", ms=2, color="C3")
-    ax.set(xlabel="t [s]", title="control input u (held over each step)")
-    ax = axes[0, 2]
-    for name in estimates:
-        ax.plot(t, data[name], label=name)
-    ax.set(xlabel="t [s]", title="estimates" if estimates else "estimates (not recorded)")
+    norm = _norm_inf(data, states)
+    ref = reference if reference is not None and len(reference) else None
+    ref_style = dict(color="0.6", lw=2.2, alpha=0.8, label="reference (monolithic)")
+    rows = [[*states, "u"], ["norm", "h", *(["approach"] if T is not None else [])]]
     if estimates:
-        ax.legend()
-    ax = axes[1, 0]
-    ax.semilogy(t, np.maximum(norm, 1e-300), ".-", ms=2)
-    ax.set(xlabel="t [s]", title="‖x(t)‖ (log)")
-    ax = axes[1, 1]
-    h = data["h"]
-    ax.semilogy(t[h > 0], h[h > 0], ".", ms=3)
-    ax.set(xlabel="t [s]", title=f"step size h ({int(np.count_nonzero(h > 0))} steps)")
-    ax = axes[1, 2]
-    if T is not None:
-        before = t < T
-        ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖")
-        ax.loglog(T - t[before & (h > 0)], h[before & (h > 0)], ".", ms=3, label="h")
-        ax.invert_xaxis()
-        ax.set(xlabel="T − t [s]", title="approaching T (log–log)")
-        ax.legend()
-    else:
-        ax.set_visible(False)
-    for a in axes.flat[:5]:
-        _mark_T(a, T)
-    for a in axes.flat:
-        a.grid(alpha=0.3)
+        rows.append(estimates)
+    fig = plt.figure(figsize=(15, 3.3 * len(rows)), constrained_layout=True)
+    subfigs = np.atleast_1d(fig.subfigures(len(rows), 1))
+    for sub, row in zip(subfigs, rows, strict=True):
+        axes = np.atleast_1d(sub.subplots(1, len(row)))
+        for ax, panel in zip(axes, row, strict=True):
+            if panel == "norm":
+                if ref is not None:
+                    ax.semilogy(ref["time"], np.maximum(_norm_inf(ref, states), 1e-300), **ref_style)
+                ax.semilogy(t, np.maximum(norm, 1e-300), ".-", ms=2, color="C0", label="co-simulation")
+                ax.set(xlabel="t [s]", ylabel="‖x‖∞ = max_i |x_i|", title="‖x(t)‖∞ (log)")
+                ax.legend(fontsize=8)
+                _mark_T_labelled(ax, T)
+            elif panel == "h":
+                h = data["h"]
+                ax.semilogy(t[h > 0], h[h > 0], ".", ms=3, color="C2")
+                ax.set(
+                    xlabel="t [s]", ylabel="h [s]", title=f"communication step h ({int(np.count_nonzero(h > 0))} steps)"
+                )
+                _mark_T_labelled(ax, T)
+            elif panel == "approach":
+                h = data["h"]
+                before = t < T
+                ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖∞")
+                ax.loglog(T - t[before & (h > 0)], h[before & (h > 0)], ".", ms=3, label="h [s]")
+                ax.invert_xaxis()
+                ax.set(xlabel="time to go T − t [s]", title="approaching T (log–log)")
+                ax.legend(fontsize=8)
+            else:
+                y = data[panel]
+                if ref is not None and panel in ref.dtype.names:
+                    ax.plot(ref["time"], ref[panel], **ref_style)
+                if panel == "u":
+                    ax.step(t, y, where="post", color="C3", lw=1.0, label="co-simulation (held)")
+                    ax.set(title="control input u (held over each step)")
+                else:
+                    ax.plot(t, y, ".-", ms=2, color="C0" if panel in states else "C1", label="co-simulation")
+                    ax.set(title=panel if panel in states else f"estimate {panel}")
+                if panel in estimates and _spans_decades(y):
+                    ax.set_yscale("log")
+                ax.set(xlabel="t [s]", ylabel=signal_label(panel, labels))
+                if ref is not None or panel == "u":
+                    ax.legend(fontsize=8)
+                _mark_T_labelled(ax, T)
+            ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)

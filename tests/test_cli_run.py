@@ -154,7 +154,8 @@ def test_run_plant_not_an_fmu(capsys, fmu_dir, tmp_path):
 
 def test_run_record_names_collide_after_prefix_strip(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
-        capsys, "run", "wing-rock", "--record", "controller.u", "u", "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+        capsys, "run", "wing-rock", "--record", "controller.u", "u", "--no-reference",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code in (0, 2) and "Traceback" not in out + err
     if code == 2:
@@ -164,7 +165,8 @@ def test_run_record_names_collide_after_prefix_strip(capsys, fmu_dir, tmp_path):
 @pytest.mark.parametrize("record", [["u"], ["plant.x1", "u"]], ids=["u", "plant.x1+u"])
 def test_run_record_without_states(capsys, fmu_dir, tmp_path, record):
     code, out, err = run_cli(
-        capsys, "run", "wing-rock", "--record", *record, "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+        capsys, "run", "wing-rock", "--record", *record, "--no-reference",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code in (0, 2) and "Traceback" not in out + err
     if code == 0:
@@ -174,7 +176,8 @@ def test_run_record_without_states(capsys, fmu_dir, tmp_path, record):
 @pytest.mark.filterwarnings("ignore:No artists with labels found")  # plotting.py: no estimates recorded
 def test_run_record_subset(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(
-        capsys, "run", "wing-rock", "--record", "x1", "x2", "u", "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+        capsys, "run", "wing-rock", "--record", "x1", "x2", "u", "--no-reference",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
     )  # fmt: skip
     assert code == 0, out + err
     from fmpy.util import read_csv

@@ -320,3 +320,54 @@ def test_readme_links_stay_inside_the_repository():
         assert (ROOT / target.split("#", 1)[0]).exists(), target
     assert "issue" not in text.lower()
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+
+
+# ---------------------------------------------------------------------------- while the run goes
+def test_step_far_over_the_hint_warns_once(capsys, fmu_dir, tmp_path):
+    code, out, err = run_cli(
+        capsys, "run", "wing-rock", "--schedule", "fixed", "--h", "0.2", "--no-reference",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code == 1
+    hints = [line for line in err.splitlines() if "recommended h_next" in line]
+    assert len(hints) == 1 and hints[0].startswith("ptac-cosim: warning: the master's step h = 0.2 at t = 0.2")
+
+
+def test_an_interrupted_run_keeps_its_trajectory(fmu_dir, tmp_path, monkeypatch):
+    from ptac_cosim import cosim, fmi
+
+    def interrupt(self, t):
+        self.steps += 1
+        if self.steps == 50:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cosim.Progress, "__call__", interrupt)
+    before = set(fmi._HANDLERS)
+    csv = tmp_path / "partial" / "run.csv"
+    with pytest.raises(KeyboardInterrupt):
+        cosim.run("wing-rock", fmu_dir=fmu_dir, progress=True, csv=csv)
+    assert set(fmi._HANDLERS) == before  # the instances were freed
+    data = read_csv(str(csv))
+    assert len(data) == 50 and data["time"][0] == 0.0 and data["time"][-1] > 0
+    assert {"x1", "x2", "u", "h_next", "h"} <= set(data.dtype.names)
+
+
+def test_mode_ordering_gives_the_reason_where_it_does_not_hold():
+    import numpy as np
+
+    from ptac_cosim.cli import _ordering
+
+    class Run:
+        def __init__(self, norm, mu):
+            self.data = np.array([(0.0, mu), (3.0, mu)], dtype=[("time", float), ("mu", float)])
+            self._norm = norm
+
+        def norm_at(self, t):
+            return self._norm
+
+    runs = [("prescribed", Run(1e-3, 2.0)), ("super-exponential", Run(1e-4, 2.7)), ("exponential", Run(1e-2, 1.0))]
+    text = _ordering(runs, 0.25, T=0.5)
+    assert text.startswith("does not hold — prescribed 0.001 > super-exponential 0.0001: the gains differ early")
+    assert "mu(t) = 2 (prescribed) against 2.7 (super-exponential)" in text
+    assert "after T the prescribed-time law is off" in _ordering(runs, 2.0, T=0.5)
+    assert _ordering([("prescribed", Run(1e-5, 2.0)), ("exponential", Run(1e-2, 1.0))], 0.25, T=0.5) == "holds"
