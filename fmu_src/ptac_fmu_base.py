@@ -23,9 +23,10 @@ the embedded interpreter: later instantiations call freed objects. So these FMUs
 * a garbled serialized FMU state, or one whose values do not have the types of the
   variables, is logged and leaves the state as it was;
 * a logged message has its ``%`` escaped (FMI loggers take a printf format string);
-* a Python warning raised inside :meth:`step` (e.g. scipy's ``UserWarning: dop853: step
-  size becomes too small``) is logged with status Warning (``<Category>: <message>``), never
-  printed on the importer's stderr.
+* a Python warning raised in doStep, getReal or exitInitializationMode (e.g. scipy's
+  ``UserWarning: dop853: step size becomes too small``) is logged with status Warning
+  (``<Category>: <message> (in <call>; logged once)``), each distinct one once per instance,
+  never printed on the importer's stderr.
 
 Subclasses implement the hooks :meth:`on_setup`, :meth:`on_exit_init`, :meth:`step`,
 :meth:`fmu_state` and :meth:`restore_fmu_state`.
@@ -35,6 +36,7 @@ This module is bundled into each FMU under a versioned name (``ptac_fmu_base_<ha
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import numbers
@@ -98,6 +100,7 @@ class SafeSlave(Fmi2Slave):
         self._in_init = False
         self._terminated = False
         self._refused = ""
+        self._warned: set[str] = set()  # the texts of the Python warnings logged (once each)
 
     @property
     def lifecycle(self) -> str:
@@ -138,14 +141,20 @@ class SafeSlave(Fmi2Slave):
         """Log a message with status Warning."""
         self.log(message, Fmi2Status.warning)
 
-    def _log_warnings(self, caught) -> None:
-        """Log each distinct warning caught during a call once, with status Warning."""
-        seen = set()
-        for w in caught:
-            text = f"{w.category.__name__}: {w.message}"
-            if text not in seen:
-                seen.add(text)
-                self.warning(text)
+    @contextlib.contextmanager
+    def _captured(self, where: str):
+        """Python warnings raised in the block go to the FMU log (status Warning), never to the
+        importer's stderr: each distinct one once per instance, with where it first arose."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                yield
+            finally:
+                for w in caught:
+                    text = f"{w.category.__name__}: {w.message}"
+                    if text not in self._warned:
+                        self._warned.add(text)
+                        self.warning(f"{text} (in {where}; logged once)")
 
     def settable(self, name: str) -> bool:
         """Whether a parameter of variability fixed may be set now; logs the refusal if not."""
@@ -214,7 +223,8 @@ class SafeSlave(Fmi2Slave):
         self._in_init = False
         self._initialized = True
         try:
-            self.on_exit_init()
+            with self._captured("exitInitializationMode"):
+                self.on_exit_init()
         except Exception as exc:  # noqa: BLE001 - the instance cannot run: refuse every doStep
             self.refuse(f"invalid parameter: exitInitializationMode failed: {_describe(exc)}")
 
@@ -232,12 +242,8 @@ class SafeSlave(Fmi2Slave):
             self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
             return False
         try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                try:
-                    return bool(self.step(current_time, step_size))
-                finally:
-                    self._log_warnings(caught)
+            with self._captured(f"doStep at t = {current_time!r}"):
+                return bool(self.step(current_time, step_size))
         except ArithmeticError as exc:  # an overflow in Python floats: what numpy would make inf
             span = f"[{current_time!r}, +{step_size!r}]"
             self.error(f"doStep refused: the step became non-finite over {span} ({_describe(exc)})")
@@ -301,7 +307,8 @@ class SafeSlave(Fmi2Slave):
                 self._failed(f"{call}({var.name} = {value!r})", exc)
 
     def get_real(self, vrs):
-        return self._get("getReal", vrs, Real)
+        with self._captured("getReal"):  # outputs may be computed on read (the controller's u)
+            return self._get("getReal", vrs, Real)
 
     def get_integer(self, vrs):
         return self._get("getInteger", vrs, Integer)

@@ -6,6 +6,7 @@ package import.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -188,9 +189,24 @@ def _mark_T_labelled(ax, T: float | None) -> None:
         return
     ax.axvline(T, color="0.35", lw=0.9, ls="--")
     ax.annotate(
-        f"T = {T:g} s", xy=(T, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
-        textcoords="offset points", fontsize=8, color="0.25",
+        f"T = {T:g} s", xy=(T, 1.0), xycoords=("data", "axes fraction"), xytext=(-3, -12),
+        textcoords="offset points", fontsize=8, color="0.25", ha="right",
     )  # fmt: skip
+
+
+def _log_limits(ax, *arrays: np.ndarray, axis: str = "y") -> None:
+    """Limits of a log axis: the data's positive range, at least a decade wide, no minor labels."""
+    from matplotlib.ticker import NullFormatter
+
+    values = np.concatenate([np.asarray(a, float).ravel() for a in arrays]) if arrays else np.zeros(0)
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size:
+        lo, hi = float(values.min()), float(values.max())
+        if hi / lo < 10:
+            mid = math.sqrt(lo * hi)
+            lo, hi = mid / 10**0.5, mid * 10**0.5
+        (ax.set_ylim if axis == "y" else ax.set_xlim)(lo / 1.5, hi * 1.5)
+    (ax.yaxis if axis == "y" else ax.xaxis).set_minor_formatter(NullFormatter())
 
 
 def _norm_inf(data: np.ndarray, states: list[str]) -> np.ndarray:
@@ -251,6 +267,7 @@ def plot_cosim(
             elif panel == "h":
                 h = data["h"]
                 ax.semilogy(t[h > 0], h[h > 0], ".", ms=3, color="C2")
+                _log_limits(ax, h[h > 0])
                 ax.set(
                     xlabel="t [s]", ylabel="h [s]", title=f"communication step h ({int(np.count_nonzero(h > 0))} steps)"
                 )
@@ -260,6 +277,8 @@ def plot_cosim(
                 before = t < T
                 ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖∞")
                 ax.loglog(T - t[before & (h > 0)], h[before & (h > 0)], ".", ms=3, label="h [s]")
+                _log_limits(ax, T - t[before], axis="x")
+                _log_limits(ax, norm[before], h[before & (h > 0)])
                 ax.invert_xaxis()
                 ax.set(xlabel="time to go T − t [s]", title="approaching T (log–log)")
                 ax.legend(fontsize=8)
@@ -275,6 +294,7 @@ def plot_cosim(
                     ax.set(title=panel if panel in states else f"estimate {panel}")
                 if panel in estimates and _spans_decades(y):
                     ax.set_yscale("log")
+                    _log_limits(ax, y)
                 ax.set(xlabel="t [s]", ylabel=signal_label(panel, labels))
                 if ref is not None or panel == "u":
                     ax.legend(fontsize=8)

@@ -371,3 +371,58 @@ def test_mode_ordering_gives_the_reason_where_it_does_not_hold():
     assert "mu(t) = 2 (prescribed) against 2.7 (super-exponential)" in text
     assert "after T the prescribed-time law is off" in _ordering(runs, 2.0, T=0.5)
     assert _ordering([("prescribed", Run(1e-5, 2.0)), ("exponential", Run(1e-2, 1.0))], 0.25, T=0.5) == "holds"
+
+
+# ---------------------------------------------------------------------------- figures
+def _drawn_figure(monkeypatch, draw):
+    """Run ``draw()`` and return the matplotlib figure it saved."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    saved = []
+    original = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (saved.append(self), original(self, *a, **k))[1])
+    draw()
+    assert len(saved) == 1
+    return saved[0]
+
+
+def test_cosim_figure_labels_steps_reference_and_estimate_axes(monkeypatch, fmu_dir, tmp_path):
+    from ptac_cosim import cosim
+
+    r = cosim.run("wing-rock", fmu_dir=fmu_dir)
+    r.reference()
+    fig = _drawn_figure(monkeypatch, lambda: r.plot(tmp_path / "f.png"))
+    axes = {ax.get_ylabel(): ax for ax in fig.get_axes()}
+    assert {"x1: roll angle φ [rad]", "x2: roll rate p [rad/s]", "u: aileron input C_δA [–]", "h [s]"} <= set(axes)
+    u_ax = axes["u: aileron input C_δA [–]"]
+    assert any(line.get_drawstyle() == "steps-post" for line in u_ax.get_lines())  # u is drawn held
+    for ax in (axes["x1: roll angle φ [rad]"], u_ax):
+        assert "reference (monolithic)" in [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any(t.get_text() == "T = 0.5 s" for t in ax.texts)  # T marked and labelled
+    estimates = [ax for label, ax in axes.items() if "estimate" in label]
+    assert len(estimates) == 4  # theta_hat_1, theta_hat_2, delta_hat, rho_hat: one axis each
+    assert any("‖x‖∞" in label for label in axes)  # the norm is named
+
+
+def test_modes_figure_window_and_long_run(monkeypatch, tmp_path):
+    import numpy as np
+
+    from ptac_cosim.plotting import plot_modes
+
+    t = np.linspace(0, 10, 1001)
+    names = ["time", "x1", "x2", "u", "rho_hat"]
+    runs = []
+    for mode, rate in (("prescribed", 3.0), ("exponential", 1.0)):
+        x = np.exp(-rate * t)
+        data = np.zeros(len(t), dtype=[(n, float) for n in names])
+        data["time"], data["x1"], data["x2"], data["u"], data["rho_hat"] = t, x, -x, -x, 1 + 0 * t
+        runs.append((mode, data))
+    fig = _drawn_figure(monkeypatch, lambda: plot_modes(runs, tmp_path / "m.png", title="m", T=0.5))
+    axes = fig.get_axes()
+    assert len(axes) == 6  # x1, x2, u, norm on [0, 2T]; rho_hat; norm over the whole run: no empty panel
+    assert [ax.get_xlim() for ax in axes[:5]] == [(0.0, 1.0)] * 5
+    assert axes[5].get_xlim() == (0.0, 10.0)
+    assert all(any(txt.get_text() == "T = 0.5 s" for txt in ax.texts) for ax in axes)
