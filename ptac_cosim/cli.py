@@ -89,14 +89,20 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
+    from .cosim import MAX_U_RTOL
+    from .validate import ValidationSettings
+
     run = sub.add_parser(
         "run",
         help="co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master",
         description="Co-simulate a scenario: the controller FMU and a plant FMU (the scenario's, or yours "
         "with --plant), built on demand, exchanged Gauss-Seidel (plant x -> controller -> u -> plant) on a "
         "communication grid that shrinks approaching T (--schedule tau), through the non-stop phase (u = 0) "
-        "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv and .png, prints a summary and the "
-        "comparison with the monolithic reference.",
+        "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv (as the run goes) and .png, prints a "
+        "summary, the comparison with the monolithic reference and the verdict: the prescribed-time property "
+        "||x(T(1 - delta))||inf <= x_tol ||x(0)||inf (the infinite-horizon modes: at the stop time; x_tol from "
+        f"[validation], else {ValidationSettings().x_tol:g}) and max|u| within {MAX_U_RTOL:.0%} of the reference's. "
+        "Exit status 0: met, 1: not met, 2: invalid input.",
     )
     _add_scenario_args(run, allow_all=False, optional=True)
     dflt = _default_text
@@ -255,11 +261,14 @@ def _cmd_reference(args) -> int:
         stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
         csv = args.out / f"{stem}_reference.csv"
         write_csv(csv, result.data)
+        from .plotting import SIGNAL_LABELS
+
         png = plot_result(
             result.data,
             args.out / f"{stem}_reference.png",
             title=f"{scn.name}: reference, mode {scn.mode}",
             T=scn.params.T if scn.is_prescribed else None,
+            labels=SIGNAL_LABELS.get(scn.plant.name),
         )
         print(result.summary())
         print(f"wrote {csv}\nwrote {png}")

@@ -33,33 +33,32 @@ def _mark_T(ax, T: float | None) -> None:
         ax.axvline(T, color="0.5", lw=0.8, ls="--")
 
 
-def plot_result(data: np.ndarray, path: Path, *, title: str, T: float | None = None) -> Path:
-    """One figure: states, u, ‖x‖ (log) and estimates of one run; returns the PNG path."""
+def plot_result(
+    data: np.ndarray, path: Path, *, title: str, T: float | None = None, labels: dict | None = None
+) -> Path:
+    """One monolithic run, one quantity per axis: each state and u (row 1), ‖x‖∞ (log) and each
+    estimate (row 2, log where it spans decades), T marked and labelled; returns the PNG path."""
     plt = _plt()
     t = data["time"]
-    states = _names(data, ("x",))
+    states = _state_names(data)
     estimates = _names(data, ("theta_hat", "delta_hat", "rho_hat"))
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
-    ax = axes[0, 0]
-    for name in states:
-        ax.plot(t, data[name], label=name)
-    ax.set(xlabel="t [s]", ylabel="state", title="states")
-    ax.legend()
-    ax = axes[0, 1]
-    ax.plot(t, data["u"], color="C3")
-    ax.set(xlabel="t [s]", ylabel="u", title="control input u")
-    ax = axes[1, 0]
-    norm = np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1)
-    ax.semilogy(t, np.maximum(norm, 1e-300))
-    ax.set(xlabel="t [s]", ylabel="‖x‖₂", title="‖x(t)‖ (log)")
-    ax = axes[1, 1]
-    for name in estimates:
-        ax.plot(t, data[name], label=name)
-    ax.set(xlabel="t [s]", title="estimates")
-    ax.legend()
-    for a in axes.flat:
-        _mark_T(a, T)
-        a.grid(alpha=0.3)
+    rows = [[*states, "u"], ["norm", *estimates]]
+    fig = plt.figure(figsize=(3.8 * max(len(r) for r in rows), 6.6), constrained_layout=True)
+    for sub, row in zip(fig.subfigures(2, 1), rows, strict=True):
+        for ax, panel in zip(np.atleast_1d(sub.subplots(1, len(row))), row, strict=True):
+            if panel == "norm":
+                ax.semilogy(t, np.maximum(_norm_inf(data, states), 1e-300))
+                ax.set(title="‖x(t)‖∞ (log)", ylabel="‖x‖∞ = max_i |x_i|")
+            else:
+                ax.plot(t, data[panel], color="C3" if panel == "u" else "C0" if panel in states else "C1")
+                if panel in estimates and _spans_decades(data[panel]):
+                    ax.set_yscale("log")
+                    _log_limits(ax, data[panel])
+                ax.set(title=panel if panel in states or panel == "u" else f"estimate {panel}")
+                ax.set(ylabel=signal_label(panel, labels))
+            ax.set(xlabel="t [s]")
+            _mark_T_labelled(ax, T)
+            ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -426,3 +426,31 @@ def test_modes_figure_window_and_long_run(monkeypatch, tmp_path):
     assert [ax.get_xlim() for ax in axes[:5]] == [(0.0, 1.0)] * 5
     assert axes[5].get_xlim() == (0.0, 10.0)
     assert all(any(txt.get_text() == "T = 0.5 s" for txt in ax.texts) for ax in axes)
+
+
+def test_plant_option_with_set_reaches_the_fmu_by_its_own_names(capsys, user_plant, fmu_dir, tmp_path):
+    wiring = ["--connect", "q1=x1", "--connect", "q2=x2", "--connect", "q3=x3", "--connect", "u=force"]
+    code, out, err = run_cli(
+        capsys, "run", "benchmark", "--plant", str(user_plant), *wiring, "--set", "q0=[0.25,0,-0.1]",
+        "--set", "T=1.5", "--no-reference", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code in (0, 1) and "Traceback" not in out + err, out + err
+    data = read_csv(str(tmp_path / "benchmark_cosim.csv"))
+    assert (data["x1"][0], data["x2"][0], data["x3"][0]) == (0.25, 0.0, -0.1)
+    assert out.strip().splitlines()[-1].startswith("verdict: ")
+    # the scenario's own plant values do not reach that FMU: refused, naming what it has
+    code, out, err = run_cli(
+        capsys, "run", "benchmark", "--plant", str(user_plant), *wiring, "--set", "x0=[1,0,0]",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "refused"),
+    )  # fmt: skip
+    one_error_line(code, err, "plant values apply to the scenario's own plant FMU", "force, q0[1], q0[2], q0[3]")
+    assert not (tmp_path / "refused").exists()
+
+
+def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
+    from ptac_cosim import cosim
+
+    r = cosim.run("wing-rock", mode="asymptotic", fmu_dir=fmu_dir)
+    v = r.verdict()
+    assert v.met, v.line()
+    assert "at the stop time 10 s" in v.line() and "≤ x_tol = 1e-09" in v.line()
