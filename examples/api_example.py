@@ -16,8 +16,9 @@ result = cosim.run("wing-rock", overrides=["T=0.5"], schedule="tau", dtau=0.2, h
 print(result.summary())
 
 result.to_csv(out / "wing-rock_api.csv")  # time first, then x1, x2, u, estimates, s, mu, gain, h_next, h
-result.plot(out / "wing-rock_api.png")  # states, u, estimates, ||x|| and h on log axes
 
 comparison = result.compare(result.reference())  # vs the monolithic python-control reference
 print(comparison.table())
+print(result.verdict(comparison).line())  # the prescribed-time property and max|u| against the reference
+result.plot(out / "wing-rock_api.png")  # states, held u, each estimate, ||x|| and h; the reference under them
 assert comparison.bands["x1"][0] == 0, "x1 left the reference band"

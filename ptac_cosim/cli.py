@@ -324,26 +324,42 @@ def _cmd_reference(args) -> int:
 
 
 def _ordering(runs: list, t: float, T: float) -> str:
-    """Whether ‖x(t)‖ follows the paper's ordering of the modes at t, and why not where it does not."""
+    """Whether ‖x(t)‖ follows the paper's ordering of the modes at t, and why not where it does not.
+
+    The reason compares the laws' gains: μ(t) and the gain accumulated by t, ∫₀ᵗ μ ds.
+    """
     import numpy as np
 
-    norms = [(mode, r.norm_at(t)) for mode, r in runs]
+    def gains(r) -> tuple[float, float]:
+        time, mu = r.data["time"], r.data["mu"]
+        keep = time <= t
+        ts, ms = np.append(time[keep], t), np.append(mu[keep], np.interp(t, time, mu))
+        return float(np.interp(t, time, mu)), float(np.sum(np.diff(ts) * 0.5 * (ms[1:] + ms[:-1])))
+
+    norms = [(mode, r.norm_at(t), r) for mode, r in runs]
     broken = [(a, b) for a, b in zip(norms, norms[1:], strict=False) if a[1] > b[1]]
     if not broken:
         return "holds"
     reasons = []
-    for (ma, na), (mb, nb) in broken:
+    for (ma, na, ra), (mb, nb, rb) in broken:
         if ma == "prescribed" and t >= T:
             why = (
                 "after T the prescribed-time law is off (u = 0) and x stays at its residual, while the "
                 f"{mb} law keeps driving x down"
             )
         else:
-            mus = {m: float(np.interp(t, r.data["time"], r.data["mu"])) for m, r in runs if m in (ma, mb)}
-            why = (
-                f"the gains differ early: mu(t) = {mus[ma]:.3g} ({ma}) against {mus[mb]:.3g} ({mb}); the paper's "
-                "ordering is about the rate as t grows, not every instant"
-            )
+            (mua, ga), (mub, gb) = gains(ra), gains(rb)
+            if gb >= ga:
+                why = (
+                    f"the {mb} law has accumulated more gain by then (∫μ dt = {gb:.3g} against {ga:.3g}; "
+                    f"μ(t) = {mub:.3g} against {mua:.3g}); the paper orders the modes by their rates as t grows"
+                )
+            else:
+                why = (
+                    f"with less accumulated gain (∫μ dt = {gb:.3g} against {ga:.3g}) the {mb} law is ahead: the "
+                    "laws differ in ε(t) as well (eps0, eps_decay); the paper orders the modes by their rates as "
+                    "t grows"
+                )
         reasons.append(f"{ma} {na:.3g} > {mb} {nb:.3g}: {why}")
     return "does not hold — " + "; ".join(reasons)
 

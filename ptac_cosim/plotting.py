@@ -187,9 +187,11 @@ def _mark_T_labelled(ax, T: float | None) -> None:
     if T is None:
         return
     ax.axvline(T, color="0.35", lw=0.9, ls="--")
+    lo, hi = ax.get_xlim()
+    left = hi > lo and (T - lo) / (hi - lo) < 0.2  # near the left edge: the label goes right of the line
     ax.annotate(
-        f"T = {T:g} s", xy=(T, 1.0), xycoords=("data", "axes fraction"), xytext=(-3, -12),
-        textcoords="offset points", fontsize=8, color="0.25", ha="right",
+        f"T = {T:g} s", xy=(T, 1.0), xycoords=("data", "axes fraction"), xytext=(3 if left else -3, -12),
+        textcoords="offset points", fontsize=8, color="0.25", ha="left" if left else "right",
     )  # fmt: skip
 
 

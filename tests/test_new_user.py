@@ -367,8 +367,10 @@ def test_mode_ordering_gives_the_reason_where_it_does_not_hold():
 
     runs = [("prescribed", Run(1e-3, 2.0)), ("super-exponential", Run(1e-4, 2.7)), ("exponential", Run(1e-2, 1.0))]
     text = _ordering(runs, 0.25, T=0.5)
-    assert text.startswith("does not hold — prescribed 0.001 > super-exponential 0.0001: the gains differ early")
-    assert "mu(t) = 2 (prescribed) against 2.7 (super-exponential)" in text
+    assert text.startswith("does not hold — prescribed 0.001 > super-exponential 0.0001: the super-exponential law")
+    assert "∫μ dt = 0.675 against 0.5; μ(t) = 2.7 against 2)" in text
+    runs[1] = ("super-exponential", Run(1e-4, 1.5))
+    assert "with less accumulated gain (∫μ dt = 0.375 against 0.5)" in _ordering(runs, 0.25, T=0.5)
     assert "after T the prescribed-time law is off" in _ordering(runs, 2.0, T=0.5)
     assert _ordering([("prescribed", Run(1e-5, 2.0)), ("exponential", Run(1e-2, 1.0))], 0.25, T=0.5) == "holds"
 
