@@ -36,7 +36,15 @@ from .fmu_build import (
 )
 from .master import ConfigurationError, Connection, CoSimResult, CoSimulation
 from .reference import CHECKPOINT_FRACTIONS, CHECKPOINT_LABELS, ReferenceResult, simulate_reference
-from .scenario import DEFAULTS, Scenario, ScenarioError, external_plant_path, load_scenario, parse_override
+from .scenario import (
+    DEFAULTS,
+    Scenario,
+    ScenarioError,
+    external_plant_path,
+    load_scenario,
+    parse_override,
+    value_paths,
+)
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
 __all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_system", "fmu_targets", "Progress"]
@@ -661,7 +669,9 @@ def run(
         pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
         plant_path = Path(plant) if plant is not None else external_plant_path(scenario)
         if plant_path is not None:
-            pairs, plant_starts = split_plant_overrides(pairs, plant_path, external=plant is None)
+            pairs, plant_starts = split_plant_overrides(
+                pairs, plant_path, external=plant is None, scenario_paths=value_paths(scenario)
+            )
         scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
         base = load_scenario(scenario, check_conditions=False)
         check_before_run(scn, check_conditions=check_conditions)
@@ -776,13 +786,16 @@ def settable_variables(fmu: str | Path) -> list[str]:
     return [v.name for v in md.modelVariables if v.causality in ("parameter", "input")]
 
 
-def split_plant_overrides(pairs: list, fmu: str | Path, *, external: bool) -> tuple[list, dict]:
+def split_plant_overrides(
+    pairs: list, fmu: str | Path, *, external: bool, scenario_paths: list[str] | None = None
+) -> tuple[list, dict]:
     """Split ``--set`` pairs into scenario overrides and start values of a plant FMU of one's own.
 
     A name (optionally prefixed ``plant.`` or ``plant.start.``) that is a parameter or input of
     the FMU — or, given a list of m values, the base of its ``NAME[1]..NAME[m]`` — becomes a
     start value of that FMU, checked against its model description; every other pair stays a
-    scenario override.
+    scenario override. An unprefixed name that also names a scenario value outside ``[plant]``
+    (``T`` of ``controller.params.T``) stays the scenario's.
 
     Parameters
     ----------
@@ -791,6 +804,8 @@ def split_plant_overrides(pairs: list, fmu: str | Path, *, external: bool) -> tu
     external : bool
         The FMU is the scenario's own ``[plant] fmu`` (then a ``plant.*`` name the FMU lacks
         is an error here; else it is left to the scenario, which refuses it for ``--plant``).
+    scenario_paths : list of str, optional
+        The scenario's value paths (:func:`~ptac_cosim.scenario.value_paths`).
 
     Returns
     -------
@@ -805,6 +820,12 @@ def split_plant_overrides(pairs: list, fmu: str | Path, *, external: bool) -> tu
             if key.startswith(prefix):
                 key, qualified = key[len(prefix) :], True
                 break
+        parts = key.split(".")
+        if not qualified and any(
+            p.split(".")[-len(parts) :] == parts and not p.startswith("plant.") for p in scenario_paths or []
+        ):
+            scenario_pairs.append((name, value))
+            continue
         indexed = sorted(
             int(v[len(key) + 1 : -1]) for v in known if v.startswith(f"{key}[") and v[len(key) + 1 : -1].isdigit()
         )

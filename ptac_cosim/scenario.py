@@ -174,6 +174,12 @@ def _read(name_or_path: str | Path) -> tuple[dict, str]:
         raise ScenarioError(f"scenario {origin}: invalid TOML: {exc}") from None
 
 
+def value_paths(name_or_path: str | Path) -> list[str]:
+    """The dotted paths of a scenario file's values (what ``--set`` can name), ``[modes.*]`` aside."""
+    tree, _ = _read(name_or_path)
+    return [".".join(p) for p in _leaf_paths(tree)]
+
+
 def scenario_name(name_or_path: str | Path) -> str:
     """A scenario's name: its ``name`` value, else the file's stem (output files are named by it)."""
     tree, _ = _read(name_or_path)

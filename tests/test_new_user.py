@@ -456,3 +456,20 @@ def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
     v = r.verdict()
     assert v.met, v.line()
     assert "at the stop time 10 s" in v.line() and "≤ x_tol = 1e-09" in v.line()
+
+
+def test_set_names_go_to_the_plant_fmu_or_the_scenario(user_plant):
+    from ptac_cosim.cosim import split_plant_overrides
+    from ptac_cosim.scenario import ScenarioError, value_paths
+
+    pairs = [("T", 1.5), ("q0", [1.0, 2.0, 3.0]), ("plant.force", 0.5), ("x0", [1, 0, 0])]
+    scenario, fmu = split_plant_overrides(pairs, user_plant, external=False, scenario_paths=value_paths("benchmark"))
+    assert scenario == [("T", 1.5), ("x0", [1, 0, 0])]
+    assert fmu == {"q0[1]": 1.0, "q0[2]": 2.0, "q0[3]": 3.0, "force": 0.5}
+    # an unprefixed name that is also a scenario value outside [plant] stays the scenario's
+    scenario, fmu = split_plant_overrides(
+        [("q0", [1.0, 2.0, 3.0])], user_plant, external=False, scenario_paths=["controller.params.q0"]
+    )
+    assert scenario == [("q0", [1.0, 2.0, 3.0])] and fmu == {}
+    with pytest.raises(ScenarioError, match="has no parameter or input 'nope'"):
+        split_plant_overrides([("plant.start.nope", 1.0)], user_plant, external=True)
