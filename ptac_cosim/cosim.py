@@ -47,7 +47,20 @@ from .scenario import (
 )
 from .schedules import SCHEDULES, StepSchedule, make_schedule
 
-__all__ = ["run", "Result", "Comparison", "CosimSettings", "scenario_system", "fmu_system", "fmu_targets", "Progress"]
+__all__ = [
+    "run",
+    "Result",
+    "Comparison",
+    "Verdict",
+    "CosimSettings",
+    "scenario_system",
+    "fmu_system",
+    "fmu_targets",
+    "Progress",
+    "check_before_run",
+    "split_plant_overrides",
+    "settable_variables",
+]
 
 CONTROLLER, PLANT = "controller", "plant"
 
@@ -92,7 +105,13 @@ class CosimSettings:
         return cls(**table, sources=sources)
 
     def describe(self) -> str:
-        """The settings and where each came from, e.g. ``schedule tau ([cosim]), dtau 0.2 ([cosim]) ...``."""
+        """The settings and where each came from.
+
+        Returns
+        -------
+        str
+            e.g. ``schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 (default)``.
+        """
         parts = []
         for name in ("schedule", "dtau", "h_max", "h"):
             value = getattr(self, name)
@@ -508,6 +527,17 @@ class Result:
         * with a ``comparison``: max|u| within ``max_u_rtol`` of the reference's.
 
         A run that stopped (Discard, Error) before that time does not meet it.
+
+        Parameters
+        ----------
+        comparison : Comparison, optional
+            The comparison with the reference (:meth:`compare`); without it, max|u| is not checked.
+        max_u_rtol : float
+            Largest relative difference of max|u| from the reference's.
+
+        Returns
+        -------
+        Verdict
         """
         scn, d, checks = self.scenario, self.data, []
         x_tol, x0 = self.x_tol(), self.x0_inf()
@@ -543,8 +573,18 @@ class Result:
         return Verdict(met=all(c[1] for c in checks), checks=tuple(checks))
 
     def fmu_messages(self, level: int = 1) -> list[str]:
-        """The FMUs' log records at ``level`` (1: Warning) and above, each distinct one once,
-        attributed to its instance and FMU file."""
+        """The FMUs' log records at ``level`` and above, each distinct one once.
+
+        Parameters
+        ----------
+        level : int
+            The lowest FMI status shown: 1 Warning, 2 Discard, 3 Error, 4 Fatal.
+
+        Returns
+        -------
+        list of str
+            ``"<instance> FMU (<file>) <status>: <message>"``, in the order logged.
+        """
         from .fmi import STATUS_NAMES
 
         seen, out = set(), []
@@ -776,7 +816,23 @@ class _RowWatch:
 
 
 def settable_variables(fmu: str | Path) -> list[str]:
-    """The variables of an FMU a start value can be given to (parameters and inputs), by name."""
+    """The variables of an FMU a start value can be given to (parameters and inputs).
+
+    Parameters
+    ----------
+    fmu : str or Path
+        The ``.fmu`` file (only its model description is read).
+
+    Returns
+    -------
+    list of str
+        Their names, in the model description's order.
+
+    Raises
+    ------
+    ConfigurationError
+        The file is not a readable FMU.
+    """
     from fmpy import read_model_description
 
     try:

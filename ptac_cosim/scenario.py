@@ -43,6 +43,10 @@ from .core.plants import PlantModel, get_plant
 __all__ = [
     "DEFAULTS",
     "ExternalPlant",
+    "describe_default",
+    "external_plant_path",
+    "scenario_name",
+    "value_paths",
     "Scenario",
     "load_scenario",
     "scenario_names",
@@ -96,6 +100,22 @@ class ExternalPlant:
 
     @classmethod
     def from_table(cls, table: dict, origin: str, base_dir: Path) -> ExternalPlant:
+        """Read a ``[plant]`` table with ``fmu`` (and optional ``connect``, ``[plant.start]``).
+
+        Parameters
+        ----------
+        table : dict
+            The ``[plant]`` table.
+        origin : str
+            The scenario, for the messages.
+        base_dir : Path
+            The folder a relative ``fmu`` path is taken from.
+
+        Raises
+        ------
+        ScenarioError
+            An unknown key, a missing FMU file, a ``connect`` that is not a list of strings.
+        """
         unknown = sorted(set(table) - {"fmu", "connect", "start"})
         if unknown:
             raise ScenarioError(
