@@ -89,8 +89,7 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
-    from .cosim import MAX_U_RTOL
-    from .validate import ValidationSettings
+    from .scenario import DEFAULTS
 
     run = sub.add_parser(
         "run",
@@ -101,8 +100,8 @@ def _parser() -> argparse.ArgumentParser:
         "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv (as the run goes) and .png, prints a "
         "summary, the comparison with the monolithic reference and the verdict: the prescribed-time property "
         "||x(T(1 - delta))||inf <= x_tol ||x(0)||inf (the infinite-horizon modes: at the stop time; x_tol from "
-        f"[validation], else {ValidationSettings().x_tol:g}) and max|u| within {MAX_U_RTOL:.0%} of the reference's. "
-        "Exit status 0: met, 1: not met, 2: invalid input.",
+        "[validation], as ptac-cosim validate takes it) and max|u| within "
+        f"{DEFAULTS['verdict.max_u_rtol']:.0%} of the reference's. Exit status 0: met, 1: not met, 2: invalid input.",
     )
     _add_scenario_args(run, allow_all=False, optional=True)
     dflt = _default_text

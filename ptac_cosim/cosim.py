@@ -291,7 +291,7 @@ def _field(name: str) -> str:
 ESTIMATES = ("theta_hat", "delta_hat", "rho_hat")
 
 #: Relative difference of max|u| from the reference's above which the verdict fails.
-MAX_U_RTOL = 0.1
+MAX_U_RTOL = DEFAULTS["verdict.max_u_rtol"]
 
 
 def _signal_note(name: str, out: int, total: int, deviation: float) -> str:

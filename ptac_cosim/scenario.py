@@ -69,6 +69,8 @@ DEFAULTS: dict[str, Any] = {
     "cosim.dtau": 0.15,
     "cosim.h_max": 0.02,
     "cosim.h": None,
+    # the run's verdict: largest relative difference of max|u| from the reference's
+    "verdict.max_u_rtol": 0.1,
 }
 
 
