@@ -7,7 +7,9 @@ bad override) end in one line on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+import time
 from pathlib import Path
 
 from . import __version__, campaign_cli
@@ -30,11 +32,14 @@ def _user_errors():
     return (ParameterError, ExpressionError, ScenarioError, DesignError, _UsageError, SspError)
 
 
-def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True) -> None:
+def _add_scenario_args(
+    p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True, optional: bool = False
+) -> None:
     from .scenario import scenario_names
 
     p.add_argument(
         "scenario",
+        nargs="?" if optional else None,
         help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml",
     )
     modes = "prescribed | exponential | super-exponential | asymptotic" + (" | all" if allow_all else "")
@@ -55,6 +60,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, *, allow_all: bool, with_mode
         help="warn instead of failing when the theorems' sufficient conditions are violated",
     )
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: ./out)")
+
+
+def _default_text(key: str, table: str = "[cosim]") -> str:
+    """``default: the scenario's [cosim] dtau, else 0.15`` — the built-in default from its one place."""
+    from .scenario import describe_default
+
+    return f"default: the scenario's {table} {key.split('.', 1)[1]}, else {describe_default(key)}"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,30 +90,47 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
+    from .scenario import DEFAULTS
+
     run = sub.add_parser(
         "run",
         help="co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master",
         description="Co-simulate a scenario: the controller FMU and a plant FMU (the scenario's, or yours "
         "with --plant), built on demand, exchanged Gauss-Seidel (plant x -> controller -> u -> plant) on a "
         "communication grid that shrinks approaching T (--schedule tau), through the non-stop phase (u = 0) "
-        "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv and .png, prints a summary and the "
-        "comparison with the monolithic reference.",
+        "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv (as the run goes) and .png, prints a "
+        "summary, the comparison with the monolithic reference and the verdict: the prescribed-time property "
+        "||x(T(1 - delta))||inf <= x_tol ||x(0)||inf (the infinite-horizon modes: at the stop time; x_tol from "
+        "[validation], as ptac-cosim validate takes it) and max|u| at most "
+        f"{DEFAULTS['verdict.max_u_rtol']:.0%} above the reference's. Exit status 0: met, 1: not met, 2: invalid "
+        "input.",
     )
-    _add_scenario_args(run, allow_all=False)
+    _add_scenario_args(run, allow_all=False, optional=True)
     _add_run_ssp_help(run)
+    dflt = _default_text
     run.add_argument(
         "--schedule",
         choices=["tau", "fixed", "hinted", "error"],
         help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
         "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
         "capped by --h-max; error: steps in tau chosen by step doubling with rollback (FMU state), "
-        "first dtau = --dtau (default: the scenario's [cosim] schedule)",
+        f"first dtau = --dtau ({dflt('cosim.schedule')})",
     )
-    run.add_argument("--dtau", type=float, help="delta-tau of the tau schedule (default: the scenario's)")
-    run.add_argument("--h-max", type=float, dest="h_max", help="largest step (default: the scenario's)")
+    run.add_argument("--dtau", type=float, help=f"delta-tau of the tau schedule ({dflt('cosim.dtau')})")
+    run.add_argument("--h-max", type=float, dest="h_max", help=f"largest step ({dflt('cosim.h_max')})")
     run.add_argument("--h", type=float, help="step of the fixed schedule (default: --h-max)")
-    run.add_argument("--delta", type=float, help="the prescribed phase ends at T(1 - delta) (default 1e-9)")
-    run.add_argument("--plant", type=Path, metavar="PATH.fmu", help="a plant FMU of your own instead of the scenario's")
+    run.add_argument(
+        "--delta",
+        type=float,
+        help=f"the prescribed phase ends at T(1 - delta) ({dflt('simulation.delta', '[simulation]')})",
+    )
+    run.add_argument(
+        "--plant",
+        type=Path,
+        metavar="PATH.fmu",
+        help="a plant FMU of your own instead of the scenario's; --set NAME=VALUE then also sets its "
+        "parameters by the FMU's own names (NAME=[a,b,c] sets NAME[1]..NAME[3])",
+    )
     run.add_argument(
         "--connect",
         action="append",
@@ -114,7 +143,8 @@ def _parser() -> argparse.ArgumentParser:
         "--record",
         nargs="+",
         metavar="NAME",
-        help="variables to record (default: states, u, estimates, mu, diagnostics, h_next)",
+        help="variables to record (default: states, u, estimates, mu, diagnostics, h_next); "
+        "give the scenario before --record or end the list with --",
     )
     run.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
@@ -241,11 +271,14 @@ def _cmd_reference(args) -> int:
         stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
         csv = args.out / f"{stem}_reference.csv"
         write_csv(csv, result.data)
+        from .plotting import SIGNAL_LABELS
+
         png = plot_result(
             result.data,
             args.out / f"{stem}_reference.png",
             title=f"{scn.name}: reference, mode {scn.mode}",
             T=scn.params.T if scn.is_prescribed else None,
+            labels=SIGNAL_LABELS.get(scn.plant.name),
         )
         print(result.summary())
         print(f"wrote {csv}\nwrote {png}")
@@ -264,36 +297,108 @@ def _cmd_reference(args) -> int:
     horizon = max(s.stop_time for s in scns)
     scns = [_load(args, m, [("simulation.stop_time", horizon)]) for m in modes]
     runs = []
-    for scn in scns:
+    start = time.perf_counter()
+    for i, scn in enumerate(scns, start=1):
+        print(
+            f"[{i}/{len(scns)}] mode {scn.mode}: simulating to {scn.stop_time:g} s "
+            f"({time.perf_counter() - start:.0f} s so far) ...",
+            file=sys.stderr,
+            flush=True,
+        )
         result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
         csv = args.out / f"{scn.name}_{scn.mode}_reference.csv"
         write_csv(csv, result.data)
         print(result.summary())
         print(f"wrote {csv}")
         runs.append((scn.mode, result))
+    print(f"[done] {len(scns)} modes in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+    from .plotting import SIGNAL_LABELS
+
     png = plot_modes(
         [(m, r.data) for m, r in runs],
         args.out / f"{base.name}_modes_reference.png",
         title=f"{base.name}: the convergence modes (reference)",
+        T=base.params.T,
+        labels=SIGNAL_LABELS.get(base.plant.name) if base.plant is not None else None,
     )
     print(f"wrote {png}\n")
     times = [t for t in COMPARISON_TIMES if t <= horizon]
-    print("‖x(t)‖ by mode:")
+    print("‖x(t)‖₂ by mode:")
     print(f"  {'mode':<18}" + "".join(f"t = {t:<10g}" for t in times))
     for mode, result in runs:
         print(f"  {mode:<18}" + "".join(f"{result.norm_at(t):<14.4e}" for t in times))
     print("paper's ordering (prescribed < super-exponential < exponential < asymptotic):")
     for t in times:
-        norms = [r.norm_at(t) for _, r in runs]
-        holds = all(a <= b for a, b in zip(norms, norms[1:], strict=False))
-        print(f"  t = {t:g} s: {'holds' if holds else 'does not hold'}")
+        print(f"  t = {t:g} s: {_ordering(runs, t, base.params.T)}")
     return 0
+
+
+def _ordering(runs: list, t: float, T: float) -> str:
+    """Whether ‖x(t)‖ follows the paper's ordering of the modes at t, and why not where it does not.
+
+    The reason compares the laws' gains: μ(t) and the gain accumulated by t, ∫₀ᵗ μ ds.
+    """
+    import numpy as np
+
+    def gains(r) -> tuple[float, float]:
+        time, mu = r.data["time"], r.data["mu"]
+        keep = time <= t
+        ts, ms = np.append(time[keep], t), np.append(mu[keep], np.interp(t, time, mu))
+        return float(np.interp(t, time, mu)), float(np.sum(np.diff(ts) * 0.5 * (ms[1:] + ms[:-1])))
+
+    norms = [(mode, r.norm_at(t), r) for mode, r in runs]
+    broken = [(a, b) for a, b in zip(norms, norms[1:], strict=False) if a[1] > b[1]]
+    if not broken:
+        return "holds"
+    reasons = []
+    for (ma, na, ra), (mb, nb, rb) in broken:
+        if ma == "prescribed" and t >= T:
+            why = (
+                "after T the prescribed-time law is off (u = 0) and x stays at its residual, while the "
+                f"{mb} law keeps driving x down"
+            )
+        else:
+            (mua, ga), (mub, gb) = gains(ra), gains(rb)
+            if gb >= ga:
+                why = (
+                    f"the {mb} law has accumulated more gain by then (∫μ dt = {gb:.3g} against {ga:.3g}; "
+                    f"μ(t) = {mub:.3g} against {mua:.3g}); the paper orders the modes by their rates as t grows"
+                )
+            else:
+                why = (
+                    f"with less accumulated gain (∫μ dt = {gb:.3g} against {ga:.3g}) the {mb} law is ahead: the "
+                    "laws differ in ε(t) as well (eps0, eps_decay); the paper orders the modes by their rates as "
+                    "t grows"
+                )
+        reasons.append(f"{ma} {na:.3g} > {mb} {nb:.3g}: {why}")
+    return "does not hold — " + "; ".join(reasons)
+
+
+def _plain(message: str) -> str:
+    """A theorem condition's rule in plain words: ``k_1 > n - 1 + 1 = 2`` reads ``k_1 > 2``."""
+    return re.sub(r"(k_\d+ > )n - \d+ \+ 1 = ", r"\1", message)
+
+
+def _scenario_from_record(args) -> None:
+    """``--record x1 u wing-rock``: the greedy --record list took the scenario; take it back."""
+    from .scenario import scenario_names
+
+    if args.scenario is not None:
+        return
+    last = args.record[-1] if args.record else None
+    if last is not None and (last in scenario_names() or last.endswith((".toml", ".ssp"))):
+        args.scenario = last
+        args.record = args.record[:-1] or None
+        return
+    raise _UsageError("run needs a SCENARIO (give it before --record, or end the --record list with --)")
 
 
 def _cmd_run(args) -> int:
     from . import cosim
     from .master import ConfigurationError
+    from .scenario import scenario_name
 
+    _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
         return _cmd_run_ssp(args)
     if args.delta is not None and not 1e-12 <= args.delta < 1:
@@ -307,6 +412,8 @@ def _cmd_run(args) -> int:
     if args.connect and args.plant is None:
         raise _UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
     overrides = list(args.overrides) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    stem = scenario_name(args.scenario) if args.mode is None else f"{scenario_name(args.scenario)}_{args.mode}"
+    csv = args.out / f"{stem}_cosim.csv"
     try:
         result = cosim.run(
             args.scenario,
@@ -322,24 +429,35 @@ def _cmd_run(args) -> int:
             fmu_dir=args.fmu_dir,
             progress=True,
             check_conditions=not args.no_check_conditions,
+            csv=csv,
+            notify=lambda text: print(f"\nptac-cosim: warning: {text}", file=sys.stderr, flush=True),
         )
     except ConfigurationError as exc:
         raise _UsageError(str(exc)) from None
-    scn = result.scenario
+    except KeyboardInterrupt:
+        if csv.is_file():
+            print(f"\nptac-cosim: the trajectory up to the interruption is in {csv}", file=sys.stderr)
+        raise
+    for message in result.fmu_messages():
+        print(f"ptac-cosim: {message}", file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
-    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    csv = result.to_csv(csv)
     print(result.summary())
+    comparison = None
+    if result.ok and not args.no_reference and result.own_plant:
+        comparison = result.compare(result.reference())  # the figure then draws the reference under it
     if len(result.data) > 1:
         png = result.plot(args.out / f"{stem}_cosim.png")
         print(f"wrote {csv}\nwrote {png}")
     else:
         print(f"wrote {csv}")
-    if result.ok and not args.no_reference and result.own_plant:
-        print(result.compare(result.reference()).table())
+    if comparison is not None:
+        print(comparison.table())
     elif not result.own_plant:
         print("(no reference comparison for a plant from outside the package)")
-    return 0 if result.ok else 1
+    verdict = result.verdict(comparison)
+    print(verdict.line())
+    return 0 if verdict.met else 1
 
 
 def _cmd_compare(args) -> int:
@@ -594,7 +712,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return commands[args.command](args)
     except _user_errors() as exc:
-        print(f"ptac-cosim: error: {exc}", file=sys.stderr)
+        print(f"ptac-cosim: error: {_plain(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ptac-cosim: interrupted", file=sys.stderr)
