@@ -7,7 +7,6 @@ bad override) end in one line on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from pathlib import Path
@@ -374,11 +373,6 @@ def _ordering(runs: list, t: float, T: float) -> str:
     return "does not hold — " + "; ".join(reasons)
 
 
-def _plain(message: str) -> str:
-    """A theorem condition's rule in plain words: ``k_1 > n - 1 + 1 = 2`` reads ``k_1 > 2``."""
-    return re.sub(r"(k_\d+ > )n - \d+ \+ 1 = ", r"\1", message)
-
-
 def _scenario_from_record(args) -> None:
     """``--record x1 u wing-rock``: the greedy --record list took the scenario; take it back."""
     from .scenario import scenario_names
@@ -712,7 +706,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return commands[args.command](args)
     except _user_errors() as exc:
-        print(f"ptac-cosim: error: {_plain(str(exc))}", file=sys.stderr)
+        print(f"ptac-cosim: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ptac-cosim: interrupted", file=sys.stderr)

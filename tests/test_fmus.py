@@ -456,8 +456,8 @@ BAD_PARAMETERS = {
     "eps0<=0": ("WingRockController", {"eps0": 0.0}, ("eps0 = 0.0", "must be > 0")),
     "Gamma[2]<0": ("WingRockController", {"Gamma[2]": -1.0}, ("Gamma = [1.0, -1.0]", "positive definite")),
     "Gamma[1]=0": ("BenchmarkController", {"Gamma[1]": 0.0}, ("Gamma = [0.0]", "positive definite")),
-    "k[1] theorem": ("WingRockController", {"k[1]": 1.5}, ("k[1] = 1.5", "k_1 > n - 1 + 1 = 2 violated")),
-    "k[1] theorem sf": ("BenchmarkController", {"k[1]": 2.5}, ("k[1] = 2.5", "k_1 > n - 1 + 1 = 3 violated")),
+    "k[1] theorem": ("WingRockController", {"k[1]": 1.5}, ("k[1] = 1.5", "k_1 > 2 violated")),
+    "k[1] theorem sf": ("BenchmarkController", {"k[1]": 2.5}, ("k[1] = 2.5", "k_1 > 3 violated")),
     "rho_hat0 sign": ("WingRockController", {"rho_hat0": -1.0}, ("rho_hat0 = -1.0", "sgn(rho_hat0) = sgn(b)")),
     "mode unknown": ("WingRockController", {"mode": "fastest"}, ("mode = 'fastest'", "must be one of prescribed")),
     "gamma_delta<0": ("WingRockController", {"gamma_delta": -0.1}, ("gamma_delta = -0.1", "must be >= 0")),
@@ -578,12 +578,12 @@ def test_messages_reach_their_own_instance(open_fmu):
         ]
 
 
-@pytest.mark.parametrize("model, k1, rule", [("WingRockController", 1.5, "= 2"), ("BenchmarkController", 2.5, "= 3")])
+@pytest.mark.parametrize("model, k1, rule", [("WingRockController", 1.5, "2"), ("BenchmarkController", 2.5, "3")])
 def test_condition_only_warned_when_not_checked(open_fmu, model, k1, rule):
     """check_conditions = false: a violated theorem condition is a logged Warning (status 1)."""
     inst = open_fmu(model, start={"check_conditions": False, "k[1]": k1})
     assert [(r.status, r.category) for r in inst.log] == [(1, "logStatusWarning")]
-    assert f"k[1] = {k1}: Theorem condition k_1 > n - 1 + 1 {rule} violated" in inst.log[0].message
+    assert f"k[1] = {k1}: Theorem condition k_1 > {rule} violated" in inst.log[0].message
     inst.set(input_values(model))
     (u,) = inst.get_real(["u"])
     assert math.isfinite(u) and u != 0.0

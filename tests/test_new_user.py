@@ -43,7 +43,10 @@ def test_failing_fixed_step_run_exits_1_with_verdict_and_guard_warning(capsys, f
     assert code == 1, out + err
     verdict = [line for line in out.splitlines() if line.startswith("verdict:")]
     assert len(verdict) == 1 and verdict[0].startswith("verdict: NOT met"), out
-    assert "> x_tol = 1e-09" in verdict[0] and "max|u| 36.6" in verdict[0], verdict[0]
+    assert "> x_tol = 1e-09" in verdict[0], verdict[0]
+    # the held u of h = 0.1 overshoots the reference's max|u| (9.6) by far more than 10 %
+    above = r"max\|u\| [0-9.]+ against the reference's 9\.59855: \+\d+\.\d%, more than 10% above it"
+    assert re.search(above, verdict[0]), verdict[0]
     # the guard's warning, logged by the controller FMU, is printed once by the CLI, with its FMU
     guard = [line for line in err.splitlines() if "fixed-step guard" in line]
     assert len(guard) == 1, err
@@ -61,7 +64,7 @@ def test_met_run_exits_0_with_verdict(capsys, fmu_dir, tmp_path):
     assert code == 0, out + err
     verdict = out.strip().splitlines()[-1]
     assert verdict.startswith("verdict: met — ‖x‖∞ at T(1 − δ) = "), verdict
-    assert "≤ x_tol = 1e-09" in verdict and "0.0% ≤ 10%" in verdict
+    assert "≤ x_tol = 1e-09" in verdict and "at most 10% above it" in verdict
     assert "settings: schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 ([cosim])" in out
     # one line per signal that says what being outside the band means
     assert re.search(r"theta_hat_1 +\d+ of \d+ samples outside the band, off by up to .*held over each step", out)
@@ -229,7 +232,7 @@ rho_hat0 = 1.0
 
 [simulation]
 stop_time = 1.2
-delta = 1e-6
+delta = 1e-9
 
 [cosim]
 schedule = "tau"

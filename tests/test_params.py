@@ -67,11 +67,11 @@ def test_wrong_lengths_against_the_law():
 @pytest.mark.parametrize(
     "form, change, culprit, rule",
     [
-        ("normal", {"k": (1.5, 3.0)}, "k[1]", "k_1 > n - 1 + 1 = 2"),
+        ("normal", {"k": (1.5, 3.0)}, "k[1]", "k_1 > 2 violated"),
         ("normal", {"k": (3.0, 0.5)}, "k[2]", "1/(b_lower*|rho_hat0|)"),
         ("normal", {"rho_hat0": -1.0}, "rho_hat0", "sgn(rho_hat0) = sgn(b)"),
         ("normal", {"gamma_rho": 0.0}, "gamma_rho", "gamma_rho > 0"),
-        ("strict-feedback", {"k": (3.0, 0.9)}, "k[2]", "k_2 > n - 2 + 1 = 1"),
+        ("strict-feedback", {"k": (3.0, 0.9)}, "k[2]", "k_2 > 1 violated"),
     ],
 )
 def test_theorem_conditions_raise_or_warn(form, change, culprit, rule):
@@ -110,7 +110,7 @@ def test_linear_form_takes_any_finite_gain_row_and_has_no_conditions():
 @pytest.mark.parametrize(
     "change, culprit, rule",
     [
-        ({"k": (2.0, 3.0)}, "k[1]", "k_1 > n - 1 + 1 = 2"),
+        ({"k": (2.0, 3.0)}, "k[1]", "k_1 > 2 violated"),
         ({"k": (3.0, 2.0)}, "k[2]", "Hua et al. condition k_n > n = 2"),
         ({"rho_hat0": -0.5}, "rho_hat0", "sgn(rho_hat0) = sgn(b)"),
     ],

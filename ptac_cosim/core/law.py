@@ -150,7 +150,18 @@ class AdaptiveLaw:
         t : float or ndarray, shape S
         x : ndarray, shape ``(n,) + S``
         est : ndarray, shape ``(q + 2,) + S`` — [θ̂, δ̂, ρ̂]
+
+        Notes
+        -----
+        Where the law's terms overflow (a state driven far out), the values are inf or nan, as
+        IEEE arithmetic gives them, without a RuntimeWarning: every caller checks the results
+        for finiteness (the FMUs refuse a non-finite u or estimate with a logged reason, the
+        reference and the master stop the run), so the warning would only repeat that.
         """
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._evaluate_vector(t, x, est)
+
+    def _evaluate_vector(self, t, x, est) -> LawOutput:
         p = self.params
         t = np.asarray(t, dtype=float)
         x = np.asarray(x, dtype=float)

@@ -202,7 +202,7 @@ class ControllerParams:
             if not self.k[i - 1] > n - i + 1:
                 out.append(
                     ParameterError(
-                        f"k[{i}]", self.k[i - 1], f"Theorem condition k_{i} > n - {i} + 1 = {n - i + 1} violated"
+                        f"k[{i}]", self.k[i - 1], f"Theorem condition k_{i} > {n - i + 1} violated"
                     )
                 )
         if form == "hua" and not self.k[-1] > n:
