@@ -7,7 +7,10 @@ interpreter from the repository root, captures its stdout (Markdown) and writes 
 * ``wall_time.py`` — co-simulation vs python-control reference vs solve_ivp, with accuracy;
 * ``fmu_step_cost.py`` — controller FMU step cost vs a trivial pythonfmu FMU;
 * ``synthesis_table.py --max-n 6`` — Theorem 1 synthesis cost for n = 1..6;
-* ``campaign_throughput.py`` — campaign runs/s, 1 and 2 workers (skipped if the script is absent).
+* ``campaign_throughput.py`` — campaign runs/s, 1 and 2 workers (skipped if the script is absent);
+* ``discretisation.py`` — the step-aware and the emulated law on the nominal runs, against the
+  continuous reference, and what the step prediction costs;
+* ``fixed_step_guard.py`` — both laws in a fixed-step importer, guard on and off.
 
 The output starts with the date (UTC), the git commit, the machine (``platform.platform()``,
 CPU model from ``/proc/cpuinfo``, core count, RAM from ``/proc/meminfo``) and the versions of
@@ -57,6 +60,8 @@ SCRIPTS: tuple[tuple[str, tuple[str, ...], tuple[tuple[str, ...], ...]], ...] = 
     ("fmu_step_cost", (), (("--quick",), ("--steps", "500"))),
     ("synthesis_table", ("--max-n", "6"), (("--quick",),)),
     ("campaign_throughput", (), (("--quick",), ("--runs", "40"))),
+    ("discretisation", (), (("--quick",), ("--draws", "20"))),
+    ("fixed_step_guard", (), (("--quick",), ("--divisions", "100,1000"))),
 )
 PACKAGES = ("numpy", "scipy", "fmpy", "pythonfmu", "control", "ptac-cosim")
 
