@@ -19,6 +19,7 @@ from pathlib import Path
 REASONS = (
     ("right-hand-side evaluations", "plant work limit (2e5 RHS evaluations in one step)"),
     ("estimates became non-finite", "the estimates became non-finite"),
+    ("getReal(u) = ", "the controller's u became non-finite (the law overflowed)"),
     ("non-finite", "a non-finite value"),
     ("integration failed", "plant integration failed"),
 )
