@@ -263,6 +263,8 @@ def test_shipped_campaign_stays_within_the_assumptions():
     scn = load_scenario(spec.scenario, overrides=list(spec.fixed))
     b_low = vary["plant.params.b0"].a * scn.plant.b0 - scn.plant.b_amp  # inf of b(t) over the campaign
     assert scn.params.b_lower <= b_low, "Assumption 2: |b(t)| >= b_lower for every run"
+    b_high = vary["plant.params.b0"].b * scn.plant.b0 + scn.plant.b_amp  # sup of b(t) over the campaign
+    assert b_high <= scn.params.b_upper, "the step-aware law's bound: |b(t)| <= b_upper for every run"
     for key in ("theta1", "theta2", "b0"):
         v = vary[f"plant.params.{key}"]
         assert v.scale and (v.a, v.b) == (0.8, 1.2), v
@@ -278,9 +280,12 @@ def test_robustness_campaigns_stay_within_the_assumptions(name, b_terms):
     p = scn.plant
     if "b_amp" in b_terms:  # b = b0 + b_amp cos(10 t)
         b_low = vary["plant.params.b0"].a * p.b0 - vary["plant.params.b_amp"].b * p.b_amp
+        b_high = vary["plant.params.b0"].b * p.b0 + vary["plant.params.b_amp"].b * p.b_amp
     else:  # b = b0 + b_amp sgn(.) cos t
         b_low = vary["plant.params.b0"].a * p.b0 - p.b_amp
+        b_high = vary["plant.params.b0"].b * p.b0 + p.b_amp
     assert 0 < scn.params.b_lower <= b_low + 1e-12, "Assumption 2: |b(t)| >= b_lower for every run"
+    assert b_high <= scn.params.b_upper + 1e-12, "the step-aware law's bound: |b(t)| <= b_upper for every run"
     assert scn.params.k[-1] > 1 / (scn.params.b_lower * scn.params.rho_hat0)
 
 

@@ -479,7 +479,7 @@ class SampledController:
         self.steps = (self.steps[1], float(h))
         self.known_step = None
         if self.implicit:
-            est = self._current_estimates()
+            est = self.output().est  # the elapsed step, integrated once for the outputs already
             if not all(math.isfinite(v) for v in est):
                 return f"the estimates became non-finite over [{self.anchor[0]!r}, {t!r}]"
             self.est, self.anchor = est, (float(t), list(self.x))
