@@ -363,9 +363,10 @@ class Comparison:
             label, _, xc, xr = reached[-1]
             bound = self.x_tol * self.x0
             if xc <= bound and xr <= bound:
+                pace = "faster" if xc < xr else "slower"
                 lines.append(
                     f"  at {label} both are below x_tol·‖x(0)‖ = {bound:.3g}; the sampled loop (u held over each "
-                    "step) decays faster near T than the continuous one, which does not matter for the property"
+                    f"step) decays {pace} near T than the continuous one, which does not matter for the property"
                 )
             elif xc > bound >= xr:
                 lines.append(f"  at {label} the co-simulation is above x_tol·‖x(0)‖ = {bound:.3g}, the reference below")

@@ -68,7 +68,12 @@ def test_met_run_exits_0_with_verdict(capsys, fmu_dir, tmp_path):
     assert "settings: schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 ([cosim])" in out
     # one line per signal that says what being outside the band means
     assert re.search(r"theta_hat_1 +\d+ of \d+ samples outside the band, off by up to .*held over each step", out)
-    assert "decays faster near T than the continuous one" in out
+    # the note on the last checkpoint says which loop ends closer to 0, as its row shows
+    note = re.search(r"at (\S+) both are below x_tol.*decays (faster|slower) near T than the continuous one", out)
+    assert note, out
+    row = next(line.split() for line in out.splitlines() if line.strip().startswith(note.group(1) + " "))
+    cosim_norm, reference_norm = float(row[2]), float(row[3])
+    assert note.group(2) == ("faster" if cosim_norm < reference_norm else "slower"), (row, note.group(0))
     assert "warning" not in err
 
 
