@@ -687,7 +687,9 @@ def _cmd_run_ssp(args) -> int:
         print(f"wrote {csv}\nwrote {result.plot(args.out / f'{stem}_cosim.png')}")
     else:
         print(f"wrote {csv}")
-    return 0 if result.ok else 1
+    verdict = result.verdict()
+    print(verdict.line())
+    return 0 if verdict.met else 1
 
 
 def main(argv: list[str] | None = None) -> int:

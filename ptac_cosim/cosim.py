@@ -59,6 +59,7 @@ __all__ = [
     "fmu_targets",
     "Progress",
     "schedule_start_values",
+    "property_check",
     "check_before_run",
     "split_plant_overrides",
     "settable_variables",
@@ -375,6 +376,23 @@ class Comparison:
         return "\n".join(lines)
 
 
+def property_check(time: np.ndarray, xinf: np.ndarray, x0: float, t_check: float, where: str, x_tol: float) -> tuple:
+    """The prescribed-time property as a verdict check ``("property", passed, text)``.
+
+    ‖x‖∞ ≤ x_tol·‖x(0)‖∞ at the first grid point at or after ``t_check`` (T(1 − δ), or the stop
+    time of an infinite-horizon mode, named ``where``); failed when the run stopped before it.
+    """
+    idx = np.flatnonzero(time >= t_check * (1 - 1e-15)) if len(time) else np.zeros(0, int)
+    if not idx.size:
+        reached = float(time[-1]) if len(time) else 0.0
+        return ("property", False, f"the run stopped at t = {reached:.9g} s, before {where} = {t_check:.12g}")
+    k = int(idx[0])
+    ratio = float(xinf[k]) / x0 if x0 else math.inf
+    ok = bool(ratio <= x_tol)
+    at = where if time[k] == t_check else f"{where} (first grid point after it, t = {time[k]:.9g})"
+    return ("property", ok, f"‖x‖∞ at {at} = {ratio:.3e}·‖x(0)‖∞ {'≤' if ok else '>'} x_tol = {x_tol:g}")
+
+
 @dataclass(frozen=True)
 class Verdict:
     """Whether a run did what the theory promises, check by check.
@@ -557,19 +575,7 @@ class Result:
             t_check, where = scn.params.T * (1 - scn.delta), "T(1 − δ)"
         else:
             t_check, where = scn.stop_time, f"the stop time {scn.stop_time:g} s"
-        idx = np.flatnonzero(d["time"] >= t_check * (1 - 1e-15)) if len(d) else np.zeros(0, int)
-        if not idx.size:
-            reached = float(d["time"][-1]) if len(d) else 0.0
-            text = f"the run stopped at t = {reached:.9g} s, before {where} = {t_check:.12g}"
-            checks.append(("property", False, text))
-        else:
-            k = int(idx[0])
-            ratio = float(self.norm_inf()[k]) / x0 if x0 else math.inf
-            ok = bool(ratio <= x_tol)
-            at = where if d["time"][k] == t_check else f"{where} (first grid point after it, t = {d['time'][k]:.9g})"
-            checks.append(
-                ("property", ok, f"‖x‖∞ at {at} = {ratio:.3e}·‖x(0)‖∞ {'≤' if ok else '>'} x_tol = {x_tol:g}")
-            )
+        checks.append(property_check(d["time"], self.norm_inf() if len(d) else d["time"], x0, t_check, where, x_tol))
         if not self.ok:
             checks.append(("finished", False, f"the run {self.cosim.status} ({self.cosim.failure})"))
         if comparison is not None:

@@ -109,6 +109,31 @@ class SspResult:
         """‖x‖∞ of the measured states at every recorded point."""
         return np.max(np.abs(np.column_stack([self.data[n] for n in self.states])), axis=1)
 
+    def verdict(self, x_tol: float | None = None):
+        """The run's :class:`~ptac_cosim.cosim.Verdict`: it finished and, with this project's
+        prescribed-time controller in the system, ‖x‖∞ ≤ x_tol·‖x(0)‖∞ at T(1 − δ).
+
+        Parameters
+        ----------
+        x_tol : float, optional
+            Default: :class:`~ptac_cosim.validate.ValidationSettings`'s (1e-6), as for a plant of
+            one's own.
+        """
+        from .cosim import Verdict, property_check
+        from .validate import ValidationSettings
+
+        checks = []
+        t_end = self.T * (1 - self.delta) if self.T is not None and self.delta is not None else None
+        if self.states and t_end is not None:
+            x = self.norm_inf() if len(self.data) else self.data["time"]
+            tol = ValidationSettings().x_tol if x_tol is None else float(x_tol)
+            checks.append(property_check(self.data["time"], x, float(x[0]) if len(x) else 0.0, t_end, "T(1 − δ)", tol))
+        if not self.ok:
+            checks.append(("finished", False, f"the run {self.cosim.status} ({self.cosim.failure})"))
+        elif not checks:
+            checks.append(("finished", True, "the run finished (no prescribed-time controller: no property to check)"))
+        return Verdict(met=all(c[1] for c in checks), checks=tuple(checks))
+
     def to_csv(self, path: str | Path) -> Path:
         return self.cosim.to_csv(path)
 

@@ -216,6 +216,18 @@ def test_run_ssp_equals_run_scenario(scenario, fmu_dir, tmp_path, capsys):
     np.testing.assert_array_equal(a["plant.x1"], a["x1"])
 
 
+def test_run_ssp_gives_the_verdict_and_its_exit_status(exported, tmp_path, capsys):
+    """As for a scenario: exit 0 with 'verdict: met' when the prescribed-time property holds at
+    T(1 - delta), exit 1 with the failed check when a fixed step h = 0.1 cannot reach it."""
+    assert main(["run", str(exported), "--out", str(tmp_path / "met")]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("verdict: met — ‖x‖∞ at T(1 − δ) = ") and "≤ x_tol = 1e-06" in last, last
+    assert main(["run", str(exported), "--schedule", "fixed", "--h", "0.1", "--out", str(tmp_path / "not")]) == 1
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("verdict: NOT met — ‖x‖∞ at T(1 − δ) (first grid point after it, t = 0.5)"), last
+    assert "> x_tol = 1e-06" in last
+
+
 def test_run_ssp_set_overrides_the_file(exported):
     result = run_ssp(exported, overrides=["controller.T=0.6", "x0[1]=0.1"])
     assert result.ok and result.T == 0.6
