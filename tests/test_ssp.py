@@ -192,7 +192,7 @@ def test_libcosim_runs_it_like_our_fixed_step(exported):
     ours = run_ssp(exported, schedule="fixed", h=1e-4, stop_time=0.49, record=["plant.x1", "plant.x2"])
     assert ours.ok and ours.data["time"][-1] == 0.49
     mine = float(np.hypot(ours.data["plant.x1"][-1], ours.data["plant.x2"][-1]))
-    # measured: libcosim 1.31e-5, ours 1.08e-5 (from 0.2)
+    # measured (step-aware default, 2026-12-16): libcosim 1.14e-5, ours 8.86e-6 (from 0.2)
     assert mine < 1e-3 * 0.2
     print(f"libcosim ‖x(0.49)‖ = {theirs:.4e}, ptac-cosim fixed step {mine:.4e}")
     assert 0.5 * mine <= theirs <= 2 * mine, (theirs, mine)
