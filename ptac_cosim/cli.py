@@ -475,7 +475,7 @@ def _cmd_compare(args) -> int:
 
 def _cmd_validate(args) -> int:
     from .scenario import scenario_names
-    from .validate import validate_scenario, write_junit
+    from .validate import validate_scenario
 
     if _user_systems(args):
         return _cmd_validate_systems(args)
@@ -485,13 +485,24 @@ def _cmd_validate(args) -> int:
     checks = []
     for name in names:
         mine = validate_scenario(name, overrides=args.overrides, references=args.references, fmu_dir=args.fmu_dir)
-        for c in mine:
-            print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
+        _print_checks(mine)
         checks += mine
+    return _report(checks, args.junit)
+
+
+def _print_checks(checks) -> None:
+    for c in checks:
+        print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
+
+
+def _report(checks, junit) -> int:
+    """The validation's closing count, the JUnit report if asked, and the exit status."""
+    from .validate import write_junit
+
     failed = [c for c in checks if not c.passed]
     print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
-    if args.junit is not None:
-        print(f"wrote {write_junit(checks, args.junit)}")
+    if junit is not None:
+        print(f"wrote {write_junit(checks, junit)}")
     return 0 if not failed else 1
 
 
@@ -572,7 +583,6 @@ def _user_systems(args) -> bool:
 def _cmd_validate_systems(args) -> int:
     import tempfile
 
-    from .validate import write_junit
     from .validate_user import system_ssp, validate_system
 
     with tempfile.TemporaryDirectory(prefix="ptac_validate_") as tmp:
@@ -590,13 +600,8 @@ def _cmd_validate_systems(args) -> int:
             stop_time=args.stop_time,
             label=label,
         )
-    for c in checks:
-        print(f"{'PASS' if c.passed else 'FAIL'}  {c.scenario:<12} {c.name:<38} {c.message.splitlines()[0]}")
-    failed = [c for c in checks if not c.passed]
-    print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
-    if args.junit is not None:
-        print(f"wrote {write_junit(checks, args.junit)}")
-    return 0 if not failed else 1
+    _print_checks(checks)
+    return _report(checks, args.junit)
 
 
 def _add_export_ssp_parser(sub) -> None:
