@@ -63,7 +63,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .law import AdaptiveLaw, PointOutput
-from .stepping import GUARD_DTAU, TAU_CAP, estimator_step, fixed_step_guard_trips, recommended_step
+from .stepping import GUARD_DTAU, TAU_CAP, _rk4, estimator_step, fixed_step_guard_trips, recommended_step
 
 __all__ = ["DISCRETISATIONS", "SamplingParams", "SampledController", "SampleOutput", "implicit_control"]
 
@@ -420,25 +420,14 @@ class SampledController:
     def _chain_end(self, t: float, h: float, theta_hat: list[float], est: list[float], bu: float) -> float:
         """e at t + h on the nominal chain from the current x with b·u = ``bu`` held (RK4)."""
         law = self.law
-        m = self.sampling.chain_substeps
-        ds = h / m
-        y = list(self.x)
         n = law.n
 
-        def f(y: list[float]) -> list[float]:
+        def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
             d = law.drift_point(y, theta_hat)
             d[n - 1] += bu
             return d
 
-        for _ in range(m):
-            k1 = f(y)
-            k2 = f([a + 0.5 * ds * b for a, b in zip(y, k1, strict=True)])
-            k3 = f([a + 0.5 * ds * b for a, b in zip(y, k2, strict=True)])
-            k4 = f([a + ds * b for a, b in zip(y, k3, strict=True)])
-            y = [
-                a + ds / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
-            ]
+        y = _rk4(f, 0.0, h, list(self.x), self.sampling.chain_substeps)
         return float(law.evaluate_point(t + h, y, est).diag[-1])
 
     # ------------------------------------------------------------------ doStep
