@@ -268,6 +268,8 @@ class PtacController(_base.SafeSlave):
         if len(x) != self._n:
             raise ValueError("the state's sizes are not this FMU's")
         time, initialized, refused = float(state["time"]), bool(state["initialized"]), str(state["refused"])
+        if not math.isfinite(time):
+            raise ValueError("the state's time must be finite")
         old, self._p = self._p, p
         try:
             ctrl = None

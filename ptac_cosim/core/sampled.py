@@ -497,7 +497,13 @@ class SampledController:
         }
 
     def set_state(self, state: dict) -> None:
-        """Restore :meth:`get_state`'s values (checked: sizes and types)."""
+        """Restore :meth:`get_state`'s values (checked: sizes, types, finite numbers).
+
+        Raises
+        ------
+        ValueError, TypeError, KeyError
+            A state that is not this controller's (nothing is changed then).
+        """
         x = [float(v) for v in state["x"]]
         est = [float(v) for v in state["est"]]
         if len(x) != self.law.n or len(est) != self.law.q + 2:
@@ -510,9 +516,15 @@ class SampledController:
         steps = tuple(None if h is None else float(h) for h in state["steps"])
         if len(steps) != 2:
             raise ValueError("the state's step history is not two steps")
+        guard_t = None if state["guard_t"] is None else float(state["guard_t"])
+        numbers = [*est, float(state["time"]), *(h for h in steps if h is not None)]  # x may be NaN (refused)
+        numbers += [] if anchor is None else [anchor[0], *anchor[1]]
+        numbers += [] if guard_t is None else [guard_t]
+        if not all(math.isfinite(v) for v in numbers):
+            raise ValueError("the state's values must be finite")
         self.x, self.est, self.time = x, est, float(state["time"])
         self.anchor, self.steps = anchor, steps  # type: ignore[assignment]
         self.followed = bool(state.get("followed", False))
-        self.guard_t = None if state["guard_t"] is None else float(state["guard_t"])
+        self.guard_t = guard_t
         self._version += 1
         self._cache_key = None
