@@ -161,3 +161,36 @@ def test_halving_the_steps_shrinks_the_distance_to_the_reference_at_first_order(
         dist.append(gap)
     assert dist[0] / dist[2] >= 3.6, dist
     assert dist[0] / dist[1] > 1.5 and dist[1] / dist[2] > 1.5, dist
+
+
+@pytest.mark.parametrize("discretisation", ["implicit", "emulation"])
+def test_state_round_trip_and_a_corrupt_state_refused(laws, discretisation):
+    """get_state/set_state continue bit for bit; a state with a non-finite time, estimate, anchor
+    or step is refused and changes nothing (the FMU's setFMUstate then rolls back)."""
+    scn, law = laws["wing-rock"]
+    ctrl = SampledController(law, SamplingParams(discretisation=discretisation, dtau=0.2, h_max=0.01))
+    x = [0.2, 0.0]
+    t, h = 0.0, 0.01
+    for _ in range(5):
+        for i, v in enumerate(x):
+            ctrl.set_input(i, v)
+        u = ctrl.output().u
+        assert ctrl.step(t, h) == ""
+        x = [x[0] + h * x[1], x[1] + h * (2.0 * u - 26.0 * x[0])]
+        t += h
+    saved = ctrl.get_state()
+    ctrl.set_input(0, x[0])
+    ctrl.set_input(1, x[1])
+    first = ctrl.output()
+    ctrl.step(t, h)
+    ctrl.set_state(saved)
+    ctrl.set_input(0, x[0])
+    ctrl.set_input(1, x[1])
+    again = ctrl.output()
+    assert (again.u, again.est, again.h_next) == (first.u, first.est, first.h_next)
+    for key, bad in (("time", math.nan), ("est", [math.nan, 0.0, 0.0, 1.0]), ("steps", [0.01, math.inf])):
+        corrupt = {**saved, key: bad}
+        before = ctrl.get_state()
+        with pytest.raises(ValueError, match="must be finite"):
+            ctrl.set_state(corrupt)
+        assert ctrl.get_state() == before, key
