@@ -188,9 +188,20 @@ def test_state_round_trip_and_a_corrupt_state_refused(laws, discretisation):
     ctrl.set_input(1, x[1])
     again = ctrl.output()
     assert (again.u, again.est, again.h_next) == (first.u, first.est, first.h_next)
-    for key, bad in (("time", math.nan), ("est", [math.nan, 0.0, 0.0, 1.0]), ("steps", [0.01, math.inf])):
+    cases = (
+        ("time", math.nan, "must be finite"),
+        ("est", [math.nan, 0.0, 0.0, 1.0], "must be finite"),
+        ("steps", [0.01, math.inf], "must be finite"),
+        ("steps", [0.01, -0.01], "inconsistent"),
+        ("anchor", [t + 1.0, x], "inconsistent"),
+    )
+    for key, bad, rule in cases:
+        if key == "anchor" and saved["anchor"] is None:
+            continue  # the emulated law keeps no anchor sample
         corrupt = {**saved, key: bad}
         before = ctrl.get_state()
-        with pytest.raises(ValueError, match="must be finite"):
+        with pytest.raises(ValueError, match=rule):
             ctrl.set_state(corrupt)
         assert ctrl.get_state() == before, key
+    assert "must be finite" in ctrl.step(1e308, 1e308)  # t + h overflows: refused, nothing changes
+    assert ctrl.get_state() == before

@@ -348,7 +348,12 @@ class SampledController:
         if not out.active:
             return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
         h_next = self._h_next(out, est)
-        u = self._implicit_u(out, est, h_next) if self.implicit else out.u
+        u = out.u
+        if self.implicit:
+            try:
+                u = self._implicit_u(out, est, h_next)
+            except (ArithmeticError, ValueError):  # never raised on a state this controller made itself
+                u = out.u
         return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
 
     def oracle_output(self, h: float) -> SampleOutput:
@@ -374,7 +379,7 @@ class SampledController:
                 h = min(h, (g.T - t) * -math.expm1(-s.dtau))
         elif h_prev is not None and abs(h_last - h_prev) <= 1e-9 * max(h_last, h_prev):
             h = h_last
-        elif prescribed and t - h_last < g.T:
+        elif prescribed and 0 < h_last < g.T - (t - h_last):
             dtau_last = -math.log1p(-h_last / (g.T - (t - h_last)))
             h = (g.T - t) * -math.expm1(-dtau_last)
         else:
@@ -459,6 +464,8 @@ class SampledController:
         """doStep(t, h): advance to t + h. Returns '' or the reason the step is refused."""
         if t < 0:
             return f"t = {t!r}: must be >= 0 (the law starts at t = 0)"
+        if not math.isfinite(t + h):
+            return f"t + h = {t!r} + {h!r}: must be finite"
         bad = self.x_error()
         if bad:
             return bad
@@ -522,6 +529,9 @@ class SampledController:
         numbers += [] if guard_t is None else [guard_t]
         if not all(math.isfinite(v) for v in numbers):
             raise ValueError("the state's values must be finite")
+        time = float(state["time"])
+        if any(h < 0 for h in steps if h is not None) or (anchor is not None and anchor[0] > time):
+            raise ValueError("the state's times are inconsistent (steps >= 0, anchor sample <= time)")
         self.x, self.est, self.time = x, est, float(state["time"])
         self.anchor, self.steps = anchor, steps  # type: ignore[assignment]
         self.followed = bool(state.get("followed", False))
