@@ -446,8 +446,9 @@ class SampledController:
         limit = max(s.guard_dtau, _tau_schedule_limit(s.dtau))
         if fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
             if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
-                self.est = self._current_estimates()
-                self.anchor = (t, list(self.x))
+                est = self._current_estimates()
+                if all(math.isfinite(v) for v in est) and not self.x_error():
+                    self.est, self.anchor = est, (t, list(self.x))
             self.guard_t = t
             self._version += 1
             residual = math.sqrt(sum(v * v for v in self.x))
