@@ -1,7 +1,7 @@
 """Theorem 1 (strict feedback): backstepping with two tuning functions, on an SSA graph.
 
 Builds, for a strict-feedback :class:`~ptac_cosim.synthesis.spec.ControllerSpec`, the graph of
-TABLE I (right column) as restated in SPEC.md, section "Theorem 1 — strict feedback":
+TABLE I (right column) as restated in docs/equations.md, section "Theorem 1 — strict feedback":
 
     z_i = x_i − α_{i−1},   w_i = φ_i − Σ_{j<i} ∂α_{i−1}/∂x_j φ_j,   N_i = √(z_i² w_iᵀw_i + ε²)
     τ_θ,i = Σ_{j≤i} w_j z_j,   τ_δ,i = Σ_{j≤i} z_j² w_jᵀw_j / N_j
@@ -113,7 +113,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     Notes
     -----
     Equations [alpha1], [alpha-i], [foi], [Psi_theta], [Psi_delta_theta], [Psi], [K],
-    [d_theta] and [update law of delta] of the paper, in SPEC.md's t-axis form (keeping γ_δ
+    [d_theta] and [update law of delta] of the paper, in docs/equations.md's t-axis form (keeping γ_δ
     in δ̂̇). The derivatives ∂α_{i−1}/∂x_j, ∂α_{i−1}/∂θ̂, ∂α_{i−1}/∂δ̂ and D_t α_{i−1} are
     forward-mode derivatives over the graph (:meth:`Graph.diff`), never ``sympy.diff`` of an
     expanded α.

@@ -64,7 +64,7 @@ def synthesize(spec: ControllerSpec, *, verbose: bool | Callable[[str], None] = 
 
     Notes
     -----
-    Implements SPEC.md "Theorem 1 — strict feedback": [alpha1], [alpha-i], [Psi_theta],
+    Implements docs/equations.md "Theorem 1 — strict feedback": [alpha1], [alpha-i], [Psi_theta],
     [Psi_delta_theta], [Psi], [K], [d_theta], [update law of delta]. Uses sympy (imported
     here, at build time only).
     """

@@ -151,7 +151,7 @@ def parse_expression(text: str, n: int) -> sympy.Expr:
 
     Notes
     -----
-    These are the regressors φ_i(x_1..x_i) of the plant class [system] in SPEC.md; the
+    These are the regressors φ_i(x_1..x_i) of the plant class [system] in docs/equations.md; the
     strict-feedback index structure is checked by :class:`~ptac_cosim.synthesis.spec.ControllerSpec`.
 
     Examples
