@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
+from roll_plant import roll_plant_source
 
 from ptac_cosim import cosim, fmi
 from ptac_cosim.master import ConfigurationError, Connection, CoSimulation
@@ -29,45 +30,7 @@ FAULT_TIME = 0.2
 
 # ---------------------------------------------------------------------------- test FMU sources
 #: A user-style wing-rock-like plant: input aileron, outputs roll and roll_rate, RK4 sub-steps.
-EXT_PLANT = """
-import math
-
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class ExtPlant(Fmi2Slave):
-    author = "a user"
-    description = "wing-rock-like roll dynamics with the user's own names"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.aileron = 0.0
-        self.roll = 0.2
-        self.roll_rate = 0.0
-        cont = Fmi2Variability.continuous
-        self.register_variable(Real("aileron", causality=Fmi2Causality.input, variability=cont))
-        for name in ("roll", "roll_rate"):
-            self.register_variable(
-                Real(name, causality=Fmi2Causality.output, variability=cont, initial=Fmi2Initial.exact)
-            )
-
-    def _f(self, x1, x2):
-        return x2, 2.0 * self.aileron - 26.6667 * x1 + 0.67485 * x2
-
-    def do_step(self, current_time, step_size):
-        n = max(1, math.ceil(step_size / 1e-3))
-        h = step_size / n
-        x1, x2 = self.roll, self.roll_rate
-        for _ in range(n):
-            a1, b1 = self._f(x1, x2)
-            a2, b2 = self._f(x1 + 0.5 * h * a1, x2 + 0.5 * h * b1)
-            a3, b3 = self._f(x1 + 0.5 * h * a2, x2 + 0.5 * h * b2)
-            a4, b4 = self._f(x1 + h * a3, x2 + h * b3)
-            x1 += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            x2 += h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
-        self.roll, self.roll_rate = x1, x2
-        return True
-"""
+EXT_PLANT = roll_plant_source("ExtPlant", "wing-rock-like roll dynamics with the user's own names")
 
 #: The shared body of the fault plants (input u, outputs x1, x2); FAULT is the class's fault hook.
 FAULT_PLANT = """

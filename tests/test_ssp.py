@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.util import read_csv
+from roll_plant import roll_plant_source
 
 from ptac_cosim.cli import main
 from ptac_cosim.master import Connection
@@ -22,50 +23,7 @@ from ptac_cosim.ssp_run import is_ptac_controller, run_ssp
 XSD = Path(__file__).parent / "data" / "ssp-1.0"
 
 #: A user's roll plant with its own names (aileron; roll, roll_rate), wing-rock-like dynamics.
-USER_PLANT = """
-import math
-
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class SspUserRoll(Fmi2Slave):
-    author = "a user"
-    description = "roll dynamics with the user's own names, for an SSP system"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.aileron = 0.0
-        self.roll = 0.2
-        self.roll_rate = 0.0
-        self.roll0 = 0.2
-        cont = Fmi2Variability.continuous
-        self.register_variable(Real("aileron", causality=Fmi2Causality.input, variability=cont))
-        self.register_variable(Real("roll0", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
-        for name in ("roll", "roll_rate"):
-            self.register_variable(
-                Real(name, causality=Fmi2Causality.output, variability=cont, initial=Fmi2Initial.exact)
-            )
-
-    def exit_initialization_mode(self):
-        self.roll = self.roll0
-
-    def _f(self, x1, x2):
-        return x2, 2.0 * self.aileron - 26.6667 * x1 + 0.67485 * x2
-
-    def do_step(self, current_time, step_size):
-        n = max(1, math.ceil(step_size / 1e-3))
-        h = step_size / n
-        x1, x2 = self.roll, self.roll_rate
-        for _ in range(n):
-            a1, b1 = self._f(x1, x2)
-            a2, b2 = self._f(x1 + 0.5 * h * a1, x2 + 0.5 * h * b1)
-            a3, b3 = self._f(x1 + 0.5 * h * a2, x2 + 0.5 * h * b2)
-            a4, b4 = self._f(x1 + h * a3, x2 + h * b3)
-            x1 += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            x2 += h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
-        self.roll, self.roll_rate = x1, x2
-        return True
-"""
+USER_PLANT = roll_plant_source("SspUserRoll", "roll dynamics with the user's own names, for an SSP system", roll0=True)
 
 
 @pytest.fixture(scope="session")
