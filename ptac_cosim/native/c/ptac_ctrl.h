@@ -1,0 +1,94 @@
+/* ptac_ctrl.h - the controller between communication points, in C (the native target).
+ *
+ * The C mirror of ptac_cosim.core (params.ControllerParams, gains.GainFunction, the laws of
+ * law/normal_form/strict_feedback/linear, stepping.estimator_step/recommended_step/
+ * fixed_step_guard_trips and sampled.SampledController): the same algorithms in the same
+ * order of operations, so that the native controller FMU gives the pythonfmu FMU's u,
+ * estimates, diagnostics and h_next to 1e-9 relative on the same inputs, and the same
+ * refusal messages character for character.
+ *
+ * PtacCtrl is plain data (no pointers): memcpy of it is a complete FMU state.
+ * Compiled once per FMU, beside the generated ptac_law.h / ptac_law.c (ptac_law_api.h).
+ */
+#ifndef PTAC_CTRL_H
+#define PTAC_CTRL_H
+
+#include <stddef.h>
+
+#include "ptac_law.h"
+#include "ptac_law_api.h"
+#include "ptac_util.h"
+
+/* mode: GainFunction modes, in gains.MODES order */
+#define PTAC_MODE_PRESCRIBED 0
+#define PTAC_MODE_EXPONENTIAL 1
+#define PTAC_MODE_SUPER_EXPONENTIAL 2
+#define PTAC_MODE_ASYMPTOTIC 3
+/* discretisation: sampled.DISCRETISATIONS order */
+#define PTAC_DISC_IMPLICIT 0
+#define PTAC_DISC_EMULATION 1
+
+#if PTAC_FORM == PTAC_FORM_NORMAL || PTAC_FORM == PTAC_FORM_LINEAR
+#define PTAC_NDIAG 1 /* s, or v = K x */
+#else
+#define PTAC_NDIAG PTAC_N /* z1..zn */
+#endif
+
+/* The controller FMU's parameters (FMI names), as ControllerParams + SamplingParams take them. */
+typedef struct {
+    int mode;                      /* "mode" */
+    double T;                      /* "T" */
+    double k[PTAC_N];              /* "k[i]" */
+    double Gamma[PTAC_Q];          /* "Gamma[j]": the diagonal of Gamma */
+    double theta_hat0[PTAC_Q];     /* "theta_hat0[j]" */
+    double gamma_delta, gamma_rho, eps0, eps_decay;
+    double rate_exponential, rate_super_exponential; /* rate = the one of the mode (others ignored) */
+    double delta_hat0, rho_hat0, b_lower, b_upper;
+    int b_sign;
+    int check_conditions;          /* Boolean */
+    int discretisation;            /* "discretisation" */
+    double dtau, h_max, gain_factor;
+    int substeps;
+    int fixed_step_guard;          /* Boolean */
+    double guard_dtau, rho_max;
+    int chain_substeps;
+} PtacCtrlParams;
+
+/* What the controller outputs at a communication point (SampleOutput). */
+typedef struct {
+    double u, mu, gain, h_next;
+    double diag[PTAC_NDIAG];
+    double est[PTAC_Q + 2]; /* [theta_hat, delta_hat, rho_hat] */
+} PtacCtrlOut;
+
+typedef struct PtacCtrl PtacCtrl; /* defined in ptac_ctrl_impl.h (plain data) */
+
+/* Size of PtacCtrl in bytes (for the FMU state). */
+size_t ptac_ctrl_size(void);
+
+/* Validate p (ControllerParams, the law's check_theorem, SamplingParams, SampledController)
+ * and set c up at time t0. Returns 0, or -1 with msg = str(ParameterError) as Python words it,
+ * e.g. "k[2] = 0.5: Theorem condition k_2 > 1 violated". With check_conditions = 0 a violated
+ * theorem condition is queued as the warning "ConditionWarning: <message>" instead. */
+int ptac_ctrl_init(PtacCtrl *c, const PtacCtrlParams *p, double t0, char *msg, size_t len);
+
+void ptac_ctrl_set_input(PtacCtrl *c, int i, double value); /* x_{i+1}, 0-based i */
+double ptac_ctrl_get_input(const PtacCtrl *c, int i);
+double ptac_ctrl_time(const PtacCtrl *c);
+/* SampledController.x_error: 0 if every input is finite, else -1 and msg ("x1 = nan: input must be finite"). */
+int ptac_ctrl_x_error(const PtacCtrl *c, char *msg, size_t len);
+/* SampledController.estimates(). */
+void ptac_ctrl_estimates(PtacCtrl *c, double est[PTAC_Q + 2]);
+/* SampledController.output() (cached until the inputs, time or state change); finite inputs only. */
+void ptac_ctrl_output(PtacCtrl *c, PtacCtrlOut *out);
+/* SampledController.oracle_output(h). */
+void ptac_ctrl_oracle_output(PtacCtrl *c, double h, PtacCtrlOut *out);
+/* SampledController.step(t, h): 0, or -1 with the refusal reason in msg (Python's words). */
+int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len);
+/* Pop the oldest queued warning (guard trip, ConditionWarning) into msg; 0 if there was one, -1 if none. */
+int ptac_ctrl_pop_warning(PtacCtrl *c, char *msg, size_t len);
+/* SampledController.set_state consistency checks on a state copied in by memcpy:
+ * 0 if it is a state this controller could be in, else -1 and msg. */
+int ptac_ctrl_check_state(const PtacCtrl *c, char *msg, size_t len);
+
+#endif
