@@ -15,6 +15,8 @@ ControllerSpec(form, n, phi, name)        frozen, validated spec; ``spec_hash()`
 synthesize(spec, *, verbose=False)        → generated module source (str)
 law_module_path(spec, cache_dir=None)     → cached file, written only if missing
 load_law_module(spec, cache_dir=None)     → imported module ``ptac_law_<hash[:16]>``
+emit_c(spec)                              → (ptac_law.h, ptac_law.c, stats): the law in C
+law_c_sources(spec, cache_dir=None)       → cached (ptac_law.h, ptac_law.c) paths
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ _EXPORTS = {
     "SYNTHESIS_VERSION": "spec",
     "SynthesisStats": "codegen",
     "default_cache_dir": "cache",
+    "emit_c": "ccodegen",
     "emit_module": "codegen",
+    "law_c_sources": "cache",
     "law_module_name": "cache",
     "law_module_path": "cache",
     "load_law_module": "cache",

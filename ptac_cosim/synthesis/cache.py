@@ -4,6 +4,11 @@ The generated source of a spec is written to ``<cache_dir>/ptac_law_<hash[:16]>.
 :meth:`ControllerSpec.spec_hash`, which includes the synthesis version) and imported under
 the module name ``ptac_law_<hash[:16]>``, so two laws never share a module name (which two
 FMUs in one process need). A cached file is reused as long as its ``SPEC_HASH`` line matches.
+
+The C law unit of a spec (:func:`~ptac_cosim.synthesis.ccodegen.emit_c`) is cached the same
+way, as ``<cache_dir>/c/ptac_law_<hash[:16]>/ptac_law.h`` and ``ptac_law.c`` (the source
+includes the header by that name, hence one directory per spec); :func:`law_c_sources` returns
+the two paths, synthesising only if either file is missing or stale.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from ptac_cosim.synthesis.spec import ControllerSpec
 __all__ = [
     "CACHE_ENV",
     "default_cache_dir",
+    "law_c_sources",
     "law_module_name",
     "law_module_path",
     "load_law_module",
@@ -80,6 +86,18 @@ def synthesize(spec: ControllerSpec, *, verbose: bool | Callable[[str], None] = 
     return source
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed into place."""
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def _is_current(path: Path, spec_hash: str) -> bool:
     """Whether ``path`` holds the law of ``spec_hash`` (reads up to its ``SPEC_HASH`` line)."""
     try:
@@ -122,15 +140,70 @@ def law_module_path(
         return path
     source = synthesize(spec, verbose=verbose)
     directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(source)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _write_atomic(path, source)
     return path
+
+
+def _is_current_c(path: Path, spec_hash: str) -> bool:
+    """Whether the C file ``path`` carries the spec-hash line of ``spec_hash`` in its opening
+    comment (the first 40 lines)."""
+    from ptac_cosim.synthesis.ccodegen import SPEC_HASH_MARK
+
+    try:
+        with path.open(encoding="utf-8") as handle:
+            for _, line in zip(range(40), handle, strict=False):
+                if line.startswith(SPEC_HASH_MARK):
+                    return line.rstrip("\n") == SPEC_HASH_MARK + spec_hash
+    except (OSError, UnicodeDecodeError):
+        return False
+    return False
+
+
+def law_c_sources(
+    spec: ControllerSpec,
+    cache_dir: str | os.PathLike[str] | None = None,
+    *,
+    verbose: bool | Callable[[str], None] = False,
+) -> tuple[Path, Path]:
+    """Paths of the cached C law unit of ``spec``, synthesising it only if missing or stale.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+        The controller spec (any form; see :func:`~ptac_cosim.synthesis.ccodegen.emit_c`).
+    cache_dir : path-like, optional
+        Cache directory; default :func:`default_cache_dir`. Created if needed.
+    verbose : bool or callable, optional
+        As for :func:`synthesize`, when synthesis runs.
+
+    Returns
+    -------
+    header, source : Path
+        ``<cache_dir>/c/ptac_law_<hash[:16]>/ptac_law.h`` and ``.../ptac_law.c``. Each file is
+        written atomically and carries the full spec hash, so a reader never sees half a unit
+        or a unit of another synthesis version. Compile ``source`` with ``-I`` on
+        ``ptac_cosim/native/c`` (the header includes ``ptac_law_api.h``) and on the returned
+        directory.
+    """
+    from ptac_cosim.synthesis.ccodegen import HEADER_NAME, SOURCE_NAME, emit_c
+
+    base = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    directory = base / "c" / law_module_name(spec)
+    header, source = directory / HEADER_NAME, directory / SOURCE_NAME
+    spec_hash = spec.spec_hash()
+    if _is_current_c(header, spec_hash) and _is_current_c(source, spec_hash):
+        return header, source
+    header_text, source_text, stats = emit_c(spec)
+    line = f"synthesised C law {spec.name!r} ({spec.form}, n={spec.n}, q={spec.q}): {stats.summary()}"
+    _log.info(line)
+    if callable(verbose):
+        verbose(line)
+    elif verbose:
+        print(line, file=sys.stderr)
+    directory.mkdir(parents=True, exist_ok=True)
+    _write_atomic(source, source_text)
+    _write_atomic(header, header_text)
+    return header, source
 
 
 def load_law_module(

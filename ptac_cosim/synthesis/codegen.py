@@ -15,7 +15,8 @@ from typing import Any
 
 import sympy
 
-from ptac_cosim.synthesis.backstepping import LawGraph, regressor_graph, strict_feedback_graph
+from ptac_cosim.synthesis.assembly import Section, assemble
+from ptac_cosim.synthesis.backstepping import LawGraph
 from ptac_cosim.synthesis.printer import atom_source, print_assignment
 from ptac_cosim.synthesis.spec import SYNTHESIS_VERSION, ControllerSpec
 
@@ -138,13 +139,6 @@ _EVALUATE_PROLOGUE = [
 ]
 
 
-def _flatten(value: Any) -> list[sympy.Expr]:
-    """The atoms of a nested list (or a single atom)."""
-    if isinstance(value, list):
-        return [atom for v in value for atom in _flatten(v)]
-    return [value]
-
-
 def _source(value: Any) -> str:
     """Source of a nested list of atoms, as nested Python lists."""
     if isinstance(value, list):
@@ -159,16 +153,10 @@ class _Body:
     math_lines: list[str]
 
 
-_POINT_OUTPUTS = ("z", "ubar", "gain", "theta_hat_dot", "delta_hat_dot", "Psi", "wnwn")
-
-
-def _body(law: LawGraph, outputs: Sequence[str] | None = None) -> _Body:
-    names = list(law.outputs) if outputs is None else list(outputs)
-    flat = [atom for name in names for atom in _flatten(law.outputs[name])]
-    assignments = law.graph.assignments(flat)
-    lines = [f"    {print_assignment(s, e)}" for s, e in assignments]
-    math_lines = [f"    {print_assignment(s, e, 'math')}" for s, e in assignments]
-    return _Body(lines=lines, used=law.graph.leaves_used(assignments, flat), math_lines=math_lines)
+def _body(sec: Section) -> _Body:
+    lines = [f"    {print_assignment(s, e)}" for s, e in sec.assignments]
+    math_lines = [f"    {print_assignment(s, e, 'math')}" for s, e in sec.assignments]
+    return _Body(lines=lines, used=sec.used, math_lines=math_lines)
 
 
 def _unpack(symbols: Sequence[sympy.Symbol], array: str, used: set[sympy.Symbol]) -> list[str]:
@@ -245,9 +233,9 @@ def _point_source(value: Any) -> str:
     return atom_source(value) if value.is_Symbol else repr(float(value))
 
 
-def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
+def _evaluate_point_function(law: LawGraph, point: Section, mu_order: int) -> list[str]:
     """``evaluate_point``: the same law at one point, in Python floats (``math``)."""
-    body = _body(law, _POINT_OUTPUTS)
+    body = _body(point)
     o = law.outputs
     return [
         "def evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta):",
@@ -263,12 +251,6 @@ def _evaluate_point_function(law: LawGraph, mu_order: int) -> list[str]:
         f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])}, "
         f"{_point_source(o['Psi'])}, {_point_source(o['wnwn'])})",
     ]
-
-
-def _mu_order(law: LawGraph, used: set[sympy.Symbol]) -> int:
-    """Highest derivative index j of μ^(j) or ε^(j) that the law reads."""
-    orders = [j for group in ("mu", "eps") for j, s in enumerate(law.leaves[group]) if s in used]
-    return max(orders, default=0)
 
 
 def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
@@ -298,20 +280,17 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
     reads μ and ε), 0 for n = 1.
     """
     start = time.perf_counter()
-    phi_law = regressor_graph(spec)
-    phi_body = _body(phi_law)
-    functions = _regressors_function(phi_law, phi_body)
-    assignments, nodes = len(phi_body.lines), len(phi_law.graph)
-    mu_order = 0
-    strict = spec.form in ("strict-feedback", "hua")
-    if strict:
-        law = strict_feedback_graph(spec)
-        body = _body(law)
-        mu_order = _mu_order(law, body.used)
-        functions += ["", "", *_evaluate_function(law, body, mu_order)]
-        functions += ["", "", *_evaluate_point_function(law, mu_order)]
+    parts = assemble(spec)
+    phi_body = _body(parts.regressors)
+    functions = _regressors_function(parts.regressor_law, phi_body)
+    assignments, nodes = len(phi_body.lines), parts.graph_nodes
+    mu_order = parts.mu_order
+    strict = parts.has_evaluate
+    if parts.law is not None and parts.evaluate is not None and parts.point is not None:
+        body = _body(parts.evaluate)
+        functions += ["", "", *_evaluate_function(parts.law, body, mu_order)]
+        functions += ["", "", *_evaluate_point_function(parts.law, parts.point, mu_order)]
         assignments += len(body.lines)
-        nodes += len(law.graph)
     title, section = {
         "strict-feedback": ("Theorem 1 strict-feedback law", "Theorem 1 — strict feedback"),
         "hua": ("Hua et al.'s reduction of the Theorem 1 law", "Reduction"),
