@@ -146,7 +146,7 @@ def law_module_path(
 
 def _is_current_c(path: Path, spec_hash: str) -> bool:
     """Whether the C file ``path`` carries the spec-hash line of ``spec_hash`` in its opening
-    comment (the first 40 lines)."""
+    comment (line 5; the first 40 lines are read)."""
     from ptac_cosim.synthesis.ccodegen import SPEC_HASH_MARK
 
     try:
