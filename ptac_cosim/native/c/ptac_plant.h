@@ -41,4 +41,18 @@ void ptac_plant_dynamics(const PtacPlant *p, double t, const double *x, double u
  * "plant needs more than 200000 right-hand-side evaluations (take smaller steps) over [0.1, 0.1 + 0.01]". */
 int ptac_plant_step(const PtacPlant *p, double t, double h, double u, double *x, char *msg, size_t len);
 
+/* Added (ptac_plant.c): the pieces of a step, for tests and hosts.
+ * The signed omega of sgn(sin(omega t)) (PlantModel.switch_omega: w_sgn or omega). */
+double ptac_plant_switch_omega(const PtacPlant *p);
+/* PlantModel.switching_times: the instants m pi/|omega| strictly inside (t0, t1), ascending, into
+ * ts[0..max_ts); their number, or -1 if there are more than max_ts (or m is beyond 2**53). */
+int ptac_plant_switching_times(const PtacPlant *p, double t0, double t1, double *ts, int max_ts);
+/* PlantModel.branch: sgn(sin(omega (t0 + t1) / 2)), the sign in force on a switch-free (t0, t1). */
+double ptac_plant_branch(const PtacPlant *p, double t0, double t1);
+/* ptac_plant_step with a budget of max_evals right-hand-side evaluations (ptac_plant_step:
+ * PTAC_PLANT_MAX_EVALS) and, if evals is not NULL, the number of evaluations called in *evals
+ * (those past the budget, which return NaN, included). */
+int ptac_plant_step_ex(const PtacPlant *p, double t, double h, double u, double *x, long max_evals, long *evals,
+                       char *msg, size_t len);
+
 #endif
