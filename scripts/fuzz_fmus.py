@@ -9,6 +9,11 @@ sequences, calls, statuses, refusals by kind (Discard vs Error) and by rule and 
 crashes (a worker exit status ≠ 0, a hang, a Fatal), non-finite outputs and other property
 violations.
 
+``--backend native`` fuzzes the self-contained C FMUs of the native target instead of the
+pythonfmu ones, with the same sequences (the grammar follows each FMU's model description) and
+the same checks (where the back ends differ by design, see ``tests/fuzz_harness.py``); the
+counts then add the native calls that logged an Error yet returned fmi2OK.
+
 Exit status 1 if any crash or non-finite output occurred (with ``--strict``, also on any other
 violation or harness error).
 
@@ -16,6 +21,7 @@ Examples
 --------
 ``python scripts/fuzz_fmus.py``                       (10,000 sequences, seed 0, 2 workers)
 ``python scripts/fuzz_fmus.py -n 200 --seed 7 --models WingRock``
+``python scripts/fuzz_fmus.py --backend native --sequences 10000``
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from fuzz_harness import MODELS, RandomChooser, Worker, generate, prepare  # noqa: E402
+from fuzz_harness import BACKENDS, MODELS, RandomChooser, Worker, generate, prepare  # noqa: E402
 
 
 def sequence(seed: int, index: int, info, max_ops: int) -> list[list]:
@@ -58,6 +64,7 @@ class Tally:
         self.nonfinite: list[str] = []
         self.violations: list[str] = []
         self.harness_errors: list[str] = []
+        self.ok_with_error = 0
         self.seconds = 0.0
 
     def add(self, report: dict) -> None:
@@ -81,6 +88,7 @@ class Tally:
             self.calls += report.get("calls", 0)
             self.seconds += report.get("seconds", 0.0)
             self.statuses.update(report.get("statuses", {}))
+            self.ok_with_error += report.get("ok_with_error", 0)
             if report.get("fatal"):
                 self.fatal += 1
             for r in report.get("refusals", []):
@@ -116,6 +124,7 @@ class Tally:
             f"non-finite outputs   {len(self.nonfinite)}",
             f"other violations     {len(self.violations)}",
             f"harness errors       {len(self.harness_errors)}",
+            f"OK with an Error     {self.ok_with_error}  (native: calls that logged an Error and returned fmi2OK)",
             f"wall time            {wall:.1f} s  ({rate:.1f} sequences/s; {self.seconds:.1f} s inside the workers)",
             "",
             "refusals by kind, rule (numbers as #):",
@@ -150,12 +159,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="also write the counts and findings as JSON here")
     parser.add_argument("--top", type=int, default=25, help="lines of each table and list (default 25)")
     parser.add_argument("--strict", action="store_true", help="exit status 1 on any violation, not only crashes")
+    parser.add_argument(
+        "--backend", choices=BACKENDS, default="pythonfmu", help="the FMUs to fuzz: pythonfmu (default) or native"
+    )
     args = parser.parse_args(argv)
 
     wall = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="ptac_fuzz_") as tmp:
         root = args.build_dir or Path(tmp)
-        fmu_dir, unzip_dir, infos = prepare(root, args.models)
+        fmu_dir, unzip_dir, infos = prepare(root, args.models, args.backend)
         models = list(args.models)
         by_model: dict[str, list[int]] = {m: [] for m in models}
         for i in range(args.sequences):
@@ -172,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
                     if not pending:
                         return
                     model, ids = pending.pop()
-                worker = Worker(fmu_dir, unzip_dir, timeout=args.timeout)
+                worker = Worker(fmu_dir, unzip_dir, timeout=args.timeout, backend=args.backend)
                 for i in ids:
                     job = {"id": i, "model": model, "ops": sequence(args.seed, i, infos[model], args.max_ops)}
                     tally.add(worker.run(job))
@@ -210,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
         print(file=sys.stderr)
         wall = time.perf_counter() - wall
-    print(f"python scripts/fuzz_fmus.py -n {args.sequences} --seed {args.seed} --workers {args.workers}")
+    backend = f" --backend {args.backend}" if args.backend != "pythonfmu" else ""
+    print(f"python scripts/fuzz_fmus.py -n {args.sequences} --seed {args.seed} --workers {args.workers}{backend}")
     print(tally.summary(wall, args.top))
     if args.json:
         args.json.write_text(
@@ -227,6 +240,8 @@ def main(argv: list[str] | None = None) -> int:
                     "nonfinite_outputs": tally.nonfinite,
                     "violations": tally.violations,
                     "harness_errors": tally.harness_errors,
+                    "ok_with_error": tally.ok_with_error,
+                    "backend": args.backend,
                     "wall_seconds": wall,
                 },
                 indent=1,

@@ -9,6 +9,15 @@ garbled FMU states ...). :func:`generate` draws one from a :class:`Chooser` — 
 ``data.draw`` in ``tests/test_fuzz.py``, a seeded :class:`random.Random` in
 ``scripts/fuzz_fmus.py`` — so both use one grammar.
 
+The same grammar and the same checks cover both FMU back ends: the pythonfmu FMUs and the
+self-contained C FMUs of the native target (``backend="native"`` in :func:`prepare`,
+``--backend native`` for the worker; :data:`BACKENDS`). Where the two differ by design the
+oracle says so (:class:`_Player`): a native FMU returns real statuses (fmi2Error for a refused
+call, Discard or Error for a refused doStep), declares ``mode`` and ``discretisation`` as
+Enumerations (set and read as Integers) and serializes its state as bytes, not JSON (a
+corrupted state is then a byte-level one: a double, an int or a few bytes overwritten, the
+blob truncated or extended).
+
 The *worker* (``python tests/fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR``) reads
 one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.fmi.FmuInstance`,
 whose log callback keeps each instance's messages) and writes one JSON report a line. It
@@ -17,12 +26,16 @@ report's ``violations``:
 
 * the status is one FMI allows for the call here: OK for every call but ``doStep``
   (pythonfmu has no other path: a refused get/set/lifecycle call returns OK and logs an
-  Error), OK or Discard for ``doStep``, Error for the unsupported ``cancelStep``; never
-  Fatal (after a Fatal the worker exits with status 3: the interpreter may be corrupted);
-* ``doStep`` is Discarded when it must be: outside the step mode (before initialisation,
-  after terminate or reset), for a non-finite t or h or h < 0, with a non-finite input;
-* every Discard logs an Error, and every logged Error names the variable (or the call) and
-  the rule it broke (:func:`classify`; a message of no known shape is a violation);
+  Error; a native FMU may return Error, or Warning), OK or Discard for ``doStep`` (native:
+  also Error), Error for the unsupported ``cancelStep``; never Fatal (after a Fatal the
+  worker exits with status 3: the interpreter may be corrupted);
+* ``doStep`` is refused (Discard; native: Discard or Error) when it must be: outside the step
+  mode (before initialisation, after terminate or reset), for a non-finite t or h or h < 0,
+  with a non-finite input;
+* every Discard (and every Error status) logs an Error, and every logged Error names the
+  variable (or the call) and the rule it broke (:func:`classify`; a message of no known shape
+  is a violation); a native call that logs an Error yet returns OK is counted
+  (``ok_with_error`` in the report), not a violation;
 * a call refused in the wrong state changes nothing (every output and the parameter read
   the same before and after); ``reset`` restores the start values of the model description;
 * after every call, ``getReal`` of every output is finite.
@@ -42,6 +55,7 @@ import queue
 import random
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -56,6 +70,7 @@ from typing import Any, Protocol, TypeVar
 
 __all__ = [
     "MODELS",
+    "BACKENDS",
     "SCENARIO_T",
     "Var",
     "ModelInfo",
@@ -71,6 +86,10 @@ T_ = TypeVar("T_")
 
 #: The fuzzed FMUs.
 MODELS = ("WingRockController", "BenchmarkController", "WingRock", "Benchmark")
+#: The FMU back ends (``ptac_cosim.fmu_build.BACKENDS``).
+BACKENDS = ("pythonfmu", "native")
+#: The Enumeration parameters of the native FMUs (Strings in the pythonfmu ones) and their item counts.
+ENUM_ITEMS = {"mode": 4, "discretisation": 2}
 #: The prescribed time T of the loop each FMU belongs to (the plants have no T of their own).
 SCENARIO_T = {"WingRockController": 0.5, "WingRock": 0.5, "BenchmarkController": 2.0, "Benchmark": 2.0}
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -106,18 +125,24 @@ class ModelInfo:
     model: str
     variables: tuple[Var, ...]
     T: float
+    backend: str = "pythonfmu"
 
     @classmethod
-    def read(cls, fmu: str | Path) -> ModelInfo:
-        """Read an FMU's model description."""
+    def read(cls, fmu: str | Path, backend: str = "pythonfmu") -> ModelInfo:
+        """Read an FMU's model description (an Enumeration is an Integer: its setter and getter)."""
         from fmpy import read_model_description
 
         md = read_model_description(str(fmu))
         model = md.coSimulation.modelIdentifier
-        variables = tuple(
-            Var(v.name, int(v.valueReference), v.type, v.causality, _start(v.type, v.start)) for v in md.modelVariables
-        )
-        return cls(model, variables, SCENARIO_T.get(model, 1.0))
+        variables = []
+        for v in md.modelVariables:
+            kind = "Integer" if v.type == "Enumeration" else v.type
+            variables.append(Var(v.name, int(v.valueReference), kind, v.causality, _start(kind, v.start)))
+        return cls(model, tuple(variables), SCENARIO_T.get(model, 1.0), backend)
+
+    @property
+    def native(self) -> bool:
+        return self.backend == "native"
 
     def of(self, causality: str) -> list[Var]:
         """The variables of one causality (parameter, input, output)."""
@@ -203,6 +228,8 @@ def _value(c: Chooser, var: Var, p_special: float) -> Any:
     if var.type == "Real":
         return _real(c, var.start, p_special)
     if var.type == "Integer":
+        if var.name in ENUM_ITEMS and not c.chance(p_special):  # a native Enumeration: one of its items
+            return c.integer(0, ENUM_ITEMS[var.name] - 1)
         return var.start if var.start is not None and not c.chance(p_special) else c.choice(INTS)
     if var.type == "Boolean":
         return c.chance(0.5)
@@ -422,10 +449,14 @@ class _Player:
         self.by_vr = {v.vr: v for v in info.variables}
         self.inst = FmuInstance(fmu, name, unzip_dir=unzip_dir)
         self.slave = self.inst.slave
-        self.lifecycle = "instantiated"  # instantiated | init | stepping | terminated
+        # instantiated | init | stepping | terminated | unknown (native: after a corrupted state
+        # was accepted, until the next reset; the checks that need the lifecycle then pause)
+        self.lifecycle = "instantiated"
+        self.native = info.native
+        self.ok_with_error = 0  # native calls that logged an Error yet returned OK
         self.time = 0.0  # the master's current communication point
         self.start = 0.0
-        self.states: list[tuple[Any, bool]] = []  # (FMU state, its 'initialized' flag)
+        self.states: list[tuple[Any, bool | None]] = []  # (FMU state, its 'initialized' flag; None: unknown)
         self.calls = 0
         self.statuses = dict.fromkeys(STATUS[:5], 0)
         self.refusals: list[dict] = []
@@ -437,6 +468,8 @@ class _Player:
         """Run one FMI call: (status, return value, log records of the call); checks status and logs."""
         from fmpy.fmi1 import FMICallException
 
+        if self.native:  # real statuses: a refusal may come back as Error (or a Warning be one)
+            allowed = (*allowed, WARNING, ERROR) if OK in allowed else allowed
         before = len(self.inst.log)
         value = None
         try:
@@ -455,6 +488,10 @@ class _Player:
         refusals = [r for r in logs if r.status >= DISCARD]
         if status == DISCARD and not refusals:
             self.violations.append(f"{label}: Discard without a logged message")
+        if self.native and status == ERROR and not refusals:
+            self.violations.append(f"{label}: Error without a logged message")
+        if self.native and status == OK and any(r.status >= ERROR for r in logs):
+            self.ok_with_error += 1
         for r in refusals:
             what = classify(r.message)
             kind = "Discard" if status == DISCARD else "Error"
@@ -508,13 +545,18 @@ class _Player:
 
     def op_setup(self, label: str, start: float, stop: float | None, tol: float | None) -> None:
         outs = self.outputs_now(label + " (before)")
-        _, _, logs = self.call(label, lambda: self.slave.setupExperiment(tolerance=tol, startTime=start, stopTime=stop))
+        status, _, logs = self.call(
+            label, lambda: self.slave.setupExperiment(tolerance=tol, startTime=start, stopTime=stop)
+        )
         bad = (
             not math.isfinite(start)
             or (stop is not None and not stop >= start)
             or (tol is not None and not (math.isfinite(tol) and tol > 0))
         )
-        if self.lifecycle != "instantiated":
+        if self.lifecycle == "unknown":
+            if status == OK and not any(r.status >= ERROR for r in logs):
+                self.time = self.start = start
+        elif self.lifecycle != "instantiated":
             self.expect_error(label, logs, "setupExperiment", "not allowed")
             if not _same(outs, self.outputs_now(label)):
                 self.violations.append(f"{label}: a refused setupExperiment changed the outputs")
@@ -527,7 +569,7 @@ class _Player:
         _, _, logs = self.call(label, self.slave.enterInitializationMode)
         if self.lifecycle == "instantiated":
             self.lifecycle = "init"
-        else:
+        elif self.lifecycle != "unknown":
             self.expect_error(label, logs, "enterInitializationMode", "not allowed")
 
     def op_exit(self, label: str) -> None:
@@ -536,7 +578,7 @@ class _Player:
         if self.lifecycle == "init":
             self.lifecycle = "stepping"
             self.time = self.start
-        else:
+        elif self.lifecycle != "unknown":
             self.expect_error(label, logs, "exitInitializationMode", "not allowed")
             if not _same(outs, self.outputs_now(label)):
                 self.violations.append(f"{label}: a refused exitInitializationMode changed the outputs")
@@ -559,7 +601,7 @@ class _Player:
         elif self.lifecycle == "terminated":
             self.expect_error(label, logs, var.name, "not allowed after terminate")
             refused = True
-        elif var.causality == "output":
+        elif var.causality == "output" and self.lifecycle != "unknown":
             self.expect_error(label, logs, var.name, "is not settable")
             refused = True
         elif var.causality == "parameter" and self.lifecycle == "stepping":
@@ -571,8 +613,12 @@ class _Player:
     def op_get(self, label: str, kind: str, vrs: list[int]) -> None:
         getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger, "Boolean": self.slave.getBoolean}
         fn = getter.get(kind, self.slave.getString)
-        _, values, logs = self.call(f"{label} get{kind}({vrs})", lambda: fn(vrs))
+        status, values, logs = self.call(f"{label} get{kind}({vrs})", lambda: fn(vrs))
         values = list(values or [])
+        if status >= ERROR:  # native: refused; fmpy hands back no values
+            if any(v not in self.by_vr or self.by_vr[v].type != kind for v in vrs):
+                self.expect_error(label, logs, "valueReference")
+            return
         if len(values) != len(vrs):
             self.violations.append(f"{label}: {len(values)} values for {len(vrs)} value references")
         for vr, v in zip(vrs, values, strict=False):
@@ -593,11 +639,12 @@ class _Player:
         inputs = list(inputs or [])
         status, _, _ = self.call(label, lambda: self.slave.doStep(t, h), allowed=(OK, DISCARD))
         must_refuse = (
-            self.lifecycle != "stepping"
+            self.lifecycle not in ("stepping", "unknown")
             or not (math.isfinite(t) and math.isfinite(h) and h >= 0)
             or not all(math.isfinite(v) for v in inputs)
         )
-        if must_refuse and status != DISCARD:
+        refused = (DISCARD, ERROR) if self.native else (DISCARD,)
+        if must_refuse and status not in refused:
             self.violations.append(f"{label}: not refused in {self.lifecycle} state with inputs {inputs}")
         if status == OK and t == self.time:
             self.time = t + h
@@ -606,7 +653,7 @@ class _Player:
         _, _, logs = self.call(label, self.slave.terminate)
         if self.lifecycle == "stepping":
             self.lifecycle = "terminated"
-        else:
+        elif self.lifecycle != "unknown":
             self.expect_error(label, logs, "terminate", "not allowed")
 
     def op_reset(self, label: str) -> None:
@@ -617,13 +664,16 @@ class _Player:
     def op_save(self, label: str) -> None:
         _, state, _ = self.call(label, self.slave.getFMUstate)
         if state is not None:
-            self.states.append((state, self.lifecycle in ("stepping", "terminated")))
+            known = self.lifecycle != "unknown"
+            self.states.append((state, self.lifecycle in ("stepping", "terminated") if known else None))
 
-    def _restore(self, label: str, state: Any, initialized: bool) -> None:
-        _, _, logs = self.call(label, lambda: self.slave.setFMUstate(state))
-        if any(r.status >= ERROR for r in logs):
+    def _restore(self, label: str, state: Any, initialized: bool | None) -> None:
+        status, _, logs = self.call(label, lambda: self.slave.setFMUstate(state))
+        if status >= ERROR or any(r.status >= ERROR for r in logs):
             return  # refused: the state is unchanged
-        if self.lifecycle != "terminated":
+        if initialized is None or self.lifecycle == "unknown":
+            self.lifecycle = "unknown"  # a state of unknown lifecycle was accepted
+        elif self.lifecycle != "terminated":
             init_mode = self.lifecycle == "init"
             self.lifecycle = "stepping" if initialized else ("init" if init_mode else "instantiated")
 
@@ -652,6 +702,9 @@ class _Player:
         _, blob, _ = self.call(label + " serialize", lambda: self.slave.serializeFMUstate(state))
         if blob is None:
             return
+        if self.native:  # a byte blob: a byte-level corruption, of unknown lifecycle if accepted
+            self._inject(label, _corrupt_bytes(bytes(blob), random.Random(seed)), None)
+            return
         doc = json.loads(bytes(blob).decode("utf-8"))
         rng = random.Random(seed)
         paths = list(_leaves(doc))
@@ -671,9 +724,9 @@ class _Player:
             "nan-x": b'{"x": [NaN, Infinity], "initialized": true}',
             "truncated": b'{"x": [0.1, ',
         }[what]
-        self._inject(label, blob, True)
+        self._inject(label, blob, None if self.native else True)
 
-    def _inject(self, label: str, blob: bytes, initialized: bool) -> None:
+    def _inject(self, label: str, blob: bytes, initialized: bool | None) -> None:
         _, copy, _ = self.call(label + " deSerialize", lambda: self.slave.deSerializeFMUstate(blob))
         if copy is not None:
             self._restore(label + " setFMUstate", copy, initialized)
@@ -694,6 +747,48 @@ class _Player:
         self.inst.free()
 
 
+def _corrupt_bytes(blob: bytes, rng: random.Random) -> bytes:
+    """A serialized native state with one corruption: an aligned double or int overwritten with
+    an odd value, a few bytes flipped, the blob truncated or extended, or all of it random;
+    half of them with the checksum rewritten for the new content (:func:`_reseal`)."""
+    data = bytearray(blob)
+    how = rng.randrange(6)
+    if how == 0 and len(data) >= 8:
+        at = 8 * rng.randrange(len(data) // 8)
+        data[at : at + 8] = struct.pack("<d", rng.choice(SPECIAL))
+    elif how == 1 and len(data) >= 4:
+        at = 4 * rng.randrange(len(data) // 4)
+        data[at : at + 4] = struct.pack("<i", rng.choice(INTS))
+    elif how == 2 and data:
+        for _ in range(rng.randint(1, 8)):
+            data[rng.randrange(len(data))] ^= rng.randint(1, 255)
+    elif how == 3 and data:
+        del data[rng.randrange(len(data)) :]
+    elif how == 4:
+        data += bytes(rng.randrange(256) for _ in range(rng.randint(1, 64)))
+    else:
+        data = bytearray(rng.randrange(256) for _ in range(len(data)))
+    if rng.random() < 0.5:  # half of them sealed again, so they get past the checksum to the state checks
+        _reseal(data)
+    return bytes(data)
+
+
+#: The native FMU state's header (ptac_cosim/native/c/ptac_fmi2.c): magic, four uint32, the GUID
+#: (64 bytes), the FNV-1a checksum (uint64) of the bytes after the header, padded to 96 bytes.
+STATE_MAGIC, STATE_CHECKSUM_AT, STATE_HEADER = b"PTACFMU\0", 88, 96
+
+
+def _reseal(data: bytearray) -> None:
+    """Write the checksum of a native FMU state blob for its (corrupted) content, in place
+    (a blob of another layout is left as it is)."""
+    if len(data) < STATE_HEADER or bytes(data[:8]) != STATE_MAGIC:
+        return
+    h = 14695981039346656037
+    for b in data[STATE_HEADER:]:
+        h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    data[STATE_CHECKSUM_AT : STATE_CHECKSUM_AT + 8] = struct.pack("<Q", h)
+
+
 def _leaves(doc: Any, path: tuple = ()):
     if isinstance(doc, dict):
         for k, v in doc.items():
@@ -712,10 +807,10 @@ def _put(doc: Any, path: tuple, value: Any) -> None:
         doc[path[-1]] = value
 
 
-def play(job: dict, fmu_dir: Path, unzip_dir: Path, infos: dict[str, ModelInfo]) -> dict:
+def play(job: dict, fmu_dir: Path, unzip_dir: Path, infos: dict[str, ModelInfo], backend: str = "pythonfmu") -> dict:
     """Play one job ``{"id", "model", "ops"}``; the report (see :class:`Worker`)."""
     model = job["model"]
-    info = infos.get(model) or infos.setdefault(model, ModelInfo.read(fmu_dir / f"{model}.fmu"))
+    info = infos.get(model) or infos.setdefault(model, ModelInfo.read(fmu_dir / f"{model}.fmu", backend))
     start = time.perf_counter()
     player = None
     report: dict = {"id": job.get("id"), "model": model, "ops": len(job["ops"])}
@@ -737,6 +832,7 @@ def play(job: dict, fmu_dir: Path, unzip_dir: Path, infos: dict[str, ModelInfo])
             refusals=player.refusals,
             violations=player.violations,
             fatal=player.fatal,
+            ok_with_error=player.ok_with_error,
         )
     report["seconds"] = time.perf_counter() - start
     return report
@@ -747,6 +843,7 @@ def worker_main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fuzz_harness.py worker")
     parser.add_argument("--fmu-dir", type=Path, required=True)
     parser.add_argument("--unzip-dir", type=Path, required=True)
+    parser.add_argument("--backend", choices=BACKENDS, default="pythonfmu")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)  # numpy overflow chatter of hostile values
     infos: dict[str, ModelInfo] = {}
@@ -755,7 +852,7 @@ def worker_main(argv: list[str] | None = None) -> int:
     for line in sys.stdin:
         if not line.strip():
             continue
-        report = play(json.loads(line), args.fmu_dir, args.unzip_dir, infos)
+        report = play(json.loads(line), args.fmu_dir, args.unzip_dir, infos, args.backend)
         out.write(json.dumps(report) + "\n")
         out.flush()
         if report.get("fatal"):
@@ -764,8 +861,11 @@ def worker_main(argv: list[str] | None = None) -> int:
 
 
 # ---------------------------------------------------------------------------- the client side
-def prepare(root: Path, models: Sequence[str] = MODELS) -> tuple[Path, Path, dict[str, ModelInfo]]:
-    """Build the FMUs into ``root/fmus`` and extract each into ``root/unzipped``.
+def prepare(
+    root: Path, models: Sequence[str] = MODELS, backend: str = "pythonfmu"
+) -> tuple[Path, Path, dict[str, ModelInfo]]:
+    """Build the FMUs of ``backend`` into ``root/fmus`` (native: ``root/native/fmus``) and
+    extract each into the ``unzipped`` folder beside it.
 
     Returns
     -------
@@ -775,13 +875,19 @@ def prepare(root: Path, models: Sequence[str] = MODELS) -> tuple[Path, Path, dic
 
     from ptac_cosim.fmu_build import build_all
 
-    fmu_dir, unzip_dir = root / "fmus", root / "unzipped"
-    build_all(fmu_dir, only=list(models), progress=None)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r}: not one of {BACKENDS}")
+    base = root if backend == "pythonfmu" else root / backend
+    fmu_dir, unzip_dir = base / "fmus", base / "unzipped"
+    if backend == "pythonfmu":
+        build_all(fmu_dir, only=list(models), progress=None)
+    else:
+        build_all(fmu_dir, only=list(models), progress=None, backend=backend)
     infos = {}
     for model in models:
         shutil.rmtree(unzip_dir / model, ignore_errors=True)  # a stale copy would fuzz an old build
         extract(str(fmu_dir / f"{model}.fmu"), unzipdir=str(unzip_dir / model))
-        infos[model] = ModelInfo.read(fmu_dir / f"{model}.fmu")
+        infos[model] = ModelInfo.read(fmu_dir / f"{model}.fmu", backend)
     return fmu_dir, unzip_dir, infos
 
 
@@ -796,11 +902,18 @@ class Worker:
     timeout : float
         Seconds one sequence may take; past it the worker is killed and the sequence
         reported as a hang.
+    backend : str
+        The back end the FMUs of ``fmu_dir`` were built with (:data:`BACKENDS`).
+    env : dict, optional
+        Extra environment variables of the worker process (e.g. ``LD_PRELOAD`` of a
+        sanitizer runtime, for FMUs built with one).
     """
 
     fmu_dir: Path
     unzip_dir: Path
     timeout: float = 120.0
+    backend: str = "pythonfmu"
+    env: dict | None = None
     proc: subprocess.Popen | None = field(default=None, init=False)
     crashes: list[dict] = field(default_factory=list, init=False)
     _lines: queue.Queue | None = field(default=None, init=False)
@@ -809,9 +922,10 @@ class Worker:
     def start(self) -> None:
         """Start the subprocess (done by :meth:`run` when needed)."""
         self._stderr = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
-        env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+        env = {**os.environ, "PYTHONFAULTHANDLER": "1", **(self.env or {})}
+        argv = [sys.executable, __file__, "worker", "--fmu-dir", str(self.fmu_dir), "--unzip-dir", str(self.unzip_dir)]
         self.proc = subprocess.Popen(
-            [sys.executable, __file__, "worker", "--fmu-dir", str(self.fmu_dir), "--unzip-dir", str(self.unzip_dir)],
+            [*argv, "--backend", self.backend],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=self._stderr,
