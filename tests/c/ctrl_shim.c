@@ -1,0 +1,117 @@
+/* ctrl_shim.c - flat entry points over ptac_ctrl.h for tests/test_native_ctrl.py (ctypes).
+ *
+ * The controller lives in a caller-owned buffer of shim_size() bytes (ctypes need not know the
+ * struct layout); parameters come in as two flat arrays (see shim_init), outputs go out as one
+ * flat array [u, mu, gain, h_next, diag[NDIAG], est[Q + 2]].
+ */
+#include <math.h>
+#include <string.h>
+
+#include "ptac_ctrl.h"
+#include "ptac_ctrl_impl.h"
+
+#define SHIM_NOUT (4 + PTAC_NDIAG + PTAC_Q + 2)
+
+void shim_dims(int *dims)
+{
+    dims[0] = PTAC_N;
+    dims[1] = PTAC_Q;
+    dims[2] = PTAC_NDIAG;
+    dims[3] = PTAC_FORM;
+    dims[4] = SHIM_NOUT;
+}
+
+size_t shim_size(void) { return ptac_ctrl_size(); }
+
+/* reals: T, k[N], Gamma[Q], theta_hat0[Q], gamma_delta, gamma_rho, eps0, eps_decay,
+ *        rate_exponential, rate_super_exponential, delta_hat0, rho_hat0, b_lower, b_upper,
+ *        dtau, h_max, gain_factor, guard_dtau, rho_max
+ * ints:  mode, b_sign, check_conditions, discretisation, substeps, fixed_step_guard, chain_substeps */
+int shim_init(void *mem, const double *r, const int *i, double t0, char *msg, size_t len)
+{
+    PtacCtrlParams p;
+    int j, at = 0;
+    memset(&p, 0, sizeof p);
+    p.T = r[at++];
+    for (j = 0; j < PTAC_N; ++j) p.k[j] = r[at++];
+    for (j = 0; j < PTAC_Q; ++j) p.Gamma[j] = r[at++];
+    for (j = 0; j < PTAC_Q; ++j) p.theta_hat0[j] = r[at++];
+    p.gamma_delta = r[at++];
+    p.gamma_rho = r[at++];
+    p.eps0 = r[at++];
+    p.eps_decay = r[at++];
+    p.rate_exponential = r[at++];
+    p.rate_super_exponential = r[at++];
+    p.delta_hat0 = r[at++];
+    p.rho_hat0 = r[at++];
+    p.b_lower = r[at++];
+    p.b_upper = r[at++];
+    p.dtau = r[at++];
+    p.h_max = r[at++];
+    p.gain_factor = r[at++];
+    p.guard_dtau = r[at++];
+    p.rho_max = r[at++];
+    p.mode = i[0];
+    p.b_sign = i[1];
+    p.check_conditions = i[2];
+    p.discretisation = i[3];
+    p.substeps = i[4];
+    p.fixed_step_guard = i[5];
+    p.chain_substeps = i[6];
+    return ptac_ctrl_init((PtacCtrl *)mem, &p, t0, msg, len);
+}
+
+static void flatten(const PtacCtrlOut *o, double *out)
+{
+    int j, at = 0;
+    out[at++] = o->u;
+    out[at++] = o->mu;
+    out[at++] = o->gain;
+    out[at++] = o->h_next;
+    for (j = 0; j < PTAC_NDIAG; ++j) out[at++] = o->diag[j];
+    for (j = 0; j < PTAC_Q + 2; ++j) out[at++] = o->est[j];
+}
+
+void shim_output(void *mem, double *out)
+{
+    PtacCtrlOut o;
+    ptac_ctrl_output((PtacCtrl *)mem, &o);
+    flatten(&o, out);
+}
+
+void shim_oracle_output(void *mem, double h, double *out)
+{
+    PtacCtrlOut o;
+    ptac_ctrl_oracle_output((PtacCtrl *)mem, h, &o);
+    flatten(&o, out);
+}
+
+void shim_set_input(void *mem, int i, double v) { ptac_ctrl_set_input((PtacCtrl *)mem, i, v); }
+double shim_get_input(void *mem, int i) { return ptac_ctrl_get_input((const PtacCtrl *)mem, i); }
+double shim_time(void *mem) { return ptac_ctrl_time((const PtacCtrl *)mem); }
+int shim_x_error(void *mem, char *msg, size_t len) { return ptac_ctrl_x_error((const PtacCtrl *)mem, msg, len); }
+void shim_estimates(void *mem, double *est) { ptac_ctrl_estimates((PtacCtrl *)mem, est); }
+int shim_step(void *mem, double t, double h, char *msg, size_t len) { return ptac_ctrl_step((PtacCtrl *)mem, t, h, msg, len); }
+int shim_pop_warning(void *mem, char *msg, size_t len) { return ptac_ctrl_pop_warning((PtacCtrl *)mem, msg, len); }
+int shim_check_state(void *mem, char *msg, size_t len) { return ptac_ctrl_check_state((const PtacCtrl *)mem, msg, len); }
+
+/* Corrupt one field of a state (for the check_state tests): 0 time, 1 est[0], 2 h_last (and
+ * marks it present), 3 anchor_t (and marks it present), 4 guard_t (and marks it present),
+ * 5 the has_anchor flag (value cast to int), 6 k[1] of the stored parameters, 7 the stored
+ * rate (a derived value), 8 x[0]. */
+void shim_corrupt(void *mem, int which, double value)
+{
+    PtacCtrl *c = (PtacCtrl *)mem;
+    switch (which) {
+    case 0: c->time = value; break;
+    case 1: c->est[0] = value; break;
+    case 2: c->h_last = value; c->has_h_last = 1; break;
+    case 3: c->anchor_t = value; c->has_anchor = 1; break;
+    case 4: c->guard_t = value; c->has_guard = 1; break;
+    case 5: c->has_anchor = (int)value; break;
+    case 6: c->p.k[PTAC_N > 1 ? 1 : 0] = value; break;
+    case 7: c->rate = value; break;
+    case 8: c->x[0] = value; break;
+    default: break;
+    }
+}

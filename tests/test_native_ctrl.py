@@ -1,0 +1,718 @@
+"""The native controller (ptac_cosim/native/c/ptac_ctrl.c) against the Python core, through ctypes.
+
+For each law the test compiles one shared library from ``ptac_ctrl.c``, ``ptac_util.c``, the
+shim ``tests/c/ctrl_shim.c`` (flat entry points: ctypes never sees ``struct PtacCtrl``) and the
+law unit the synthesis prints for the spec (:func:`ptac_cosim.synthesis.law_c_sources`), with
+``cc -std=c99 -O2 -fPIC -shared -Wall -Wextra -pedantic -Werror``.
+
+Parity runs drive a Python :class:`~ptac_cosim.core.sampled.SampledController` (built from the
+FMU's parameters exactly as ``fmu_src/ptac_controller.py`` builds it) and a C controller with
+one and the same sequence of calls: the inputs x of a closed loop of the Python controller and
+the plant (:func:`~ptac_cosim.core.stepping.plant_step`), outputs (every third one the oracle
+output with the coming step), estimates, doStep, the queued warnings, on a tau grid (through T
+into the non-stop phase), a fixed-step grid (the guard trips) and, for the infinite-horizon
+modes, the controller's own h_next. Every u, mu, gain, diagnostic, h_next and estimate must
+agree to ``RTOL`` = 1e-9 relative, with an absolute floor of ``FLOOR`` = 1e-3 of the largest
+magnitude the signal takes in the run (so a value near a zero crossing is held to 1e-12 of the
+signal's scale, and an exact 0 to the same); non-finite values must match exactly. Refusal
+messages, warnings and ParameterError texts must be identical strings.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import shutil
+import subprocess
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from ptac_cosim.compare import controller_variant
+from ptac_cosim.core.errors import ConditionWarning, ParameterError
+from ptac_cosim.core.laws import law_from_module
+from ptac_cosim.core.params import ControllerParams
+from ptac_cosim.core.plants import PlantModel
+from ptac_cosim.core.sampled import SampledController, SampleOutput, SamplingParams
+from ptac_cosim.core.stepping import plant_step
+from ptac_cosim.scenario import Scenario, load_scenario
+from ptac_cosim.schedules import make_schedule
+from ptac_cosim.synthesis import ControllerSpec, law_c_sources, load_law_module
+
+ROOT = Path(__file__).resolve().parents[1]
+C_DIR = ROOT / "ptac_cosim" / "native" / "c"
+SHIM = ROOT / "tests" / "c" / "ctrl_shim.c"
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+CC = shutil.which("cc")
+RTOL = 1e-9
+FLOOR = 1e-3
+MSG_LEN = 1024
+MODES = ("prescribed", "exponential", "super-exponential", "asymptotic")
+DISCRETISATIONS = ("implicit", "emulation")
+pytestmark = pytest.mark.skipif(CC is None, reason="needs a C compiler (cc)")
+
+#: The largest relative difference measured per parity case (printed with ``pytest -s``).
+MEASURED: dict[str, float] = {}
+
+
+# ---------------------------------------------------------------------------------------------- the library
+class Native:
+    """One C controller in a ctypes buffer of ``shim_size()`` bytes."""
+
+    def __init__(self, lib: ctypes.CDLL, fp: dict[str, Any], t0: float = 0.0) -> None:
+        self.lib = lib
+        dims = (ctypes.c_int * 5)()
+        lib.shim_dims(dims)
+        self.n, self.q, self.ndiag, self.form, self.nout = list(dims)
+        self.mem = ctypes.create_string_buffer(lib.shim_size())
+        reals = [fp["T"], *fp["k"], *fp["Gamma"], *fp["theta_hat0"]]
+        reals += [fp[name] for name in REAL_NAMES]
+        ints = [MODES.index(fp["mode"]) if fp["mode"] in MODES else 99, fp["b_sign"], int(fp["check_conditions"])]
+        disc = DISCRETISATIONS.index(fp["discretisation"]) if fp["discretisation"] in DISCRETISATIONS else 99
+        ints += [disc, fp["substeps"], int(fp["fixed_step_guard"]), fp["chain_substeps"]]
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        rc = lib.shim_init(
+            self.mem, (ctypes.c_double * len(reals))(*reals), (ctypes.c_int * 7)(*ints), t0, msg, MSG_LEN
+        )
+        self.error = msg.value.decode() if rc else ""
+
+    def _out(self, fn: Callable[..., None], *args: Any) -> list[float]:
+        buf = (ctypes.c_double * self.nout)()
+        fn(self.mem, *args, buf)
+        return list(buf)
+
+    def output(self) -> list[float]:
+        return self._out(self.lib.shim_output)
+
+    def oracle_output(self, h: float) -> list[float]:
+        return self._out(self.lib.shim_oracle_output, ctypes.c_double(h))
+
+    def estimates(self) -> list[float]:
+        return self._out(self.lib.shim_estimates)[: self.q + 2]
+
+    def set_input(self, i: int, v: float) -> None:
+        self.lib.shim_set_input(self.mem, i, ctypes.c_double(v))
+
+    def step(self, t: float, h: float) -> str:
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        rc = self.lib.shim_step(self.mem, ctypes.c_double(t), ctypes.c_double(h), msg, MSG_LEN)
+        assert (rc != 0) == bool(msg.value)
+        return msg.value.decode()
+
+    def x_error(self) -> str:
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        rc = self.lib.shim_x_error(self.mem, msg, MSG_LEN)
+        assert (rc != 0) == bool(msg.value)
+        return msg.value.decode()
+
+    def warnings(self) -> list[str]:
+        out = []
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        while self.lib.shim_pop_warning(self.mem, msg, MSG_LEN) == 0:
+            out.append(msg.value.decode())
+        return out
+
+    def check_state(self) -> str:
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        rc = self.lib.shim_check_state(self.mem, msg, MSG_LEN)
+        assert (rc != 0) == bool(msg.value)
+        return msg.value.decode()
+
+    def get_state(self) -> bytes:
+        return self.mem.raw
+
+    def set_state(self, state: bytes) -> None:
+        ctypes.memmove(self.mem, state, len(state))
+
+    def corrupt(self, which: int, value: float) -> None:
+        self.lib.shim_corrupt(self.mem, which, ctypes.c_double(value))
+
+
+REAL_NAMES = (
+    "gamma_delta", "gamma_rho", "eps0", "eps_decay", "rate_exponential", "rate_super_exponential",
+    "delta_hat0", "rho_hat0", "b_lower", "b_upper", "dtau", "h_max", "gain_factor", "guard_dtau", "rho_max",
+)  # fmt: skip
+
+
+def _signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
+    c_p, c_d, c_i, c_s = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_size_t
+    dp, ip, cp = ctypes.POINTER(c_d), ctypes.POINTER(c_i), ctypes.c_char_p
+    lib.shim_size.restype = c_s
+    lib.shim_dims.argtypes = [ip]
+    lib.shim_init.argtypes = [c_p, dp, ip, c_d, cp, c_s]
+    lib.shim_output.argtypes = [c_p, dp]
+    lib.shim_oracle_output.argtypes = [c_p, c_d, dp]
+    lib.shim_estimates.argtypes = [c_p, dp]
+    lib.shim_set_input.argtypes = [c_p, c_i, c_d]
+    lib.shim_step.argtypes = [c_p, c_d, c_d, cp, c_s]
+    lib.shim_x_error.argtypes = [c_p, cp, c_s]
+    lib.shim_pop_warning.argtypes = [c_p, cp, c_s]
+    lib.shim_check_state.argtypes = [c_p, cp, c_s]
+    lib.shim_corrupt.argtypes = [c_p, c_i, c_d]
+    for name in ("shim_init", "shim_step", "shim_x_error", "shim_pop_warning", "shim_check_state"):
+        getattr(lib, name).restype = c_i
+    return lib
+
+
+@pytest.fixture(scope="session")
+def build(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[ControllerSpec], ctypes.CDLL]]:
+    """Compile (once per spec) and load the C controller of a spec."""
+    out_dir = tmp_path_factory.mktemp("native_ctrl")
+    libs: dict[str, ctypes.CDLL] = {}
+
+    def get(spec: ControllerSpec) -> ctypes.CDLL:
+        key = spec.spec_hash()
+        if key not in libs:
+            header, source = law_c_sources(spec)
+            name = hashlib.sha256(key.encode()).hexdigest()[:16]
+            target = out_dir / f"ctrl_{name}.so"
+            sources = [C_DIR / "ptac_ctrl.c", C_DIR / "ptac_util.c", SHIM, source]
+            cmd = [CC, *CFLAGS, f"-I{C_DIR}", f"-I{header.parent}", *map(str, sources), "-lm", "-o", str(target)]
+            res = subprocess.run(["nice", "-n", "10", *cmd], capture_output=True, text=True)
+            assert res.returncode == 0 and not res.stderr, res.stderr
+            libs[key] = _signatures(ctypes.CDLL(str(target)))
+        return libs[key]
+
+    yield get
+
+
+# ---------------------------------------------------------------------------------------------- parameters
+def fmu_params(params: ControllerParams, **changes: Any) -> dict[str, Any]:
+    """The controller FMU's parameter values for ``params`` and the sampling defaults."""
+    rate_e = params.rate if params.mode == "exponential" else 1.0
+    rate_s = params.rate if params.mode == "super-exponential" else 0.1
+    fp: dict[str, Any] = {
+        "mode": params.mode,
+        "T": params.T,
+        "k": list(params.k),
+        "Gamma": [params.Gamma[j][j] for j in range(params.q)],
+        "theta_hat0": list(params.theta_hat0),
+        "gamma_delta": params.gamma_delta,
+        "gamma_rho": params.gamma_rho,
+        "eps0": params.eps0,
+        "eps_decay": params.eps_decay,
+        "rate_exponential": rate_e,
+        "rate_super_exponential": rate_s,
+        "delta_hat0": params.delta_hat0,
+        "rho_hat0": params.rho_hat0,
+        "b_lower": params.b_lower,
+        "b_upper": params.b_upper,
+        "b_sign": params.b_sign,
+        "check_conditions": True,
+        **{name: getattr(SamplingParams(), name) for name in SamplingParams.names()},
+    }
+    fp.update(changes)
+    return fp
+
+
+def python_controller(module: ModuleType, fp: dict[str, Any], t0: float = 0.0) -> SampledController:
+    """The Python controller as fmu_src/ptac_controller.py builds it from its parameters."""
+    sampling = SamplingParams(**{name: fp[name] for name in SamplingParams.names()})
+    rate = {"exponential": fp["rate_exponential"], "super-exponential": fp["rate_super_exponential"]}
+    params = ControllerParams(
+        k=tuple(fp["k"]),
+        theta_hat0=tuple(fp["theta_hat0"]),
+        Gamma=list(fp["Gamma"]),
+        gamma_delta=fp["gamma_delta"],
+        gamma_rho=fp["gamma_rho"],
+        delta_hat0=fp["delta_hat0"],
+        rho_hat0=fp["rho_hat0"],
+        b_lower=fp["b_lower"],
+        b_upper=fp["b_upper"],
+        b_sign=fp["b_sign"],
+        mode=fp["mode"],
+        T=fp["T"],
+        rate=rate.get(fp["mode"]),
+        eps0=fp["eps0"],
+        eps_decay=fp["eps_decay"],
+        check_conditions=fp["check_conditions"],
+    )
+    return SampledController(law_from_module(module, params), sampling, t0=t0)
+
+
+def python_init(module: ModuleType, fp: dict[str, Any]) -> tuple[str, list[str]]:
+    """(str of the error, '' if none; the ConditionWarnings as the FMU logs them)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConditionWarning)
+        try:
+            python_controller(module, fp)
+        except (ParameterError, ValueError, TypeError) as exc:
+            return str(exc), []
+    return "", [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, ConditionWarning)]
+
+
+# ---------------------------------------------------------------------------------------------- the cases
+@dataclass
+class Case:
+    """A controller (scenario variant or user spec) and the plant its loop runs on."""
+
+    name: str
+    spec: ControllerSpec
+    params: ControllerParams
+    x0: tuple[float, ...]
+    step_plant: Callable[[float, float, np.ndarray, float], np.ndarray]
+    h_max: float = 0.01
+    dtau: float = 0.2
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _plant_stepper(plant: PlantModel) -> Callable[[float, float, np.ndarray, float], np.ndarray]:
+    return lambda t, h, x, u: plant_step(plant, t, h, x, u)
+
+
+def scenario_case(scenario: str, controller: str = "ptac", mode: str | None = None) -> Case:
+    if controller == "ptac":
+        scn: Scenario = load_scenario(scenario, mode=mode)
+    else:
+        scn, _ = controller_variant(scenario, controller)
+    assert scn.plant is not None
+    cosim = scn.data.get("cosim", {})
+    name = f"{scenario}-{controller}" + (f"-{mode}" if mode else "")
+    return Case(
+        name,
+        scn.controller_spec(),
+        scn.params,
+        scn.x0,
+        _plant_stepper(scn.plant),
+        h_max=float(cosim.get("h_max", 0.01)),
+        dtau=float(cosim.get("dtau", 0.2)),
+    )
+
+
+#: A user's strict-feedback spec with q = 2 (its plant: the design model itself, theta and b fixed).
+USER_SPEC = ControllerSpec("strict-feedback", 2, (("x1", "sin(x1)"), ("x1*x2", "0")), name="user-q2")
+USER_THETA = (0.5, -0.3)
+USER_B = 1.5
+
+
+def user_case() -> Case:
+    module = load_law_module(USER_SPEC)
+
+    def step(t: float, h: float, x: np.ndarray, u: float) -> np.ndarray:
+        def f(_s: float, y: np.ndarray) -> list[float]:
+            phi = module.regressors_point(list(y))
+            d = [sum(p * th for p, th in zip(row, USER_THETA, strict=True)) for row in phi]
+            return [d[0] + y[1], d[1] + USER_B * u]
+
+        sol = solve_ivp(f, (t, t + h), x, method="DOP853", rtol=1e-11, atol=1e-13)
+        return np.array(sol.y[:, -1])
+
+    params = ControllerParams(
+        k=(3.0, 2.0), theta_hat0=(0.0, 0.0), Gamma=[0.5, 0.2], gamma_delta=0.01, gamma_rho=0.01,
+        rho_hat0=1.0, b_lower=1.0, T=1.0, eps0=0.1,
+    )  # fmt: skip
+    return Case("user-q2", USER_SPEC, params, (0.4, -0.2), step, h_max=0.01, dtau=0.1)
+
+
+# ---------------------------------------------------------------------------------------------- parity
+@dataclass
+class Parity:
+    """Values of both controllers per signal, compared at the end with a per-signal floor."""
+
+    py: dict[str, list[float]] = field(default_factory=dict)
+    c: dict[str, list[float]] = field(default_factory=dict)
+
+    def add(self, name: str, py: float, c: float) -> None:
+        self.py.setdefault(name, []).append(float(py))
+        self.c.setdefault(name, []).append(float(c))
+
+    def add_output(self, tag: str, py: SampleOutput, c: list[float], nd: int, ne: int) -> None:
+        for i, key in enumerate(("u", "mu", "gain", "h_next")):
+            self.add(key, getattr(py, key), c[i])
+        for j in range(nd):
+            self.add(f"diag{j}", py.diag[j], c[4 + j])
+        for j in range(ne):
+            self.add(f"est{j}", py.est[j], c[4 + nd + j])
+
+    def check(self, label: str) -> float:
+        worst = 0.0
+        for name, pv in self.py.items():
+            p, c = np.array(pv), np.array(self.c[name])
+            finite = np.isfinite(p)
+            assert np.array_equal(np.isfinite(c), finite), f"{label}: {name}: non-finite values differ"
+            assert np.array_equal(p[~finite], c[~finite], equal_nan=True), f"{label}: {name}"
+            if not finite.any():
+                continue
+            p, c = p[finite], c[finite]
+            scale = max(np.max(np.abs(p)), 1e-300) * FLOOR
+            rel = np.abs(c - p) / np.maximum(np.abs(p), scale)
+            k = int(np.argmax(rel))
+            assert rel[k] <= RTOL, f"{label}: {name}[{k}]: C {c[k]!r} vs Python {p[k]!r} (rel {rel[k]:.3g})"
+            worst = max(worst, float(rel[k]))
+        return worst
+
+
+def run_parity(
+    build: Callable[[ControllerSpec], ctypes.CDLL],
+    case: Case,
+    grid: str,
+    discretisation: str,
+    *,
+    stop: float,
+    max_steps: int = 1000,
+) -> tuple[float, Parity, list[str], int]:
+    """Drive both controllers over one loop; returns (worst rel. difference, values, warnings, steps)."""
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params, discretisation=discretisation, dtau=case.dtau, h_max=case.h_max, **case.extra)
+    py = python_controller(module, fp)
+    nat = Native(build(case.spec), fp)
+    assert nat.error == ""
+    nd, ne = nat.ndiag, nat.q + 2
+    T = case.params.T
+    par = Parity()
+    logged: list[str] = []
+    x = np.array(case.x0, dtype=float)
+    sched = make_schedule(
+        "hinted" if grid == "hinted" else grid, T=T, delta=1e-9, dtau=case.dtau, h_max=case.h_max,
+        h=T / 100 if grid == "fixed" else None, prescribed=case.params.mode == "prescribed",
+    )  # fmt: skip
+    sched.start(0.0, stop)
+    t, k = 0.0, 0
+    while t < stop and k < max_steps:
+        for i, v in enumerate(x):
+            py.set_input(i, float(v))
+            nat.set_input(i, float(v))
+        # the next communication point, as the master takes it (the schedules step from counters)
+        t_next = min(sched.next_time(k, t, {"h_next": py.output().h_next}), stop)
+        h = t_next - t
+        if k % 3 == 2:
+            out_py, out_c = py.oracle_output(h), nat.oracle_output(h)
+        else:
+            out_py, out_c = py.output(), nat.output()
+        par.add_output("out", out_py, out_c, nd, ne)
+        for j, (a, b) in enumerate(zip(py.estimates(), nat.estimates(), strict=True)):
+            par.add(f"estimates{j}", a, b)
+        w_py, w_c = list(py.warnings), nat.warnings()
+        py.warnings.clear()
+        assert w_c == w_py, f"{case.name} {grid}: warnings at t = {t!r}"
+        logged += w_py
+        why_py, why_c = py.step(t, h), nat.step(t, h)
+        assert why_c == why_py, f"{case.name} {grid}: step refusal at t = {t!r}"
+        w_py, w_c = list(py.warnings), nat.warnings()
+        py.warnings.clear()
+        assert w_c == w_py
+        logged += w_py
+        if why_py:
+            break
+        try:
+            x = case.step_plant(t, h, x, out_py.u)
+        except (RuntimeError, ArithmeticError, ValueError):
+            break
+        t, k = t_next, k + 1
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e8:
+            break
+    out_py, out_c = py.output(), nat.output()
+    par.add_output("out", out_py, out_c, nd, ne)
+    return par.check(case.name), par, logged, k
+
+
+PARITY_CASES = [
+    # (case, grid, discretisations, stop)
+    (("wing-rock", "ptac", None), "tau", DISCRETISATIONS, 0.7),
+    (("wing-rock", "ptac", None), "fixed", DISCRETISATIONS, 0.7),
+    (("wing-rock", "ptac", "exponential"), "hinted", DISCRETISATIONS, 2.0),
+    (("wing-rock", "ptac", "super-exponential"), "hinted", ("implicit",), 2.0),
+    (("wing-rock", "ptac", "asymptotic"), "hinted", ("implicit",), 2.0),
+    (("benchmark", "ptac", None), "tau", DISCRETISATIONS, 2.3),
+    (("benchmark", "ptac", None), "fixed", DISCRETISATIONS, 2.3),
+    (("benchmark", "hua", None), "tau", ("emulation",), 2.3),
+    (("benchmark", "hua", None), "fixed", ("emulation",), 2.3),
+    (("wing-rock", "hua", None), "tau", ("emulation",), 0.7),
+    (("wing-rock", "lqr", None), "hinted", ("emulation",), 2.0),
+    (("benchmark", "lqr", None), "hinted", ("emulation",), 2.0),
+    (("user", "", None), "tau", DISCRETISATIONS, 1.2),
+    (("user", "", None), "fixed", DISCRETISATIONS, 1.2),
+]
+
+
+def _case(key: tuple[str, str, str | None]) -> Case:
+    return user_case() if key[0] == "user" else scenario_case(*key)
+
+
+@pytest.mark.parametrize(
+    "key, grid, disc, stop",
+    [(key, grid, d, stop) for key, grid, discs, stop in PARITY_CASES for d in discs],
+    ids=lambda v: v if isinstance(v, str) else ("-".join(x for x in v if x) if isinstance(v, tuple) else None),
+)
+def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid: str, disc: str, stop: float) -> None:
+    case = _case(key)
+    worst, par, logged, steps = run_parity(build, case, grid, disc, stop=stop)
+    label = f"{case.name} {grid} {disc}"
+    MEASURED[label] = worst
+    print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}")
+    assert steps > 20
+    times = par.py["mu"]
+    assert any(v != 0.0 for v in times)  # the law acted
+    if grid == "fixed" and case.params.mode == "prescribed":
+        assert any(w.startswith("fixed-step guard: at t = ") for w in logged), "the guard must trip"
+    if grid == "tau":
+        assert par.py["mu"][-1] == 0.0 and par.py["u"][-1] == 0.0  # the non-stop phase was reached
+
+
+# ---------------------------------------------------------------------------------------------- messages
+def _errors(build: Callable[[ControllerSpec], ctypes.CDLL], case: Case, changes: dict[str, Any]) -> tuple[str, str]:
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params, **changes)
+    py_msg, _ = python_init(module, fp)
+    return py_msg, Native(build(case.spec), fp).error
+
+
+WING_ROCK_BAD = [
+    {"T": -1.0},
+    {"T": 0.0},
+    {"T": math.nan},
+    {"eps0": 0.0},
+    {"eps_decay": -0.5},
+    {"Gamma": [1.0, 0.0]},
+    {"Gamma": [1.0, -2.5]},
+    {"Gamma": [math.inf, 1.0]},
+    {"k": [1.5, 3.0]},  # k_1 > 2
+    {"k": [3.0, 0.5]},  # k_n > 1/(b_lower |rho_hat0|) = 0.555556
+    {"k": [3.0, -1.0]},  # hard rule k_i > 0
+    {"k": [math.nan, 3.0]},
+    {"theta_hat0": [0.0, math.inf]},
+    {"rho_hat0": -1.0},
+    {"rho_hat0": 0.0},
+    {"b_upper": 1.0},  # < b_lower = 1.8
+    {"b_lower": 0.0},
+    {"b_sign": 0},
+    {"gamma_rho": 0.0},
+    {"gamma_rho": -1.0},
+    {"gamma_delta": -0.5},
+    {"delta_hat0": -1.0},
+    {"rho_max": 1.0},  # <= |rho_hat0|
+    {"rho_max": math.inf},
+    {"substeps": 0},
+    {"substeps": 10001},
+    {"chain_substeps": 1001},
+    {"dtau": 0.0},
+    {"h_max": -1.0},
+    {"gain_factor": math.nan},
+    {"guard_dtau": 0.0},
+    {"mode": "exponential", "rate_exponential": 0.0},
+    {"mode": "super-exponential", "rate_super_exponential": math.nan},
+    {"mode": "super-exponential", "rate_super_exponential": -1.0},
+]
+
+
+@pytest.mark.parametrize("changes", WING_ROCK_BAD, ids=repr)
+def test_parameter_errors_wing_rock(build: Callable[[ControllerSpec], ctypes.CDLL], changes: dict[str, Any]) -> None:
+    py_msg, c_msg = _errors(build, scenario_case("wing-rock"), changes)
+    assert py_msg
+    assert c_msg == py_msg
+
+
+@pytest.mark.parametrize(
+    "case_key, changes",
+    [
+        (("benchmark", "ptac", None), {"k": [6.0, 1.5, 6.0]}),  # k_2 > 2
+        (("benchmark", "ptac", None), {"k": [6.0, 6.0, 0.9]}),  # k_3 > 1 (strict feedback: every i)
+        (("benchmark", "ptac", None), {"rho_hat0": 1e-200, "b_lower": 1e-200}),  # the bound underflows: inf
+        (("benchmark", "ptac", None), {"b_sign": -1}),
+        (("benchmark", "hua", None), {"discretisation": "implicit"}),
+        (("benchmark", "hua", None), {"discretisation": "emulation", "gamma_rho": 0.01}),
+        (("benchmark", "hua", None), {"discretisation": "emulation", "k": [6.0, 6.0, 2.0]}),  # k_n > n = 3
+        (("wing-rock", "lqr", None), {"discretisation": "implicit"}),
+        (("wing-rock", "lqr", None), {"discretisation": "emulation", "gamma_rho": 1.0}),
+        (("user", "", None), {"Gamma": [0.5, 0.0]}),
+        (("user", "", None), {"theta_hat0": [0.0, math.nan]}),
+    ],
+    ids=repr,
+)
+def test_parameter_errors_other_laws(
+    build: Callable[[ControllerSpec], ctypes.CDLL], case_key: tuple, changes: dict[str, Any]
+) -> None:
+    py_msg, c_msg = _errors(build, _case(case_key), changes)
+    assert py_msg
+    assert c_msg == py_msg
+
+
+def test_linear_law_takes_any_gains(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    py_msg, c_msg = _errors(build, _case(("wing-rock", "lqr", None)), {"discretisation": "emulation", "k": [-1.0, 0.0]})
+    assert py_msg == c_msg == ""
+
+
+@pytest.mark.parametrize(
+    "case_key, changes",
+    [
+        (("wing-rock", "ptac", None), {"k": [1.0, 0.5], "gamma_rho": 0.0, "rho_hat0": -1.0}),
+        (("benchmark", "ptac", None), {"k": [1.0, 2.0, 0.5], "b_sign": -1}),
+        (("benchmark", "hua", None), {"discretisation": "emulation", "k": [2.0, 1.0, 3.0], "rho_hat0": -0.5}),
+    ],
+    ids=repr,
+)
+def test_condition_warnings(build: Callable[[ControllerSpec], ctypes.CDLL], case_key: tuple, changes: dict) -> None:
+    case = _case(case_key)
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params, check_conditions=False, **changes)
+    py_msg, py_warnings = python_init(module, fp)
+    nat = Native(build(case.spec), fp)
+    assert py_msg == nat.error == ""
+    assert len(py_warnings) >= 3
+    assert nat.warnings() == py_warnings
+    assert nat.warnings() == []  # popped
+
+
+def test_step_refusals(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    case = scenario_case("wing-rock")
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params)
+    py, nat = python_controller(module, fp), Native(build(case.spec), fp)
+    for t, h in ((-1.0, 0.01), (-5e-324, 0.0), (1e308, 1e308), (0.0, math.inf), (math.nan, 0.01), (0.0, math.nan)):
+        assert nat.step(t, h) == py.step(t, h) != ""
+    for value in (math.nan, math.inf, -math.inf):
+        py.set_input(1, value)
+        nat.set_input(1, value)
+        assert nat.x_error() == py.x_error() != ""
+        assert nat.step(0.0, 0.01) == py.step(0.0, 0.01) == py.x_error()
+        est_py, est_c = py.estimates(), nat.estimates()
+        assert est_c == est_py
+    py.set_input(1, 0.0)
+    nat.set_input(1, 0.0)
+    assert nat.x_error() == py.x_error() == ""
+    assert nat.step(0.0, 0.01) == py.step(0.0, 0.01) == ""
+
+
+def test_nonfinite_estimates_are_refused(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """A state so large that the estimates overflow: the refusal names the interval, as Python does."""
+    for disc in DISCRETISATIONS:
+        case = scenario_case("wing-rock")
+        module = load_law_module(case.spec)
+        fp = fmu_params(case.params, discretisation=disc)
+        py, nat = python_controller(module, fp), Native(build(case.spec), fp)
+        whys = []
+        for k, x1 in enumerate((1e150, 1e300, 1e300)):
+            for ctrl in (py, nat):
+                ctrl.set_input(0, x1)
+                ctrl.set_input(1, -x1)
+            assert _close(nat.estimates(), py.estimates())
+            assert _close(nat.output(), _flat(py.output()))
+            why_py, why_c = py.step(0.01 * k, 0.01), nat.step(0.01 * k, 0.01)
+            assert why_c == why_py
+            whys.append(why_py)
+        assert any(w.startswith("the estimates became non-finite over [") for w in whys), whys
+
+
+def _flat(out: SampleOutput) -> list[float]:
+    return [out.u, out.mu, out.gain, out.h_next, *out.diag, *out.est]
+
+
+def _close(c: list[float], py: list[float]) -> bool:
+    """The same non-finite values, the finite ones to RTOL."""
+    a, b = np.array(c, dtype=float), np.array(py, dtype=float)
+    fin = np.isfinite(b)
+    if not np.array_equal(np.isfinite(a), fin) or not np.array_equal(a[~fin], b[~fin], equal_nan=True):
+        return False
+    return bool(np.all(np.abs(a[fin] - b[fin]) <= RTOL * np.abs(b[fin])))
+
+
+# ---------------------------------------------------------------------------------------------- state
+def _drive(nat: Native, py: SampledController | None, xs: list[list[float]], t0: float, h: float) -> list[bytes]:
+    outs = []
+    for j, x in enumerate(xs):
+        for i, v in enumerate(x):
+            nat.set_input(i, v)
+            if py is not None:
+                py.set_input(i, v)
+        out = nat.output()
+        outs.append(np.array(out + nat.estimates()).tobytes())
+        t = t0 + j * h
+        assert nat.step(t, h) == ""
+        if py is not None:
+            assert py.step(t, h) == ""
+    return outs
+
+
+@pytest.mark.parametrize("disc", DISCRETISATIONS)
+def test_state_round_trip_is_bit_identical(build: Callable[[ControllerSpec], ctypes.CDLL], disc: str) -> None:
+    case = scenario_case("benchmark")
+    fp = fmu_params(case.params, discretisation=disc)
+    lib = build(case.spec)
+    nat = Native(lib, fp)
+    rng = np.random.default_rng(5)
+    h = 0.01
+    _drive(nat, None, rng.normal(scale=0.2, size=(7, 3)).tolist(), 0.0, h)
+    state = nat.get_state()
+    assert nat.check_state() == ""
+    later = rng.normal(scale=0.2, size=(6, 3)).tolist()
+    first = _drive(nat, None, later, 7 * h, h)
+    nat.set_state(state)
+    assert _drive(nat, None, later, 7 * h, h) == first
+    other = Native(lib, fp)  # a fresh instance restored from the bytes
+    other.set_state(state)
+    assert other.check_state() == ""
+    assert _drive(other, None, later, 7 * h, h) == first
+
+
+def _py_state_error(py: SampledController, change: Callable[[dict], None]) -> str:
+    state = py.get_state()
+    change(state)
+    before = py.get_state()
+    with pytest.raises(ValueError) as err:
+        py.set_state(state)
+    assert py.get_state() == before
+    return str(err.value)
+
+
+def test_check_state_refuses_what_set_state_refuses(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    case = scenario_case("wing-rock")
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params)
+    lib = build(case.spec)
+    py, nat = python_controller(module, fp), Native(lib, fp)
+    _drive(nat, py, [[0.2, 0.0], [0.19, -0.1], [0.17, -0.2], [0.15, -0.25]], 0.0, 0.01)
+    good = nat.get_state()
+    assert nat.check_state() == ""
+
+    def anchor_late(s: dict) -> None:
+        s["anchor"][0] = s["time"] + 1.0
+
+    def guard_inf(s: dict) -> None:
+        s["guard_t"] = math.inf
+
+    def step_negative(s: dict) -> None:
+        s["steps"][1] = -1.0
+
+    def time_nan(s: dict) -> None:
+        s["time"] = math.nan
+
+    def est_inf(s: dict) -> None:
+        s["est"][0] = math.inf
+
+    corruptions = [  # (C field, value, the same change of the Python state)
+        (0, math.nan, time_nan),
+        (1, math.inf, est_inf),
+        (2, -1.0, step_negative),
+        (3, 1.0, anchor_late),
+        (4, math.inf, guard_inf),
+    ]
+    for which, value, change in corruptions:
+        nat.set_state(good)
+        nat.corrupt(which, value)
+        expected = _py_state_error(py, change)
+        assert nat.check_state() == expected
+    # a NaN input is a state the controller can be in (a refused input)
+    nat.set_state(good)
+    nat.corrupt(8, math.nan)
+    assert nat.check_state() == ""
+    # bookkeeping the Python state cannot express, parameters of the state and values derived from them
+    nat.set_state(good)
+    nat.corrupt(5, 7)
+    assert nat.check_state() == "the state's sizes are not this FMU's"
+    nat.set_state(good)
+    nat.corrupt(6, 0.5)  # k[2] = 0.5: the pythonfmu FMU rebuilds its controller from the state's parameters
+    expected, _ = python_init(module, fmu_params(case.params, k=[3.0, 0.5]))
+    assert expected and nat.check_state() == expected
+    nat.set_state(good)
+    nat.corrupt(7, 2.0)
+    assert nat.check_state() == "the state's derived values are not its parameters'"
+    nat.set_state(good)
+    assert nat.check_state() == ""
