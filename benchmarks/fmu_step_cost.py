@@ -7,7 +7,8 @@ Builds, into a temporary directory and with ``force=True``:
   output ``y = x``, ``do_step`` returns True. Its step cost is the floor that pythonfmu's
   C++ → Python call path sets.
 * the shipped FMUs (``WingRockController``, ``WingRock``, ``BenchmarkController``,
-  ``Benchmark``) with :func:`ptac_cosim.fmu_build.build_fmu`.
+  ``Benchmark``) with :func:`ptac_cosim.fmu_build.build_fmu`, for each ``--backend``:
+  ``pythonfmu`` and ``native`` (the same laws and plants in C; rows tagged ``[native]``).
 
 It then runs each scenario's closed loop (Gauss–Seidel, as a master does it) on the
 τ-uniform grid t_k = T(1 − e^{−kΔτ}), k = 0..N (Δτ = 0.005, N = 2000 by default, so the run
@@ -18,9 +19,11 @@ getReal y, doStep) on the same grid. A short untimed warm-up loop runs first (im
 first-call caches).
 
 Prints a Markdown table: build time, ``.fmu`` size, mean and median µs per step and the ratio
-of each to the trivial FMU's.
+of each to the trivial FMU's; then the importer's floor — fmpy's cost of one call that does
+no FMU work (``getReal`` of no variable on the trivial FMU: the ctypes round trip), times the
+three calls of a step. What a native row costs above that floor is the FMU's own work.
 
-Usage: ``python benchmarks/fmu_step_cost.py [--steps 2000] [--dtau 0.005]``
+Usage: ``python benchmarks/fmu_step_cost.py [--steps 2000] [--dtau 0.005] [--backend pythonfmu,native]``
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import build_fmu, scenario_targets
+from ptac_cosim.fmu_build import BACKENDS, build_fmu, scenario_targets
 from ptac_cosim.scenario import load_scenario
 
 SCENARIOS = ("wing-rock", "benchmark")
@@ -122,11 +125,30 @@ def run_trivial(inst: FmuInstance, grid: list[float]) -> list[float]:
     return cost
 
 
+def call_floor(inst: FmuInstance, steps: int) -> float:
+    """Seconds of one fmpy call that does no FMU work: ``getReal`` of no variable (the median)."""
+    s = inst.slave
+    cost = []
+    clock = time.perf_counter
+    for _ in range(steps):
+        a = clock()
+        s.getReal([])
+        cost.append(clock() - a)
+    return statistics.median(cost)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000, help="communication steps per run (default 2000)")
     ap.add_argument("--dtau", type=float, default=0.005, help="Δτ of the grid (default 0.005)")
+    ap.add_argument(
+        "--backend", default="pythonfmu,native", help="FMU builds to time, comma-separated (default pythonfmu,native)"
+    )
     args = ap.parse_args(argv)
+    backends = [b.strip() for b in args.backend.split(",") if b.strip()]
+    bad = sorted(set(backends) - set(BACKENDS))
+    if bad or not backends:
+        ap.error(f"--backend {args.backend!r}: each must be one of {', '.join(BACKENDS)}")
 
     rows: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="ptac_step_cost_") as tmp:
@@ -134,15 +156,17 @@ def main(argv: list[str] | None = None) -> None:
         trivial, seconds = build_trivial(tmp)
         rows["Trivial"] = {"build": seconds, "size": trivial.stat().st_size, "path": trivial}
         pairs = {}
-        for name in SCENARIOS:
-            scn = load_scenario(name)
-            models = []
-            for target in scenario_targets(scn):
-                start = time.perf_counter()
-                rec = build_fmu(target, tmp / "fmus", force=True)
-                rows[rec.model] = {"build": time.perf_counter() - start, "size": rec.size, "path": rec.path}
-                models.append(rec.model)
-            pairs[name] = (scn.params.T, *models)
+        for backend in backends:
+            for name in SCENARIOS:
+                scn = load_scenario(name)
+                models = []
+                for target in scenario_targets(scn):
+                    start = time.perf_counter()
+                    rec = build_fmu(target, tmp / backend, force=True, backend=backend)
+                    label = rec.model if backend == "pythonfmu" else f"{rec.model} [native]"
+                    rows[label] = {"build": time.perf_counter() - start, "size": rec.size, "path": rec.path}
+                    models.append(label)
+                pairs[(backend, name)] = (scn.params.T, *models)
 
         # warm-up: imports and first-call caches, untimed
         for _, ctrl_m, plant_m in pairs.values():
@@ -155,6 +179,7 @@ def main(argv: list[str] | None = None) -> None:
             inst.initialize()
             run_trivial(inst, tau_grid(1.0, args.dtau, 20))
             rows["Trivial"]["cost"] = run_trivial(inst, tau_grid(1.0, args.dtau, args.steps))
+            floor = call_floor(inst, args.steps)
         for T, ctrl_m, plant_m in pairs.values():
             with FmuInstance(rows[ctrl_m]["path"], "c") as c, FmuInstance(rows[plant_m]["path"], "p") as p:
                 c.initialize()
@@ -170,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     print("| FMU | build [s] | .fmu [KiB] | mean [µs/step] | median [µs/step] | mean / trivial | median / trivial |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    for model in ("Trivial", "WingRockController", "WingRock", "BenchmarkController", "Benchmark"):
+    for model in ["Trivial", *(m for _, *models in pairs.values() for m in models)]:
         r = rows[model]
         mean, median = statistics.fmean(r["cost"]) * 1e6, statistics.median(r["cost"]) * 1e6
         print(
@@ -180,6 +205,11 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "\nA step: controller = setReal(x1..xn) + getReal(all outputs) + doStep; "
         "plant = setReal(u) + doStep + getReal(x1..xn); trivial = setReal(x) + getReal(y) + doStep."
+    )
+    print(
+        f"\nImporter floor: one fmpy call that does no FMU work (getReal of no variable) costs {floor * 1e6:.2f} µs "
+        f"(median), so the three calls of a step cost about {3 * floor * 1e6:.1f} µs before the FMU does anything; "
+        "what a native row has above that is the FMU's own work."
     )
 
 

@@ -4,8 +4,9 @@ For each example (``wing-rock``, ``benchmark``), with ``simulation.stop_time = T
 non-stop phase after T has zero length; the end point is T(1 − δ), δ = the scenario's 1e-9),
 it times three ways of computing the closed loop:
 
-* **co-simulation** — ``cosim.run(scenario)``: the controller FMU and the plant FMU driven by
-  the fmpy master on the scenario's default ``[cosim]`` schedule. Timed: the whole call —
+* **co-simulation** — ``cosim.run(scenario, target=...)``: the controller FMU and the plant FMU
+  driven by the fmpy master on the scenario's default ``[cosim]`` schedule, once per
+  ``--targets`` entry (the pythonfmu FMUs and the native C ones). Timed: the whole call —
   the FMUs' up-to-date check, reading their model descriptions, instantiation, the run and
   freeing them — but not the one-time FMU build: the FMUs are built first, and one untimed
   run loads the shared libraries. The master's own share (instantiation + stepping,
@@ -35,6 +36,7 @@ target: ≤ 1). Progress goes to stderr.
 Usage::
 
     python benchmarks/wall_time.py [--examples wing-rock,benchmark] [--repeat 3] [--fmu-dir build/fmus]
+                                   [--targets pythonfmu,native]
                                    [--tight-rtol 1e-12] [--tight-atol 1e-16] [--tight-atol-tau X]
                                    [--tight-timeout 600]
 """
@@ -53,7 +55,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ptac_cosim import cosim
-from ptac_cosim.fmu_build import DEFAULT_OUT
+from ptac_cosim.fmu_build import BACKENDS, DEFAULT_OUT
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import Scenario, load_scenario
 
@@ -133,9 +135,11 @@ def measure(name: str, args: argparse.Namespace) -> dict:
     t_end = T * (1 - scn.delta)
     x0 = float(np.linalg.norm(scn.x0))
 
-    log(f"{name}: building the FMUs (untimed), one untimed co-simulation")
-    cosim.scenario_system(scn, fmu_dir=args.fmu_dir)
-    cosim.run(scn, fmu_dir=args.fmu_dir)
+    targets = args.targets
+    for target in targets:
+        log(f"{name}: building the {target} FMUs (untimed), one untimed co-simulation")
+        cosim.scenario_system(scn, fmu_dir=args.fmu_dir, target=target)
+        cosim.run(scn, fmu_dir=args.fmu_dir, target=target)
 
     atol_tau = args.tight_atol_tau if args.tight_atol_tau is not None else TIGHT_ATOL_TAU.get(name, 1e-30)
     log(f"{name}: tight reference (rtol {args.tight_rtol:g}, atol {args.tight_atol:g}, atol_tau {atol_tau:g})")
@@ -161,22 +165,24 @@ def measure(name: str, args: argparse.Namespace) -> dict:
             return x_rel, math.nan, math.nan, math.nan
         return x_rel, x_rel / tight_x, abs(x_rel - tight_x) / tight_x, abs(max_u - tight_u) / tight_u
 
-    walls: dict[str, list[float]] = {"cosim": [], "reference": [], "solve_ivp": []}
-    extra: dict[str, object] = {"master": []}
+    ways = [f"cosim:{t}" for t in targets]
+    walls: dict[str, list[float]] = {**{w: [] for w in ways}, "reference": [], "solve_ivp": []}
+    extra: dict[str, object] = {f"master:{t}": [] for t in targets}
     for r in range(args.repeat):
-        log(f"{name}: repeat {r + 1}/{args.repeat}: co-simulation")
-        start = time.perf_counter()
-        res = cosim.run(scn, fmu_dir=args.fmu_dir)
-        walls["cosim"].append(time.perf_counter() - start)
-        extra["master"].append(res.cosim.wall_time)
-        if not res.ok:
-            raise RuntimeError(f"{name}: co-simulation {res.cosim.status}: {res.cosim.failure}")
-        d = res.data
-        k = res.cosim.steps_to(t_end)
-        xs = np.array([d[s][k] for s in res.state_names()])
-        extra["cosim_acc"] = acc(float(np.linalg.norm(xs)) / x0, float(np.max(np.abs(d["u"][: k + 1]))))
-        extra["cosim_work"] = f"{k} steps"
-        extra["cosim_t"] = float(d["time"][k])
+        for target in targets:
+            key = f"cosim:{target}"
+            log(f"{name}: repeat {r + 1}/{args.repeat}: co-simulation, {target} FMUs")
+            start = time.perf_counter()
+            res = cosim.run(scn, fmu_dir=args.fmu_dir, target=target)
+            walls[key].append(time.perf_counter() - start)
+            extra[f"master:{target}"].append(res.cosim.wall_time)
+            if not res.ok:
+                raise RuntimeError(f"{name}: co-simulation ({target}) {res.cosim.status}: {res.cosim.failure}")
+            d = res.data
+            k = res.cosim.steps_to(t_end)
+            xs = np.array([d[s][k] for s in res.state_names()])
+            extra[f"{key}_acc"] = acc(float(np.linalg.norm(xs)) / x0, float(np.max(np.abs(d["u"][: k + 1]))))
+            extra[f"{key}_work"] = f"{k} steps"
 
         log(f"{name}: repeat {r + 1}/{args.repeat}: reference")
         start = time.perf_counter()
@@ -201,8 +207,9 @@ def measure(name: str, args: argparse.Namespace) -> dict:
         "name": name,
         "T": T,
         "t_end": t_end,
+        "ways": ways,
         "walls": {k: statistics.median(v) for k, v in walls.items()},
-        "master": statistics.median(extra["master"]),
+        "master": {t: statistics.median(extra[f"master:{t}"]) for t in targets},
         "tight": (tight_wall, tight_x, tight_u, tight_nfev, atol_tau) if tight is not None else None,
     }
 
@@ -224,9 +231,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--tight-timeout", type=float, default=600.0, help="give up on the tight reference after s (default 600)"
     )
+    ap.add_argument(
+        "--targets",
+        default=",".join(BACKENDS),
+        help=f"FMU builds to co-simulate, comma-separated (default {','.join(BACKENDS)})",
+    )
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
+    args.targets = [t.strip() for t in args.targets.split(",") if t.strip()]
+    if not args.targets or set(args.targets) - set(BACKENDS):
+        ap.error(f"--targets: each must be one of {', '.join(BACKENDS)}")
     results = [measure(name, args) for name in args.examples.split(",")]
 
     print("## Wall time to T(1 − 1e-9) (`benchmarks/wall_time.py`)\n")
@@ -253,24 +268,29 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             print(f"| {name} | tight reference | did not finish in {args.tight_timeout:g} s | | | | | |")
-        labels = {"cosim": "co-simulation", "reference": "python-control reference", "solve_ivp": "scipy solve_ivp"}
+        labels = {w: f"co-simulation, {w.split(':')[1]} FMUs" for w in r["ways"]}
+        labels.update({"reference": "python-control reference", "solve_ivp": "scipy solve_ivp"})
         for key, label in labels.items():
             x_rel, x_ratio, x_err, u_err = r[f"{key}_acc"]
-            wall = f"{r['walls'][key]:.2f}" + (f" ({r['master']:.2f})" if key == "cosim" else "")
+            master = f" ({r['master'][key.split(':')[1]]:.2f})" if key.startswith("cosim:") else ""
+            wall = f"{r['walls'][key]:.2f}{master}"
             print(
                 f"| {name} | {label} | {wall} | {r[f'{key}_work']} | {x_rel:.3e} | {fmt(x_ratio)} | {fmt(x_err)} | "
                 f"{fmt(u_err)} |"
             )
     print()
     for r in results:
-        ratio = r["walls"]["cosim"] / r["walls"]["reference"]
-        verdict = "met" if ratio <= 1 else f"missed by {ratio:.2f}x"
-        print(
-            f"- {r['name']}: co-simulation / reference = {r['walls']['cosim']:.2f} s / "
-            f"{r['walls']['reference']:.2f} s = **{ratio:.3f}** (target ≤ 1: {verdict}); "
-            f"solve_ivp / reference = {r['walls']['solve_ivp'] / r['walls']['reference']:.3f}"
-        )
-    return 0 if all(math.isfinite(r["walls"]["cosim"]) for r in results) else 1
+        ref, ivp = r["walls"]["reference"], r["walls"]["solve_ivp"]
+        for way in r["ways"]:
+            ratio = r["walls"][way] / ref
+            verdict = "met" if ratio <= 1 else f"missed by {ratio:.2f}x"
+            print(
+                f"- {r['name']}, {way.split(':')[1]} FMUs: co-simulation / reference = {r['walls'][way]:.2f} s / "
+                f"{ref:.2f} s = **{ratio:.3f}** (target ≤ 1: {verdict}); co-simulation / solve_ivp = "
+                f"{r['walls'][way] / ivp:.3f}"
+            )
+        print(f"- {r['name']}: solve_ivp / reference = {ivp / ref:.3f}")
+    return 0 if all(math.isfinite(r["walls"][w]) for r in results for w in r["ways"]) else 1
 
 
 if __name__ == "__main__":

@@ -1058,8 +1058,8 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
     """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
     from fmpy import extract, read_model_description
 
-    from .cosim import fmu_targets
-    from .fmu_build import build_fmu
+    from .cosim import CosimSettings, fmu_targets
+    from .fmu_build import backend_dir, build_fmu
 
     base_file = load_scenario(spec.scenario, check_conditions=False)  # the file's own values: FMUs built from them
     base = load_scenario(spec.scenario, mode=spec.mode, overrides=list(spec.fixed), check_conditions=False)
@@ -1076,7 +1076,11 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
             )
         except (ParameterError, ScenarioError) as exc:
             raise ScenarioError(f"campaign {spec.name}, grid point {g} ({dict(point)}): {exc}") from None
-        paths = tuple(build_fmu(t, fmu_dir).path.resolve() for t in fmu_targets(scn, base_file))
+        target = CosimSettings.from_scenario(scn).target  # pythonfmu or native ([cosim] target)
+        paths = tuple(
+            build_fmu(t, backend_dir(fmu_dir, target), backend=target).path.resolve()
+            for t in fmu_targets(scn, base_file)
+        )
         unzip = []
         for p in paths:
             dest = copies / f"{p.stem}-{p.stat().st_mtime_ns}"

@@ -10,7 +10,10 @@ which ``ptac-cosim`` turns into one line and exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
+
+from .cli_args import add_target_arg
 
 __all__ = ["add_parser", "command"]
 
@@ -39,6 +42,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--trajectories", action="store_true", help="also write each run's trajectory, <out>/runs/<id>.csv")
     p.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_target_arg(p)
     return p
 
 
@@ -47,6 +51,8 @@ def command(args: argparse.Namespace) -> int:
     from .campaign import load_campaign, run_campaign
 
     spec = load_campaign(args.spec)
+    if args.target is not None:  # as a [set] value of the spec: cosim.target
+        spec = dataclasses.replace(spec, fixed=(*spec.fixed, ("cosim.target", args.target)))
     result = run_campaign(
         spec,
         workers=args.workers,

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__, campaign_cli
+from .cli_args import add_target_arg, target_overrides
 from .core.errors import ExpressionError, ParameterError
 
 __all__ = ["main"]
@@ -148,6 +149,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    add_target_arg(run)
     run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
 
     cmp = sub.add_parser(
@@ -172,6 +174,7 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    add_target_arg(cmp)
 
     val = sub.add_parser(
         "validate",
@@ -206,15 +209,17 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    add_target_arg(val)
     _add_validate_system_args(val)
 
     build = sub.add_parser(
         "build",
-        help="build the FMUs (controller and plants) with pythonfmu",
-        description="Build every FMU — each shipped scenario's controller and plant — into --out, "
-        "rebuilding only what changed (hash of sources, spec and defaults), and print what was built. "
-        "With --controller, build the controller FMU of a user spec instead.",
+        help="build the FMUs (controller and plants): pythonfmu, or native C with --target native",
+        description="Build every FMU — each shipped scenario's controller and plant — into --out (native ones "
+        "into --out/native), rebuilding only what changed (hash of sources, spec and defaults), and print what "
+        "was built. With --controller, build the controller FMU of a user spec instead.",
     )
+    add_target_arg(build, building=True)
     build.add_argument("--out", type=Path, default=Path("build/fmus"), help="FMU directory (default build/fmus)")
     build.add_argument("--only", nargs="+", metavar="NAME", help="build only these FMUs (model names)")
     build.add_argument("--force", action="store_true", help="rebuild even when up to date")
@@ -405,7 +410,7 @@ def _cmd_run(args) -> int:
         raise _UsageError(f"--plant {args.plant}: no such FMU file")
     if args.connect and args.plant is None:
         raise _UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
-    overrides = list(args.overrides) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    overrides = target_overrides(args) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
     stem = scenario_name(args.scenario) if args.mode is None else f"{scenario_name(args.scenario)}_{args.mode}"
     csv = args.out / f"{stem}_cosim.csv"
     try:
@@ -461,7 +466,7 @@ def _cmd_compare(args) -> int:
     result = compare(
         args.scenario,
         names,
-        overrides=args.overrides,
+        overrides=target_overrides(args),
         reference=args.reference,
         fmu_dir=args.fmu_dir,
         check_conditions=not args.no_check_conditions,
@@ -484,7 +489,9 @@ def _cmd_validate(args) -> int:
         raise _UsageError(f"--references {args.references}: no such directory")
     checks = []
     for name in names:
-        mine = validate_scenario(name, overrides=args.overrides, references=args.references, fmu_dir=args.fmu_dir)
+        mine = validate_scenario(
+            name, overrides=target_overrides(args), references=args.references, fmu_dir=args.fmu_dir
+        )
         _print_checks(mine)
         checks += mine
     return _report(checks, args.junit)
@@ -507,7 +514,7 @@ def _report(checks, junit) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .fmu_build import build_all, controller_target
+    from .fmu_build import backend_dir, build_all, controller_target
     from .scenario import load_controller_file
 
     targets = None
@@ -517,7 +524,9 @@ def _cmd_build(args) -> int:
     elif args.model:
         raise _UsageError("--model names the FMU of --controller; give --controller SPEC.toml")
     try:
-        build_all(args.out, only=args.only, force=args.force, targets=targets)
+        build_all(
+            backend_dir(args.out, args.target), only=args.only, force=args.force, targets=targets, backend=args.target
+        )
     except ValueError as exc:
         if isinstance(exc, _user_errors()):
             raise
@@ -639,6 +648,7 @@ def _add_export_ssp_parser(sub) -> None:
     exp.add_argument(
         "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
     )
+    add_target_arg(exp)
 
 
 def _cmd_export_ssp(args) -> int:

@@ -27,7 +27,9 @@ from .core.errors import ParameterError
 from .core.gains import check_finite
 from .core.sampled import DISCRETISATIONS
 from .fmu_build import (
+    BACKENDS,
     DEFAULT_OUT,
+    backend_dir,
     build_fmu,
     camel_name,
     controller_start_values,
@@ -68,6 +70,10 @@ __all__ = [
 CONTROLLER, PLANT = "controller", "plant"
 
 
+#: The ``[cosim]`` settings, in the order :meth:`CosimSettings.describe` lists them.
+_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target")
+
+
 @dataclass(frozen=True)
 class CosimSettings:
     """The schedule of a run: the built-in defaults (:data:`~ptac_cosim.scenario.DEFAULTS`),
@@ -75,7 +81,8 @@ class CosimSettings:
 
     ``sources`` says, for each setting, where its value came from (``default``, ``[cosim]``
     or ``given``). ``discretisation`` is the controller's (None: the controller FMU's own
-    default, see :data:`ptac_cosim.core.sampled.DISCRETISATIONS`).
+    default, see :data:`ptac_cosim.core.sampled.DISCRETISATIONS`); ``target`` the build of the
+    FMUs, ``pythonfmu`` or ``native`` (:data:`~ptac_cosim.fmu_build.BACKENDS`).
     """
 
     schedule: str = DEFAULTS["cosim.schedule"]
@@ -83,11 +90,14 @@ class CosimSettings:
     h_max: float = DEFAULTS["cosim.h_max"]
     h: float | None = DEFAULTS["cosim.h"]
     discretisation: str | None = None
+    target: str = DEFAULTS["cosim.target"]
     sources: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         if self.schedule not in SCHEDULES:
             raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULES)}")
+        if self.target not in BACKENDS:
+            raise ParameterError("target", self.target, f"must be one of {', '.join(BACKENDS)}")
         if self.discretisation is not None and self.discretisation not in DISCRETISATIONS:
             raise ParameterError(
                 "discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}"
@@ -102,13 +112,13 @@ class CosimSettings:
     @classmethod
     def from_scenario(cls, scn: Scenario, **overrides) -> CosimSettings:
         table = dict(scn.data.get("cosim", {}))
-        unknown = sorted(set(table) - {"schedule", "dtau", "h_max", "h", "discretisation"})
+        unknown = sorted(set(table) - set(_SETTINGS))
         if unknown:
             raise ParameterError(f"cosim.{unknown[0]}", table[unknown[0]], "unknown [cosim] setting")
         given = {k: v for k, v in overrides.items() if v is not None}
         sources = {
             k: "given" if k in given else "[cosim]" if k in table else "default"
-            for k in ("schedule", "dtau", "h_max", "h", "discretisation")
+            for k in _SETTINGS
         }
         table.update(given)
         return cls(**table, sources=sources)
@@ -122,11 +132,13 @@ class CosimSettings:
             e.g. ``schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 (default)``.
         """
         parts = []
-        for name in ("schedule", "dtau", "h_max", "h", "discretisation"):
+        for name in _SETTINGS:
             value = getattr(self, name)
             if name == "h" and (value is None and self.schedule != "fixed"):
                 continue
             if name == "discretisation" and value is None:
+                continue
+            if name == "target" and self.sources.get(name, "default") == "default":
                 continue
             text = "h_max" if value is None else (f"{value:g}" if isinstance(value, float) else str(value))
             parts.append(f"{name} {text} ({self.sources.get(name, 'default')})")
@@ -214,10 +226,20 @@ def scenario_system(
     fmu_dir: Path = DEFAULT_OUT,
     plant_fmu: Path | None = None,
     connect: list[str] | None = None,
+    target: str | None = None,
 ) -> CoSimulation:
     """The controller FMU (built on demand) and a plant FMU — the scenario's, or ``plant_fmu`` —
     connected by name (x1..xn → controller inputs, u → plant input), ``connect`` pairs
-    ``OUT=IN`` adding or replacing connections."""
+    ``OUT=IN`` adding or replacing connections.
+
+    ``target`` is the build of the FMUs (:data:`~ptac_cosim.fmu_build.BACKENDS`; default: the
+    scenario's ``[cosim] target``); native FMUs are built into ``fmu_dir/native``.
+    """
+    target = target or CosimSettings.from_scenario(scn).target
+
+    def build(fmu_target):
+        return build_fmu(fmu_target, backend_dir(fmu_dir, target), backend=target).path
+
     start = {CONTROLLER: controller_start_values(scn.params)}
     if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
         ctrl_t = controller_target(scn.name, scn.controller_spec(), (base or scn).params)
@@ -225,10 +247,10 @@ def scenario_system(
         connect = [*scn.external.connect, *(connect or [])]
         if plant_fmu is None:
             start[PLANT] = dict(scn.external.start)
-        return fmu_system(build_fmu(ctrl_t, fmu_dir).path, plant_path, start_values=start, connect=connect)
+        return fmu_system(build(ctrl_t), plant_path, start_values=start, connect=connect)
     ctrl_t, plant_t = fmu_targets(scn, base or scn)
-    ctrl_path = build_fmu(ctrl_t, fmu_dir).path
-    plant_path = Path(plant_fmu) if plant_fmu is not None else build_fmu(plant_t, fmu_dir).path
+    ctrl_path = build(ctrl_t)
+    plant_path = Path(plant_fmu) if plant_fmu is not None else build(plant_t)
     if plant_fmu is None:
         start[PLANT] = plant_start_values(scn)
     return fmu_system(ctrl_path, plant_path, start_values=start, connect=connect)
@@ -710,6 +732,7 @@ def run(
     csv: str | Path | None = None,
     notify=None,
     hint_factor: float = HINT_FACTOR,
+    target: str | None = None,
 ) -> Result:
     """Co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master.
 
@@ -746,6 +769,9 @@ def run(
         times the controller's ``h_next``); the result's ``notes`` keep it as well.
     hint_factor : float
         See ``notify``.
+    target : {"pythonfmu", "native"}, optional
+        Which build of the FMUs to run (default: the scenario's ``[cosim] target``, else
+        ``pythonfmu``): the same laws and plants, in Python or in C.
 
     Raises
     ------
@@ -770,7 +796,7 @@ def run(
         scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
         base = load_scenario(scenario, check_conditions=False)
         check_before_run(scn, check_conditions=check_conditions)
-    settings = CosimSettings.from_scenario(scn, schedule=schedule, dtau=dtau, h_max=h_max, h=h)
+    settings = CosimSettings.from_scenario(scn, schedule=schedule, dtau=dtau, h_max=h_max, h=h, target=target)
     start = None
     own_plant = plant is None and scn.external is None
     if plant is not None and scn.data.get("plant") != base.data.get("plant"):
@@ -779,7 +805,9 @@ def run(
             f"{plant} (set that FMU's own variables by name: {', '.join(settable_variables(plant)) or 'it has none'})"
         )
     if system is None:
-        system = scenario_system(scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect)
+        system = scenario_system(
+            scn, base=base, fmu_dir=fmu_dir, plant_fmu=plant, connect=connect, target=settings.target
+        )
         if plant_starts:
             start = {PLANT: {**system.start_values.get(PLANT, {}), **plant_starts}}
     elif plant is not None or connect:

@@ -69,6 +69,8 @@ DEFAULTS: dict[str, Any] = {
     "cosim.dtau": 0.15,
     "cosim.h_max": 0.02,
     "cosim.h": None,
+    # which build of the FMUs a run uses: "pythonfmu" (Python inside) or "native" (C, no Python)
+    "cosim.target": "pythonfmu",
     # the run's verdict: largest relative excess of max|u| over the reference's
     "verdict.max_u_rtol": 0.1,
 }

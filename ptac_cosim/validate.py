@@ -89,7 +89,7 @@ def validate_scenario(
     from fmpy.validation import validate_fmu
 
     from . import cosim
-    from .fmu_build import DEFAULT_OUT
+    from .fmu_build import DEFAULT_OUT, backend_dir
     from .scenario import load_scenario, parse_override
 
     pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
@@ -107,7 +107,8 @@ def validate_scenario(
     start = _time.perf_counter()
     result = cosim.run(name, overrides=pairs, fmu_dir=fmu_dir, **settings.cosim)
     run_seconds = _time.perf_counter() - start
-    system_fmus = {t.model: fmu_dir / f"{t.model}.fmu" for t in cosim.fmu_targets(scn, base)}
+    built = backend_dir(fmu_dir, result.settings.target)  # where run() built this target's FMUs
+    system_fmus = {t.model: built / f"{t.model}.fmu" for t in cosim.fmu_targets(scn, base)}
 
     def fmu_problems(path: Path):
         problems = validate_fmu(str(path))

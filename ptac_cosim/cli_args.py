@@ -1,0 +1,27 @@
+"""Command-line options shared by several ``ptac-cosim`` sub-commands (and by :mod:`.campaign_cli`)."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_target_arg", "target_overrides"]
+
+
+def add_target_arg(p: argparse.ArgumentParser, *, building: bool = False) -> None:
+    """``--target pythonfmu|native``: which build of the FMUs (see :data:`ptac_cosim.fmu_build.BACKENDS`)."""
+    from .fmu_build import BACKENDS
+
+    what = (
+        "which FMUs to build: pythonfmu (Python inside; needs Python with numpy/scipy where it runs) or native "
+        "(C, needs nothing; into <out>/native)"
+        if building
+        else "which build of the FMUs to run: pythonfmu or native (C); shorthand of --set cosim.target=...; "
+        "default: the scenario's [cosim] target, else pythonfmu"
+    )
+    p.add_argument("--target", choices=BACKENDS, default=None if not building else BACKENDS[0], help=what)
+
+
+def target_overrides(args: argparse.Namespace) -> list[str]:
+    """``--set`` overrides with ``--target`` appended as ``cosim.target=...`` (when given)."""
+    target = getattr(args, "target", None)
+    return [*args.overrides, *([f"cosim.target={target}"] if target else [])]
