@@ -10,7 +10,11 @@ one ``ptac_law_evaluate`` call at the same point, timed in C by a small harness 
 it (µs, best of 3 runs of an auto-ranged loop).
 
 Where the law overflows at the sample point (numpy gives inf/nan, ``evaluate_point`` raises,
-the C gives inf/nan or raises an FE flag) the cell says ``overflow`` instead of a time.
+the C gives inf/nan) the cell says ``overflow`` instead of a time. A time marked ``¹`` is one where an
+intermediate overflowed (numpy's ``evaluate`` raises under ``errstate`` over, invalid and
+divide "raise"; the C raises FE_OVERFLOW, FE_INVALID or FE_DIVBYZERO) although every output
+is finite: Python's float multiplication overflows to inf silently, so ``evaluate_point``
+computes the same and is marked too.
 
 Regressor sets:
 
@@ -194,9 +198,9 @@ def _best_us(call) -> float:
     return 1e6 * min(timer.repeat(repeat=3, number=number)) / number
 
 
-def evaluation_cost(source: str, n: int, q: int) -> tuple[float, float | None, float | None]:
-    """(import time in ms, µs per scalar ``evaluate``, µs per ``evaluate_point``); a cost is
-    None where the law overflows at the sample point."""
+def evaluation_cost(source: str, n: int, q: int) -> tuple[float, float | None, float | None, bool]:
+    """(import time in ms, µs per scalar ``evaluate``, µs per ``evaluate_point``, whether an
+    intermediate overflowed); a cost is None where the law overflows at the sample point."""
     start = time.perf_counter()
     module = types.ModuleType("law_under_benchmark")
     exec(compile(source, "<generated law>", "exec"), module.__dict__)
@@ -205,22 +209,29 @@ def evaluation_cost(source: str, n: int, q: int) -> tuple[float, float | None, f
     with np.errstate(all="ignore"):
         out = module.evaluate(*args)
     evaluate_us = None
+    intermediate = False
     if all(np.all(np.isfinite(v)) for v in out.values()):
         evaluate_us = _best_us(lambda: module.evaluate(*args))
+        try:
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                module.evaluate(*args)
+        except FloatingPointError:
+            intermediate = True
     point_args = [a.tolist() if isinstance(a, np.ndarray) else a for a in args]
     try:
         values = module.evaluate_point(*point_args)
     except (ArithmeticError, ValueError):
-        return import_ms, evaluate_us, None
+        return import_ms, evaluate_us, None, intermediate
     flat = [u for v in values for u in (v if isinstance(v, list) else [v])]
     finite = all(math.isfinite(u) for u in flat)
     point_us = _best_us(lambda: module.evaluate_point(*point_args)) if finite else None
-    return import_ms, evaluate_us, point_us
+    return import_ms, evaluate_us, point_us, intermediate
 
 
-def c_cost(header: str, source: str, opt: str, timeout: float) -> tuple[float | None, float | None]:
+def c_cost(header: str, source: str, opt: str, timeout: float) -> tuple[float | None, float | None, bool]:
     """(seconds ``cc -std=c99 <opt> -c ptac_law.c`` takes, µs per ``ptac_law_evaluate`` call at
-    the sample point, None on overflow); (None, None) if the compilation was stopped."""
+    the sample point or None if an output is inf/nan, whether an FE flag was raised);
+    (None, None, False) if the compilation was stopped."""
     cc = shutil.which("cc")
     if cc is None:
         raise RuntimeError("no C compiler (cc) on PATH")
@@ -236,17 +247,19 @@ def c_cost(header: str, source: str, opt: str, timeout: float) -> tuple[float | 
                 [cc, *flags, "-c", str(d / "ptac_law.c"), "-o", str(d / "law.o")], check=True, timeout=timeout
             )
         except subprocess.TimeoutExpired:
-            return None, None
+            return None, None, False
         seconds = time.perf_counter() - start
         exe = d / "harness"
         subprocess.run([cc, *flags, str(d / "harness.c"), str(d / "law.o"), "-o", str(exe), "-lm"], check=True)
         fields = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
         us, raised, finite = float(fields[0]), fields[1] == "1", fields[2] == "1"
-        return seconds, (us if finite and not raised else None)
+        return seconds, (us if finite else None), raised
 
 
-def _cost(value: float | None, digits: int = 1) -> str:
-    return OVERFLOW if value is None else f"{value:.{digits}f}"
+def _cost(value: float | None, digits: int = 1, intermediate: bool = False) -> str:
+    if value is None:
+        return OVERFLOW
+    return f"{value:.{digits}f}" + ("¹" if intermediate else "")
 
 
 def row(name: str, n: int, q: int, python: tuple | None, c: tuple | None, timeout: float) -> str:
@@ -256,9 +269,9 @@ def row(name: str, n: int, q: int, python: tuple | None, c: tuple | None, timeou
     if python is None:
         return "| " + " | ".join(cells + [stopped] + [""] * (len(COLUMNS) - 4)) + " |"
     source, stats = python
-    import_ms, evaluate_us, point_us = evaluation_cost(source, n, q)
+    import_ms, evaluate_us, point_us, intermediate = evaluation_cost(source, n, q)
     cells += [f"{stats.seconds:.3f}", str(stats.assignments), str(stats.source_bytes), str(stats.source_lines)]
-    cells += [f"{import_ms:.1f}", _cost(evaluate_us), _cost(point_us)]
+    cells += [f"{import_ms:.1f}", _cost(evaluate_us, 1, intermediate), _cost(point_us, 1, intermediate)]
     if c is None:
         return "| " + " | ".join(cells + [stopped, "", "", "", "", ""]) + " |"
     header, csource, cstats = c
@@ -271,8 +284,8 @@ def row(name: str, n: int, q: int, python: tuple | None, c: tuple | None, timeou
         seconds = results[opt][0]
         cells.append(stopped if seconds is None else f"{seconds:.2f}")
     for opt in ("-O1", "-O2"):
-        seconds, us = results[opt]
-        cells.append("" if seconds is None else _cost(us, 2))
+        seconds, us, raised = results[opt]
+        cells.append("" if seconds is None else _cost(us, 2, raised))
     return "| " + " | ".join(cells) + " |"
 
 
@@ -289,7 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     print("Regressors: benchmark = (x1, 0, ..., 0); squares = (x1**2, ..., xn**2);")
     print("q2 = ([sin(x1)*xi, xi**2])_i. Evaluation: one scalar point, best of 3 timed runs;")
     print("`overflow`: the law gives inf/nan at that point (evaluate_point raises). C: `ptac_law.c`")
-    print("from `emit_c`, compiled by `cc -std=c99 -O1|-O2 -c`, timed in C by a harness.\n")
+    print("from `emit_c`, compiled by `cc -std=c99 -O1|-O2 -c`, timed in C by a harness.")
+    print("¹ an intermediate overflows to inf at that point (numpy raises under errstate, the C")
+    print("raises FE_OVERFLOW) although the outputs are finite.\n")
     print("| " + " | ".join(COLUMNS) + " |")
     print("|" + "---|" * len(COLUMNS))
     for name in args.sets:
