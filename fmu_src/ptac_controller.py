@@ -58,11 +58,10 @@ _base = importlib.import_module(_CFG["base"])
 _core = importlib.import_module(_CFG["core"])  # imports every core module at once
 
 #: FMU-only parameters (not part of ControllerParams): the sampling of the law and its step
-#: rules (``core.sampled.SamplingParams``), with their defaults.
+#: rules (``core.sampled.SamplingParams``).
 STEP_DEFAULTS = {name: getattr(_core.sampled.SamplingParams(), name) for name in _core.sampled.SamplingParams.names()}
-INTEGER_PARAMS = ("b_sign", "substeps", "chain_substeps")
-BOOLEAN_PARAMS = ("check_conditions", "fixed_step_guard")
-STRING_PARAMS = ("mode", "discretisation")
+#: The pythonfmu variable class and Python type of each type of the variable table.
+_KINDS = {"Real": (Real, float), "Integer": (Integer, int), "Boolean": (Boolean, bool), "String": (String, str)}
 
 
 class PtacController(_base.SafeSlave):
@@ -79,68 +78,37 @@ class PtacController(_base.SafeSlave):
         self.description = cfg["description"]
         self._n, self._q = n, q = int(cfg["n"]), int(cfg["q"])
         self._est_index = {**{f"theta_hat_{j + 1}": j for j in range(q)}, "delta_hat": q, "rho_hat": q + 1}
-        d = cfg["defaults"]
-        self._p: dict = {
-            "mode": str(d["mode"]),
-            "T": float(d["T"]),
-            **{f"k[{i + 1}]": float(d["k"][i]) for i in range(n)},
-            **{f"Gamma[{j + 1}]": float(d["Gamma"][j]) for j in range(q)},
-            **{f"theta_hat0[{j + 1}]": float(d["theta_hat0"][j]) for j in range(q)},
-            **{
-                name: float(d[name])
-                for name in (
-                    "gamma_delta",
-                    "gamma_rho",
-                    "eps0",
-                    "eps_decay",
-                    "rate_exponential",
-                    "rate_super_exponential",
-                    "delta_hat0",
-                    "rho_hat0",
-                    "b_lower",
-                    "b_upper",
-                )
-            },
-            "b_sign": int(d["b_sign"]),
-            "check_conditions": bool(d.get("check_conditions", True)),
-            **{k: type(v)(d.get(k, v)) for k, v in STEP_DEFAULTS.items()},
-        }
+        # The variables, in value-reference order, from the FMU's variable table
+        # (ptac_cosim.fmu_vars, as pythonfmu declares it: Enumerations as Strings).
+        table = cfg["variables"]["variables"]
+        self._p: dict = {v["name"]: _KINDS[v["type"]][1](v["start"]) for v in table if v["causality"] == "parameter"}
         self._x = [0.0] * n  # the inputs before initialization (afterwards the controller's)
         self._time = 0.0
         self._ctrl = None  # core.sampled.SampledController, from exitInitializationMode on
-        par, fixed = Fmi2Causality.parameter, Fmi2Variability.fixed
-        for name in self._p:
-            kind = (
-                String
-                if name in STRING_PARAMS
-                else Integer
-                if name in INTEGER_PARAMS
-                else (Boolean if name in BOOLEAN_PARAMS else Real)
-            )
-            self.register_variable(
-                kind(
+        for v in table:
+            kind = _KINDS[v["type"]][0]
+            name, doc = v["name"], v["description"] or None
+            if v["causality"] == "parameter":
+                var = kind(
                     name,
-                    causality=par,
-                    variability=fixed,
-                    description=cfg["docs"].get(name),
+                    causality=Fmi2Causality.parameter,
+                    variability=Fmi2Variability.fixed,
+                    description=doc,
                     getter=lambda k=name: self._p[k],
-                    setter=lambda v, k=name: self._set_param(k, v),
+                    setter=lambda value, k=name: self._set_param(k, value),
                 )
-            )
-        for i in range(n):
-            self.register_variable(
-                Real(
-                    f"x{i + 1}",
+            elif v["causality"] == "input":
+                i = int(name[1:]) - 1
+                var = kind(
+                    name,
                     causality=Fmi2Causality.input,
                     variability=Fmi2Variability.continuous,
-                    description=f"measured state x{i + 1}",
+                    description=doc,
                     getter=lambda i=i: self._ctrl.x[i] if self._ctrl is not None else self._x[i],
-                    setter=lambda v, i=i: self._set_input(i, v),
+                    setter=lambda value, i=i: self._set_input(i, value),
                 )
-            )
-        for name, doc in cfg["outputs"]:
-            self.register_variable(
-                Real(
+            else:
+                var = kind(
                     name,
                     causality=Fmi2Causality.output,
                     variability=Fmi2Variability.continuous,
@@ -148,7 +116,7 @@ class PtacController(_base.SafeSlave):
                     description=doc,
                     getter=lambda k=name: self._output(k),
                 )
-            )
+            self.register_variable(var)
 
     # ------------------------------------------------------------------ parameters / inputs
     def _set_param(self, name, value):

@@ -106,55 +106,49 @@ class PtacPlant(_base.SafeSlave):
         self.description = cfg["description"]
         self._plant_name = cfg["plant"]
         self._model = _core.plants.get_plant(self._plant_name, cfg["params"])
-        self._n = n = self._model.n
+        self._n = self._model.n
         self._data = {k: float(v) for k, v in cfg["params"].items()}
         self._x0 = [float(v) for v in cfg["x0"]]
         self._x = list(self._x0)
         self._u = 0.0
-        par, fixed = Fmi2Causality.parameter, Fmi2Variability.fixed
-        for i in range(n):
-            self.register_variable(
-                Real(
-                    f"x0[{i + 1}]",
-                    causality=par,
-                    variability=fixed,
-                    description=f"initial state x{i + 1}(0)",
-                    getter=lambda i=i: self._x0[i],
-                    setter=lambda v, i=i: self._set_x0(i, v),
-                )
+        # The variables, in value-reference order, from the FMU's variable table (ptac_cosim.fmu_vars).
+        for v in cfg["variables"]["variables"]:
+            self.register_variable(self._variable(v["name"], v["causality"], v["description"] or None))
+
+    def _variable(self, name: str, causality: str, doc: str | None) -> Real:
+        """The pythonfmu variable of a table entry: x0[i], plant data, u or x_i."""
+        if causality == "parameter":
+            if name.startswith("x0["):
+                i = int(name[3:-1]) - 1
+                getter, setter = (lambda i=i: self._x0[i]), (lambda v, i=i: self._set_x0(i, v))
+            else:
+                getter, setter = (lambda k=name: self._data[k]), (lambda v, k=name: self._set_data(k, v))
+            return Real(
+                name,
+                causality=Fmi2Causality.parameter,
+                variability=Fmi2Variability.fixed,
+                description=doc,
+                getter=getter,
+                setter=setter,
             )
-        for name in self._data:
-            self.register_variable(
-                Real(
-                    name,
-                    causality=par,
-                    variability=fixed,
-                    description=cfg["docs"].get(name),
-                    getter=lambda k=name: self._data[k],
-                    setter=lambda v, k=name: self._set_data(k, v),
-                )
-            )
-        self.register_variable(
-            Real(
-                "u",
+        if causality == "input":
+            return Real(
+                name,
                 causality=Fmi2Causality.input,
                 variability=Fmi2Variability.continuous,
-                description="control input u (held over the step)",
+                description=doc,
                 getter=lambda: self._u,
                 setter=self._set_u,
             )
+        i = int(name[1:]) - 1
+        return Real(
+            name,
+            causality=Fmi2Causality.output,
+            variability=Fmi2Variability.continuous,
+            initial=Fmi2Initial.exact,
+            description=doc,
+            getter=lambda i=i: self._x[i],
         )
-        for i in range(n):
-            self.register_variable(
-                Real(
-                    f"x{i + 1}",
-                    causality=Fmi2Causality.output,
-                    variability=Fmi2Variability.continuous,
-                    initial=Fmi2Initial.exact,
-                    description=f"state x{i + 1}",
-                    getter=lambda i=i: self._x[i],
-                )
-            )
 
     def _set_x0(self, i, value):
         if self.settable(f"x0[{i + 1}]"):

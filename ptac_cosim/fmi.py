@@ -149,7 +149,8 @@ class FmuInstance:
         return [v.name for v in self.variables.values() if causality is None or v.causality == causality]
 
     def set(self, values: dict) -> None:
-        """Set variables by name, each with the setter of its type."""
+        """Set variables by name, each with the setter of its type (an Enumeration by its
+        item's name, see :meth:`_enum_value`)."""
         for name, value in values.items():
             var = self.variables.get(name)
             if var is None:
@@ -157,7 +158,9 @@ class FmuInstance:
             kind = var.type
             if kind == "Real":
                 self.slave.setReal([var.valueReference], [float(value)])
-            elif kind in ("Integer", "Enumeration"):
+            elif kind == "Enumeration":
+                self.slave.setInteger([var.valueReference], [self._enum_value(var, value)])
+            elif kind == "Integer":
                 self.slave.setInteger([var.valueReference], [int(value)])
             elif kind == "Boolean":
                 self.slave.setBoolean([var.valueReference], [bool(value)])
@@ -165,6 +168,26 @@ class FmuInstance:
                 self.slave.setString([var.valueReference], [str(value)])
             else:  # pragma: no cover - FMI 2.0 has no other types
                 raise TypeError(f"{self.name}.{name}: unsupported type {kind}")
+
+    def _enum_value(self, var, value) -> int:
+        """The value of an Enumeration variable's item: ``value`` is the item's name (as the
+        pythonfmu FMUs take it, e.g. ``mode="prescribed"``) or its integer value.
+
+        Raises
+        ------
+        ValueError
+            If ``value`` names no item (or is no item's value), naming the variable, the value
+            and the items.
+        """
+        items = list(var.declaredType.items) if var.declaredType is not None else []
+        for item in items:
+            if isinstance(value, str) and item.name == value:
+                return int(item.value)
+            if not isinstance(value, str | bool) and isinstance(value, int) and int(item.value) == value:
+                return value
+        listed = ", ".join(f"{item.name} = {item.value}" for item in items)
+        type_name = var.declaredType.name if var.declaredType is not None else "its type"
+        raise ValueError(f"{self.name}.{var.name} = {value!r}: not an item of {type_name} ({listed})")
 
     def get_real(self, names: list[str]) -> list[float]:
         """Real values by name (one FMI call)."""

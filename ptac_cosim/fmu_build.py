@@ -1,4 +1,9 @@
-"""Building the FMUs: the controller (one per controller spec) and the plants, with pythonfmu.
+"""Building the FMUs: the controller (one per controller spec) and the plants.
+
+Two back ends build from the same :class:`FmuTarget` (its variable table,
+:mod:`ptac_cosim.fmu_vars`, is both targets' interface): ``backend="pythonfmu"`` (the
+default, described here) and ``backend="native"`` — self-contained C FMUs
+(:mod:`ptac_cosim.native`).
 
 Each FMU bundles, in its ``resources/``:
 
@@ -8,7 +13,8 @@ Each FMU bundles, in its ``resources/``:
 * a copy of :mod:`ptac_cosim.core` — numpy-only — as the package ``ptac_core_<hash>``, the hash
   taken over its sources, so FMUs built from different versions can share a process;
 * for a controller, the generated law module ``ptac_law_<spec hash>`` (:mod:`ptac_cosim.synthesis`);
-* ``ptac_fmu.json``: the model name, the form, n, q and the default parameters.
+* ``ptac_fmu.json``: the model name, the form, n, q, the default parameters and the variable
+  table (``variables``, as pythonfmu declares it), from which the adapter registers its variables.
 
 At run time the FMUs need only numpy and scipy — not sympy, fmpy, python-control or the rest
 of ptac_cosim. A build is skipped when ``<out>/<Model>.build.json`` records the same content
@@ -30,6 +36,7 @@ from . import core as _core_pkg
 from .core.errors import ParameterError
 from .core.gains import DEFAULT_RATE
 from .core.params import ControllerParams
+from .fmu_vars import PLANT_UNITS, VariableTable, controller_table, plant_table
 from .scenario import Scenario, load_scenario, scenario_names
 
 __all__ = [
@@ -44,11 +51,15 @@ __all__ = [
     "build_all",
     "DEFAULT_OUT",
     "CONFIG_NAME",
+    "BACKENDS",
+    "backend_dir",
 ]
 
 DEFAULT_OUT = Path("build") / "fmus"
 CONFIG_NAME = "ptac_fmu.json"
 BUILDER_VERSION = "1"
+#: The FMU back ends of :func:`build_fmu`.
+BACKENDS = ("pythonfmu", "native")
 
 PARAM_DOCS = {
     "mode": "convergence mode: prescribed | exponential | super-exponential | asymptotic",
@@ -82,6 +93,14 @@ PARAM_DOCS = {
 }
 
 
+def backend_dir(out_dir: Path, backend: str) -> Path:
+    """Where the FMUs of a backend land under ``out_dir``: pythonfmu FMUs in it, native ones in
+    ``out_dir/native`` (both builds of a model have the same name, ``<Model>.fmu``)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r}: unknown FMU backend (available: {', '.join(BACKENDS)})")
+    return Path(out_dir) if backend == "pythonfmu" else Path(out_dir) / backend
+
+
 def camel_name(name: str) -> str:
     """`wing-rock` → `WingRock`: the FMU model-name style."""
     return "".join(part.capitalize() for part in name.replace("_", "-").split("-") if part)
@@ -96,6 +115,17 @@ class FmuTarget:
     script: Path
     config: dict
     files: dict = field(default_factory=dict)  # bundle file name -> source text
+    spec: object = field(default=None, compare=False)  # the controller spec (the native law is printed from it)
+
+    def table(self) -> VariableTable:
+        """The FMU's variable table (:mod:`ptac_cosim.fmu_vars`), computed from its configuration."""
+        if self.kind == "controller":
+            from .core.sampled import SamplingParams
+
+            defaults = {name: getattr(SamplingParams(), name) for name in SamplingParams.names()}
+            units = self.config.get("units")
+            return controller_table(self.config, defaults, tuple(units) if units else None)
+        return plant_table(self.config)
 
     def content_hash(self) -> str:
         import pythonfmu
@@ -107,7 +137,7 @@ class FmuTarget:
         for name in sorted(self.files):
             h.update(name.encode())
             h.update(self.files[name].encode())
-        for path in [*_core_sources(), _base_source()]:
+        for path in [*_core_sources(), _base_source(), Path(__file__).with_name("fmu_vars.py")]:
             h.update(path.name.encode())
             h.update(path.read_bytes())
         return h.hexdigest()
@@ -216,8 +246,20 @@ _DESCRIPTIONS = {
 }
 
 
-def controller_target(name: str, spec, params: ControllerParams, model: str | None = None) -> FmuTarget:
+def controller_target(
+    name: str,
+    spec,
+    params: ControllerParams,
+    model: str | None = None,
+    *,
+    state_units: tuple[str, ...] | None = None,
+    experiment: dict | None = None,
+) -> FmuTarget:
     """The controller FMU of a controller spec, with ``params`` as its parameters' start values.
+
+    ``state_units`` (the units of x1..xn, where the plant is known) and ``experiment``
+    (``stop_time``, ``step_size``: the DefaultExperiment of the native model description)
+    are optional.
 
     Raises
     ------
@@ -263,19 +305,42 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
         "outputs": outputs,
         "docs": docs,
     }
+    if state_units:
+        config["units"] = list(state_units)
+    if experiment:
+        config["experiment"] = dict(experiment)
     script = _source("ptac_cosim._fmu_src", "ptac_controller.py")
     return FmuTarget(
-        model=model, kind="controller", script=script, config=config, files={law_path.name: law_path.read_text()}
+        model=model,
+        kind="controller",
+        script=script,
+        config=config,
+        files={law_path.name: law_path.read_text()},
+        spec=spec,
     )
+
+
+def scenario_experiment(scn: Scenario) -> dict:
+    """The DefaultExperiment of a scenario's FMUs: its stop time and its co-simulation's h_max."""
+    from .scenario import DEFAULTS
+
+    h_max = scn.data.get("cosim", {}).get("h_max", DEFAULTS["cosim.h_max"])
+    return {"stop_time": float(scn.stop_time), "step_size": float(h_max)}
 
 
 def scenario_targets(scn: Scenario) -> list[FmuTarget]:
     """The controller and the plant FMU of a scenario."""
-    return [controller_target(scn.name, scn.controller_spec(), scn.params), plant_target(scn)]
+    units = PLANT_UNITS.get(scn.plant.name, {}).get("states") if scn.plant is not None else None
+    experiment = scenario_experiment(scn)
+    return [
+        controller_target(scn.name, scn.controller_spec(), scn.params, state_units=units, experiment=experiment),
+        plant_target(scn, experiment=experiment),
+    ]
 
 
-def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
-    """The plant FMU of a scenario's plant, its parameters the scenario's θ/b data and x0."""
+def plant_target(scn: Scenario, model: str | None = None, *, experiment: dict | None = None) -> FmuTarget:
+    """The plant FMU of a scenario's plant, its parameters the scenario's θ/b data and x0
+    (``experiment``: as for :func:`controller_target`)."""
     from dataclasses import fields
 
     plant = scn.plant
@@ -290,6 +355,8 @@ def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
         "description": f"Ye & Song {plant.name} plant ({type(plant).__doc__.splitlines()[0]})",
         "docs": {name: f"plant data {name}" for name in data},
     }
+    if experiment:
+        config["experiment"] = dict(experiment)
     script = _source("ptac_cosim._plants", "ptac_plant.py")
     return FmuTarget(model=model, kind="plant", script=script, config=config)
 
@@ -299,8 +366,27 @@ def default_targets() -> list[FmuTarget]:
     return [t for name in scenario_names() for t in scenario_targets(load_scenario(name))]
 
 
-def build_fmu(target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = False) -> BuildRecord:
-    """Build one FMU into ``out_dir`` unless an up-to-date build is there already."""
+def build_fmu(
+    target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = False, backend: str = "pythonfmu"
+) -> BuildRecord:
+    """Build one FMU into ``out_dir`` unless an up-to-date build is there already.
+
+    Parameters
+    ----------
+    target : FmuTarget
+    out_dir : Path
+        Where ``<Model>.fmu`` and its build record ``<Model>.build.json`` land.
+    force : bool
+        Rebuild even when the record holds the same content hash.
+    backend : {"pythonfmu", "native"}
+        ``native`` builds a self-contained C FMU (:func:`ptac_cosim.native.build_native_fmu`).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r}: unknown FMU backend (available: {', '.join(BACKENDS)})")
+    if backend == "native":
+        from .native import build_native_fmu
+
+        return build_native_fmu(target, out_dir, force=force)
     from pythonfmu.builder import FmuBuilder
 
     out_dir = Path(out_dir)
@@ -325,8 +411,13 @@ def build_fmu(target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = F
         shutil.copy2(_base_source(), base)
         project = [core_dir, base]
         cfg = tmp / CONFIG_NAME
+        variables = target.table().for_pythonfmu().to_json()
         cfg.write_text(
-            json.dumps({**target.config, "core": core_dir.name, "base": base.stem}, indent=1, sort_keys=True)
+            json.dumps(
+                {**target.config, "core": core_dir.name, "base": base.stem, "variables": variables},
+                indent=1,
+                sort_keys=True,
+            )
         )
         project.append(cfg)
         for name, text in target.files.items():
@@ -356,8 +447,10 @@ def build_all(
     force: bool = False,
     targets: list[FmuTarget] | None = None,
     progress=print,
+    backend: str = "pythonfmu",
 ) -> list[BuildRecord]:
-    """Build every FMU (or those named in ``only``), printing what was built."""
+    """Build every FMU (or those named in ``only``) with ``backend`` (see :func:`build_fmu`),
+    printing what was built."""
     targets = targets if targets is not None else default_targets()
     if only:
         known = {t.model for t in targets}
@@ -367,7 +460,7 @@ def build_all(
         targets = [t for t in targets if t.model in only]
     records = []
     for target in targets:
-        rec = build_fmu(target, out_dir, force=force)
+        rec = build_fmu(target, out_dir, force=force, backend=backend)
         if progress:
             what = f"built in {rec.seconds:.2f} s" if rec.built else "up to date"
             progress(f"{rec.model:<22} {what:<18} {rec.size / 1024:8.1f} KiB  {rec.path}")

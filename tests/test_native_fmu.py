@@ -1,0 +1,471 @@
+"""The native (C) FMUs as FMUs: model description, binaries, status codes, FMU state.
+
+Built once per session for both shipped scenarios (``build_fmu(..., backend="native")``,
+cross-compiled when ziglang is importable). The numerics themselves (parity with the Python
+controller and plants) are tested in test_native_ctrl.py, test_native_plant.py and
+test_native_host.py; here: what the FMI layer, the glue and the build add.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import struct
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from ptac_cosim.fmi import FmuInstance
+from ptac_cosim.fmu_build import backend_dir, build_all, build_fmu, scenario_targets
+from ptac_cosim.native.binaries import read_macho, read_pe
+from ptac_cosim.native.compilers import zig_available
+from ptac_cosim.scenario import load_scenario
+
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+MODELS = ("WingRockController", "WingRock", "BenchmarkController", "Benchmark")
+#: Every function of FMI 2.0 Co-Simulation (the common ones and the CS ones).
+FMI2_CS = (
+    "fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance "
+    "fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset "
+    "fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean "
+    "fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate fmi2SerializedFMUstateSize "
+    "fmi2SerializeFMUstate fmi2DeSerializeFMUstate fmi2GetDirectionalDerivative fmi2SetRealInputDerivatives "
+    "fmi2GetRealOutputDerivatives fmi2DoStep fmi2CancelStep fmi2GetStatus fmi2GetRealStatus "
+    "fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus"
+).split()
+
+
+@pytest.fixture(scope="session")
+def native_dir(tmp_path_factory) -> Path:
+    """The native FMUs of both paper examples."""
+    out = tmp_path_factory.mktemp("fmus")
+    for name in ("wing-rock", "benchmark"):
+        build_all(backend_dir(out, "native"), targets=scenario_targets(load_scenario(name)), progress=None,
+                  backend="native")  # fmt: skip
+    return backend_dir(out, "native")
+
+
+@pytest.fixture
+def open_native(native_dir):
+    """Open native FMU instances by model name; all freed at the end of the test."""
+    opened = []
+
+    def make(model, name=None):
+        inst = FmuInstance(native_dir / f"{model}.fmu", name or f"{model}_{len(opened)}")
+        opened.append(inst)
+        return inst
+
+    yield make
+    for inst in opened:
+        inst.free()
+
+
+def _record(native_dir, model) -> dict:
+    return json.loads((native_dir / f"{model}.build.json").read_text())
+
+
+def _messages(inst, since=0) -> list[tuple[int, str]]:
+    return [(r.status, r.message) for r in inst.log[since:]]
+
+
+def _fails(status, call, *args):
+    with pytest.raises(FMICallException) as info:
+        call(*args)
+    assert info.value.status == status, info.value
+    return info.value
+
+
+# ---------------------------------------------------------------------------- description, binaries
+@pytest.mark.parametrize("model", MODELS)
+def test_native_fmu_validates(native_dir, fmu_dir, model):
+    assert validate_fmu(str(native_dir / f"{model}.fmu")) == []
+    assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []  # the pythonfmu FMU, table-driven, too
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_same_interface_as_the_pythonfmu_fmu(native_dir, fmu_dir, model):
+    native = read_model_description(str(native_dir / f"{model}.fmu"))
+    python = read_model_description(str(fmu_dir / f"{model}.fmu"))
+    key = [(v.name, v.valueReference, v.causality, v.variability) for v in native.modelVariables]
+    assert key == [(v.name, v.valueReference, v.causality, v.variability) for v in python.modelVariables]
+    for n, p in zip(native.modelVariables, python.modelVariables, strict=True):
+        assert (n.type, p.type) in {(p.type, p.type), ("Enumeration", "String")}, n.name
+        if n.type == "Enumeration":  # the same default, by item name
+            assert {i.value: i.name for i in n.declaredType.items}[str(n.start)] == p.start
+
+
+def test_model_description_content(native_dir):
+    md = read_model_description(str(native_dir / "WingRockController.fmu"))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert [i.name for i in by_name["mode"].declaredType.items] == [
+        "prescribed", "exponential", "super-exponential", "asymptotic",
+    ]  # fmt: skip
+    assert by_name["T"].unit == "s" and by_name["u"].initial == "calculated" and by_name["u"].start is None
+    (u,) = [o for o in md.outputs if o.variable.name == "u"]
+    assert sorted(d.name for d in u.dependencies) == ["x1", "x2"]
+    assert {v.variable.name for v in md.initialUnknowns} == set(md_outputs(md))
+    exp = md.defaultExperiment
+    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, 0.01)
+    cs = md.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
+    assert not cs.needsExecutionTool
+    assert {"ptac_fmi2.c", "ptac_law.c", "ptac_vars.c"} <= set(_source_files(md))
+    plant = read_model_description(str(native_dir / "WingRock.fmu"))
+    assert all(o.dependencies == [] for o in plant.outputs)  # the states do not depend directly on u
+    assert {u.name for u in plant.unitDefinitions} >= {"rad", "rad/s", "1"}
+
+
+def _source_files(md) -> list[str]:
+    """The SourceFiles of a model description (fmpy reads them as a build configuration)."""
+    (config,) = md.buildConfigurations
+    return [f for files in config.sourceFileSets for f in files.sourceFiles]
+
+
+def md_outputs(md) -> list[str]:
+    return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_sources_are_complete(native_dir, model, tmp_path):
+    """sources/ compiles on its own (the FMI headers included) into a library exporting fmi2*."""
+    with zipfile.ZipFile(native_dir / f"{model}.fmu") as z:
+        z.extractall(tmp_path)
+    md = read_model_description(str(tmp_path / "modelDescription.xml"))
+    src = tmp_path / "sources"
+    out = tmp_path / "lib.so"
+    flags = ["-std=c99", "-O1", "-Wall", "-Wextra", "-pedantic", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden"]
+    cmd = ["cc", *flags, f"-I{src}", "-o", str(out), *[str(src / f) for f in _source_files(md)], "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    assert set(FMI2_CS) <= _elf_exports(out)
+
+
+def _elf_exports(path) -> set[str]:
+    out = subprocess.run(["nm", "-D", "--defined-only", str(path)], check=True, capture_output=True, text=True)
+    return {line.split()[-1] for line in out.stdout.splitlines() if " T " in line}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_no_python_in_the_linux_binary(native_dir, model, tmp_path):
+    with zipfile.ZipFile(native_dir / f"{model}.fmu") as z:
+        z.extract(f"binaries/linux64/{model}.so", tmp_path)
+    so = tmp_path / "binaries" / "linux64" / f"{model}.so"
+    undefined = subprocess.run(["nm", "-D", "--undefined-only", str(so)], check=True, capture_output=True, text=True)
+    names = [line.split()[-1] for line in undefined.stdout.splitlines()]
+    assert names and not [n for n in names if n.startswith("Py") or n.startswith("_Py")]
+    ldd = subprocess.run(["ldd", str(so)], check=True, capture_output=True, text=True).stdout
+    assert "python" not in ldd.lower() and "libm" in ldd
+    assert _elf_exports(so) == set(FMI2_CS)  # -fvisibility=hidden: nothing else is exported
+    assert set(_record(native_dir, model)["warnings"].values()) == {""}  # every compiler: warning-free
+
+
+needs_zig = pytest.mark.skipif(not zig_available(), reason="ziglang is not installed (pip install '.[native]')")
+
+
+@needs_zig
+@pytest.mark.parametrize("model", MODELS)
+def test_cross_built_binaries_export_fmi2(native_dir, model, tmp_path):
+    with zipfile.ZipFile(native_dir / f"{model}.fmu") as z:
+        names = z.namelist()
+        z.extractall(tmp_path)
+    assert {
+        f"binaries/{p}/{model}.{s}" for p, s in (("linux64", "so"), ("win64", "dll"), ("darwin64", "dylib"))
+    } <= set(names)
+    assert _record(native_dir, model)["binaries"] == {
+        "linux64": ["zig:x86_64-linux-gnu.2.17"],
+        "win64": ["zig:x86_64-windows-gnu"],
+        "darwin64": ["zig:x86_64-macos", "zig:aarch64-macos"],
+    }
+    dll = read_pe(tmp_path / "binaries" / "win64" / f"{model}.dll")
+    assert dll.arch == "x86_64" and set(FMI2_CS) <= dll.exports
+    assert not [lib for lib in dll.libraries if "python" in lib.lower()]
+    slices = read_macho(tmp_path / "binaries" / "darwin64" / f"{model}.dylib")
+    assert sorted(s.arch for s in slices) == ["arm64", "x86_64"]  # one universal dylib
+    for s in slices:
+        assert set(FMI2_CS) <= s.exports, s.arch
+        assert not [lib for lib in s.libraries if "python" in lib.lower()], s.arch
+    so = tmp_path / "binaries" / "linux64" / f"{model}.so"
+    versions = subprocess.run(["objdump", "-T", str(so)], check=True, capture_output=True, text=True).stdout
+    glibc = {tuple(map(int, v.split("_")[1].rstrip(")").split("."))) for v in versions.split() if "GLIBC_" in v}
+    assert max(glibc) <= (2, 17)  # the old-glibc baseline
+
+
+@needs_zig
+@pytest.mark.skipif(shutil.which("llvm-objdump") is None, reason="no llvm-objdump to cross-check the readers")
+def test_export_readers_agree_with_llvm_objdump(native_dir, tmp_path):
+    with zipfile.ZipFile(native_dir / "WingRock.fmu") as z:
+        z.extractall(tmp_path)
+    dll = tmp_path / "binaries" / "win64" / "WingRock.dll"
+    text = subprocess.run(["llvm-objdump", "-p", str(dll)], check=True, capture_output=True, text=True).stdout
+    listed = {line.split()[-1] for line in text.split("Export Table:")[1].splitlines() if line.strip()[:1].isdigit()}
+    assert read_pe(dll).exports == listed & read_pe(dll).exports and set(FMI2_CS) <= listed
+    assert "KERNEL32.dll" in read_pe(dll).libraries
+
+
+def test_build_is_incremental_and_cc_only_without_zig(tmp_path):
+    """Without the cross compilers the FMU carries the system cc's linux64 binary; a second
+    build is skipped (content hash), a changed start value rebuilds, with a new GUID."""
+    from ptac_cosim.native import build_native_fmu
+
+    scn = load_scenario("wing-rock")
+    plant = scenario_targets(scn)[1]
+    first = build_native_fmu(plant, tmp_path, cross=False)
+    assert first.built and json.loads((tmp_path / "WingRock.build.json").read_text())["binaries"] == {"linux64": ["cc"]}
+    with zipfile.ZipFile(first.path) as z:
+        assert [n for n in z.namelist() if n.startswith("binaries/")] == ["binaries/linux64/WingRock.so"]
+    guid = read_model_description(str(first.path)).guid
+    assert not build_native_fmu(plant, tmp_path, cross=False).built
+    other = load_scenario("wing-rock", overrides=[("plant.x0", [0.3, 0.0])])
+    again = build_fmu(scenario_targets(other)[1], tmp_path, backend="native")
+    assert again.built and read_model_description(str(again.path)).guid != guid
+    with FmuInstance(again.path, "p") as inst:
+        inst.initialize(0.0, 1.0)
+        assert inst.get_real(["x1"]) == [0.3]
+
+
+# ---------------------------------------------------------------------------- status codes and messages
+def _py_log_after(fmu_dir, model, action) -> list[str]:
+    """The messages the pythonfmu FMU logs for the same action (for the same-text checks)."""
+    inst = FmuInstance(fmu_dir / f"{model}.fmu", f"py_{model}")
+    try:
+        try:
+            action(inst)
+        except FMICallException:
+            pass
+        return [r.message for r in inst.log]
+    finally:
+        inst.free()
+
+
+def test_invalid_parameter_is_an_error_and_refuses_every_step(open_native, fmu_dir):
+    inst = open_native("WingRockController")
+    inst.slave.setupExperiment(startTime=0.0)
+    inst.set({"T": -1.0})
+    inst.slave.enterInitializationMode()
+    _fails(ERROR, inst.slave.exitInitializationMode)
+    _fails(DISCARD, inst.do_step, 0.0, 0.01)
+    assert inst.get_real(["u", "rho_hat"]) == [0.0, 1.0]  # a refused instance reads its start values
+    native = [m for _, m in _messages(inst)]
+    assert native[0].startswith("invalid parameter: T = -1.0") and native[1] == f"doStep refused: {native[0]}"
+
+    def same(py):
+        py.slave.setupExperiment(startTime=0.0)
+        py.set({"T": -1.0})
+        py.slave.enterInitializationMode()
+        py.slave.exitInitializationMode()
+        py.do_step(0.0, 0.01)
+
+    assert native == _py_log_after(fmu_dir, "WingRockController", same)
+
+
+@pytest.mark.parametrize("model", ["WingRockController", "Benchmark"])
+def test_fixed_parameter_after_initialization(open_native, model):
+    inst = open_native(model)
+    inst.initialize(0.0, 1.0)
+    name = "T" if "Controller" in model else "b0"
+    before = inst.slave.getReal([inst.vr(name)])
+    _fails(ERROR, inst.set, {name: 7.0})
+    assert inst.slave.getReal([inst.vr(name)]) == before
+    assert _messages(inst)[-1] == (
+        ERROR,
+        f"{name}: parameter (variability fixed) cannot be set after initialization (ignored)",
+    )
+
+
+@pytest.mark.parametrize("model", ["BenchmarkController", "WingRock"])
+def test_unknown_value_reference_and_wrong_type(open_native, model):
+    inst = open_native(model)
+    _fails(ERROR, inst.slave.getReal, [9999])
+    _fails(ERROR, inst.slave.setReal, [9999], [1.0])
+    _fails(ERROR, inst.slave.getInteger, [inst.vr("x1")])
+    _fails(ERROR, inst.slave.getString, [0])
+    _fails(ERROR, inst.slave.setBoolean, [inst.vr("x1")], [True])
+    first = inst.model_description.modelVariables[0].name
+    assert [m for _, m in _messages(inst)] == [
+        "getReal: valueReference 9999: no variable",
+        "setReal: valueReference 9999: no variable (ignored)",
+        "getInteger: valueReference {}: variable 'x1' is not a Integer".format(inst.vr("x1")),
+        f"getString: valueReference 0: variable '{first}' is not a String",
+        "setBoolean: valueReference {}: variable 'x1' is not a Boolean (ignored)".format(inst.vr("x1")),
+    ]
+
+
+def test_non_finite_controller_input(open_native, fmu_dir):
+    def act(i):
+        i.initialize(0.0, 1.0)
+        i.set({"x1": math.nan, "x2": 0.0})
+        assert i.get_real(["u"]) == [0.0]  # refused (logged), reads 0: a Warning, no exception
+        i.do_step(0.0, 0.01)
+
+    inst = open_native("WingRockController")
+    assert _fails(DISCARD, act, inst).function == "fmi2DoStep"
+    native = _messages(inst)
+    assert native[0] == (ERROR, "getReal(u): x1 = nan: input must be finite (refused, reads 0)")
+    assert native[-1][0] == ERROR and native[-1][1].startswith("doStep refused: ")
+    assert [m for _, m in native] == _py_log_after(fmu_dir, "WingRockController", act)
+
+
+@pytest.mark.parametrize("model,case", [("WingRock", "u"), ("WingRock", "switches"), ("Benchmark", "switches")])
+def test_plant_discards(open_native, fmu_dir, model, case):
+    inst = open_native(model)
+
+    def act(i):
+        i.initialize(0.0, 1.0)
+        if case == "u":
+            i.set({"u": math.inf})
+            i.do_step(0.0, 0.01)
+        else:
+            i.do_step(0.0, 1e5)  # far more than 10000 switching instants of sgn(sin(omega t))
+
+    with pytest.raises(FMICallException) as info:
+        act(inst)
+    assert info.value.status == DISCARD
+    x = inst.get_real(inst.names("output"))
+    assert x == [float(v) for v in _start_x(inst)]  # nothing changed
+    native = [m for _, m in _messages(inst)]
+    assert native[-1].startswith("doStep refused: ")
+    assert native == _py_log_after(fmu_dir, model, act)
+
+
+def _start_x(inst):
+    return [v.start for v in inst.model_description.modelVariables if v.name.startswith("x0[")]
+
+
+def test_wrong_state_calls_are_errors(open_native):
+    inst = open_native("WingRockController")
+    _fails(ERROR, inst.do_step, 0.0, 0.01)
+    _fails(ERROR, inst.slave.exitInitializationMode)
+    inst.initialize(0.0, 1.0)
+    _fails(ERROR, inst.slave.setupExperiment, None, 0.0, None)
+    _fails(ERROR, inst.slave.exitInitializationMode)
+    _fails(ERROR, inst.do_step, 0.0, -0.01)
+    inst.terminate()
+    _fails(ERROR, inst.do_step, 0.0, 0.01)
+    _fails(ERROR, inst.set, {"x1": 0.1})
+    assert [m for _, m in _messages(inst)] == [
+        "doStep before initialization (call exitInitializationMode first)",
+        "exitInitializationMode: not allowed before initialization (ignored)",
+        "setupExperiment: not allowed after initialization (ignored)",
+        "exitInitializationMode: not allowed after initialization (ignored)",
+        "doStep(t = 0.0, h = -0.01): t and h must be finite, h >= 0",
+        "doStep: not allowed after terminate",
+        "setReal(x1): not allowed after terminate (ignored)",
+    ]
+    inst.reset()  # back to instantiated
+    inst.initialize(0.0, 1.0)
+    inst.do_step(0.0, 0.01)
+
+
+def test_unsupported_functions_are_errors(open_native):
+    from ctypes import byref, c_double, c_int
+
+    inst = open_native("WingRock")
+    inst.initialize(0.0, 1.0)
+    _fails(ERROR, inst.slave.setRealInputDerivatives, [inst.vr("u")], [1], [0.5])
+    _fails(ERROR, inst.slave.getRealOutputDerivatives, [inst.vr("x1")], [1])
+    _fails(ERROR, inst.slave.fmi2CancelStep, inst.slave.component)
+    _fails(ERROR, inst.slave.fmi2GetStatus, inst.slave.component, 0, byref(c_int()))
+    _fails(ERROR, inst.slave.setDebugLogging, True, ["logVerbose"])
+    assert all(status == ERROR for status, _ in _messages(inst))
+    assert "not supported" in _messages(inst)[0][1] and "unknown log category 'logVerbose'" in _messages(inst)[-1][1]
+    inst.do_step(0.0, 0.25)
+    t = c_double()
+    inst.slave.fmi2GetRealStatus(inst.slave.component, 2, byref(t))  # fmi2LastSuccessfulTime
+    assert t.value == 0.25
+
+
+def test_enumeration_set_by_item_name(open_native):
+    inst = open_native("WingRockController")
+    inst.set({"mode": "super-exponential", "discretisation": "emulation"})
+    assert inst.slave.getInteger([inst.vr("mode"), inst.vr("discretisation")]) == [2, 1]
+    with pytest.raises(ValueError, match=r"\.mode = 'fast': not an item of Mode \(prescribed = 0, exponential = 1"):
+        inst.set({"mode": "fast"})
+    _fails(ERROR, inst.slave.setInteger, [inst.vr("mode")], [7])
+    assert _messages(inst)[-1][1] == "setInteger(mode = 7): not an item of its Enumeration (0 .. 3) (ignored)"
+
+
+def test_stop_time_never_overrides_T(open_native):
+    """A stopTime before T changes nothing: the law still runs to T (mu is the same)."""
+    mus = []
+    for stop in (0.3, 2.0):
+        inst = open_native("WingRockController")
+        inst.initialize(0.0, stop)
+        inst.set({"x1": 0.2, "x2": 0.0})
+        for k in range(40):
+            inst.do_step(k * 0.01, 0.01)
+        mus.append(inst.get_real(["mu", "u"]))
+    assert mus[0] == mus[1] and mus[0][0] > 0
+
+
+# ---------------------------------------------------------------------------- FMU state
+def _loop_steps(ctrl, plant, t, h, count):
+    outs = []
+    for _ in range(count):
+        x = plant.get_real(plant.names("output"))
+        ctrl.set(dict(zip(ctrl.names("input"), x, strict=True)))
+        u = ctrl.get_real(ctrl.names("output"))
+        plant.set({"u": u[0]})
+        ctrl.do_step(t, h)
+        plant.do_step(t, h)
+        t += h
+        outs.append((x, u))
+    return outs
+
+
+@pytest.mark.parametrize("scenario", ["WingRock", "Benchmark"])
+@pytest.mark.parametrize("serialize", [False, True])
+def test_state_round_trip_is_bit_identical(open_native, scenario, serialize):
+    ctrl, plant = open_native(f"{scenario}Controller"), open_native(scenario)
+    ctrl.initialize(0.0, 3.0)
+    plant.initialize(0.0, 3.0)
+    _loop_steps(ctrl, plant, 0.0, 0.01, 5)
+    saved = [i.slave.getFMUstate() for i in (ctrl, plant)]
+    blobs = [i.slave.serializeFMUstate(s) for i, s in zip((ctrl, plant), saved, strict=True)]
+    first = _loop_steps(ctrl, plant, 0.05, 0.01, 5)
+    for inst, state, blob in zip((ctrl, plant), saved, blobs, strict=True):
+        if serialize:
+            state = inst.slave.deSerializeFMUstate(blob)
+            assert inst.slave.serializeFMUstate(state) == blob  # bytes -> state -> bytes: identical
+        inst.slave.setFMUstate(state)
+    again = _loop_steps(ctrl, plant, 0.05, 0.01, 5)
+    assert again == first  # bit-identical (==, not approx)
+
+
+@pytest.mark.parametrize("model", ["WingRockController", "WingRock"])
+def test_garbled_or_foreign_state_is_refused(open_native, model):
+    inst, other = open_native(model), open_native("Benchmark" if "Controller" in model else "BenchmarkController")
+    inst.initialize(0.0, 1.0)
+    other.initialize(0.0, 1.0)
+    blob = inst.slave.serializeFMUstate(inst.slave.getFMUstate())
+    before = inst.get_real(inst.names("output"))
+    foreign = other.slave.serializeFMUstate(other.slave.getFMUstate())
+    flipped = bytearray(blob)
+    flipped[len(blob) // 2] ^= 0x40
+    for bad, why in (
+        (bytes(flipped), "checksum mismatch"),
+        (blob[:-8], "size"),
+        (foreign, "size" if len(foreign) != len(blob) else "another FMU"),
+        (b"\0" * len(blob), "no ptac-cosim FMU state"),
+        (_resealed(blob, 96, struct.pack("<i", 7)), "an invalid lifecycle state"),
+    ):
+        _fails(ERROR, inst.slave.deSerializeFMUstate, bad)
+        assert why in _messages(inst)[-1][1] and "not a state of this FMU" in _messages(inst)[-1][1]
+    assert inst.get_real(inst.names("output")) == before  # nothing changed
+    inst.do_step(0.0, 0.01)  # and the instance runs on
+
+
+def _resealed(blob: bytes, at: int, data: bytes) -> bytes:
+    """``blob`` with ``data`` written at ``at`` and its FNV-1a checksum (header offset 88, over
+    the bytes from 96 on: ptac_fmi2.c's PtacStateHeader) made to match again."""
+    out = bytearray(blob)
+    out[at : at + len(data)] = data
+    h = 14695981039346656037
+    for byte in out[96:]:
+        h = ((h ^ byte) * 1099511628211) % 2**64
+    out[88:96] = struct.pack("<Q", h)
+    return bytes(out)
