@@ -362,6 +362,7 @@ def run_parity(
     """Drive both controllers over one loop; returns (worst rel. difference, values, warnings, steps)."""
     module = load_law_module(case.spec)
     fp = fmu_params(case.params, discretisation=discretisation, dtau=case.dtau, h_max=case.h_max, **case.extra)
+    fp["fixed_step_guard"] = grid != "fixed-noguard"
     py = python_controller(module, fp)
     nat = Native(build(case.spec), fp)
     assert nat.error == ""
@@ -371,8 +372,8 @@ def run_parity(
     logged: list[str] = []
     x = np.array(case.x0, dtype=float)
     sched = make_schedule(
-        "hinted" if grid == "hinted" else grid, T=T, delta=1e-9, dtau=case.dtau, h_max=case.h_max,
-        h=T / 100 if grid == "fixed" else None, prescribed=case.params.mode == "prescribed",
+        grid.split("-")[0], T=T, delta=1e-9, dtau=case.dtau, h_max=case.h_max,
+        h=T / 100 if grid.startswith("fixed") else None, prescribed=case.params.mode == "prescribed",
     )  # fmt: skip
     sched.start(0.0, stop)
     t, k = 0.0, 0
@@ -388,6 +389,7 @@ def run_parity(
         else:
             out_py, out_c = py.output(), nat.output()
         par.add_output("out", out_py, out_c, nd, ne)
+        par.add("time", t, t)
         for j, (a, b) in enumerate(zip(py.estimates(), nat.estimates(), strict=True)):
             par.add(f"estimates{j}", a, b)
         w_py, w_c = list(py.warnings), nat.warnings()
@@ -418,11 +420,15 @@ PARITY_CASES = [
     # (case, grid, discretisations, stop)
     (("wing-rock", "ptac", None), "tau", DISCRETISATIONS, 0.7),
     (("wing-rock", "ptac", None), "fixed", DISCRETISATIONS, 0.7),
+    (("wing-rock", "ptac", None), "fixed-noguard", ("implicit",), 0.7),  # a step ends on T: TAU_CAP
     (("wing-rock", "ptac", "exponential"), "hinted", DISCRETISATIONS, 2.0),
     (("wing-rock", "ptac", "super-exponential"), "hinted", ("implicit",), 2.0),
     (("wing-rock", "ptac", "asymptotic"), "hinted", ("implicit",), 2.0),
     (("benchmark", "ptac", None), "tau", DISCRETISATIONS, 2.3),
     (("benchmark", "ptac", None), "fixed", DISCRETISATIONS, 2.3),
+    (("benchmark", "ptac", None), "fixed-noguard", ("implicit",), 2.3),
+    (("benchmark", "ptac", "exponential"), "hinted", ("implicit",), 1.5),
+    (("benchmark", "ptac", "super-exponential"), "hinted", DISCRETISATIONS, 1.5),
     (("benchmark", "hua", None), "tau", ("emulation",), 2.3),
     (("benchmark", "hua", None), "fixed", ("emulation",), 2.3),
     (("wing-rock", "hua", None), "tau", ("emulation",), 0.7),
@@ -433,8 +439,24 @@ PARITY_CASES = [
 ]
 
 
+#: Modes the benchmark scenario has no table for (its law needs mu up to mu''): Table 2's settings.
+BENCHMARK_MODES = {
+    "exponential": {"mode": "exponential", "rate_exponential": 1.0, "eps0": 1.0, "eps_decay": 0.1},
+    "super-exponential": {"mode": "super-exponential", "rate_super_exponential": 0.1, "eps0": 1.0, "eps_decay": 0.1},
+}
+
+
 def _case(key: tuple[str, str, str | None]) -> Case:
-    return user_case() if key[0] == "user" else scenario_case(*key)
+    if key[0] == "user":
+        return user_case()
+    if key[0] == "benchmark" and key[2] in BENCHMARK_MODES:
+        case = scenario_case("benchmark", key[1])
+        case.name += f"-{key[2]}"
+        fp = BENCHMARK_MODES[key[2]]
+        rate = fp.get("rate_exponential", fp.get("rate_super_exponential"))
+        case.params = case.params.replace(mode=key[2], rate=rate, eps0=fp["eps0"], eps_decay=fp["eps_decay"])
+        return case
+    return scenario_case(*key)
 
 
 @pytest.mark.parametrize(
@@ -451,6 +473,8 @@ def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid
     assert steps > 20
     times = par.py["mu"]
     assert any(v != 0.0 for v in times)  # the law acted
+    if grid == "fixed-noguard":
+        assert logged == [] and any(t == case.params.T for t in par.py["time"])  # a step ended on T
     if grid == "fixed" and case.params.mode == "prescribed":
         assert any(w.startswith("fixed-step guard: at t = ") for w in logged), "the guard must trip"
     if grid == "tau":
@@ -612,6 +636,46 @@ def _close(c: list[float], py: list[float]) -> bool:
     if not np.array_equal(np.isfinite(a), fin) or not np.array_equal(a[~fin], b[~fin], equal_nan=True):
         return False
     return bool(np.all(np.abs(a[fin] - b[fin]) <= RTOL * np.abs(b[fin])))
+
+
+EXTREME = [  # (case, FMU parameter changes, t0, x): where Python's float path raises and falls back
+    (("wing-rock", "ptac", None), {}, 0.0, [1e60, -1e60]),  # the implicit law's na**3 overflows
+    (("wing-rock", "ptac", None), {}, 0.0, [1e160, 1e160]),  # s*s*ff overflows
+    (("wing-rock", "ptac", None), {"eps0": 1e-200}, 0.0, [0.0, 0.0]),  # eps**2 = 0: 0/0 in the gain
+    (("wing-rock", "ptac", None), {}, 0.5 * (1 - 1e-16), [1e-3, 1e-3]),  # mu = 1/(T - t) at the last double
+    (("wing-rock", "ptac", "exponential"), {}, 710.0, [0.1, 0.1]),  # math.exp overflows
+    (("wing-rock", "ptac", "exponential"), {"rate_exponential": 1e200}, 0.0, [0.1, 0.1]),  # rate**1 fine, mu inf
+    (("wing-rock", "ptac", "super-exponential"), {}, 70.0, [0.1, 0.1]),  # exp(exp(c t)) overflows
+    (("benchmark", "ptac", None), {}, 0.0, [1e160, 1.0, 1.0]),  # x1**2 overflows in the generated law
+    (("benchmark", "ptac", None), {}, 0.0, [1e60, 1e60, -1e60]),
+    (("benchmark", "ptac", None), {}, 2.0 * (1 - 1e-15), [1e-3, 0.0, 0.0]),
+    (("benchmark", "ptac", None), {"eps0": 1e-200}, 0.0, [0.0, 0.0, 0.0]),
+    (("benchmark", "hua", None), {"discretisation": "emulation"}, 0.0, [1e160, 1.0, 1.0]),
+    (("user", "", None), {}, 0.0, [1e100, -1e100]),
+]
+
+
+@pytest.mark.parametrize("disc", DISCRETISATIONS)
+@pytest.mark.parametrize("key, changes, t0, x", EXTREME, ids=repr)
+def test_extreme_points(
+    build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, changes: dict, t0: float, x: list[float], disc: str
+) -> None:
+    case = _case(key)
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params, **{"discretisation": disc, **changes})
+    if case.spec.form in ("hua", "linear"):
+        fp["discretisation"] = "emulation"
+    py, nat = python_controller(module, fp, t0=t0), Native(build(case.spec), fp, t0=t0)
+    for i, v in enumerate(x):
+        py.set_input(i, v)
+        nat.set_input(i, v)
+    for k in range(3):  # three steps: the implicit law then integrates the elapsed ones
+        assert _close(nat.output(), _flat(py.output())), (k, nat.output(), _flat(py.output()))
+        assert _close(nat.oracle_output(1e-3), _flat(py.oracle_output(1e-3)))
+        assert _close(nat.estimates(), py.estimates())
+        t = t0 + k * 1e-3
+        assert nat.step(t, 1e-3) == py.step(t, 1e-3)
+    assert nat.warnings() == py.warnings
 
 
 # ---------------------------------------------------------------------------------------------- state
