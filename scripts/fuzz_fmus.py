@@ -64,7 +64,7 @@ class Tally:
         self.nonfinite: list[str] = []
         self.violations: list[str] = []
         self.harness_errors: list[str] = []
-        self.ok_with_error = 0
+        self.ok_with_error: Counter = Counter()
         self.seconds = 0.0
 
     def add(self, report: dict) -> None:
@@ -88,7 +88,7 @@ class Tally:
             self.calls += report.get("calls", 0)
             self.seconds += report.get("seconds", 0.0)
             self.statuses.update(report.get("statuses", {}))
-            self.ok_with_error += report.get("ok_with_error", 0)
+            self.ok_with_error.update(report.get("ok_with_error", {}))
             if report.get("fatal"):
                 self.fatal += 1
             for r in report.get("refusals", []):
@@ -124,7 +124,8 @@ class Tally:
             f"non-finite outputs   {len(self.nonfinite)}",
             f"other violations     {len(self.violations)}",
             f"harness errors       {len(self.harness_errors)}",
-            f"OK with an Error     {self.ok_with_error}  (native: calls that logged an Error and returned fmi2OK)",
+            f"OK with an Error     {sum(self.ok_with_error.values())}  (native: refusals logged as Error by a call"
+            " that returned fmi2OK)",
             f"wall time            {wall:.1f} s  ({rate:.1f} sequences/s; {self.seconds:.1f} s inside the workers)",
             "",
             "refusals by kind, rule (numbers as #):",
@@ -134,6 +135,10 @@ class Tally:
         lines.append("refusals by kind, FMU, variable (or call):")
         for (kind, model, var), n in sorted(self.by_var.items(), key=lambda kv: (-kv[1], kv[0]))[:top]:
             lines.append(f"  {n:8d}  {kind:<7} {model:<20} {var}")
+        if self.ok_with_error:
+            lines.append("native calls that logged an Error yet returned fmi2OK, by rule:")
+            for rule, n in self.ok_with_error.most_common(top):
+                lines.append(f"  {n:8d}  {rule[:100]}")
         for title, items in (
             ("crashes", [json.dumps(c) for c in self.crashes]),
             ("non-finite outputs", self.nonfinite),
@@ -240,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
                     "nonfinite_outputs": tally.nonfinite,
                     "violations": tally.violations,
                     "harness_errors": tally.harness_errors,
-                    "ok_with_error": tally.ok_with_error,
+                    "ok_with_error": dict(tally.ok_with_error),
                     "backend": args.backend,
                     "wall_seconds": wall,
                 },

@@ -24,17 +24,19 @@ whose log callback keeps each instance's messages) and writes one JSON report a 
 checks, call by call, the properties of the fuzzing issue and lists every breach in the
 report's ``violations``:
 
-* the status is one FMI allows for the call here: OK for every call but ``doStep``
-  (pythonfmu has no other path: a refused get/set/lifecycle call returns OK and logs an
-  Error; a native FMU may return Error, or Warning), OK or Discard for ``doStep`` (native:
-  also Error), Error for the unsupported ``cancelStep``; never Fatal (after a Fatal the
-  worker exits with status 3: the interpreter may be corrupted);
+* the status is one FMI allows for the call here: OK (or Warning) for every call but
+  ``doStep`` (pythonfmu has no other path: a refused get/set/lifecycle call returns OK and
+  logs an Error; a native FMU may return Error), OK, Warning or Discard for ``doStep``
+  (native: also Error), Error for the unsupported ``cancelStep``; never Fatal (after a Fatal
+  the worker exits with status 3: the interpreter may be corrupted). fmpy hands back no
+  Warning, so the worker records each fmi2 call's status on the way (FMU2Slave._call);
 * ``doStep`` is refused (Discard; native: Discard or Error) when it must be: outside the step
   mode (before initialisation, after terminate or reset), for a non-finite t or h or h < 0,
   with a non-finite input;
-* every Discard (and every Error status) logs an Error, and every logged Error names the
+* every Discard (and, native, every Error status) logs an Error, every native Warning status
+  logs a Warning or an Error, and every logged Error names the
   variable (or the call) and the rule it broke (:func:`classify`; a message of no known shape
-  is a violation); a native call that logs an Error yet returns OK is counted
+  is a violation); a native call that logs an Error yet returns OK is counted by rule
   (``ok_with_error`` in the report), not a violation;
 * a call refused in the wrong state changes nothing (every output and the parameter read
   the same before and after); ``reset`` restores the start values of the model description;
@@ -401,9 +403,13 @@ _PATTERNS = [
             r"(?: \(ignored\))?$",
         ),
         ("wrong type", r"^(?:get|set)\w+\(" + _VAR + r"\): (?P<rule>value .+ is not an? \w+).*$"),
-        ("bad FMU state", r"^(?P<var>setFMUstate): (?P<rule>not a state of this FMU|.+\(state unchanged\)).*$"),
+        (
+            "bad FMU state",
+            r"^(?P<var>setFMUstate|deSerializeFMUstate): (?P<rule>not a state of this FMU|.+\(state unchanged\)).*$",
+        ),
         ("experiment", r"^(?P<var>setupExperiment): \w+ = .+?: (?P<rule>must be .+) \(ignored\)$"),
         ("unsupported", r"^(?P<rule>FMI function not supported): (?P<var>\w+)$"),
+        ("unsupported", r"^(?P<var>\w+): (?P<rule>not supported)\b.*$"),  # native: why, after the rule
         ("status inquiry", r"^(?P<rule>Invalid status inquire) for (?P<var>\w+).*$"),
     ]
 ]
@@ -449,32 +455,53 @@ class _Player:
         self.by_vr = {v.vr: v for v in info.variables}
         self.inst = FmuInstance(fmu, name, unzip_dir=unzip_dir)
         self.slave = self.inst.slave
+        # fmpy raises on Discard, Error and Fatal but hands back nothing of a Warning: the
+        # statuses of the fmi2 calls are recorded on the way (the worst one of a call counts)
+        self._seen: list[int] = []
+        self.slave._call = self._spy(self.slave._call)
         # instantiated | init | stepping | terminated | unknown (native: after a corrupted state
         # was accepted, until the next reset; the checks that need the lifecycle then pause)
         self.lifecycle = "instantiated"
         self.native = info.native
-        self.ok_with_error = 0  # native calls that logged an Error yet returned OK
+        self.ok_with_error: dict[str, int] = {}  # native calls that logged an Error yet returned OK, by rule
         self.time = 0.0  # the master's current communication point
         self.start = 0.0
-        self.states: list[tuple[Any, bool | None]] = []  # (FMU state, its 'initialized' flag; None: unknown)
+        # (FMU state, what restoring it does): pythonfmu keeps a terminated instance terminated and
+        # takes the state's 'initialized' flag (a bool); a native FMU restores the lifecycle saved
+        # in the state (a lifecycle name); None: unknown (a corrupted state)
+        self.states: list[tuple[Any, bool | str | None]] = []
         self.calls = 0
         self.statuses = dict.fromkeys(STATUS[:5], 0)
         self.refusals: list[dict] = []
         self.violations: list[str] = []
         self.fatal = False
 
+    def _spy(self, call):
+        from ctypes import c_int
+
+        functions = self.slave._functions
+
+        def spied(fname: str, *args):
+            res = call(fname, *args)
+            if functions[fname].restype == c_int:
+                self._seen.append(int(res))
+            return res
+
+        return spied
+
     # -------------------------------------------------------------- one FMI call
     def call(self, label: str, fn, allowed: tuple[int, ...] = (OK,)) -> tuple[int, Any, list]:
         """Run one FMI call: (status, return value, log records of the call); checks status and logs."""
         from fmpy.fmi1 import FMICallException
 
-        if self.native:  # real statuses: a refusal may come back as Error (or a Warning be one)
-            allowed = (*allowed, WARNING, ERROR) if OK in allowed else allowed
+        if OK in allowed:  # FMI allows a Warning wherever OK; a native refusal may come back as Error
+            allowed = (*allowed, WARNING, ERROR) if self.native else (*allowed, WARNING)
         before = len(self.inst.log)
         value = None
+        self._seen.clear()
         try:
             value = fn()
-            status = OK
+            status = max(self._seen, default=OK)
         except FMICallException as exc:
             status = int(exc.status)
         self.calls += 1
@@ -490,14 +517,18 @@ class _Player:
             self.violations.append(f"{label}: Discard without a logged message")
         if self.native and status == ERROR and not refusals:
             self.violations.append(f"{label}: Error without a logged message")
-        if self.native and status == OK and any(r.status >= ERROR for r in logs):
-            self.ok_with_error += 1
+        if self.native and status == WARNING and not any(r.status >= WARNING for r in logs):
+            self.violations.append(f"{label}: Warning without a logged message")
+        ok_with_error = self.native and status == OK
         for r in refusals:
             what = classify(r.message)
             kind = "Discard" if status == DISCARD else "Error"
             if what is None:
                 self.violations.append(f"{label}: refusal names no variable and rule: {r.message!r}")
                 what = ("unclassified", "?", r.message)
+            if ok_with_error and r.status >= ERROR:
+                key = f"{what[0]}: {what[2]}"
+                self.ok_with_error[key] = self.ok_with_error.get(key, 0) + 1
             self.refusals.append({"kind": kind, "call": label, "rule": what[0], "var": what[1], "detail": what[2]})
         return status, value, logs
 
@@ -554,7 +585,7 @@ class _Player:
             or (tol is not None and not (math.isfinite(tol) and tol > 0))
         )
         if self.lifecycle == "unknown":
-            if status == OK and not any(r.status >= ERROR for r in logs):
+            if status <= WARNING and not any(r.status >= ERROR for r in logs):
                 self.time = self.start = start
         elif self.lifecycle != "instantiated":
             self.expect_error(label, logs, "setupExperiment", "not allowed")
@@ -590,8 +621,9 @@ class _Player:
         fn = setter.get(kind, self.slave.setString)
         before = self.read(var) if var is not None else None
         _, _, logs = self.call(label, lambda: fn([vr], [value]))
-        if var is None:
-            self.expect_error(label, logs, f"valueReference {vr - 2**32 if vr >= 2**31 else vr}: no variable")
+        if var is None:  # pythonfmu prints a value reference as a signed int, a native FMU as the unsigned one
+            shown = vr if self.native else (vr - 2**32 if vr >= 2**31 else vr)
+            self.expect_error(label, logs, f"valueReference {shown}: no variable")
             return
         after = self.read(var)
         refused = False
@@ -646,7 +678,7 @@ class _Player:
         refused = (DISCARD, ERROR) if self.native else (DISCARD,)
         if must_refuse and status not in refused:
             self.violations.append(f"{label}: not refused in {self.lifecycle} state with inputs {inputs}")
-        if status == OK and t == self.time:
+        if status <= WARNING and t == self.time:
             self.time = t + h
 
     def op_terminate(self, label: str) -> None:
@@ -664,14 +696,21 @@ class _Player:
     def op_save(self, label: str) -> None:
         _, state, _ = self.call(label, self.slave.getFMUstate)
         if state is not None:
-            known = self.lifecycle != "unknown"
-            self.states.append((state, self.lifecycle in ("stepping", "terminated") if known else None))
+            if self.lifecycle == "unknown":
+                tag: bool | str | None = None
+            elif self.native:
+                tag = self.lifecycle
+            else:
+                tag = self.lifecycle in ("stepping", "terminated")
+            self.states.append((state, tag))
 
-    def _restore(self, label: str, state: Any, initialized: bool | None) -> None:
+    def _restore(self, label: str, state: Any, initialized: bool | str | None) -> None:
         status, _, logs = self.call(label, lambda: self.slave.setFMUstate(state))
         if status >= ERROR or any(r.status >= ERROR for r in logs):
             return  # refused: the state is unchanged
-        if initialized is None or self.lifecycle == "unknown":
+        if isinstance(initialized, str):  # native: the lifecycle the state was saved in
+            self.lifecycle = initialized
+        elif initialized is None or self.lifecycle == "unknown":
             self.lifecycle = "unknown"  # a state of unknown lifecycle was accepted
         elif self.lifecycle != "terminated":
             init_mode = self.lifecycle == "init"

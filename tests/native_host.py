@@ -165,6 +165,7 @@ def run_host(
         [*argv, command, config_arg or str(config)],
         capture_output=True,
         text=True,
+        errors="replace",  # an FMU may log bytes that are not UTF-8
         timeout=timeout,
         env={**os.environ, **(env or {})},
     )

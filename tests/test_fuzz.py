@@ -8,8 +8,14 @@ checks every call (see :mod:`fuzz_harness`): an FMI status the call may return h
 Fatal; a Discard where one is due; every refusal logged naming the variable and the rule; a
 refused call changes nothing; every output finite after every call.
 
+Every test runs on both back ends (issue 16): the pythonfmu FMUs and the native C FMUs
+(``[native]`` in the test ids; skipped where there is no C compiler), with the same grammar,
+the same oracle (where the back ends differ by design, :mod:`fuzz_harness` says how) and the
+same pinned refusals.
+
 The examples are bounded and derandomized (CI is deterministic); ``PTAC_FUZZ_EXAMPLES``
-sets their number per FMU (default 40). ``scripts/fuzz_fmus.py`` is the long run.
+sets their number per FMU (default 40). ``scripts/fuzz_fmus.py`` is the long run
+(``--backend native`` for the native FMUs).
 
 The fixed sequences below pin what the fuzzing found, each with the refusal it must log.
 """
@@ -17,10 +23,11 @@ The fixed sequences below pin what the fuzzing found, each with the refusal it m
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
-from fuzz_harness import MODELS, NAN, Worker, classify, generate, prepare
+from fuzz_harness import BACKENDS, MODELS, NAN, Worker, classify, generate, prepare
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -54,10 +61,29 @@ class HypothesisChooser:
         return self.data.draw(st.integers(0, 999)) < round(1000 * p)
 
 
-@pytest.fixture(scope="module")
-def env(tmp_path_factory) -> tuple[Path, Path, dict]:
-    """The four FMUs built and extracted once: (fmu_dir, unzip_dir, infos)."""
-    return prepare(tmp_path_factory.mktemp("fuzz"))
+@pytest.fixture(scope="module", params=BACKENDS)
+def env(request, tmp_path_factory) -> tuple[Path, Path, dict]:
+    """The four FMUs of one back end built and extracted once: (fmu_dir, unzip_dir, infos)."""
+    if request.param == "native" and shutil.which("cc") is None:
+        pytest.skip("no C compiler (cc): the native FMUs cannot be built here")
+    return prepare(tmp_path_factory.mktemp(f"fuzz-{request.param}"), backend=request.param)
+
+
+def backend(env) -> str:
+    """The back end of the FMUs of ``env``."""
+    return next(iter(env[2].values())).backend
+
+
+def step_refusal(env) -> str:
+    """The status of a doStep refused in the wrong state: pythonfmu has only Discard for it; a
+    native FMU returns fmi2Error (a call in the wrong state, as the FMI 2.0 state machine has it)."""
+    return "Error" if backend(env) == "native" else "Discard"
+
+
+def worker(env, timeout: float = 120) -> Worker:
+    """A worker for the FMUs of ``env`` (their back end from the model infos)."""
+    fmu_dir, unzip_dir, infos = env
+    return Worker(fmu_dir, unzip_dir, timeout=timeout, backend=backend(env))
 
 
 def assert_clean(report: dict) -> None:
@@ -71,10 +97,9 @@ def assert_clean(report: dict) -> None:
 
 def play(env, model: str, ops: list[list]) -> dict:
     """One sequence in a worker subprocess of its own; the report, once the worker exited 0."""
-    fmu_dir, unzip_dir, _ = env
-    with Worker(fmu_dir, unzip_dir, timeout=120) as worker:
-        report = worker.run({"id": 0, "model": model, "ops": ops})
-        rc = worker.close()
+    with worker(env) as w:
+        report = w.run({"id": 0, "model": model, "ops": ops})
+        rc = w.close()
     assert rc == 0 or "crash" in report, f"worker exit status {rc}"
     return report
 
@@ -87,16 +112,15 @@ def refusals(report: dict, call: str = "") -> list[tuple[str, str, str, str]]:
 # ---------------------------------------------------------------------------- random sequences
 @pytest.mark.parametrize("model", MODELS)
 def test_random_call_sequences(env, model):
-    fmu_dir, unzip_dir, infos = env
-    info = infos[model]
+    info = env[2][model]
     seen = {"sequences": 0, "calls": 0, "Discard": 0, "Error": 0}
-    with Worker(fmu_dir, unzip_dir, timeout=120) as worker:
+    with worker(env) as w:
 
         @FUZZ
         @given(st.data())
         def check(data):
             ops = generate(HypothesisChooser(data), info, max_ops=25)
-            report = worker.run({"id": seen["sequences"], "model": model, "ops": ops})
+            report = w.run({"id": seen["sequences"], "model": model, "ops": ops})
             assert_clean(report)
             seen["sequences"] += 1
             seen["calls"] += report["calls"]
@@ -104,8 +128,8 @@ def test_random_call_sequences(env, model):
                 seen[r["kind"]] += 1
 
         check()
-        rc = worker.close()
-    assert rc == 0, f"worker exit status {rc}: {worker.crashes}"
+        rc = w.close()
+    assert rc == 0, f"worker exit status {rc}: {w.crashes}"
     assert seen["sequences"] >= EXAMPLES and seen["calls"] >= 20 * seen["sequences"], seen
     # the sequences reached the refusal paths, not only the happy one
     assert seen["Discard"] > 0 and seen["Error"] > 0, seen
@@ -144,18 +168,19 @@ def test_wrong_state_calls_are_refused_and_change_nothing(env, model):
     report = play(env, model, ops)
     assert_clean(report)
     got = [(kind, rule, var, detail) for kind, rule, var, detail in refusals(report) if rule == "lifecycle"]
+    step = step_refusal(env)
     assert got == [
-        ("Discard", "lifecycle", "doStep", "(call exitInitializationMode first)"),
+        (step, "lifecycle", "doStep", "(call exitInitializationMode first)"),
         ("Error", "lifecycle", "exitInitializationMode", "not allowed before initialization (ignored)"),
         ("Error", "lifecycle", "enterInitializationMode", "not allowed in initialization mode (ignored)"),
         ("Error", "lifecycle", "exitInitializationMode", "not allowed after initialization (ignored)"),
         ("Error", "lifecycle", "setupExperiment", "not allowed after initialization (ignored)"),
         ("Error", "lifecycle", "enterInitializationMode", "not allowed after initialization (ignored)"),
-        ("Discard", "lifecycle", "doStep", "not allowed after terminate"),
+        (step, "lifecycle", "doStep", "not allowed after terminate"),
         ("Error", "lifecycle", x.name, "not allowed after terminate (ignored)"),
         ("Error", "lifecycle", "terminate", "not allowed after terminate (ignored)"),
     ]
-    assert report["statuses"]["Discard"] == 2
+    assert report["statuses"][step] == (2 if step == "Discard" else 9)  # native: every refusal an Error
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -186,7 +211,7 @@ def test_reset_then_continue(env, model):
     ]
     report = play(env, model, ops)
     assert_clean(report)
-    assert [(k, v) for k, _, v, _ in refusals(report, "step")] == [("Discard", "doStep")]
+    assert [(k, v) for k, _, v, _ in refusals(report, "step")] == [(step_refusal(env), "doStep")]
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -214,7 +239,9 @@ def test_corrupt_fmu_states_are_refused(env, model):
     ops += [["step", None, 0.01], ["restore", 0], ["step", None, 0.01]]
     report = play(env, model, ops)
     assert_clean(report)
-    bad = refusals(report, "setFMUstate")
+    # pythonfmu reads any JSON back and refuses at setFMUstate; a native FMU refuses a blob of the
+    # wrong size, header or checksum at deSerializeFMUstate already, the rest at setFMUstate
+    bad = refusals(report, "setFMUstate") + refusals(report, "deSerialize")
     assert len(bad) >= 5 and all(kind == "Error" and rule == "bad FMU state" for kind, rule, _, _ in bad)
 
 
@@ -244,10 +271,19 @@ def test_plant_step_work_is_bounded(env):
     ]
 
 
-def test_float_overflow_is_a_refused_non_finite_value(env):
+def test_float_overflow_is_a_refused_non_finite_value(env, request):
     """Found by scripts/fuzz_fmus.py (seed 0, sequence 7013): eps_decay = 1.8e308 makes the
     law's Python-float path raise OverflowError (``lam**j``) where numpy gave inf; the reads
     and the step logged the bare exception. Now an overflow is the non-finite-value rule."""
+    if backend(env) == "native":
+        request.applymarker(
+            pytest.mark.xfail(
+                strict=True,
+                reason="native controller: the doStep at t = 0 whose u is already non-finite (eps_decay = "
+                "1.8e308) returns OK and the estimates turn NaN; pythonfmu refuses it (Discard, 'the step "
+                "became non-finite over [0.0, +0.01]'). Reported to the controller's owner (issue 16 parity)",
+            )
+        )
     info = env[2]["BenchmarkController"]
     outputs = [v.vr for v in info.of("output")]
     ops = [["set", "Real", info.var("eps_decay").vr, 1.7976931348623157e308], *INIT]

@@ -173,7 +173,7 @@ static void logger(fmi2ComponentEnvironment ce, fmi2String instance, fmi2Status 
     }
     if (status >= 0 && status <= 5) env->count[status]++;
     memcpy(env->last, text, sizeof env->last);
-    if (env->verbose || (status >= fmi2Error && env->verbose >= 0))
+    if (env->verbose > 0 || (status >= fmi2Error && env->verbose == 0))
         fprintf(stderr, "[%s] %s %s (%s): %s\n", status_name(status), env->role, instance ? instance : "?",
                 category ? category : "", text);
 }
