@@ -59,9 +59,6 @@ MODES = ("prescribed", "exponential", "super-exponential", "asymptotic")
 DISCRETISATIONS = ("implicit", "emulation")
 pytestmark = pytest.mark.skipif(CC is None, reason="needs a C compiler (cc)")
 
-#: The largest relative difference measured per parity case (printed with ``pytest -s``).
-MEASURED: dict[str, float] = {}
-
 
 # ---------------------------------------------------------------------------------------------- the library
 class Native:
@@ -468,11 +465,9 @@ def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid
     case = _case(key)
     worst, par, logged, steps = run_parity(build, case, grid, disc, stop=stop)
     label = f"{case.name} {grid} {disc}"
-    MEASURED[label] = worst
     print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}")
     assert steps > 20
-    times = par.py["mu"]
-    assert any(v != 0.0 for v in times)  # the law acted
+    assert any(v != 0.0 for v in par.py["mu"])  # the law acted
     if grid == "fixed-noguard":
         assert logged == [] and any(t == case.params.T for t in par.py["time"])  # a step ended on T
     if grid == "fixed" and case.params.mode == "prescribed":

@@ -95,6 +95,25 @@ static double py_expm1(double x, int *raised) { return py_math(expm1(x), x, rais
 static double py_sqrt(double x, int *raised) { return py_math(sqrt(x), x, raised); }
 #endif
 
+/* Around a call of the generated law unit: its FE flags say where the Python point function
+ * raises (ptac_law_api.h). The caller's flags are saved and put back, so the host's sticky
+ * flags are the same after the controller ran. (The hardware raises FE_OVERFLOW on a product
+ * that overflows, where Python's float multiplication does not raise: the flags may call a
+ * point "raised" that Python computes on - only where an intermediate overflows.) */
+#if PTAC_HAS_EVALUATE || PTAC_FORM == PTAC_FORM_NORMAL || PTAC_FORM == PTAC_FORM_STRICT_FEEDBACK
+static void law_flags_begin(fexcept_t *saved)
+{
+    fegetexceptflag(saved, PTAC_LAW_FLAGS);
+    feclearexcept(PTAC_LAW_FLAGS);
+}
+
+static void law_flags_end(const fexcept_t *saved, int *raised)
+{
+    if (fetestexcept(PTAC_LAW_FLAGS)) *raised = 1;
+    fesetexceptflag(saved, PTAC_LAW_FLAGS);
+}
+#endif
+
 static int all_finite(const double *v, int n)
 {
     int i;
@@ -296,9 +315,10 @@ static double poly_eval(const PtacPoly *p, const double *mu, int *raised)
 /* The generated regressors phi[i][a] = phi_{i+1,a+1}(x), raising as regressors_point would. */
 static void regressors(const double *x, double phi[PTAC_N][PTAC_Q], int *raised)
 {
-    feclearexcept(PTAC_LAW_FLAGS);
+    fexcept_t saved;
+    law_flags_begin(&saved);
     ptac_law_regressors(x, phi);
-    if (fetestexcept(PTAC_LAW_FLAGS)) *raised = 1;
+    law_flags_end(&saved, raised);
 }
 #endif
 
@@ -354,10 +374,11 @@ static void form_point(const PtacCtrl *c, const double *x, const double *theta_h
     /* StrictFeedbackLaw._evaluate_point (Theorem 1, TABLE I; HuaLaw the same): the generated
      * evaluate_point, with Gamma as the full q x q matrix. */
     double ubar, gain, delta_dot, psi, wnwn;
-    feclearexcept(PTAC_LAW_FLAGS);
+    fexcept_t saved;
+    law_flags_begin(&saved);
     ptac_law_evaluate(x, theta_hat, delta_hat, mu, eps, c->p.k, (const double (*)[PTAC_Q])c->Gamma,
                       c->p.gamma_delta, o->diag, &ubar, &gain, o->est_dot, &delta_dot, &psi, &wnwn);
-    if (fetestexcept(PTAC_LAW_FLAGS)) *raised = 1;
+    law_flags_end(&saved, raised);
     o->ubar = ubar;
     o->gain = gain;
     o->est_dot[PTAC_Q] = delta_dot;
