@@ -1,7 +1,11 @@
 #!/usr/bin/env python3
 """Build every FMU of the project into build/fmus/ (thin wrapper over ``ptac-cosim build``).
 
-Usage: python build.py [--out DIR]
+Usage: python build.py [--out DIR] [--target pythonfmu|native] [--only NAME ...] [--force]
+
+``--target native`` builds the self-contained C FMUs into DIR/native
+(``ptac_cosim.fmu_build.build_all(backend_dir(DIR, "native"), backend="native")``); the
+default, pythonfmu, builds into DIR as always.
 """
 
 import sys

@@ -143,6 +143,12 @@ def test_sources_are_complete(native_dir, model, tmp_path):
     cmd = ["cc", *flags, f"-I{src}", "-o", str(out), *[str(src / f) for f in _source_files(md)], "-lm"]
     subprocess.run(cmd, check=True, capture_output=True)
     assert set(FMI2_CS) <= _elf_exports(out)
+    for name in _source_files(md):  # no mutable globals: no object has a .data or .bss section of any size
+        obj = tmp_path / f"{name}.o"
+        subprocess.run(["cc", *flags[:-2], "-c", f"-I{src}", "-o", str(obj), str(src / name)], check=True)
+        sizes = subprocess.run(["size", "-A", str(obj)], check=True, capture_output=True, text=True).stdout
+        writable = [line for line in sizes.splitlines() if line.split()[:1] in ([".data"], [".bss"])]
+        assert all(int(line.split()[1]) == 0 for line in writable), (name, writable)
 
 
 def _elf_exports(path) -> set[str]:
@@ -202,9 +208,20 @@ def test_export_readers_agree_with_llvm_objdump(native_dir, tmp_path):
         z.extractall(tmp_path)
     dll = tmp_path / "binaries" / "win64" / "WingRock.dll"
     text = subprocess.run(["llvm-objdump", "-p", str(dll)], check=True, capture_output=True, text=True).stdout
-    listed = {line.split()[-1] for line in text.split("Export Table:")[1].splitlines() if line.strip()[:1].isdigit()}
-    assert read_pe(dll).exports == listed & read_pe(dll).exports and set(FMI2_CS) <= listed
+    table = text.split("Export Table:")[1].split("\n\n")[0]
+    listed = {line.split()[-1] for line in table.splitlines() if line.strip()[:1].isdigit()}
+    assert read_pe(dll).exports == listed and set(FMI2_CS) <= listed
     assert "KERNEL32.dll" in read_pe(dll).libraries
+    dylib = tmp_path / "binaries" / "darwin64" / "WingRock.dylib"
+    for s in read_macho(dylib):
+        trie = subprocess.run(
+            ["llvm-objdump", "--macho", "--exports-trie", f"--arch={s.arch}", str(dylib)],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        listed = {line.split()[-1][1:] for line in trie.splitlines() if line.startswith("0x")}
+        assert set(FMI2_CS) <= listed and {e for e in s.exports if e.startswith("fmi2")} == set(FMI2_CS), s.arch
 
 
 def test_build_is_incremental_and_cc_only_without_zig(tmp_path):
@@ -469,3 +486,22 @@ def _resealed(blob: bytes, at: int, data: bytes) -> bytes:
         h = ((h ^ byte) * 1099511628211) % 2**64
     out[88:96] = struct.pack("<Q", h)
     return bytes(out)
+
+
+def test_instances_are_independent(open_native):
+    """Two controllers with different T, stepped interleaved, give what each gives alone."""
+
+    def run(insts):
+        for inst, T in insts:
+            inst.initialize(0.0, 2.0, {"T": T})
+        outs = {T: [] for _, T in insts}
+        for k in range(30):
+            for inst, T in insts:
+                inst.set({"x1": 0.2 * (1 - k / 40), "x2": -0.1})
+                outs[T].append(inst.get_real(["u", "mu", "rho_hat"]))
+                inst.do_step(k * 0.01, 0.01)
+        return outs
+
+    together = run([(open_native("WingRockController"), 0.5), (open_native("WingRockController"), 0.8)])
+    alone = {**run([(open_native("WingRockController"), 0.5)]), **run([(open_native("WingRockController"), 0.8)])}
+    assert together == alone and together[0.5] != together[0.8]

@@ -10,7 +10,8 @@ Platforms (FMI 2.0 names the folders ``linux64``, ``win64``, ``darwin64``):
   loads on any x86_64 Linux since 2012; without it, the system ``cc`` build (which needs the
   glibc it was linked against, e.g. ``exp@GLIBC_2.29``). The ``cc`` build is always made: it
   is the warning check and the fallback.
-* ``win64``: ``x86_64-windows-gnu`` (a DLL that imports only KERNEL32 and the C runtime).
+* ``win64``: ``x86_64-windows-gnu`` (a DLL that imports only KERNEL32.dll and the Universal C
+  Runtime's ``api-ms-win-crt-*`` DLLs, part of Windows 10 and later).
 * ``darwin64``: one universal ("fat") Mach-O dylib with an x86_64 and an arm64 slice
   (``x86_64-macos`` and ``aarch64-macos``, merged by :func:`universal_macho`, as ``lipo
   -create`` does): FMI 2.0 has only the one darwin folder, and macOS's loader picks the slice

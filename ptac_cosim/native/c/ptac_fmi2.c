@@ -538,8 +538,12 @@ static int check_state(PtacFmu *f, const unsigned char *bytes, size_t size, char
     return ptac_model_check_state(bytes + MODEL_AT, core.lifecycle >= LC_STEPPING && !core.refused, msg, len);
 }
 
+/* Whether a state object is one of this FMU's (not merely of a ptac-cosim FMU: its size is this FMU's). */
 static int is_state(const void *state) {
-    return state != NULL && memcmp(((const PtacStateHeader *)state)->magic, "PTACFMU", 8) == 0;
+    const PtacStateHeader *h = (const PtacStateHeader *)state;
+    return h != NULL && memcmp(h->magic, "PTACFMU", 8) == 0 && h->version == PTAC_STATE_VERSION
+           && h->core_size == sizeof(PtacCore) && h->model_size == ptac_model_size()
+           && strncmp(h->guid, ptac_guid, sizeof h->guid) == 0;
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
