@@ -16,10 +16,15 @@
  *   - where Python's float point path raises (ArithmeticError, ValueError) the C code
  *     computes on with IEEE values and records that it "raised": the py_* helpers below say
  *     where CPython raises (float division by 0, float ** overflowing, math.exp/expm1
- *     overflowing, math.sqrt/log/log1p domain errors); around the generated law unit the
+ *     overflowing, math.sqrt/log1p domain errors); around the generated law unit the
  *     floating-point exception flags (FE_OVERFLOW | FE_DIVBYZERO | FE_INVALID) say it
  *     (ptac_law_api.h). The callers then do what the Python except clause does (the law's
- *     vector-path fallback: psi = ff = NaN; the implicit law: the emulated u).
+ *     vector-path fallback: the same IEEE values with psi = ff = NaN; the implicit law: the
+ *     emulated u).
+ *
+ * Python 3.11's sum() adds left to right (3.12 compensates: last-bit differences there). The
+ * law's own fallback (numpy's vector path) evaluates mu^(j) of the prescribed mode as mu**(j+1)
+ * where the point path multiplies: the same to an ulp, where both are finite.
  */
 #include "ptac_ctrl.h"
 #include "ptac_ctrl_impl.h"
@@ -371,8 +376,9 @@ static void form_point(const PtacCtrl *c, const double *x, const double *theta_h
     o->psi = NAN;
     o->ff = NAN;
 #else
-    /* StrictFeedbackLaw._evaluate_point (Theorem 1, TABLE I; HuaLaw the same): the generated
-     * evaluate_point, with Gamma as the full q x q matrix. */
+    /* StrictFeedbackLaw._evaluate_point (Theorem 1, TABLE I: [alpha-i], [Psi], [K], [d_theta],
+     * [update law of delta]; HuaLaw the same, its reduction): the generated evaluate_point, with
+     * Gamma as the full q x q matrix. */
     double ubar, gain, delta_dot, psi, wnwn;
     fexcept_t saved;
     law_flags_begin(&saved);
