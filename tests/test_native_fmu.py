@@ -505,3 +505,41 @@ def test_instances_are_independent(open_native):
     together = run([(open_native("WingRockController"), 0.5), (open_native("WingRockController"), 0.8)])
     alone = {**run([(open_native("WingRockController"), 0.5)]), **run([(open_native("WingRockController"), 0.8)])}
     assert together == alone and together[0.5] != together[0.8]
+
+
+def _fixed_step_log(fmus: Path, scenario: str, start: dict, h: float, steps: int) -> tuple[list, list]:
+    """A closed loop at a fixed step until the end or a refusal: (every logged (status, message)
+    of both FMUs and the refusal's call and status, the outputs at each step)."""
+    ctrl, plant = FmuInstance(fmus / f"{scenario}Controller.fmu", "c"), FmuInstance(fmus / f"{scenario}.fmu", "p")
+    outs, refusal = [], None
+    try:
+        ctrl.initialize(0.0, 3.0, start)  # a Warning (ConditionWarning) does not raise
+        plant.initialize(0.0, 3.0)
+        for k in range(steps):
+            try:
+                outs += _loop_steps(ctrl, plant, k * h, h, 1)
+            except FMICallException as exc:
+                refusal = (exc.function, exc.status)
+                break
+        return [(r.status, r.message) for r in ctrl.log + plant.log] + [refusal], outs
+    finally:
+        ctrl.free()
+        plant.free()
+
+
+@pytest.mark.parametrize(
+    "scenario,start,h,steps",
+    [
+        ("WingRock", {"check_conditions": False, "k[1]": 1.5}, 0.01, 5),  # ConditionWarning at initialization
+        ("WingRock", {}, 0.05, 12),  # the fixed-step guard ends the phase before T = 0.5
+        ("Benchmark", {"discretisation": "emulation"}, 0.1, 25),  # the emulated law at a coarse step: a refusal
+    ],
+)
+def test_same_log_and_outputs_as_the_pythonfmu_fmus(native_dir, fmu_dir, scenario, start, h, steps):
+    native, native_out = _fixed_step_log(native_dir, scenario, start, h, steps)
+    python, python_out = _fixed_step_log(fmu_dir, scenario, start, h, steps)
+    # scipy's own warnings (dop853: step size becomes too small) exist only in the Python plant
+    python = [r for r in python if r is None or "UserWarning: dop853" not in str(r[1])]
+    assert native == python and len(native) > 1  # the same messages, statuses and refusal
+    for (xn, un), (xp, up) in zip(native_out, python_out, strict=True):
+        assert xn == pytest.approx(xp, rel=1e-9, abs=1e-12) and un == pytest.approx(up, rel=1e-9, abs=1e-12)

@@ -29,10 +29,15 @@ import uuid
 import zipfile
 from dataclasses import fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .compilers import Compiler, system_cc, universal_macho, zig_available, zig_targets
 from .ctable import config_h, vars_c
 from .model_description import model_description
+
+if TYPE_CHECKING:
+    from ..fmu_build import BuildRecord, FmuTarget
+    from ..fmu_vars import VariableTable
 
 __all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources"]
 
@@ -52,7 +57,7 @@ def fmi_headers_dir() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-def _law_files(target) -> dict[str, str]:
+def _law_files(target: FmuTarget) -> dict[str, str]:
     if target.kind != "controller":
         return {}
     if target.spec is None:
@@ -63,8 +68,17 @@ def _law_files(target) -> dict[str, str]:
     return {header.name: header.read_text(), source.name: source.read_text()}
 
 
-def native_sources(target, table, guid: str) -> dict[str, str]:
-    """Every file of the FMU's ``sources/`` (name → text): the C files and the headers they include."""
+def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[str, str]:
+    """Every file of the FMU's ``sources/`` (name → text): the C files and the headers they include.
+
+    Parameters
+    ----------
+    target : FmuTarget
+    table : VariableTable
+        The FMU's variable table (native view).
+    guid : str
+        The GUID ``ptac_vars.c`` carries.
+    """
     files: dict[str, str] = {}
     generated = {
         "ptac_vars.c": vars_c(table, target.config, guid, _plant_fields(target)),
@@ -97,7 +111,7 @@ def native_sources(target, table, guid: str) -> dict[str, str]:
     return files
 
 
-def _plant_fields(target) -> list[str] | None:
+def _plant_fields(target: FmuTarget) -> list[str] | None:
     if target.kind != "plant":
         return None
     from ..core.plants import PLANTS
@@ -110,7 +124,7 @@ def _compilers(cross: bool | None) -> list[Compiler]:
     return [system_cc(), *(zig_targets() if use_zig else [])]
 
 
-def _content_hash(target, table, files: dict[str, str], compilers: list[Compiler]) -> str:
+def _content_hash(target: FmuTarget, table: VariableTable, files: dict[str, str], compilers: list[Compiler]) -> str:
     h = hashlib.sha256()
     h.update(f"native|{NATIVE_BUILDER_VERSION}|{target.kind}|{target.model}".encode())
     h.update(json.dumps(target.config, sort_keys=True).encode())
@@ -153,7 +167,9 @@ def _compile_all(model: str, src: Path, work: Path, compilers: list[Compiler]) -
     return binaries, who, warnings
 
 
-def build_native_fmu(target, out_dir: Path, *, force: bool = False, cross: bool | None = None):
+def build_native_fmu(
+    target: FmuTarget, out_dir: Path, *, force: bool = False, cross: bool | None = None
+) -> BuildRecord:
     """Build the native (C) FMU of a target into ``out_dir`` unless an up-to-date build is there.
 
     Parameters

@@ -20,6 +20,7 @@ Platforms (FMI 2.0 names the folders ``linux64``, ``win64``, ``darwin64``):
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import shutil
 import struct
@@ -59,10 +60,8 @@ class Compiler:
     pic: bool = True
 
     def identity(self) -> str:
-        """The compiler's version text (part of the build's content hash)."""
-        out = subprocess.run([*self.command, "--version"], capture_output=True, text=True, check=False)
-        first = (out.stdout or out.stderr).strip().splitlines()
-        return f"{self.name}: {first[0] if first else '?'}"
+        """The compiler's version text (part of the build's content hash; asked once per process)."""
+        return f"{self.name}: {_version(self.command)}"
 
     def compile(self, sources: list[Path], include: Path, out: Path, *, extra: tuple[str, ...] = ()) -> str:
         """Compile and link ``sources`` into the shared library ``out``; returns the compiler's
@@ -77,6 +76,14 @@ class Compiler:
         if proc.returncode != 0 or not out.is_file():
             raise CompileError(f"{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
         return (proc.stdout + proc.stderr).strip()
+
+
+@functools.cache
+def _version(command: tuple[str, ...]) -> str:
+    """The first line ``command --version`` prints."""
+    out = subprocess.run([*command, "--version"], capture_output=True, text=True, check=False)
+    first = (out.stdout or out.stderr).strip().splitlines()
+    return first[0] if first else "?"
 
 
 def system_cc() -> Compiler:
