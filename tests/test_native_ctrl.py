@@ -61,6 +61,33 @@ pytestmark = pytest.mark.skipif(CC is None, reason="needs a C compiler (cc)")
 
 
 # ---------------------------------------------------------------------------------------------- the library
+class NativeRaised(ArithmeticError):
+    """The C controller reports the ArithmeticError the Python core raises at this call."""
+
+
+def describe(exc: BaseException) -> str:
+    """The exception as the pythonfmu base (fmu_src/ptac_fmu_base._describe) words it."""
+    return f"{type(exc).__name__}: {exc}"
+
+
+def py_step(py: SampledController, t: float, h: float) -> str:
+    """SampledController.step with an ArithmeticError refused as the pythonfmu FMU refuses it."""
+    try:
+        return py.step(t, h)
+    except ArithmeticError as exc:
+        return f"the step became non-finite over [{t!r}, +{h!r}] ({describe(exc)})"
+
+
+def outcome(fn: Callable[[], Any]) -> Any:
+    """fn()'s value, or the text of the ArithmeticError it raises (Python's or the C's report)."""
+    try:
+        return fn()
+    except NativeRaised as exc:
+        return str(exc)
+    except ArithmeticError as exc:
+        return describe(exc)
+
+
 class Native:
     """One C controller in a ctypes buffer of ``shim_size()`` bytes."""
 
@@ -81,9 +108,13 @@ class Native:
         )
         self.error = msg.value.decode() if rc else ""
 
-    def _out(self, fn: Callable[..., None], *args: Any) -> list[float]:
+    def _out(self, fn: Callable[..., int], *args: Any) -> list[float]:
         buf = (ctypes.c_double * self.nout)()
-        fn(self.mem, *args, buf)
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        rc = fn(self.mem, *args, buf, msg, MSG_LEN)
+        assert (rc != 0) == bool(msg.value)
+        if rc:
+            raise NativeRaised(msg.value.decode())
         return list(buf)
 
     def output(self) -> list[float]:
@@ -94,6 +125,18 @@ class Native:
 
     def estimates(self) -> list[float]:
         return self._out(self.lib.shim_estimates)[: self.q + 2]
+
+    def output_plain(self) -> list[float]:
+        """ptac_ctrl_output (no exception report)."""
+        buf = (ctypes.c_double * self.nout)()
+        self.lib.shim_output_plain(self.mem, buf)
+        return list(buf)
+
+    def estimates_plain(self) -> list[float]:
+        """ptac_ctrl_estimates (no exception report)."""
+        buf = (ctypes.c_double * (self.q + 2))()
+        self.lib.shim_estimates_plain(self.mem, buf)
+        return list(buf)
 
     def set_input(self, i: int, v: float) -> None:
         self.lib.shim_set_input(self.mem, i, ctypes.c_double(v))
@@ -145,16 +188,21 @@ def _signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.shim_size.restype = c_s
     lib.shim_dims.argtypes = [ip]
     lib.shim_init.argtypes = [c_p, dp, ip, c_d, cp, c_s]
-    lib.shim_output.argtypes = [c_p, dp]
-    lib.shim_oracle_output.argtypes = [c_p, c_d, dp]
-    lib.shim_estimates.argtypes = [c_p, dp]
+    lib.shim_output.argtypes = [c_p, dp, cp, c_s]
+    lib.shim_oracle_output.argtypes = [c_p, c_d, dp, cp, c_s]
+    lib.shim_estimates.argtypes = [c_p, dp, cp, c_s]
+    lib.shim_output_plain.argtypes = [c_p, dp]
+    lib.shim_estimates_plain.argtypes = [c_p, dp]
     lib.shim_set_input.argtypes = [c_p, c_i, c_d]
     lib.shim_step.argtypes = [c_p, c_d, c_d, cp, c_s]
     lib.shim_x_error.argtypes = [c_p, cp, c_s]
     lib.shim_pop_warning.argtypes = [c_p, cp, c_s]
     lib.shim_check_state.argtypes = [c_p, cp, c_s]
     lib.shim_corrupt.argtypes = [c_p, c_i, c_d]
-    for name in ("shim_init", "shim_step", "shim_x_error", "shim_pop_warning", "shim_check_state"):
+    for name in (
+        "shim_init", "shim_step", "shim_x_error", "shim_pop_warning", "shim_check_state", "shim_output",
+        "shim_oracle_output", "shim_estimates",
+    ):  # fmt: skip
         getattr(lib, name).restype = c_i
     return lib
 
@@ -393,7 +441,7 @@ def run_parity(
         py.warnings.clear()
         assert w_c == w_py, f"{case.name} {grid}: warnings at t = {t!r}"
         logged += w_py
-        why_py, why_c = py.step(t, h), nat.step(t, h)
+        why_py, why_c = py_step(py, t, h), nat.step(t, h)
         assert why_c == why_py, f"{case.name} {grid}: step refusal at t = {t!r}"
         w_py, w_c = list(py.warnings), nat.warnings()
         py.warnings.clear()
@@ -586,18 +634,18 @@ def test_step_refusals(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
     fp = fmu_params(case.params)
     py, nat = python_controller(module, fp), Native(build(case.spec), fp)
     for t, h in ((-1.0, 0.01), (-5e-324, 0.0), (1e308, 1e308), (0.0, math.inf), (math.nan, 0.01), (0.0, math.nan)):
-        assert nat.step(t, h) == py.step(t, h) != ""
+        assert nat.step(t, h) == py_step(py, t, h) != ""
     for value in (math.nan, math.inf, -math.inf):
         py.set_input(1, value)
         nat.set_input(1, value)
         assert nat.x_error() == py.x_error() != ""
-        assert nat.step(0.0, 0.01) == py.step(0.0, 0.01) == py.x_error()
+        assert nat.step(0.0, 0.01) == py_step(py, 0.0, 0.01) == py.x_error()
         est_py, est_c = py.estimates(), nat.estimates()
         assert est_c == est_py
     py.set_input(1, 0.0)
     nat.set_input(1, 0.0)
     assert nat.x_error() == py.x_error() == ""
-    assert nat.step(0.0, 0.01) == py.step(0.0, 0.01) == ""
+    assert nat.step(0.0, 0.01) == py_step(py, 0.0, 0.01) == ""
 
 
 def test_nonfinite_estimates_are_refused(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
@@ -614,7 +662,7 @@ def test_nonfinite_estimates_are_refused(build: Callable[[ControllerSpec], ctype
                 ctrl.set_input(1, -x1)
             assert _close(nat.estimates(), py.estimates())
             assert _close(nat.output(), _flat(py.output()))
-            why_py, why_c = py.step(0.01 * k, 0.01), nat.step(0.01 * k, 0.01)
+            why_py, why_c = py_step(py, 0.01 * k, 0.01), nat.step(0.01 * k, 0.01)
             assert why_c == why_py
             whys.append(why_py)
         assert any(w.startswith("the estimates became non-finite over [") for w in whys), whys
@@ -647,7 +695,18 @@ EXTREME = [  # (case, FMU parameter changes, t0, x): where Python's float path r
     (("benchmark", "ptac", None), {"eps0": 1e-200}, 0.0, [0.0, 0.0, 0.0]),
     (("benchmark", "hua", None), {"discretisation": "emulation"}, 0.0, [1e160, 1.0, 1.0]),
     (("user", "", None), {}, 0.0, [1e100, -1e100]),
+    # where the numpy fallback raises as well: the OverflowError leaves output() and step()
+    (("benchmark", "ptac", None), {"eps_decay": 1.7976931348623157e308}, 0.0, [0.2, 0.0, 0.0]),  # (-lam)**2
+    (("benchmark", "ptac", None), {"mode": "exponential", "rate_exponential": 1e160}, 0.0, [0.2, 0.0, 0.0]),
+    (("wing-rock", "ptac", None), {"eps_decay": 1.7976931348623157e308}, 0.0, [0.2, 0.0]),  # mu'' not needed
 ]
+
+
+def _same(c: Any, py: Any) -> bool:
+    """Both the same exception text, or both values that agree (_close)."""
+    if isinstance(c, str) or isinstance(py, str):
+        return c == py
+    return _close(c, py)
 
 
 @pytest.mark.parametrize("disc", DISCRETISATIONS)
@@ -664,13 +723,46 @@ def test_extreme_points(
     for i, v in enumerate(x):
         py.set_input(i, v)
         nat.set_input(i, v)
+    raised = []
     for k in range(3):  # three steps: the implicit law then integrates the elapsed ones
-        assert _close(nat.output(), _flat(py.output())), (k, nat.output(), _flat(py.output()))
-        assert _close(nat.oracle_output(1e-3), _flat(py.oracle_output(1e-3)))
-        assert _close(nat.estimates(), py.estimates())
+        c_out, py_out = outcome(nat.output), outcome(lambda: _flat(py.output()))
+        assert _same(c_out, py_out), (k, c_out, py_out)
+        raised.append(isinstance(py_out, str))
+        if not isinstance(c_out, str):  # the plain call: the same values (bit for bit, NaN included)
+            assert np.array(nat.output_plain()).tobytes() == np.array(c_out).tobytes()
+            assert np.array(nat.estimates_plain()).tobytes() == np.array(nat.estimates()).tobytes()
+        assert _same(outcome(lambda: nat.oracle_output(1e-3)), outcome(lambda: _flat(py.oracle_output(1e-3))))
+        assert _same(outcome(nat.estimates), outcome(py.estimates))
         t = t0 + k * 1e-3
-        assert nat.step(t, 1e-3) == py.step(t, 1e-3)
+        assert nat.step(t, 1e-3) == py_step(py, t, 1e-3)
     assert nat.warnings() == py.warnings
+    expect_raise = "eps_decay" in changes and case.spec.form != "normal" or changes.get("rate_exponential") == 1e160
+    assert all(raised) if expect_raise else not any(raised)
+
+
+def test_step_count_beyond_int(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """h/h_sub = inf sub-steps: math.ceil raises OverflowError (the step, then the implicit law's output)."""
+    case = scenario_case("wing-rock", mode="asymptotic")
+    module = load_law_module(case.spec)
+    ceil = "OverflowError: cannot convert float infinity to integer"
+    h = 1e306
+    for disc in DISCRETISATIONS:
+        fp = fmu_params(case.params, discretisation=disc)
+        py, nat = python_controller(module, fp), Native(build(case.spec), fp)
+        for ctrl in (py, nat):
+            ctrl.set_input(0, 0.1)
+        assert _same(nat.output(), _flat(py.output()))
+        why = py_step(py, 0.0, h)
+        assert nat.step(0.0, h) == why
+        c_out, py_out = outcome(nat.output), outcome(lambda ctrl=py: _flat(ctrl.output()))
+        if disc == "emulation":
+            assert why == f"the step became non-finite over [0.0, +{h!r}] ({ceil})"
+            assert _same(c_out, py_out) and not isinstance(py_out, str)
+        else:
+            assert why == "" and py_out == ceil == c_out
+            assert (
+                nat.step(h, 0.01) == py_step(py, h, 0.01) == f"the step became non-finite over [{h!r}, +0.01] ({ceil})"
+            )
 
 
 # ---------------------------------------------------------------------------------------------- state
@@ -686,7 +778,7 @@ def _drive(nat: Native, py: SampledController | None, xs: list[list[float]], t0:
         t = t0 + j * h
         assert nat.step(t, h) == ""
         if py is not None:
-            assert py.step(t, h) == ""
+            assert py_step(py, t, h) == ""
     return outs
 
 

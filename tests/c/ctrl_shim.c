@@ -72,25 +72,41 @@ static void flatten(const PtacCtrlOut *o, double *out)
     for (j = 0; j < PTAC_Q + 2; ++j) out[at++] = o->est[j];
 }
 
-void shim_output(void *mem, double *out)
+/* the *_exc calls: 0, or -1 with msg = the exception Python raises there */
+int shim_output(void *mem, double *out, char *msg, size_t len)
+{
+    PtacCtrlOut o;
+    int rc = ptac_ctrl_output_exc((PtacCtrl *)mem, &o, msg, len);
+    flatten(&o, out);
+    return rc;
+}
+
+int shim_oracle_output(void *mem, double h, double *out, char *msg, size_t len)
+{
+    PtacCtrlOut o;
+    int rc = ptac_ctrl_oracle_output_exc((PtacCtrl *)mem, h, &o, msg, len);
+    flatten(&o, out);
+    return rc;
+}
+
+/* the plain calls (no exception report) */
+void shim_output_plain(void *mem, double *out)
 {
     PtacCtrlOut o;
     ptac_ctrl_output((PtacCtrl *)mem, &o);
     flatten(&o, out);
 }
 
-void shim_oracle_output(void *mem, double h, double *out)
-{
-    PtacCtrlOut o;
-    ptac_ctrl_oracle_output((PtacCtrl *)mem, h, &o);
-    flatten(&o, out);
-}
+void shim_estimates_plain(void *mem, double *est) { ptac_ctrl_estimates((PtacCtrl *)mem, est); }
 
 void shim_set_input(void *mem, int i, double v) { ptac_ctrl_set_input((PtacCtrl *)mem, i, v); }
 double shim_get_input(void *mem, int i) { return ptac_ctrl_get_input((const PtacCtrl *)mem, i); }
 double shim_time(void *mem) { return ptac_ctrl_time((const PtacCtrl *)mem); }
 int shim_x_error(void *mem, char *msg, size_t len) { return ptac_ctrl_x_error((const PtacCtrl *)mem, msg, len); }
-void shim_estimates(void *mem, double *est) { ptac_ctrl_estimates((PtacCtrl *)mem, est); }
+int shim_estimates(void *mem, double *est, char *msg, size_t len)
+{
+    return ptac_ctrl_estimates_exc((PtacCtrl *)mem, est, msg, len);
+}
 int shim_step(void *mem, double t, double h, char *msg, size_t len) { return ptac_ctrl_step((PtacCtrl *)mem, t, h, msg, len); }
 int shim_pop_warning(void *mem, char *msg, size_t len) { return ptac_ctrl_pop_warning((PtacCtrl *)mem, msg, len); }
 int shim_check_state(void *mem, char *msg, size_t len) { return ptac_ctrl_check_state((const PtacCtrl *)mem, msg, len); }

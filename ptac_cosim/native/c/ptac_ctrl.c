@@ -129,12 +129,31 @@ static int all_finite(const double *v, int n)
 
 static void copy(double *dst, const double *src, int n) { memcpy(dst, src, (size_t)n * sizeof *dst); }
 
+/* The ArithmeticErrors the Python core lets out of SampledController.output()/step() (the
+ * pythonfmu FMU then refuses the output or the step, naming the exception): */
+#define PY_OK 0
+#define PY_POW_OVERFLOW 1  /* float ** overflowing in the law's numpy fallback too (law_raises) */
+#define PY_CEIL_INF 2      /* math.ceil(inf) in estimator_step: a sub-step count beyond any int */
+
+/* str(exc) as the pythonfmu base's _describe gives it: "Type: message" */
+static const char *py_exc_text(int code)
+{
+    return code == PY_POW_OVERFLOW ? "OverflowError: (34, 'Numerical result out of range')"
+                                   : "OverflowError: cannot convert float infinity to integer";
+}
+
 /* ============================================================== gains.GainFunction */
 
 static int is_prescribed(const PtacCtrl *c) { return c->p.mode == PTAC_MODE_PRESCRIBED; }
 
 /* GainFunction.horizon: T for the prescribed-time mode, inf otherwise. */
 static double horizon(const PtacCtrl *c) { return is_prescribed(c) ? c->p.T : HUGE_VAL; }
+
+/* Whether AdaptiveLaw.evaluate_point raises at t: its fallback, the vector path, computes
+ * rate**j (mu_derivatives, exponential mode) and (-eps_decay)**j (eps_derivatives) in Python
+ * floats as well, so where one of those overflows (a parameter-only condition, vector_raises)
+ * both paths raise and the OverflowError leaves evaluate_point whenever the law is active. */
+static int law_raises(const PtacCtrl *c, double t) { return c->vector_raises && t < horizon(c); }
 
 /* GainFunction.mu_point: mu^(0..order)(t) into out. */
 static void mu_point(const PtacCtrl *c, double t, int order, double *out, int *raised)
@@ -517,10 +536,13 @@ static void est_rhs_tau(const PtacCtrl *c, const void *ctx, double tau, const do
     for (i = 0; i < PTAC_NEST; ++i) dy[i] = scale * o.est_dot[i];
 }
 
-/* max(substeps, math.ceil(v)) (Python raises for a non-finite v: here the minimum) */
+/* max(substeps, math.ceil(v)); -1 where math.ceil raises (v = inf: OverflowError; v = NaN, a
+ * ValueError, cannot follow from the checked parameters). Beyond 9e18 sub-steps Python loops
+ * on as well. */
 static long long substep_count(int substeps, double v)
 {
     double m = ceil(v);
+    if (isinf(m)) return -1;
     if (!(m <= 9.0e18)) return substeps;
     return m > (double)substeps ? (long long)m : (long long)substeps;
 }
@@ -529,10 +551,11 @@ static long long substep_count(int substeps, double v)
  * with x_end, on the straight line to it); RK4 on a counter-based sub-grid, uniform in
  * tau = ln T - ln(T - t) for the prescribed-time mode (dtau_sub), in t otherwise (h_sub); a
  * step that reaches T integrates up to tau + TAU_CAP. est is updated in place. */
-static void estimator_step(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
-                           double dtau_sub, double h_sub, const double *x_end)
+static int estimator_step(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
+                          double dtau_sub, double h_sub, const double *x_end)
 {
     PtacEstCtx e;
+    long long m;
     int raised = 0, i;
     e.x = x;
     e.has_end = x_end != NULL;
@@ -541,17 +564,24 @@ static void estimator_step(const PtacCtrl *c, double t, double h, const double *
     e.T = c->p.T;
     if (x_end)
         for (i = 0; i < PTAC_N; ++i) e.dx[i] = x_end[i] - x[i];
-    if (h <= 0) return;
+    if (h <= 0) return PY_OK;
     if (is_prescribed(c)) {
         double T = c->p.T, tau0, tau1, remaining;
-        if (t >= T) return;
+        if (t >= T) return PY_OK;
         tau0 = t > 0 ? -log1p(-t / T) : 0.0;
         remaining = T - t;
         tau1 = tau0 + (t + h >= T ? PTAC_TAU_CAP : -log1p(-h / remaining));
-        rk4(est_rhs_tau, c, &e, tau0, tau1, est, PTAC_NEST, substep_count(substeps, (tau1 - tau0) / dtau_sub), &raised);
-        return;
+        m = substep_count(substeps, (tau1 - tau0) / dtau_sub);
+        if (m < 0) return PY_CEIL_INF;
+        if (law_raises(c, t)) return PY_POW_OVERFLOW; /* at the first sub-step (t < T) */
+        rk4(est_rhs_tau, c, &e, tau0, tau1, est, PTAC_NEST, m, &raised);
+        return PY_OK;
     }
-    rk4(est_rhs_t, c, &e, t, t + h, est, PTAC_NEST, substep_count(substeps, h / h_sub), &raised);
+    m = substep_count(substeps, h / h_sub);
+    if (m < 0) return PY_CEIL_INF;
+    if (law_raises(c, t)) return PY_POW_OVERFLOW;
+    rk4(est_rhs_t, c, &e, t, t + h, est, PTAC_NEST, m, &raised);
+    return PY_OK;
 }
 
 /* stepping.recommended_step: h_next = min(h_max, (T - t)(1 - e^{-dtau}), c/(b_lower |rho_hat| K)). */
@@ -613,18 +643,21 @@ static void x_at(const PtacCtrl *c, double t, double t_a, const double *x_a, dou
 
 /* SampledController._current_estimates: the implicit law integrates the elapsed step from the
  * anchor to now (up to the guard's time) with x held at the later sample, then projects. */
-static void current_estimates(const PtacCtrl *c, double *est)
+static int current_estimates(const PtacCtrl *c, double *est)
 {
     double h, end, xe[PTAC_N];
+    int exc;
     copy(est, c->est, PTAC_NEST);
-    if (c->p.discretisation != PTAC_DISC_IMPLICIT || !c->has_anchor) return;
+    if (c->p.discretisation != PTAC_DISC_IMPLICIT || !c->has_anchor) return PY_OK;
     h = c->time - c->anchor_t;
-    if (h <= 0) return;
+    if (h <= 0) return PY_OK;
     end = c->has_guard ? py_min(c->time, c->guard_t) : c->time;
-    if (end <= c->anchor_t) return;
+    if (end <= c->anchor_t) return PY_OK;
     x_at(c, end, c->anchor_t, c->anchor_x, xe);
-    estimator_step(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, 0.02, 1e-3, NULL);
+    exc = estimator_step(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, 0.02, 1e-3, NULL);
+    if (exc) return exc;
     project(c, est);
+    return PY_OK;
 }
 
 #if PTAC_STEP_AWARE
@@ -774,26 +807,29 @@ static double implicit_u(const PtacCtrl *c, const PtacPoint *out, const double *
 #endif
 }
 
-/* SampledController._compute */
-static void compute(PtacCtrl *c, PtacCtrlOut *res)
+/* SampledController._compute (PY_* where Python raises out of it; res is then not its value) */
+static int compute(PtacCtrl *c, PtacCtrlOut *res)
 {
     PtacPoint o;
     double est[PTAC_NEST];
-    int i;
-    current_estimates(c, est);
+    int i, exc;
+    exc = current_estimates(c, est);
     copy(res->est, est, PTAC_NEST);
     res->u = res->mu = res->gain = 0.0;
     for (i = 0; i < PTAC_NDIAG; ++i) res->diag[i] = 0.0;
     res->h_next = c->p.h_max;
-    if (!law_on(c)) return;
+    if (exc) return exc;
+    if (!law_on(c)) return PY_OK;
+    if (law_raises(c, c->time)) return PY_POW_OVERFLOW;
     law_point(c, c->time, c->x, est, &o);
-    if (!o.active) return;
+    if (!o.active) return PY_OK;
     res->h_next = recommended_step(c, c->time, o.gain, est[PTAC_NEST - 1]); /* SampledController._h_next */
     res->u = o.u;
     if (c->p.discretisation == PTAC_DISC_IMPLICIT) res->u = implicit_u(c, &o, est, res->h_next);
     res->mu = o.mu;
     res->gain = o.gain;
     copy(res->diag, o.diag, PTAC_NDIAG);
+    return PY_OK;
 }
 
 /* sampled._tau_schedule_limit */
@@ -824,17 +860,18 @@ static int x_ok(const PtacCtrl *c)
 
 /* SampledController._check_guard: end the prescribed-time phase early, once, if a fixed step
  * would now be too large (stepping.fixed_step_guard_trips). */
-static void check_guard(PtacCtrl *c)
+static int check_guard(PtacCtrl *c)
 {
     double T = c->p.T, t = c->time, limit, residual = 0.0, dtau;
     char text[PTAC_CTRL_WARNING_LEN], rt[32], rh[32], rg[32], g1[40], g2[40], g3[40], g4[40];
     int i, raised = 0;
-    if (c->has_guard || !c->p.fixed_step_guard || c->p.mode != PTAC_MODE_PRESCRIBED) return;
+    if (c->has_guard || !c->p.fixed_step_guard || c->p.mode != PTAC_MODE_PRESCRIBED) return PY_OK;
     limit = py_max(c->p.guard_dtau, tau_schedule_limit(c->p.dtau));
-    if (!fixed_step_guard_trips(t, T, c->has_h_last, c->h_last, c->has_h_prev, c->h_prev, limit)) return;
+    if (!fixed_step_guard_trips(t, T, c->has_h_last, c->h_last, c->has_h_prev, c->h_prev, limit)) return PY_OK;
     if (c->p.discretisation == PTAC_DISC_IMPLICIT && c->has_anchor) { /* the estimates up to here, then frozen */
         double est[PTAC_NEST];
-        current_estimates(c, est);
+        int exc = current_estimates(c, est);
+        if (exc) return exc; /* raised before the guard changed anything */
         if (all_finite(est, PTAC_NEST) && x_ok(c)) {
             copy(c->est, est, PTAC_NEST);
             c->anchor_t = t;
@@ -855,40 +892,85 @@ static void check_guard(PtacCtrl *c)
              ptac_repr(t, rt), ptac_fmt_g(T - t, 6, g1), ptac_repr(c->h_last, rh), ptac_fmt_g(dtau, 3, g2),
              ptac_fmt_g(limit, 3, g3), ptac_repr(c->p.guard_dtau, rg), ptac_fmt_g(residual, 6, g4));
     push_warning(c, text);
+    return PY_OK;
 }
 
-/* SampledController.output: cached until the inputs, the time or the state change. */
-void ptac_ctrl_output(PtacCtrl *c, PtacCtrlOut *out)
+/* SampledController.output: cached until the inputs, the time or the state change. PY_* where
+ * Python raises (nothing is cached then; out holds the IEEE values computed). */
+static int output(PtacCtrl *c, PtacCtrlOut *out)
 {
-    check_guard(c);
+    int exc = check_guard(c);
+    if (exc) {
+        compute(c, out);
+        return exc;
+    }
     if (!(c->cache_valid && c->cache_version == c->version && c->cache_time == c->time)) {
-        compute(c, &c->cache);
+        PtacCtrlOut fresh;
+        exc = compute(c, &fresh);
+        if (exc) {
+            *out = fresh;
+            return exc;
+        }
+        c->cache = fresh;
         c->cache_valid = 1;
         c->cache_version = c->version;
         c->cache_time = c->time;
     }
     *out = c->cache;
+    return PY_OK;
+}
+
+static int exc_msg(int exc, char *msg, size_t len)
+{
+    if (!exc) {
+        if (len) msg[0] = '\0';
+        return 0;
+    }
+    ptac_msg(msg, len, "%s", py_exc_text(exc));
+    return -1;
+}
+
+void ptac_ctrl_output(PtacCtrl *c, PtacCtrlOut *out) { (void)output(c, out); }
+
+int ptac_ctrl_output_exc(PtacCtrl *c, PtacCtrlOut *out, char *msg, size_t len)
+{
+    return exc_msg(output(c, out), msg, len);
 }
 
 /* SampledController.oracle_output: output() with the coming step's length known. */
-void ptac_ctrl_oracle_output(PtacCtrl *c, double h, PtacCtrlOut *out)
+static int oracle_output(PtacCtrl *c, double h, PtacCtrlOut *out)
 {
     c->has_known = 1;
     c->known_step = h;
     ++c->version;
-    ptac_ctrl_output(c, out);
+    return output(c, out);
+}
+
+void ptac_ctrl_oracle_output(PtacCtrl *c, double h, PtacCtrlOut *out) { (void)oracle_output(c, h, out); }
+
+int ptac_ctrl_oracle_output_exc(PtacCtrl *c, double h, PtacCtrlOut *out, char *msg, size_t len)
+{
+    return exc_msg(oracle_output(c, h, out), msg, len);
 }
 
 /* SampledController.estimates */
-void ptac_ctrl_estimates(PtacCtrl *c, double est[PTAC_Q + 2])
+static int estimates(PtacCtrl *c, double *est)
 {
     if (c->p.discretisation == PTAC_DISC_IMPLICIT && c->has_anchor && x_ok(c)) {
         PtacCtrlOut out;
-        ptac_ctrl_output(c, &out);
+        int exc = output(c, &out);
         copy(est, out.est, PTAC_NEST);
-        return;
+        return exc;
     }
     copy(est, c->est, PTAC_NEST);
+    return PY_OK;
+}
+
+void ptac_ctrl_estimates(PtacCtrl *c, double est[PTAC_Q + 2]) { (void)estimates(c, est); }
+
+int ptac_ctrl_estimates_exc(PtacCtrl *c, double est[PTAC_Q + 2], char *msg, size_t len)
+{
+    return exc_msg(estimates(c, est), msg, len);
 }
 
 /* SampledController.set_input */
@@ -903,11 +985,21 @@ double ptac_ctrl_get_input(const PtacCtrl *c, int i) { return i >= 0 && i < PTAC
 
 double ptac_ctrl_time(const PtacCtrl *c) { return c->time; }
 
+/* The pythonfmu base's refusal of a step the Python core raised an ArithmeticError out of. */
+static int step_exc(int exc, double t, double h, char *msg, size_t len)
+{
+    char r1[32], r2[32];
+    ptac_msg(msg, len, "the step became non-finite over [%s, +%s] (%s)", ptac_repr(t, r1), ptac_repr(h, r2),
+             py_exc_text(exc));
+    return -1;
+}
+
 /* SampledController.step: doStep(t, h). */
 int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
 {
     char r1[32], r2[32];
     PtacCtrlOut out;
+    int exc;
     if (len) msg[0] = '\0';
     if (t < 0) {
         ptac_msg(msg, len, "t = %s: must be >= 0 (the law starts at t = 0)", ptac_repr(t, r1));
@@ -918,10 +1010,10 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
         return -1;
     }
     if (ptac_ctrl_x_error(c, msg, len)) return -1;
-    check_guard(c);
+    if ((exc = check_guard(c)) != 0) return step_exc(exc, t, h, msg, len);
     if (!c->has_guard) {
         double h_next;
-        ptac_ctrl_output(c, &out);
+        if ((exc = output(c, &out)) != 0) return step_exc(exc, t, h, msg, len);
         h_next = out.h_next;
         c->followed = fabs(h - h_next) <= 1e-12 * py_max(h, h_next);
     } else {
@@ -934,7 +1026,8 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
     c->has_known = 0;
     c->known_step = 0.0;
     if (c->p.discretisation == PTAC_DISC_IMPLICIT) {
-        ptac_ctrl_output(c, &out); /* the elapsed step, integrated once for the outputs already */
+        /* the elapsed step, integrated once for the outputs already */
+        if ((exc = output(c, &out)) != 0) return step_exc(exc, t, h, msg, len);
         if (!all_finite(out.est, PTAC_NEST)) {
             ptac_msg(msg, len, "the estimates became non-finite over [%s, %s]", ptac_repr(c->anchor_t, r1),
                      ptac_repr(t, r2));
@@ -947,7 +1040,8 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
     } else if (!c->has_guard) {
         double est[PTAC_NEST];
         copy(est, c->est, PTAC_NEST);
-        estimator_step(c, t, h, c->x, est, c->p.substeps, 0.02, 1e-3, NULL);
+        if ((exc = estimator_step(c, t, h, c->x, est, c->p.substeps, 0.02, 1e-3, NULL)) != 0)
+            return step_exc(exc, t, h, msg, len);
         if (!all_finite(est, PTAC_NEST)) {
             ptac_msg(msg, len, "the estimates became non-finite over [%s, +%s]", ptac_repr(t, r1), ptac_repr(h, r2));
             return -1;
@@ -1192,6 +1286,14 @@ static int setup(PtacCtrl *c, const PtacCtrlParams *p, char *msg, size_t len)
     for (a = 0; a < PTAC_Q; ++a)
         for (b = 0; b < PTAC_Q; ++b) c->Gamma[a][b] = a == b ? p->Gamma[a] : 0.0;
     c->b_ratio = p->b_upper != 0 ? p->b_upper / p->b_lower : 2.0;
+    { /* law_raises: rate**j (exponential mode) or (-eps_decay)**j overflows for a j <= mu_order */
+        int j, raised = 0;
+        for (j = 0; j <= PTAC_CTRL_MU_ORDER; ++j) {
+            if (p->mode == PTAC_MODE_EXPONENTIAL) (void)py_powi(c->rate, j, &raised);
+            (void)py_powi(-p->eps_decay, j, &raised);
+        }
+        c->vector_raises = raised;
+    }
 #if !PTAC_ADAPTS_RHO /* AdaptiveLaw.__init__: b is known */
     if (p->gamma_rho != 0)
         return perr(msg, len, "gamma_rho", p->gamma_rho,
@@ -1256,6 +1358,7 @@ int ptac_ctrl_check_state(const PtacCtrl *c, char *msg, size_t len)
     if (setup(&fresh, &c->p, msg, len)) return -1;
     if (memcmp(&fresh.rate, &c->rate, sizeof c->rate) || memcmp(fresh.Gamma, c->Gamma, sizeof c->Gamma)
         || memcmp(&fresh.k_norm, &c->k_norm, sizeof c->k_norm) || memcmp(&fresh.b_ratio, &c->b_ratio, sizeof c->b_ratio)
+        || fresh.vector_raises != c->vector_raises
 #if PTAC_FORM == PTAC_FORM_NORMAL
         || memcmp(fresh.fc_c, c->fc_c, sizeof c->fc_c) || memcmp(fresh.fc_cdot, c->fc_cdot, sizeof c->fc_cdot)
 #endif

@@ -85,6 +85,16 @@ void ptac_ctrl_output(PtacCtrl *c, PtacCtrlOut *out);
 void ptac_ctrl_oracle_output(PtacCtrl *c, double h, PtacCtrlOut *out);
 /* SampledController.step(t, h): 0, or -1 with the refusal reason in msg (Python's words). */
 int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len);
+/* The three calls above where the Python core raises an ArithmeticError out of them (the
+ * pythonfmu FMU then reads the output as refused: "getReal(u) = <msg>: non-finite value
+ * refused (reads 0.0)"): 0, or -1 with msg = the exception as the pythonfmu base describes it,
+ * "OverflowError: (34, 'Numerical result out of range')" (the law's numpy fallback overflows
+ * too, e.g. (-eps_decay)**2 for eps_decay = 1.8e308). Otherwise the same as the calls above;
+ * on -1 the values are IEEE values nothing is cached from. (Added with the port: the
+ * ptac_ctrl_step refusal of such a step is "the step became non-finite over [t, +h] (<msg>)".) */
+int ptac_ctrl_output_exc(PtacCtrl *c, PtacCtrlOut *out, char *msg, size_t len);
+int ptac_ctrl_oracle_output_exc(PtacCtrl *c, double h, PtacCtrlOut *out, char *msg, size_t len);
+int ptac_ctrl_estimates_exc(PtacCtrl *c, double est[PTAC_Q + 2], char *msg, size_t len);
 /* Pop the oldest queued warning (guard trip, ConditionWarning) into msg; 0 if there was one, -1 if none. */
 int ptac_ctrl_pop_warning(PtacCtrl *c, char *msg, size_t len);
 /* SampledController.set_state consistency checks on a state copied in by memcpy:

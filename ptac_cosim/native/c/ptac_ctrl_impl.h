@@ -85,6 +85,7 @@ struct PtacCtrl {
     double Gamma[PTAC_Q][PTAC_Q];   /* ControllerParams.Gamma: the full matrix, diag(p.Gamma) */
     double k_norm;                  /* LinearFeedbackLaw._norm = ||K||_2 */
     double b_ratio;                 /* ControllerParams.b_ratio */
+    int vector_raises;              /* the law's numpy fallback raises too (ptac_ctrl.c: law_raises) */
 #if PTAC_FORM == PTAC_FORM_NORMAL
     PtacPoly fc_c[PTAC_N];          /* FilterCoefficients.c */
     PtacPoly fc_cdot[PTAC_N];       /* FilterCoefficients.cdot */
