@@ -615,7 +615,6 @@ def _cmd_validate_systems(args) -> int:
 
 def _add_export_ssp_parser(sub) -> None:
     from .scenario import scenario_names
-    from .ssp import TARGETS
 
     exp = sub.add_parser(
         "export-ssp",
@@ -640,9 +639,6 @@ def _add_export_ssp_parser(sub) -> None:
     )
     exp.add_argument(
         "--no-check-conditions", action="store_true", help="warn instead of failing on violated theorem conditions"
-    )
-    exp.add_argument(
-        "--target", default="pythonfmu", help=f"FMU build target ({', '.join(TARGETS)}; default pythonfmu)"
     )
     exp.add_argument("--out", type=Path, metavar="FILE.ssp", help="the SSP file to write (default ./<scenario>.ssp)")
     exp.add_argument(

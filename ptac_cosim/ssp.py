@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
 
+from .fmu_build import BACKENDS
 from .master import Connection
 
 __all__ = ["SspError", "SspComponent", "SspSystem", "read_ssp", "TARGETS", "SCHEDULE_ANNOTATION", "NS", "PTAC_NS"]
@@ -42,8 +43,8 @@ SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: Annotation type of the communication schedule this project's master follows.
 SCHEDULE_ANNOTATION = "org.ptac-cosim.schedule"
-#: FMU build targets of ``export-ssp --target`` (a native target can be added here).
-TARGETS = ("pythonfmu",)
+#: FMU build targets of ``export-ssp --target``: the FMU backends (one place: fmu_build.BACKENDS).
+TARGETS = BACKENDS
 SCHEDULE_KEYS = ("schedule", "dtau", "h_max", "h", "delta")
 VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 

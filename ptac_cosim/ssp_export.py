@@ -148,7 +148,7 @@ def export_scenario(
     scenario: str | Path,
     out: str | Path | None = None,
     *,
-    target: str = "pythonfmu",
+    target: str | None = None,
     mode: str | None = None,
     overrides: list | None = None,
     fmu_dir: str | Path | None = None,
@@ -162,8 +162,9 @@ def export_scenario(
         A shipped scenario name or a scenario ``.toml``.
     out : str or Path, optional
         The ``.ssp`` file (default ``<scenario>.ssp``).
-    target : str
-        The FMU build target; only ``pythonfmu`` exists (see :data:`TARGETS`).
+    target : {"pythonfmu", "native"}, optional
+        The FMU build target (:data:`TARGETS`); default: the scenario's ``[cosim] target``,
+        else ``pythonfmu``. Native FMUs need nothing on the importing machine.
     mode, overrides, check_conditions
         As for ``ptac-cosim run`` (``--mode``, ``--set``, ``--no-check-conditions``).
     fmu_dir : str or Path, optional
@@ -183,12 +184,14 @@ def export_scenario(
     from .fmu_build import DEFAULT_OUT
     from .scenario import load_scenario, parse_override
 
-    if target not in TARGETS:
+    if target is not None and target not in TARGETS:
         raise SspError(f"--target {target}: unknown FMU target (available: {', '.join(TARGETS)})")
     pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
     scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
     base = load_scenario(scenario, check_conditions=False)
-    system = scenario_system(scn, base=base, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT)
+    system = scenario_system(
+        scn, base=base, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT, target=target
+    )
     settings = CosimSettings.from_scenario(scn)
     schedule = {"schedule": settings.schedule, "dtau": settings.dtau, "h_max": settings.h_max, "h": settings.h}
     schedule["delta"] = scn.delta

@@ -16,8 +16,8 @@ from roll_plant import roll_plant_source
 
 from ptac_cosim.cli import main
 from ptac_cosim.master import Connection
-from ptac_cosim.ssp import SSD_NAME, read_ssp
-from ptac_cosim.ssp_export import write_ssp
+from ptac_cosim.ssp import SSD_NAME, SspError, read_ssp
+from ptac_cosim.ssp_export import export_scenario, write_ssp
 from ptac_cosim.ssp_run import is_ptac_controller, run_ssp
 
 XSD = Path(__file__).parent / "data" / "ssp-1.0"
@@ -112,9 +112,13 @@ def test_export_overrides_go_to_the_parameter_set(fmu_dir, tmp_path):
 
 
 def test_export_unknown_target(capsys, tmp_path):
-    assert main(["export-ssp", "wing-rock", "--target", "native", "--out", str(tmp_path / "x.ssp")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["ptac-cosim: error: --target native: unknown FMU target (available: pythonfmu)"]
+    with pytest.raises(SystemExit) as exc:
+        main(["export-ssp", "wing-rock", "--target", "fortran", "--out", str(tmp_path / "x.ssp")])
+    assert exc.value.code == 2
+    assert "argument --target: invalid choice: 'fortran' (choose from 'pythonfmu', 'native')" in capsys.readouterr().err
+    assert not (tmp_path / "x.ssp").exists()
+    with pytest.raises(SspError, match=r"--target fortran: unknown FMU target \(available: pythonfmu, native\)"):
+        export_scenario("wing-rock", tmp_path / "x.ssp", target="fortran")
     assert not (tmp_path / "x.ssp").exists()
 
 
