@@ -141,6 +141,12 @@ class Native:
     def set_input(self, i: int, v: float) -> None:
         self.lib.shim_set_input(self.mem, i, ctypes.c_double(v))
 
+    def inputs(self) -> list[float]:
+        return [self.lib.shim_get_input(self.mem, i) for i in range(self.n)]
+
+    def time(self) -> float:
+        return self.lib.shim_time(self.mem)
+
     def step(self, t: float, h: float) -> str:
         msg = ctypes.create_string_buffer(MSG_LEN)
         rc = self.lib.shim_step(self.mem, ctypes.c_double(t), ctypes.c_double(h), msg, MSG_LEN)
@@ -194,6 +200,10 @@ def _signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.shim_output_plain.argtypes = [c_p, dp]
     lib.shim_estimates_plain.argtypes = [c_p, dp]
     lib.shim_set_input.argtypes = [c_p, c_i, c_d]
+    lib.shim_get_input.argtypes = [c_p, c_i]
+    lib.shim_get_input.restype = c_d
+    lib.shim_time.argtypes = [c_p]
+    lib.shim_time.restype = c_d
     lib.shim_step.argtypes = [c_p, c_d, c_d, cp, c_s]
     lib.shim_x_error.argtypes = [c_p, cp, c_s]
     lib.shim_pop_warning.argtypes = [c_p, cp, c_s]
@@ -447,6 +457,7 @@ def run_parity(
         py.warnings.clear()
         assert w_c == w_py
         logged += w_py
+        assert nat.time() == py.time and nat.inputs() == py.x
         if why_py:
             break
         try:
