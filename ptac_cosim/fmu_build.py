@@ -36,7 +36,7 @@ from . import core as _core_pkg
 from .core.errors import ParameterError
 from .core.gains import DEFAULT_RATE
 from .core.params import ControllerParams
-from .fmu_vars import PLANT_UNITS, VariableTable, controller_table, plant_table
+from .fmu_vars import VariableTable, controller_table, plant_table
 from .scenario import Scenario, load_scenario, scenario_names
 
 __all__ = [
@@ -120,12 +120,21 @@ class FmuTarget:
     def table(self) -> VariableTable:
         """The FMU's variable table (:mod:`ptac_cosim.fmu_vars`), computed from its configuration."""
         if self.kind == "controller":
-            from .core.sampled import SamplingParams
-
-            defaults = {name: getattr(SamplingParams(), name) for name in SamplingParams.names()}
-            units = self.config.get("units")
-            return controller_table(self.config, defaults, tuple(units) if units else None)
+            return controller_table(self.config, _step_defaults())
         return plant_table(self.config)
+
+    def experiment(self) -> dict:
+        """The FMU's DefaultExperiment (``stop_time``, ``step_size``; None where unknown).
+
+        A plant's comes from its scenario (its stop time, its co-simulation's h_max); a
+        controller's from its own parameters, so that every path building it agrees: 2T in the
+        prescribed mode (the scenarios' default stop time) and the sampling's ``h_max``.
+        """
+        if self.kind == "plant":
+            return dict(self.config["experiment"])
+        d = self.config["defaults"]
+        stop = 2.0 * float(d["T"]) if d["mode"] == "prescribed" else None
+        return {"stop_time": stop, "step_size": float(d.get("h_max", _step_defaults()["h_max"]))}
 
     def content_hash(self) -> str:
         import pythonfmu
@@ -152,6 +161,13 @@ class BuildRecord:
     built: bool
     seconds: float
     size: int
+
+
+def _step_defaults() -> dict:
+    """The controller FMU's sampling parameters and their defaults (core.sampled.SamplingParams)."""
+    from .core.sampled import SamplingParams
+
+    return {name: getattr(SamplingParams(), name) for name in SamplingParams.names()}
 
 
 def _core_sources() -> list[Path]:
@@ -246,20 +262,8 @@ _DESCRIPTIONS = {
 }
 
 
-def controller_target(
-    name: str,
-    spec,
-    params: ControllerParams,
-    model: str | None = None,
-    *,
-    state_units: tuple[str, ...] | None = None,
-    experiment: dict | None = None,
-) -> FmuTarget:
+def controller_target(name: str, spec, params: ControllerParams, model: str | None = None) -> FmuTarget:
     """The controller FMU of a controller spec, with ``params`` as its parameters' start values.
-
-    ``state_units`` (the units of x1..xn, where the plant is known) and ``experiment``
-    (``stop_time``, ``step_size``: the DefaultExperiment of the native model description)
-    are optional.
 
     Raises
     ------
@@ -305,10 +309,6 @@ def controller_target(
         "outputs": outputs,
         "docs": docs,
     }
-    if state_units:
-        config["units"] = list(state_units)
-    if experiment:
-        config["experiment"] = dict(experiment)
     script = _source("ptac_cosim._fmu_src", "ptac_controller.py")
     return FmuTarget(
         model=model,
@@ -330,17 +330,12 @@ def scenario_experiment(scn: Scenario) -> dict:
 
 def scenario_targets(scn: Scenario) -> list[FmuTarget]:
     """The controller and the plant FMU of a scenario."""
-    units = PLANT_UNITS.get(scn.plant.name, {}).get("states") if scn.plant is not None else None
-    experiment = scenario_experiment(scn)
-    return [
-        controller_target(scn.name, scn.controller_spec(), scn.params, state_units=units, experiment=experiment),
-        plant_target(scn, experiment=experiment),
-    ]
+    return [controller_target(scn.name, scn.controller_spec(), scn.params), plant_target(scn)]
 
 
-def plant_target(scn: Scenario, model: str | None = None, *, experiment: dict | None = None) -> FmuTarget:
-    """The plant FMU of a scenario's plant, its parameters the scenario's θ/b data and x0
-    (``experiment``: as for :func:`controller_target`)."""
+def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
+    """The plant FMU of a scenario's plant, its parameters the scenario's θ/b data and x0, its
+    DefaultExperiment the scenario's (:func:`scenario_experiment`)."""
     from dataclasses import fields
 
     plant = scn.plant
@@ -354,9 +349,8 @@ def plant_target(scn: Scenario, model: str | None = None, *, experiment: dict | 
         "x0": list(scn.x0),
         "description": f"Ye & Song {plant.name} plant ({type(plant).__doc__.splitlines()[0]})",
         "docs": {name: f"plant data {name}" for name in data},
+        "experiment": scenario_experiment(scn),
     }
-    if experiment:
-        config["experiment"] = dict(experiment)
     script = _source("ptac_cosim._plants", "ptac_plant.py")
     return FmuTarget(model=model, kind="plant", script=script, config=config)
 

@@ -22,7 +22,7 @@ The table is plain data (JSON round trip: :meth:`VariableTable.to_json` /
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 
 __all__ = [
     "Variable",
@@ -111,8 +111,6 @@ class VariableTable:
     kind: str  # "controller" | "plant"
     variables: tuple[Variable, ...]
     types: tuple[EnumType, ...] = ()
-    #: Extra units the description lists (beyond those the variables use), e.g. none.
-    extra_units: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         for i, var in enumerate(self.variables):
@@ -146,7 +144,7 @@ class VariableTable:
     @property
     def units(self) -> list[str]:
         """Every unit used, sorted."""
-        return sorted({v.unit for v in self.variables if v.unit} | set(self.extra_units))
+        return sorted({v.unit for v in self.variables if v.unit})
 
     def for_pythonfmu(self) -> VariableTable:
         """This table as pythonfmu 0.7 can declare it (module docstring): Enumerations as
@@ -169,7 +167,6 @@ class VariableTable:
             "variables": [
                 {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(var).items()} for var in self.variables
             ],
-            "extra_units": list(self.extra_units),
         }
 
     @classmethod
@@ -177,7 +174,7 @@ class VariableTable:
         """The table :meth:`to_json` returned."""
         types = tuple(EnumType(t["name"], tuple(t["items"]), t.get("description", "")) for t in data["types"])
         variables = tuple(Variable(**{**v, "depends": tuple(v.get("depends", ()))}) for v in data["variables"])
-        return cls(data["kind"], variables, types, tuple(data.get("extra_units", ())))
+        return cls(data["kind"], variables, types)
 
 
 # ---------------------------------------------------------------------------- the tables
@@ -236,7 +233,7 @@ def _parameter(vr: int, name: str, value, doc: str | None, unit: str | None = No
     )
 
 
-def controller_table(config: dict, step_defaults: dict, state_units: tuple[str, ...] | None = None) -> VariableTable:
+def controller_table(config: dict, step_defaults: dict) -> VariableTable:
     """The variable table of a controller FMU.
 
     Parameters
@@ -247,8 +244,6 @@ def controller_table(config: dict, step_defaults: dict, state_units: tuple[str, 
     step_defaults : dict
         The sampling parameters and their defaults (``core.sampled.SamplingParams``), in
         declaration order; ``config["defaults"]`` may override them.
-    state_units : tuple of str, optional
-        The units of x1..xn, where the plant is known.
 
     Returns
     -------
@@ -292,7 +287,6 @@ def controller_table(config: dict, step_defaults: dict, state_units: tuple[str, 
                 "continuous",
                 len(variables),
                 start=0.0,
-                unit=state_units[i] if state_units else None,
                 description=f"measured state x{i + 1}",
             )
         )

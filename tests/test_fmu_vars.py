@@ -53,7 +53,7 @@ def test_controller_table_layout():
     mode = table["mode"]
     assert (mode.type, mode.declared_type, mode.start) == ("Enumeration", "Mode", "prescribed")
     assert table["discretisation"].start == "implicit"
-    assert table["T"].unit == "s" and table["x1"].unit == "rad" and table["x2"].unit == "rad/s"
+    assert table["T"].unit == "s" and table["h_next"].unit == "s"
     assert all(table[o].initial == "calculated" and table[o].depends == ("x1", "x2") for o in table.names("output"))
     assert {t.name for t in table.types} == {"Mode", "Discretisation"}
 

@@ -110,8 +110,8 @@ def test_model_description_content(native_dir):
     (u,) = [o for o in md.outputs if o.variable.name == "u"]
     assert sorted(d.name for d in u.dependencies) == ["x1", "x2"]
     assert {v.variable.name for v in md.initialUnknowns} == set(md_outputs(md))
-    exp = md.defaultExperiment
-    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, 0.01)
+    exp = md.defaultExperiment  # the controller's own: 2T, its h_max
+    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, 0.05)
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
     assert not cs.needsExecutionTool
@@ -119,6 +119,8 @@ def test_model_description_content(native_dir):
     plant = read_model_description(str(native_dir / "WingRock.fmu"))
     assert all(o.dependencies == [] for o in plant.outputs)  # the states do not depend directly on u
     assert {u.name for u in plant.unitDefinitions} >= {"rad", "rad/s", "1"}
+    exp = plant.defaultExperiment  # the scenario's: its stop time, its co-simulation's h_max
+    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, 0.01)
 
 
 def _source_files(md) -> list[str]:

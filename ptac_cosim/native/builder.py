@@ -224,7 +224,7 @@ def build_native_fmu(
             guid=guid,
             description=target.config["description"],
             sources=sorted(n for n in files if n.endswith(".c")),
-            experiment=target.config.get("experiment"),
+            experiment=target.experiment(),
         )
         partial = out_dir / f".{target.model}.fmu.partial"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
