@@ -12,8 +12,9 @@ A body longer than ``max_function`` assignments is split into consecutive parts,
 ``static`` function of the same arguments plus a workspace ``s`` (on the caller's stack) that
 carries the values one part hands to a later one; workspace slots are reused once a value is
 dead, so ``s`` holds the largest number of values live across a part boundary, not all of
-them. Splitting keeps the compile time linear in the law's size (one straight-line function of
-tens of thousands of statements is superlinear to optimise); the arithmetic is unchanged.
+them (n = 7 benchmark: 88,811 assignments in 45 parts, a 2,814-double workspace, 22 KiB of
+stack). Splitting keeps the compile time about linear in the law's size (n = 6: 5.5 s at -O2
+split, 28 s as one function); the arithmetic is unchanged.
 """
 
 from __future__ import annotations
@@ -332,8 +333,11 @@ def emit_c(spec: ControllerSpec, *, max_function: int = DEFAULT_MAX_FUNCTION) ->
         ``ptac_cosim/native/c``).
     source : str
         ``ptac_law.c`` (includes only ``<math.h>`` and ``ptac_law.h``); C99, warning-free
-        under ``-std=c99 -Wall -Wextra -pedantic``. Compile without ``-ffast-math`` (and
-        without FP contraction) to keep Python's arithmetic.
+        under ``-std=c99 -Wall -Wextra -pedantic``. Compile without ``-ffast-math`` and
+        without FP contraction (``-std=c99`` implies ``-ffp-contract=off`` in GCC) to keep
+        Python's arithmetic. GCC folds ``pow(v, 2.0)`` into ``v*v``, the correctly rounded
+        square, where glibc's ``pow`` (and so Python's ``v**2``) is now and then an ulp off;
+        add ``-fno-builtin-pow`` for results bit for bit those of the Python module.
     stats : SynthesisStats
         Timing, assignments (``ptac_law_regressors`` and ``ptac_law_evaluate`` together),
         graph nodes, and size of ``source``.
