@@ -14,8 +14,11 @@ into the non-stop phase), a fixed-step grid (the guard trips) and, for the infin
 modes, the controller's own h_next. Every u, mu, gain, diagnostic, h_next and estimate must
 agree to ``RTOL`` = 1e-9 relative, with an absolute floor of ``FLOOR`` = 1e-3 of the largest
 magnitude the signal takes in the run (so a value near a zero crossing is held to 1e-12 of the
-signal's scale, and an exact 0 to the same); non-finite values must match exactly. Refusal
-messages, warnings and ParameterError texts must be identical strings.
+signal's scale, and an exact 0 to the same); non-finite values must match exactly. The
+normal-form (Theorem 2) runs must be bit for bit: that law is ptac_ctrl.c's own arithmetic,
+term for term in the Python order (the generated strict-feedback unit differs by an ulp where
+GCC folds pow(v, 2.0) into v*v, see tests/test_cprinter.py). Refusal messages, warnings,
+exception texts and ParameterError texts must be identical strings.
 """
 
 from __future__ import annotations
@@ -342,29 +345,50 @@ def scenario_case(scenario: str, controller: str = "ptac", mode: str | None = No
     )
 
 
-#: A user's strict-feedback spec with q = 2 (its plant: the design model itself, theta and b fixed).
-USER_SPEC = ControllerSpec("strict-feedback", 2, (("x1", "sin(x1)"), ("x1*x2", "0")), name="user-q2")
+#: A user's strict-feedback spec with q = 2, and a normal-form one of order 4 (its filter
+#: polynomials merge terms, mu up to its third derivative enters); their plants are the
+#: design models with theta and b fixed.
+USER_SPECS = {
+    "user-q2": ControllerSpec("strict-feedback", 2, (("x1", "sin(x1)"), ("x1*x2", "0")), name="user-q2"),
+    "user-normal-n4": ControllerSpec(
+        "normal", 4, (("0", "0"), ("0", "0"), ("0", "0"), ("x1*x2", "sin(x3)")), name="user-normal-n4"
+    ),
+}
 USER_THETA = (0.5, -0.3)
 USER_B = 1.5
 
 
-def user_case() -> Case:
-    module = load_law_module(USER_SPEC)
+def _design_model_stepper(spec: ControllerSpec) -> Callable[[float, float, np.ndarray, float], np.ndarray]:
+    """x over [t, t + h] with u held on xdot_i = phi_i' theta + x_{i+1}, xdot_n = phi_n' theta + b u."""
+    module = load_law_module(spec)
+    n = spec.n
 
     def step(t: float, h: float, x: np.ndarray, u: float) -> np.ndarray:
         def f(_s: float, y: np.ndarray) -> list[float]:
             phi = module.regressors_point(list(y))
             d = [sum(p * th for p, th in zip(row, USER_THETA, strict=True)) for row in phi]
-            return [d[0] + y[1], d[1] + USER_B * u]
+            return [d[i] + (y[i + 1] if i < n - 1 else USER_B * u) for i in range(n)]
 
         sol = solve_ivp(f, (t, t + h), x, method="DOP853", rtol=1e-11, atol=1e-13)
         return np.array(sol.y[:, -1])
 
+    return step
+
+
+def user_case(name: str = "user-q2", mode: str | None = None) -> Case:
+    spec = USER_SPECS[name]
+    if spec.form == "normal":
+        k, x0 = (5.0, 4.0, 3.0, 2.0), (0.3, -0.2, 0.1, 0.0)
+    else:
+        k, x0 = (3.0, 2.0), (0.4, -0.2)
     params = ControllerParams(
-        k=(3.0, 2.0), theta_hat0=(0.0, 0.0), Gamma=[0.5, 0.2], gamma_delta=0.01, gamma_rho=0.01,
-        rho_hat0=1.0, b_lower=1.0, T=1.0, eps0=0.1,
+        k=k, theta_hat0=(0.0, 0.0), Gamma=[0.5, 0.2], gamma_delta=0.01, gamma_rho=0.01, rho_hat0=1.0, b_lower=1.0,
+        T=1.0, eps0=0.1,
     )  # fmt: skip
-    return Case("user-q2", USER_SPEC, params, (0.4, -0.2), step, h_max=0.01, dtau=0.1)
+    if mode is not None:
+        params = params.replace(mode=mode, rate=0.1 if mode == "super-exponential" else 1.0, eps0=1.0, eps_decay=0.1)
+    label = name + (f"-{mode}" if mode else "")
+    return Case(label, spec, params, x0, _design_model_stepper(spec), h_max=0.01, dtau=0.1)
 
 
 # ---------------------------------------------------------------------------------------------- parity
@@ -492,6 +516,9 @@ PARITY_CASES = [
     (("benchmark", "lqr", None), "hinted", ("emulation",), 2.0),
     (("user", "", None), "tau", DISCRETISATIONS, 1.2),
     (("user", "", None), "fixed", DISCRETISATIONS, 1.2),
+    (("user-normal-n4", "", None), "tau", ("implicit",), 1.2),  # (the emulated loop diverges at dtau 0.1)
+    (("user-normal-n4", "", None), "fixed", ("implicit",), 1.2),
+    (("user-normal-n4", "", "super-exponential"), "hinted", ("implicit",), 1.5),
 ]
 
 
@@ -503,8 +530,8 @@ BENCHMARK_MODES = {
 
 
 def _case(key: tuple[str, str, str | None]) -> Case:
-    if key[0] == "user":
-        return user_case()
+    if key[0].startswith("user"):
+        return user_case(key[0] if key[0] in USER_SPECS else "user-q2", key[2])
     if key[0] == "benchmark" and key[2] in BENCHMARK_MODES:
         case = scenario_case("benchmark", key[1])
         case.name += f"-{key[2]}"
@@ -526,6 +553,8 @@ def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid
     label = f"{case.name} {grid} {disc}"
     print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}")
     assert steps > 20
+    if case.spec.form == "normal":  # the Theorem 2 arithmetic is all ptac_ctrl.c's, term for term: bit for bit
+        assert worst == 0.0
     assert any(v != 0.0 for v in par.py["mu"])  # the law acted
     if grid == "fixed-noguard":
         assert logged == [] and any(t == case.params.T for t in par.py["time"])  # a step ended on T

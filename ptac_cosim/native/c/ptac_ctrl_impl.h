@@ -63,12 +63,8 @@
 #define PTAC_FC_TERMS 56
 #elif PTAC_N == 12
 #define PTAC_FC_TERMS 77
-#elif PTAC_N <= 16
-#define PTAC_FC_TERMS 231
-#elif PTAC_N <= 20
-#define PTAC_FC_TERMS 627
-#else
-#error "the native normal-form controller supports n <= 20"
+#else /* p(n) grows fast: the state and init's scratch (on the stack) would too */
+#error "the native normal-form controller supports n <= 12"
 #endif
 
 typedef struct {
