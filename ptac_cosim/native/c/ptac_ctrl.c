@@ -298,10 +298,9 @@ static void poly_ddt(PtacPoly *out, const PtacPoly *p)
 /* FilterCoefficients.__init__: c^{(i+1)}_j = k_i mu c^{(i)}_j + d/dt c^{(i)}_j + c^{(i)}_{j-1} */
 static void filter_build(PtacCtrl *c)
 {
-    static const PtacPoly zero_poly; /* const, not mutable state */
     PtacPoly coeffs[PTAC_N], next[PTAC_N], scaled, ddt, term;
     int i, j;
-    for (j = 0; j < PTAC_N; ++j) coeffs[j] = zero_poly;
+    memset(coeffs, 0, sizeof coeffs);
     coeffs[0].nterms = 1;
     coeffs[0].coeff[0] = 1.0;
     for (i = 1; i < PTAC_N; ++i) {
@@ -1098,12 +1097,12 @@ static int check_finite(char *msg, size_t len, const char *name, double v)
     return isfinite(v) ? 0 : perr(msg, len, name, v, "must be finite");
 }
 
-static const char *const mode_names[] = {"prescribed", "exponential", "super-exponential", "asymptotic"};
+static const char mode_names[4][18] = {"prescribed", "exponential", "super-exponential", "asymptotic"};
 
 /* SamplingParams.__post_init__ */
 static int check_sampling(const PtacCtrlParams *p, char *msg, size_t len)
 {
-    const char *names[5] = {"dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"};
+    static const char names[5][12] = {"dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"};
     double values[5];
     int i;
     values[0] = p->dtau; values[1] = p->h_max; values[2] = p->gain_factor;
@@ -1158,7 +1157,7 @@ static int check_gain(const PtacCtrlParams *p, double *rate, char *msg, size_t l
 static int check_params(const PtacCtrlParams *p, double *rate, char *msg, size_t len)
 {
     char name[32], rule[160], r[32], seq[PTAC_Q * 34 + 8];
-    const char *names[6] = {"gamma_delta", "gamma_rho", "delta_hat0", "rho_hat0", "b_lower", "b_upper"};
+    static const char names[6][12] = {"gamma_delta", "gamma_rho", "delta_hat0", "rho_hat0", "b_lower", "b_upper"};
     double values[6];
     int i;
     for (i = 0; i < PTAC_N; ++i) {
