@@ -535,6 +535,7 @@ def _fixed_step_log(fmus: Path, scenario: str, start: dict, h: float, steps: int
         ("WingRock", {"check_conditions": False, "k[1]": 1.5}, 0.01, 5),  # ConditionWarning at initialization
         ("WingRock", {}, 0.05, 12),  # the fixed-step guard ends the phase before T = 0.5
         ("Benchmark", {"discretisation": "emulation"}, 0.1, 25),  # the emulated law at a coarse step: a refusal
+        ("Benchmark", {"mode": "exponential", "eps0": 1.0, "eps_decay": 1.7e308}, 0.01, 3),  # reads overflow
     ],
 )
 def test_same_log_and_outputs_as_the_pythonfmu_fmus(native_dir, fmu_dir, scenario, start, h, steps):

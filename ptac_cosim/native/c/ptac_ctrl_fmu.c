@@ -5,7 +5,8 @@
  * i), the outputs (PTAC_OUT_* codes of ptac_ctrl_fmu.h). Before initialization, and in an
  * instance refused at exitInitializationMode, the estimates read their initial values, h_next
  * reads h_max and the other outputs 0. A read of u (or of any output but the estimates) with a
- * non-finite input is refused, logged, and reads 0; the doStep then refuses the step.
+ * non-finite input is refused, logged, and reads 0; the doStep then refuses the step. A read
+ * the Python core would end with an ArithmeticError (an overflow) is refused the same way.
  *
  * The model block: this file's head (parameters, the inputs before initialization) and, 16-byte
  * aligned after it, the controller (PtacCtrl, plain data of ptac_ctrl_size() bytes).
@@ -85,6 +86,13 @@ static double start_output(const CtrlHead *h, int index) {
     return 0.0;
 }
 
+/* A read where the Python core raises an ArithmeticError (msg: "OverflowError: ..."): refused,
+ * logged as the pythonfmu FMU's base class logs it, reads 0. */
+static int arithmetic_error(const char *name, const char *msg, PtacFmu *log) {
+    ptac_log(log, PTAC_ERROR, "getReal(%s) = %s: non-finite value refused (reads 0.0)", name, msg);
+    return PTAC_WARNING;
+}
+
 int ptac_model_get_output(void *m, int index, const char *name, double *value, PtacFmu *log) {
     CtrlHead *h = (CtrlHead *)m;
     PtacCtrl *c = ctrl_of(m);
@@ -98,7 +106,7 @@ int ptac_model_get_output(void *m, int index, const char *name, double *value, P
     }
     if (index >= PTAC_OUT_EST && index < PTAC_OUT_DIAG) {
         double est[PTAC_Q + 2];
-        ptac_ctrl_estimates(c, est);
+        if (ptac_ctrl_estimates_exc(c, est, msg, sizeof msg) != 0) return arithmetic_error(name, msg, log);
         *value = est[index - PTAC_OUT_EST];
         return flush_warnings(m, log);
     }
@@ -106,7 +114,7 @@ int ptac_model_get_output(void *m, int index, const char *name, double *value, P
         ptac_log(log, PTAC_ERROR, "getReal(%s): %s (refused, reads 0)", name, msg);
         return PTAC_WARNING;
     }
-    ptac_ctrl_output(c, &out);
+    if (ptac_ctrl_output_exc(c, &out, msg, sizeof msg) != 0) return arithmetic_error(name, msg, log);
     status = flush_warnings(m, log);
     switch (index) {
     case PTAC_OUT_U: *value = out.u; break;
