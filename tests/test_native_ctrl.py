@@ -907,3 +907,71 @@ def test_check_state_refuses_what_set_state_refuses(build: Callable[[ControllerS
     assert nat.check_state() == "the state's derived values are not its parameters'"
     nat.set_state(good)
     assert nat.check_state() == ""
+
+
+# ---------------------------------------------------------------------------------------------- random call sequences
+def _random_sequence(
+    rng: np.random.Generator, build: Callable[[ControllerSpec], ctypes.CDLL], case: Case, disc: str
+) -> int:
+    """One random sequence of FMU-like calls on both controllers; returns the number of calls."""
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params, discretisation=disc, h_max=case.h_max, dtau=case.dtau)
+    py, nat = python_controller(module, fp), Native(build(case.spec), fp)
+    n, T = case.spec.n, case.params.T
+    saved: tuple[dict, bytes] | None = None
+    x = list(case.x0)
+    calls = 0
+    for _ in range(40):
+        save = False
+        op = rng.choice(
+            ["input", "output", "oracle", "estimates", "step", "step", "step", "odd step", "save", "restore"]
+        )
+        calls += 1
+        if op == "input":
+            i = int(rng.integers(n))
+            v = float(rng.choice([rng.normal(scale=0.3), rng.normal(scale=1e3), math.nan, math.inf, 0.0, x[i]]))
+            py.set_input(i, v)
+            nat.set_input(i, v)
+            x[i] = v
+            assert nat.x_error() == py.x_error()
+        elif op in ("output", "oracle") and not py.x_error():
+            h = float(rng.choice([0.0, 1e-4, 0.01, 0.3, -0.01]))
+            if op == "output":
+                c_out, py_out = outcome(nat.output), outcome(lambda p=py: _flat(p.output()))
+            else:
+                c_out = outcome(lambda hh=h: nat.oracle_output(hh))
+                py_out = outcome(lambda p=py, hh=h: _flat(p.oracle_output(hh)))
+            assert _same(c_out, py_out), (op, c_out, py_out)
+        elif op == "estimates":
+            assert _same(outcome(nat.estimates), outcome(py.estimates))
+        elif op in ("step", "odd step"):
+            t = py.time
+            h = float(rng.choice([0.01, 0.003, T / 100, 0.05, 1e-9])) if op == "step" else 0.0
+            if op == "odd step":
+                t, h = float(rng.choice([t - 0.01, -1e-3, t + 0.01, 1e308])), float(rng.choice([0.0, 0.01, 1e308]))
+            why_py, why_c = py_step(py, t, h), nat.step(t, h)
+            assert why_c == why_py, (t, h)
+            save = not why_py and op == "step"
+        elif op == "restore" and saved is not None:
+            # the pythonfmu FMU restores into a controller built afresh (its state has no cache, known step)
+            py = python_controller(module, fp)
+            py.set_state(saved[0])
+            nat.set_state(saved[1])
+            assert nat.check_state() == ""
+            x = list(py.x)
+        assert nat.warnings() == py.warnings
+        py.warnings.clear()
+        assert nat.time() == py.time
+        assert np.array_equal(nat.inputs(), py.x, equal_nan=True)
+        if save:  # right after a step, its warnings taken (as the FMU flushes them after every call)
+            saved = (py.get_state(), nat.get_state())
+    return calls
+
+
+@pytest.mark.parametrize("key", [("wing-rock", "ptac", None), ("benchmark", "ptac", None), ("benchmark", "hua", None)])
+def test_random_call_sequences(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple) -> None:
+    rng = np.random.default_rng(20261216)
+    case = _case(key)
+    discs = ("emulation",) if case.spec.form == "hua" else DISCRETISATIONS
+    total = sum(_random_sequence(rng, build, case, disc) for _ in range(25) for disc in discs)
+    assert total > 500
