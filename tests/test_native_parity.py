@@ -1,0 +1,108 @@
+"""Parity of the two FMU targets in the closed loop: the native (C) FMUs give the pythonfmu FMUs'
+trajectories on the same communication grid — u, every estimate, the diagnostics, μ, K,
+h_next and the plant states — to 1e-9 relative.
+
+Cases (issue 16): both examples; all four wing-rock modes; Hua et al.'s reduction and the
+linear (LQR) baseline of ``compare``; a user spec with q = 2 (the wing-rock plant written as a
+strict-feedback system, φ_1 = 0, φ_2 = [x1, x2]); the emulated law beside the step-aware one.
+Each case runs ``cosim.run`` once per target on the scenario's own schedule; the τ schedule does
+not depend on the FMUs, the hinted one follows h_next (so the grids agree only if h_next does:
+the test checks the time columns are identical).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ptac_cosim import cosim
+from ptac_cosim.compare import controller_variant
+from ptac_cosim.fmu_build import backend_dir
+from ptac_cosim.scenario import load_scenario
+
+#: Relative tolerance of the comparison, and the absolute floor as a fraction of a signal's peak
+#: (where a signal is at the last bits of its own scale — the states near T are 1e-24 of their
+#: peak — a relative comparison of two roundings says nothing).
+RTOL, FLOOR = 1e-9, 1e-13
+
+USER_SPEC = """
+[controller]
+form = "strict-feedback"
+n = 2
+phi = [["0", "0"], ["x1", "x2"]]   # the wing-rock plant as a strict-feedback system, q = 2
+"""
+
+
+def _user_scenario(tmp_path: Path) -> Path:
+    text = (Path(cosim.__file__).parent / "scenarios" / "wing-rock.toml").read_text()
+    head, rest = text.split("[controller]\n", 1)
+    rest = rest.split("[controller.params]", 1)[1]
+    path = tmp_path / "wing-rock-sf.toml"
+    head = head.replace('name = "wing-rock"', 'name = "wing-rock-sf"')
+    path.write_text(head + USER_SPEC + "\n[controller.params]" + rest)
+    return path
+
+
+def _case(name: str, tmp_path: Path):
+    """(scenario, base, schedule keywords) of a case."""
+    short = [("simulation.stop_time", 1.5)]  # the infinite-horizon modes: long enough to see them act
+    if name.startswith("wing-rock:"):
+        mode = name.split(":", 1)[1]
+        scn = load_scenario("wing-rock", mode=mode, overrides=short if mode != "prescribed" else [])
+        return scn, load_scenario("wing-rock", check_conditions=False), {}
+    if name in ("hua", "lqr"):
+        scn, schedule = controller_variant("wing-rock", name)
+        return scn, load_scenario("wing-rock", check_conditions=False), schedule
+    if name == "benchmark":
+        return load_scenario("benchmark"), load_scenario("benchmark", check_conditions=False), {}
+    if name == "benchmark:emulation":
+        scn = load_scenario("benchmark", overrides=[("cosim.discretisation", "emulation")])
+        return scn, load_scenario("benchmark", check_conditions=False), {}
+    if name == "user-q2":
+        path = _user_scenario(tmp_path)
+        return load_scenario(path), load_scenario(path, check_conditions=False), {}
+    raise AssertionError(name)
+
+
+CASES = [
+    "wing-rock:prescribed",
+    "wing-rock:exponential",
+    "wing-rock:super-exponential",
+    "wing-rock:asymptotic",
+    "benchmark",
+    "benchmark:emulation",
+    "hua",
+    "lqr",
+    "user-q2",
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_native_fmus_give_the_pythonfmu_trajectory(case, fmu_dir, tmp_path):
+    scn, base, schedule = _case(case, tmp_path)
+    runs = {
+        target: cosim.run(scn, base=base, fmu_dir=fmu_dir, target=target, **schedule)
+        for target in ("pythonfmu", "native")
+    }
+    py, nat = runs["pythonfmu"], runs["native"]
+    assert py.ok and nat.ok, (py.cosim.summary(), nat.cosim.summary())
+    assert nat.settings.target == "native" and py.settings.target == "pythonfmu"
+    assert nat.fmu_files == py.fmu_files  # the same models, one build of each in its own folder
+    assert all((backend_dir(fmu_dir, "native") / f).is_file() for f in nat.fmu_files.values())
+    a, b = py.data, nat.data
+    assert a.dtype.names == b.dtype.names
+    assert len(a) == len(b) > 20
+    np.testing.assert_array_equal(a["time"], b["time"])  # the same grid (the hinted one follows h_next)
+    names = [n for n in a.dtype.names if n != "time"]
+    assert {"u", "h_next", "rho_hat", "x1", "x2"} <= set(names)
+    for n in names:
+        x, y = a[n], b[n]
+        floor = FLOOR * max(float(np.max(np.abs(x))), 1e-300)
+        excess = np.abs(x - y) - (RTOL * np.maximum(np.abs(x), np.abs(y)) + floor)
+        k = int(np.argmax(excess))
+        assert excess[k] <= 0, f"{case}: {n} differs at t = {a['time'][k]!r}: {x[k]!r} vs {y[k]!r}"
+    assert np.any(a["u"] != 0)  # the controller acted ...
+    if case != "lqr":  # ... and, but for the fixed linear feedback, its estimators moved
+        assert any(np.any(a[n] != a[n][0]) for n in names if n.startswith("theta_hat"))
