@@ -106,3 +106,14 @@ def test_native_fmus_give_the_pythonfmu_trajectory(case, fmu_dir, tmp_path):
     assert np.any(a["u"] != 0)  # the controller acted ...
     if case != "lqr":  # ... and, but for the fixed linear feedback, its estimators moved
         assert any(np.any(a[n] != a[n][0]) for n in names if n.startswith("theta_hat"))
+
+
+def test_mixed_system_native_controller_beside_a_pythonfmu_plant(fmu_dir):
+    """A native controller runs beside a plant FMU of another build (``--plant``): the same loop."""
+    plant = fmu_dir / "WingRock.fmu"  # the pythonfmu plant of the session's FMUs
+    mixed = cosim.run("wing-rock", fmu_dir=fmu_dir, target="native", plant=plant)
+    pure = cosim.run("wing-rock", fmu_dir=fmu_dir, target="pythonfmu")
+    assert mixed.ok and mixed.settings.target == "native"
+    assert len(mixed.data) == len(pure.data)
+    for n in ("u", "x1", "x2", "rho_hat", "h_next"):
+        np.testing.assert_allclose(mixed.data[n], pure.data[n], rtol=RTOL, atol=FLOOR * np.max(np.abs(pure.data[n])))
