@@ -188,12 +188,17 @@ def test_state_round_trip_and_a_corrupt_state_refused(laws, discretisation):
     ctrl.set_input(1, x[1])
     again = ctrl.output()
     assert (again.u, again.est, again.h_next) == (first.u, first.est, first.h_next)
+    if discretisation == "implicit":
+        assert saved["gain_pred"] is not None, "the fixed step was the predicted one: its prediction is kept"
     cases = (
         ("time", math.nan, "must be finite"),
         ("est", [math.nan, 0.0, 0.0, 1.0], "must be finite"),
         ("steps", [0.01, math.inf], "must be finite"),
         ("steps", [0.01, -0.01], "inconsistent"),
         ("anchor", [t + 1.0, x], "inconsistent"),
+        ("gain_pred", [t, math.nan, 1.0], "must be finite"),
+        ("gain_pred", [t, 1.0], "gain prediction"),
+        ("gain_meas", math.inf, "must be finite"),
     )
     for key, bad, rule in cases:
         if key == "anchor" and saved["anchor"] is None:
@@ -205,3 +210,74 @@ def test_state_round_trip_and_a_corrupt_state_refused(laws, discretisation):
         assert ctrl.get_state() == before, key
     assert "must be finite" in ctrl.step(1e308, 1e308)  # t + h overflows: refused, nothing changes
     assert ctrl.get_state() == before
+
+
+def test_gain_interval_is_raised_only_by_agreeing_measurements(laws):
+    """The reach's interval of r = |b|/b_lower: the prior [1, b_ratio] unless the last two
+    measurements agree; then its lower end is their smaller one over 1 + GAIN_MARGIN (clamped),
+    its upper end stays b_ratio: the reach 2/(r_lo + r_hi) never exceeds the prior's."""
+    from ptac_cosim.core import sampled
+
+    scn, law = laws["wing-rock"]
+    ctrl = SampledController(law, SamplingParams())
+    rb = law.params.b_ratio
+    assert ctrl.gain_interval(1.5) == (1.0, rb), "one measurement is not enough"
+    ctrl.gain_meas = 1.5
+    assert ctrl.gain_interval(None) == (1.0, rb)
+    assert ctrl.gain_interval(1.5 * (1 + 2 * sampled.GAIN_AGREEMENT)) == (1.0, rb), "they disagree"
+    assert ctrl.gain_interval(1.51) == (1.5 / (1 + sampled.GAIN_MARGIN), rb)
+    ctrl.gain_meas = 0.5
+    assert ctrl.gain_interval(0.5) == (1.0, rb), "implausible: below the prior"
+    ctrl.gain_meas = 1.02
+    assert ctrl.gain_interval(1.02) == (1.0, rb), "clamped into the prior"
+    ctrl.gain_meas = rb
+    assert ctrl.gain_interval(rb * 1.01) == (rb / (1 + sampled.GAIN_MARGIN), rb)
+    assert ctrl.gain_interval(rb * 1.2) == (1.0, rb), "implausible: above the prior"
+
+
+def test_learned_gain_makes_the_terminal_steps_deadbeat_at_dtau_05():
+    """A robust-wing-rock draw with |b|/b_lower = 1.84 near T (run 704 of the Δτ 0.5 campaign):
+    with the prior's minimax reach alone the terminal steps leave −0.29·A(0.5) ≈ −0.85 of s each
+    and ‖x(T(1 − 1e-6))‖ is 6e-5·‖x0‖; the measured lower bound of the gain makes them nearly
+    deadbeat."""
+    over = [
+        ("x0", [8.6865019516735, 0.859407302400155]),
+        ("controller.params.b_lower", 1.4),
+        ("controller.params.b_upper", 2.6),
+        ("plant.params.theta1", -30.814305249574243),
+        ("plant.params.theta2", 0.7712171925417086),
+        ("plant.params.b0", 2.393488957761723),
+        ("simulation.stop_time", 0.5),
+    ]
+    scn = load_scenario("wing-rock", overrides=over)
+    law = scn.build_law()
+    seen = []
+
+    class Probe(SampledController):
+        def step(self, t, h):
+            why = super().step(t, h)
+            seen.append((self.time, self.gain_meas))
+            return why
+
+    import ptac_cosim.sampled_reference as sr
+
+    real = sr.SampledController
+    sr.SampledController = Probe
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            s = simulate_sampled(
+                scn, law=law, sampling=SamplingParams(dtau=0.5, h_max=0.01), dtau=0.5, h_max=0.01, stop_time=0.5
+            )
+    finally:
+        sr.SampledController = real
+    d, T = s.data, scn.params.T
+    norm = np.hypot(d["x1"], d["x2"])
+    k6 = int(np.flatnonzero(d["time"] >= T * (1 - 1e-6) * (1 - 1e-15))[0])
+    k9 = int(np.flatnonzero(d["time"] >= T * (1 - 1e-9) * (1 - 1e-15))[0])
+    assert s.status == "finished"
+    assert k9 <= 90
+    assert norm[k6] <= 1e-9 * norm[0], norm[k6] / norm[0]
+    r_true = float(scn.plant.b(T)) / 1.4
+    late = [m for t, m in seen if T - t < 1e-4 and m is not None]
+    assert late and max(abs(m / r_true - 1) for m in late) < 1e-3, (late, r_true)

@@ -30,8 +30,12 @@ the sampled-data mode of the reference (:func:`ptac_cosim.reference.simulate_sam
     (:attr:`~ptac_cosim.core.params.ControllerParams.b_ratio` = b_upper/b_lower, 2 unless
     b_upper is given): the real end value is e⁺ = w + r·(e⁺_model − w) with r = |b|/b_lower ∈
     [1, b_ratio], so removing a fraction c of w leaves 1 − r c; u is capped to remove at most
-    c* = 2/(1 + b_ratio) of w in one step — the minimax choice, with |1 − r c*| ≤
-    (b_ratio − 1)/(b_ratio + 1). As h → 0 the cap never binds.
+    c = 2/(r_lo + r_hi) of w in one step — the minimax choice for r ∈ [r_lo, r_hi], with
+    |1 − r c| ≤ (r_hi − r_lo)/(r_hi + r_lo). The interval is the prior [1, b_ratio]
+    (c* = 2/(1 + b_ratio)) unless the last two steps measured r: each step that was the
+    predicted one gives r = (e_meas − w)/(g·u) at its end; two consecutive measurements that
+    agree raise r_lo to their smaller one less a margin (:meth:`gain_interval`), so c ≤ c*:
+    the measured gain only ever makes the step gentler. As h → 0 the cap never binds.
 
     The estimators are integrated over the *elapsed* step once its second sample arrives,
     with x held at that later sample (the backward rectangle rule, the mirror of emulation's
@@ -69,6 +73,16 @@ __all__ = ["DISCRETISATIONS", "SamplingParams", "SampledController", "SampleOutp
 
 #: The discretisations of the law (see the module docstring); the first is the default.
 DISCRETISATIONS = ("implicit", "emulation")
+
+# The measured lower bound of the input gain in the implicit law (module docstring; docs/discretisation.md,
+# step 3 and "The measured lower bound of the gain"):
+#: two consecutive measurements of r = |b|/b_lower raise the lower end of its interval only when they
+#: agree to this relative tolerance;
+GAIN_AGREEMENT = 0.05
+#: a step measures r only when its control moved the predicted end value by at least this fraction of |w|;
+GAIN_DOMINANCE = 0.5
+#: the measured lower bound of r is the smaller measurement divided by 1 + this margin.
+GAIN_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -255,6 +269,11 @@ class SampledController:
         self.guard_t: float | None = None
         self.known_step: float | None = None  # the coming step's length, where the caller knows it
         self.warnings: list[str] = []  # messages for the importer's log (the guard), taken by the caller
+        #: implicit: [t_end, w, g·u] of the step in progress, the model's end value w + g·u at t_end
+        self.gain_pred: list[float] | None = None
+        #: implicit: r = |b|/b_lower measured over the last completed step (None: not measured)
+        self.gain_meas: float | None = None
+        self._step_model: tuple | None = None  # (r measured now, h, w, g·u) of the cached output
         self._version = 0
         self._cache_key: tuple | None = None
         self._cache: SampleOutput | None = None
@@ -339,6 +358,7 @@ class SampledController:
         )
 
     def _compute(self) -> SampleOutput:
+        self._step_model = None
         est = self._current_estimates()
         h_max = self.sampling.h_max
         n_diag = len(self.law.diagnostic_names)
@@ -351,7 +371,12 @@ class SampledController:
         u = out.u
         if self.implicit:
             try:
-                u = self._implicit_u(out, est, h_next)
+                m = self._gain_measurement()
+            except (ArithmeticError, ValueError):
+                m = None
+            self._step_model = (m, None, None, None)
+            try:
+                u = self._implicit_u(out, est, h_next, m)
             except (ArithmeticError, ValueError):  # never raised on a state this controller made itself
                 u = out.u
         return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
@@ -388,7 +413,46 @@ class SampledController:
             h = min(h, (g.T - t) * -math.expm1(-TAU_CAP))
         return h
 
-    def _implicit_u(self, out: PointOutput, est: list[float], h_next: float) -> float:
+    def _gain_measurement(self) -> float | None:
+        """r = |b|/b_lower measured over the step just completed, or None.
+
+        r = (e − w)/(g·u) with [t_end, w, g·u] the step's prediction (:attr:`gain_pred`) and e
+        the driven coordinate at the new sample, evaluated with the estimates the prediction
+        used (the anchor's). None when the step was not the predicted one (no prediction, or it
+        ends elsewhere), or when its control moved the end value by less than
+        :data:`GAIN_DOMINANCE`·|w| (the model's drift error, not b, would dominate the ratio).
+        """
+        pred = self.gain_pred
+        if pred is None or pred[0] != self.time:
+            return None
+        w, gu = pred[1], pred[2]
+        if gu == 0.0 or not abs(gu) >= GAIN_DOMINANCE * abs(w):
+            return None
+        e = float(self.law.evaluate_point(self.time, self.x, self.est).diag[-1])
+        m = (e - w) / gu
+        return m if math.isfinite(m) else None
+
+    def gain_interval(self, m: float | None) -> tuple[float, float]:
+        """The interval [r_lo, r_hi] of r = |b|/b_lower the coming step's reach is chosen for.
+
+        The prior [1, b_ratio] (b_lower, b_upper), its lower end raised by the measurements: when
+        the last two (:attr:`gain_meas` and ``m``, now) both exist, agree to
+        :data:`GAIN_AGREEMENT` (max − min ≤ GAIN_AGREEMENT·min) and lie in
+        [1/(1 + GAIN_AGREEMENT), b_ratio·(1 + GAIN_AGREEMENT)], r_lo = min/(1 + GAIN_MARGIN)
+        clamped into [1, b_ratio]. r_hi stays b_ratio: a measurement can make the reach
+        2/(r_lo + r_hi) gentler than the prior's minimax, never more aggressive, so a biased one
+        never makes a step overshoot more than the prior allows.
+        """
+        rb = self.law.params.b_ratio
+        m0, tol = self.gain_meas, GAIN_AGREEMENT
+        if m is None or m0 is None:
+            return 1.0, rb
+        a, b = min(m0, m), max(m0, m)
+        if not (b - a <= tol * a and a * (1.0 + tol) >= 1.0 and b <= rb * (1.0 + tol)):
+            return 1.0, rb
+        return min(max(a / (1.0 + GAIN_MARGIN), 1.0), rb), rb
+
+    def _implicit_u(self, out: PointOutput, est: list[float], h_next: float, m: float | None = None) -> float:
         law, p = self.law, self.law.params
         if not (math.isfinite(out.psi) and math.isfinite(out.ff) and math.isfinite(out.u)):
             return out.u
@@ -415,12 +479,16 @@ class SampledController:
             return out.u
         if not math.isfinite(g) or g * p.b_sign <= 0:
             g = h * bu
-        # the real input gain is r·g with r = |b|/b_lower in [1, b_upper/b_lower]: the minimax cap
-        reach = 2.0 / (1.0 + p.b_ratio)
+        # the real input gain is r·g with r = |b|/b_lower in [r_lo, r_hi]: the minimax cap
+        r_lo, r_hi = self.gain_interval(m)
+        reach = 2.0 / (r_lo + r_hi)
         u, _ = implicit_control(
             w, g, rho_hat=rho_hat, k_mu=k_mu, psi=out.psi, ff=out.ff, delta_hat=delta_hat, eps=eps, reach=reach
         )
-        return u if math.isfinite(u) else out.u
+        if not math.isfinite(u):
+            return out.u
+        self._step_model = (m, h, w, g * u)
+        return u
 
     def _chain_end(self, t: float, h: float, theta_hat: list[float], est: list[float], bu: float) -> float:
         """e at t + h on the nominal chain from the current x with b·u = ``bu`` held (RK4)."""
@@ -480,6 +548,11 @@ class SampledController:
             if not all(math.isfinite(v) for v in est):
                 return f"the estimates became non-finite over [{self.anchor[0]!r}, {t!r}]"
             self.est, self.anchor = est, (float(t), list(self.x))
+            model = self._step_model if self.law_on else None
+            self.gain_meas = None if model is None else model[0]
+            self.gain_pred = None
+            if model is not None and model[1] is not None and abs(h - model[1]) <= 1e-6 * h:
+                self.gain_pred = [float(t) + float(h), model[2], model[3]]
         elif self.guard_t is None:
             est = estimator_step(
                 self.law, float(t), float(h), np.array(self.x), np.array(self.est), substeps=self.sampling.substeps
@@ -502,6 +575,8 @@ class SampledController:
             "steps": list(self.steps),
             "followed": self.followed,
             "guard_t": self.guard_t,
+            "gain_pred": None if self.gain_pred is None else list(self.gain_pred),
+            "gain_meas": self.gain_meas,
         }
 
     def set_state(self, state: dict) -> None:
@@ -525,9 +600,16 @@ class SampledController:
         if len(steps) != 2:
             raise ValueError("the state's step history is not two steps")
         guard_t = None if state["guard_t"] is None else float(state["guard_t"])
+        gain_pred = state.get("gain_pred")
+        if gain_pred is not None:
+            gain_pred = [float(v) for v in gain_pred]
+            if len(gain_pred) != 3:
+                raise ValueError("the state's gain prediction is not [t_end, w, g*u]")
+        gain_meas = None if state.get("gain_meas") is None else float(state["gain_meas"])
         numbers = [*est, float(state["time"]), *(h for h in steps if h is not None)]  # x may be NaN (refused)
         numbers += [] if anchor is None else [anchor[0], *anchor[1]]
         numbers += [] if guard_t is None else [guard_t]
+        numbers += ([] if gain_pred is None else gain_pred) + ([] if gain_meas is None else [gain_meas])
         if not all(math.isfinite(v) for v in numbers):
             raise ValueError("the state's values must be finite")
         time = float(state["time"])
@@ -537,5 +619,6 @@ class SampledController:
         self.anchor, self.steps = anchor, steps  # type: ignore[assignment]
         self.followed = bool(state.get("followed", False))
         self.guard_t = guard_t
+        self.gain_pred, self.gain_meas = gain_pred, gain_meas
         self._version += 1
         self._cache_key = None
