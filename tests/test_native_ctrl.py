@@ -184,6 +184,12 @@ class Native:
     def corrupt(self, which: int, value: float) -> None:
         self.lib.shim_corrupt(self.mem, which, ctypes.c_double(value))
 
+    def gain(self) -> tuple[float | None, list[float] | None]:
+        """(gain_meas, gain_pred) as SampledController holds them (None: absent)."""
+        buf = (ctypes.c_double * 6)()
+        self.lib.shim_gain(self.mem, buf)
+        return (buf[1] if buf[0] else None), (list(buf[3:6]) if buf[2] else None)
+
 
 REAL_NAMES = (
     "gamma_delta", "gamma_rho", "eps0", "eps_decay", "rate_exponential", "rate_super_exponential",
@@ -212,6 +218,7 @@ def _signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.shim_pop_warning.argtypes = [c_p, cp, c_s]
     lib.shim_check_state.argtypes = [c_p, cp, c_s]
     lib.shim_corrupt.argtypes = [c_p, c_i, c_d]
+    lib.shim_gain.argtypes = [c_p, dp]
     for name in (
         "shim_init", "shim_step", "shim_x_error", "shim_pop_warning", "shim_check_state", "shim_output",
         "shim_oracle_output", "shim_estimates",
@@ -398,6 +405,7 @@ class Parity:
 
     py: dict[str, list[float]] = field(default_factory=dict)
     c: dict[str, list[float]] = field(default_factory=dict)
+    r_lo: list[float] = field(default_factory=list)  # Python's gain interval r_lo where a step measured r
 
     def add(self, name: str, py: float, c: float) -> None:
         self.py.setdefault(name, []).append(float(py))
@@ -475,6 +483,9 @@ def run_parity(
         py.warnings.clear()
         assert w_c == w_py, f"{case.name} {grid}: warnings at t = {t!r}"
         logged += w_py
+        model = py._step_model  # the output's (r measured now, h, w, g u): the interval its u was chosen for
+        if model is not None and model[0] is not None:
+            par.r_lo.append(py.gain_interval(model[0])[0])
         why_py, why_c = py_step(py, t, h), nat.step(t, h)
         assert why_c == why_py, f"{case.name} {grid}: step refusal at t = {t!r}"
         w_py, w_c = list(py.warnings), nat.warnings()
@@ -482,6 +493,15 @@ def run_parity(
         assert w_c == w_py
         logged += w_py
         assert nat.time() == py.time and nat.inputs() == py.x
+        # the measured lower bound of the input gain: present at the same steps, the same values
+        meas_c, pred_c = nat.gain()
+        assert (meas_c is None, pred_c is None) == (py.gain_meas is None, py.gain_pred is None), t
+        if meas_c is not None:
+            par.add("gain_meas", py.gain_meas, meas_c)
+        if pred_c is not None:
+            assert pred_c[0] == py.gain_pred[0]  # t + h: its end, compared exactly at the next sample
+            for j in (1, 2):
+                par.add(f"gain_pred{j}", py.gain_pred[j], pred_c[j])
         if why_py:
             break
         try:
@@ -551,7 +571,9 @@ def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid
     case = _case(key)
     worst, par, logged, steps = run_parity(build, case, grid, disc, stop=stop)
     label = f"{case.name} {grid} {disc}"
-    print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}")
+    meas = len(par.py.get("gain_meas", []))
+    raised = sum(r > 1.0 for r in par.r_lo)
+    print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}; {meas} gain measurements, {raised} raised r_lo")
     assert steps > 20
     if case.spec.form == "normal":  # the Theorem 2 arithmetic is all ptac_ctrl.c's, term for term: bit for bit
         assert worst == 0.0
@@ -975,3 +997,130 @@ def test_random_call_sequences(build: Callable[[ControllerSpec], ctypes.CDLL], k
     discs = ("emulation",) if case.spec.form == "hua" else DISCRETISATIONS
     total = sum(_random_sequence(rng, build, case, disc) for _ in range(25) for disc in discs)
     assert total > 500
+
+
+# ---------------------------------------------------------------------------------------------- the measured gain bound
+#: The robust-wing-rock draw of tests/test_sampled.py (run 704 of the dtau 0.5 campaign, |b|/b_lower = 1.84 near T)
+#: that failed with the prior's minimax reach alone: the measured lower bound of the gain makes its terminal steps
+#: nearly deadbeat.
+DTAU_05_DRAW = [
+    ("x0", [8.6865019516735, 0.859407302400155]),
+    ("controller.params.b_lower", 1.4),
+    ("controller.params.b_upper", 2.6),
+    ("plant.params.theta1", -30.814305249574243),
+    ("plant.params.theta2", 0.7712171925417086),
+    ("plant.params.b0", 2.393488957761723),
+    ("simulation.stop_time", 0.5),
+]
+
+
+def _dtau_05_case() -> Case:
+    scn = load_scenario("wing-rock", overrides=DTAU_05_DRAW)
+    assert scn.plant is not None
+    return Case("wing-rock-dtau05-draw", scn.controller_spec(), scn.params, scn.x0, _plant_stepper(scn.plant), 0.01, 0.5)
+
+
+def test_measured_gain_bound_dtau_05_draw(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """The draw on a tau grid with dtau 0.5: the same u, estimates, gain_meas and gain_pred as Python at
+    every sample (bit for bit: the normal form), and the measurements raise the interval's lower end."""
+    case = _dtau_05_case()
+    assert case.spec.form == "normal"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        worst, par, _, steps = run_parity(build, case, "tau", "implicit", stop=0.6)
+    print(f"\n{case.name}: {steps} steps, {len(par.py.get('gain_meas', []))} measurements, r_lo {max(par.r_lo):.4g}")
+    assert worst == 0.0 and steps > 20
+    assert len(par.py["gain_meas"]) > 5, "gain_meas was set at some steps"
+    assert max(par.r_lo) > 1.2, "the measured lower bound bit"
+    assert par.py["mu"][-1] == 0.0 and par.py["u"][-1] == 0.0  # through T into the non-stop phase
+
+
+def _fixed_loop(
+    nat: Native | None, py: SampledController, x0: list[float], h: float, steps: int, j0: int = 0
+) -> tuple[list[list[float]], list[float]]:
+    """The controllers on x1' = x2, x2' = 2.7 u (|b|/b_lower = 1.5 for wing rock's b_lower 1.8, a gain the
+    bound measures) at the fixed step h from t = j0 h; returns (the inputs of each sample, the x after)."""
+    x, xs = list(x0), []
+    for j in range(j0, j0 + steps):
+        xs.append(x)
+        for i, v in enumerate(x):
+            py.set_input(i, v)
+            if nat is not None:
+                nat.set_input(i, v)
+        u = py.output().u
+        if nat is not None:
+            assert nat.output()[0] == u
+            assert nat.step(j * h, h) == ""
+        assert py_step(py, j * h, h) == ""
+        x = [x[0] + h * x[1] + 0.5 * h * h * 2.7 * u, x[1] + h * 2.7 * u]
+    return xs, x
+
+
+def test_state_round_trip_with_a_pending_gain_prediction(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """A state saved with gain_pred (and gain_meas) set: restored into the same or a fresh instance, the
+    steps after it are bit for bit the ones after the save, and the same as Python's after its set_state."""
+    case = scenario_case("wing-rock")
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params)
+    lib = build(case.spec)
+    py, nat = python_controller(module, fp), Native(lib, fp)
+    h = 0.01
+    _, x = _fixed_loop(nat, py, [0.3, -0.2], h, 10)
+    meas, pred = nat.gain()
+    assert pred is not None and pred == py.gain_pred and meas == py.gain_meas, (pred, py.gain_pred)
+    assert meas is not None, "a fixed step is the predicted one: measured at the steps' ends"
+    state, py_state = nat.get_state(), py.get_state()
+    assert nat.check_state() == ""
+    ahead = python_controller(module, fp)
+    ahead.set_state(py_state)
+    later, _ = _fixed_loop(None, ahead, x, h, 6, j0=10)  # the loop's own inputs after the save
+    first = _drive(nat, py, later, 10 * h, h)
+    assert py.gain_meas is not None and nat.gain() == (py.gain_meas, py.gain_pred)
+    assert nat.output() == _flat(py.output())  # bit for bit (the normal form)
+    after_py = py.get_state()
+    nat.set_state(state)
+    assert nat.gain() == (meas, pred)
+    assert _drive(nat, None, later, 10 * h, h) == first
+    other = Native(lib, fp)
+    other.set_state(state)
+    assert other.check_state() == ""
+    py2 = python_controller(module, fp)  # the pythonfmu FMU restores into a controller built afresh
+    py2.set_state(py_state)
+    assert _drive(other, py2, later, 10 * h, h) == first
+    assert py2.get_state() == after_py
+    assert other.gain() == (py2.gain_meas, py2.gain_pred)
+    assert other.output() == _flat(py2.output())
+
+
+def test_check_state_refuses_a_bad_gain_bound(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """A non-finite gain_pred or gain_meas: refused with set_state's message; a bad presence flag too."""
+    case = scenario_case("wing-rock")
+    module = load_law_module(case.spec)
+    fp = fmu_params(case.params)
+    py, nat = python_controller(module, fp), Native(build(case.spec), fp)
+    _fixed_loop(nat, py, [0.3, -0.2], 0.005, 6)
+    good = nat.get_state()
+    assert nat.check_state() == "" and nat.gain()[1] is not None
+
+    def pred_nan(s: dict) -> None:
+        s["gain_pred"] = [s["time"], math.nan, 1.0]
+
+    def meas_inf(s: dict) -> None:
+        s["gain_meas"] = math.inf
+
+    for which, value, change in ((9, math.nan, pred_nan), (9, -math.inf, pred_nan), (10, math.inf, meas_inf)):
+        nat.set_state(good)
+        nat.corrupt(which, value)
+        expected = _py_state_error(py, change)
+        assert expected == "the state's values must be finite"
+        assert nat.check_state() == expected
+    # a short gain_pred is Python's own message; the C state cannot express one, only a bad flag
+    assert _py_state_error(py, lambda s: s.update(gain_pred=[1.0, 2.0])) == (
+        "the state's gain prediction is not [t_end, w, g*u]"
+    )
+    nat.set_state(good)
+    nat.corrupt(11, 2)
+    assert nat.check_state() == "the state's sizes are not this FMU's"
+    nat.set_state(good)
+    nat.corrupt(10, 1.5)  # a finite measurement: a state the controller could be in
+    assert nat.check_state() == ""

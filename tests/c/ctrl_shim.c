@@ -111,10 +111,24 @@ int shim_step(void *mem, double t, double h, char *msg, size_t len) { return pta
 int shim_pop_warning(void *mem, char *msg, size_t len) { return ptac_ctrl_pop_warning((PtacCtrl *)mem, msg, len); }
 int shim_check_state(void *mem, char *msg, size_t len) { return ptac_ctrl_check_state((const PtacCtrl *)mem, msg, len); }
 
+/* The measured lower bound of the input gain (implicit law): out = [has gain_meas, gain_meas,
+ * has gain_pred, gain_pred[0..2]], absent values 0. */
+void shim_gain(void *mem, double *out)
+{
+    const PtacCtrl *c = (const PtacCtrl *)mem;
+    out[0] = c->has_gain_meas;
+    out[1] = c->has_gain_meas ? c->gain_meas : 0.0;
+    out[2] = c->has_gain_pred;
+    out[3] = c->has_gain_pred ? c->gain_pred[0] : 0.0;
+    out[4] = c->has_gain_pred ? c->gain_pred[1] : 0.0;
+    out[5] = c->has_gain_pred ? c->gain_pred[2] : 0.0;
+}
+
 /* Corrupt one field of a state (for the check_state tests): 0 time, 1 est[0], 2 h_last (and
  * marks it present), 3 anchor_t (and marks it present), 4 guard_t (and marks it present),
  * 5 the has_anchor flag (value cast to int), 6 k[1] of the stored parameters, 7 the stored
- * rate (a derived value), 8 x[0]. */
+ * rate (a derived value), 8 x[0], 9 gain_pred[1] = w (and marks it present), 10 gain_meas (and
+ * marks it present), 11 the has_gain_pred flag (value cast to int). */
 void shim_corrupt(void *mem, int which, double value)
 {
     PtacCtrl *c = (PtacCtrl *)mem;
@@ -128,6 +142,9 @@ void shim_corrupt(void *mem, int which, double value)
     case 6: c->p.k[PTAC_N > 1 ? 1 : 0] = value; break;
     case 7: c->rate = value; break;
     case 8: c->x[0] = value; break;
+    case 9: c->gain_pred[1] = value; c->has_gain_pred = 1; break;
+    case 10: c->gain_meas = value; c->has_gain_meas = 1; break;
+    case 11: c->has_gain_pred = (int)value; break;
     default: break;
     }
 }

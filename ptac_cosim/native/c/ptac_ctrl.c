@@ -34,6 +34,10 @@
 #include <string.h>
 
 #define PTAC_TAU_CAP 6.0 /* stepping.TAU_CAP */
+/* sampled: the measured lower bound of the input gain in the implicit law */
+#define PTAC_GAIN_AGREEMENT 0.05 /* sampled.GAIN_AGREEMENT */
+#define PTAC_GAIN_DOMINANCE 0.5  /* sampled.GAIN_DOMINANCE */
+#define PTAC_GAIN_MARGIN 0.1     /* sampled.GAIN_MARGIN */
 #define PTAC_LAW_FLAGS (FE_OVERFLOW | FE_DIVBYZERO | FE_INVALID)
 #define PTAC_DIM_MAX (PTAC_N > PTAC_NEST ? PTAC_N : PTAC_NEST)
 
@@ -764,14 +768,58 @@ static double implicit_control(double w, double g, double rho_hat, double k_mu, 
 }
 #endif
 
+#if PTAC_STEP_AWARE
+/* SampledController._gain_measurement: r = |b|/b_lower measured over the step just completed,
+ * r = (e - w)/(g u) with [t_end, w, g u] its prediction (gain_pred) and e the driven coordinate
+ * at the new sample, evaluated with the estimates the prediction used (the anchor's, c->est).
+ * 1 and *m, or 0 (None): no prediction, one ending elsewhere (exact float equality), a control
+ * that moved the end value by less than GAIN_DOMINANCE |w|, a non-finite r, or where Python
+ * raises (evaluate_point raises out only where law_raises; the point path's own raising falls
+ * back to the IEEE values of the vector path, as law_point computes them). */
+static int gain_measurement(const PtacCtrl *c, double *m)
+{
+    PtacPoint o;
+    double w, gu, e, r;
+    if (!c->has_gain_pred || c->gain_pred[0] != c->time) return 0;
+    w = c->gain_pred[1];
+    gu = c->gain_pred[2];
+    if (gu == 0.0 || !(fabs(gu) >= PTAC_GAIN_DOMINANCE * fabs(w))) return 0;
+    if (law_raises(c, c->time)) return 0;
+    law_point(c, c->time, c->x, c->est, &o);
+    e = o.diag[PTAC_NDIAG - 1];
+    r = (e - w) / gu;
+    if (!isfinite(r)) return 0;
+    *m = r;
+    return 1;
+}
+
+/* SampledController.gain_interval: [r_lo, r_hi] of r = |b|/b_lower for the coming step's reach:
+ * the prior [1, b_ratio], its lower end raised to min/(1 + GAIN_MARGIN) (clamped into
+ * [1, b_ratio]) when the last two measurements (gain_meas and m, now) both exist, agree to
+ * GAIN_AGREEMENT and lie in [1/(1 + GAIN_AGREEMENT), b_ratio (1 + GAIN_AGREEMENT)]. */
+static void gain_interval(const PtacCtrl *c, int has_m, double m, double *r_lo, double *r_hi)
+{
+    double rb = c->b_ratio, m0 = c->gain_meas, tol = PTAC_GAIN_AGREEMENT, a, b;
+    *r_lo = 1.0;
+    *r_hi = rb;
+    if (!has_m || !c->has_gain_meas) return;
+    a = py_min(m0, m);
+    b = py_max(m0, m);
+    if (!(b - a <= tol * a && a * (1.0 + tol) >= 1.0 && b <= rb * (1.0 + tol))) return;
+    *r_lo = py_min(py_max(a / (1.0 + PTAC_GAIN_MARGIN), 1.0), rb);
+}
+#endif
+
 /* SampledController._implicit_u: the step-aware u (module docstring of sampled.py): e+ = w + g u
  * predicted on the nominal chain over the predicted step, u from the law's decay at the step's
- * end (backward Euler) with mu averaged over the step (prescribed: k_mu = k_n dtau/h).
- * Whatever Python raises in here (its except clause in _compute) gives the emulated u. */
-static double implicit_u(const PtacCtrl *c, const PtacPoint *out, const double *est, double h_next)
+ * end (backward Euler) with mu averaged over the step (prescribed: k_mu = k_n dtau/h), the
+ * reach 2/(r_lo + r_hi) of the gain interval (m: this sample's measurement, has_m = 0: None).
+ * Whatever Python raises in here (its except clause in _compute) gives the emulated u. Where
+ * the step-aware u is used, c->step_model becomes (m, h, w, g u). */
+static double implicit_u(PtacCtrl *c, const PtacPoint *out, const double *est, double h_next, int has_m, double m)
 {
 #if PTAC_STEP_AWARE
-    double t = c->time, h, k_mu, eps, bu, w, g, u_probe, reach, u;
+    double t = c->time, h, k_mu, eps, bu, w, g, u_probe, r_lo, r_hi, reach, u;
     double mu1[1], eps1[1];
     const double delta_hat = est[PTAC_Q], rho_hat = est[PTAC_Q + 1];
     int raised = 0;
@@ -795,13 +843,19 @@ static double implicit_u(const PtacCtrl *c, const PtacPoint *out, const double *
     if (raised) return out->u;
     if (!isfinite(w)) return out->u;
     if (!isfinite(g) || g * (double)c->p.b_sign <= 0) g = h * bu;
-    /* the real input gain is r g with r = |b|/b_lower in [1, b_upper/b_lower]: the minimax cap */
-    reach = 2.0 / (1.0 + c->b_ratio);
+    /* the real input gain is r g with r = |b|/b_lower in [r_lo, r_hi]: the minimax cap */
+    gain_interval(c, has_m, m, &r_lo, &r_hi);
+    reach = 2.0 / (r_lo + r_hi);
     u = implicit_control(w, g, rho_hat, k_mu, out->psi, out->ff, delta_hat, eps, reach, &raised);
     if (raised) return out->u;
-    return isfinite(u) ? u : out->u;
+    if (!isfinite(u)) return out->u;
+    c->step_model.has_h = 1;
+    c->step_model.h = h;
+    c->step_model.w = w;
+    c->step_model.gu = g * u;
+    return u;
 #else
-    (void)c; (void)est; (void)h_next;
+    (void)c; (void)est; (void)h_next; (void)has_m; (void)m;
     return out->u;
 #endif
 }
@@ -812,6 +866,7 @@ static int compute(PtacCtrl *c, PtacCtrlOut *res)
     PtacPoint o;
     double est[PTAC_NEST];
     int i, exc;
+    memset(&c->step_model, 0, sizeof c->step_model); /* _step_model = None */
     exc = current_estimates(c, est);
     copy(res->est, est, PTAC_NEST);
     res->u = res->mu = res->gain = 0.0;
@@ -824,7 +879,17 @@ static int compute(PtacCtrl *c, PtacCtrlOut *res)
     if (!o.active) return PY_OK;
     res->h_next = recommended_step(c, c->time, o.gain, est[PTAC_NEST - 1]); /* SampledController._h_next */
     res->u = o.u;
-    if (c->p.discretisation == PTAC_DISC_IMPLICIT) res->u = implicit_u(c, &o, est, res->h_next);
+    if (c->p.discretisation == PTAC_DISC_IMPLICIT) {
+        double m = 0.0;
+        int has_m = 0;
+#if PTAC_STEP_AWARE
+        has_m = gain_measurement(c, &m);
+#endif
+        c->step_model.present = 1; /* (m, None, None, None) */
+        c->step_model.has_m = has_m;
+        c->step_model.m = m;
+        res->u = implicit_u(c, &o, est, res->h_next, has_m, m);
+    }
     res->mu = o.mu;
     res->gain = o.gain;
     copy(res->diag, o.diag, PTAC_NDIAG);
@@ -899,8 +964,10 @@ static int check_guard(PtacCtrl *c)
 static int output(PtacCtrl *c, PtacCtrlOut *out)
 {
     int exc = check_guard(c);
-    if (exc) {
+    if (exc) { /* Python raises out of _check_guard: _compute (and its _step_model) never ran */
+        PtacStepModel kept = c->step_model;
         compute(c, out);
+        c->step_model = kept;
         return exc;
     }
     if (!(c->cache_valid && c->cache_version == c->version && c->cache_time == c->time)) {
@@ -1036,6 +1103,21 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
         c->has_anchor = 1;
         c->anchor_t = t;
         copy(c->anchor_x, c->x, PTAC_N);
+        /* the cached output's step model: gain_meas its r, gain_pred its prediction when this is
+         * the predicted step (the law on); nothing was committed at output time */
+        {
+            const PtacStepModel *model = law_on(c) && c->step_model.present ? &c->step_model : NULL;
+            c->has_gain_meas = model != NULL && model->has_m;
+            c->gain_meas = c->has_gain_meas ? model->m : 0.0;
+            c->has_gain_pred = 0;
+            c->gain_pred[0] = c->gain_pred[1] = c->gain_pred[2] = 0.0;
+            if (model != NULL && model->has_h && fabs(h - model->h) <= 1e-6 * h) {
+                c->has_gain_pred = 1;
+                c->gain_pred[0] = t + h;
+                c->gain_pred[1] = model->w;
+                c->gain_pred[2] = model->gu;
+            }
+        }
     } else if (!c->has_guard) {
         double est[PTAC_NEST];
         copy(est, c->est, PTAC_NEST);
@@ -1343,13 +1425,17 @@ int ptac_ctrl_init(PtacCtrl *c, const PtacCtrlParams *p, double t0, char *msg, s
 int ptac_ctrl_check_state(const PtacCtrl *c, char *msg, size_t len)
 {
     PtacCtrl fresh;
-    double numbers[PTAC_NEST + 2 + 1 + PTAC_N + 1 + 1 + 2];
+    double numbers[PTAC_NEST + 2 + 1 + PTAC_N + 1 + 1 + 3 + 1 + 1];
     int k = 0, i;
     if (len) msg[0] = '\0';
     if ((c->has_anchor != 0 && c->has_anchor != 1) || (c->has_h_prev != 0 && c->has_h_prev != 1)
         || (c->has_h_last != 0 && c->has_h_last != 1) || (c->followed != 0 && c->followed != 1)
         || (c->has_guard != 0 && c->has_guard != 1) || (c->has_known != 0 && c->has_known != 1)
-        || (c->cache_valid != 0 && c->cache_valid != 1) || c->n_warnings < 0
+        || (c->cache_valid != 0 && c->cache_valid != 1) || (c->has_gain_pred != 0 && c->has_gain_pred != 1)
+        || (c->has_gain_meas != 0 && c->has_gain_meas != 1)
+        || (c->step_model.present != 0 && c->step_model.present != 1)
+        || (c->step_model.has_m != 0 && c->step_model.has_m != 1)
+        || (c->step_model.has_h != 0 && c->step_model.has_h != 1) || c->n_warnings < 0
         || c->n_warnings > PTAC_CTRL_MAX_WARNINGS) {
         ptac_msg(msg, len, "the state's sizes are not this FMU's");
         return -1;
@@ -1374,7 +1460,11 @@ int ptac_ctrl_check_state(const PtacCtrl *c, char *msg, size_t len)
         for (i = 0; i < PTAC_N; ++i) numbers[k++] = c->anchor_x[i];
     }
     if (c->has_guard) numbers[k++] = c->guard_t;
+    if (c->has_gain_pred)
+        for (i = 0; i < 3; ++i) numbers[k++] = c->gain_pred[i];
+    if (c->has_gain_meas) numbers[k++] = c->gain_meas;
     if (c->has_known) numbers[k++] = c->known_step; /* (not part of the Python state) */
+    if (c->step_model.present && c->step_model.has_m) numbers[k++] = c->step_model.m; /* (nor is this) */
     if (!all_finite(numbers, k)) {
         ptac_msg(msg, len, "the state's values must be finite");
         return -1;

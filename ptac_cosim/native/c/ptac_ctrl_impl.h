@@ -10,7 +10,8 @@
  *   - what ControllerParams, GainFunction and the law derive from them at init (gain rate,
  *     the full q x q Gamma, ||K|| of the linear law, the Theorem 2 filter polynomials);
  *   - SampledController's attributes (time, x, est, anchor, steps, followed, guard_t,
- *     known_step, warnings, _version and the output cache).
+ *     known_step, gain_pred, gain_meas, warnings, _version and the output cache with its
+ *     _step_model).
  * None in Python is a has_* flag beside its value.
  */
 #ifndef PTAC_CTRL_IMPL_H
@@ -32,6 +33,13 @@
 /* Queued warnings: at most the n + 3 ConditionWarnings of check_theorem and the guard's one. */
 #define PTAC_CTRL_MAX_WARNINGS (PTAC_N + 4)
 #define PTAC_CTRL_WARNING_LEN 512
+
+/* SampledController._step_model: (r measured now, h, w, g u) of the cached output, or None
+ * (present = 0); has_m = 0 is its r = None, has_h = 0 its (r, None, None, None). */
+typedef struct {
+    int present, has_m, has_h;
+    double m, h, w, gu;
+} PtacStepModel;
 
 #if PTAC_FORM == PTAC_FORM_NORMAL
 /* FilterCoefficients: polynomials in (mu, mu', mu'', ...) as insertion-ordered lists of
@@ -100,11 +108,16 @@ struct PtacCtrl {
     double guard_t;
     int has_known;
     double known_step;
+    int has_gain_pred;              /* implicit: gain_pred = [t_end, w, g u] of the step in progress */
+    double gain_pred[3];
+    int has_gain_meas;              /* implicit: gain_meas, r = |b|/b_lower over the last completed step */
+    double gain_meas;
     unsigned long long version;     /* _version */
     int cache_valid;                /* _cache_key is not None */
     unsigned long long cache_version;
     double cache_time;
     PtacCtrlOut cache;              /* _cache (without its .point) */
+    PtacStepModel step_model;       /* _step_model: of the last compute (the cached output's) */
     int n_warnings;                 /* warnings: oldest first */
     char warnings[PTAC_CTRL_MAX_WARNINGS][PTAC_CTRL_WARNING_LEN];
 };
