@@ -28,7 +28,12 @@ script's name.
 
 Usage::
 
-    python benchmarks/run_all.py [--only NAME ...] [--out benchmarks/RESULTS.md] [--quick] [--timeout 3600]
+    python benchmarks/run_all.py [--only NAME ...] [--keep NAME ...] [--out benchmarks/RESULTS.md] [--quick]
+                                 [--timeout 3600]
+
+``--keep NAME`` runs NAME not again but copies its section — command, date-independent wall time
+and output — from the existing ``--out`` (a long script, e.g. ``synthesis_table`` to n = 8, run
+once on its own), marked "kept from the previous run" in the summary.
 
 NAME is a script's name with or without ``.py`` (``wall_time``, ``steps_to_T``, ...).
 """
@@ -39,6 +44,7 @@ import argparse
 import collections
 import datetime
 import importlib.metadata
+import math
 import os
 import platform
 import re
@@ -215,6 +221,33 @@ def _display(command: list[str]) -> str:
     return " ".join(shown)
 
 
+def previous_sections(path: Path) -> dict[str, str]:
+    """The per-script sections of an earlier results file (``## `name.py``` to the next one)."""
+    if not path.is_file():
+        return {}
+    sections: dict[str, str] = {}
+    name = None
+    for line in path.read_text().splitlines():
+        m = re.fullmatch(r"## `(\w+)\.py`", line)
+        if m:
+            name = m.group(1)
+            sections[name] = ""
+        elif line.startswith("## "):
+            name = None
+        elif name is not None:
+            sections[name] += line + "\n"
+    return sections
+
+
+def kept_outcome(name: str, section: str) -> Outcome:
+    """An :class:`Outcome` standing for a section kept from an earlier file (``--keep``)."""
+    m = re.search(r"Wall time ([0-9.]+) s", section)
+    out = Outcome(name=name, command=[], status="kept from the previous run")
+    out.wall = float(m.group(1)) if m else math.nan
+    out.stdout = section
+    return out
+
+
 def write_results(path: Path, outcomes: list[Outcome], argv: list[str], started: datetime.datetime) -> None:
     lines = [
         "# ptac-cosim performance suite — results",
@@ -237,6 +270,9 @@ def write_results(path: Path, outcomes: list[Outcome], argv: list[str], started:
     ]
     for o in outcomes:
         lines += [f"## `{o.name}.py`", ""]
+        if o.status.startswith("kept"):
+            lines += [o.stdout.strip("\n"), ""]
+            continue
         if o.status == "not run":
             lines += ["Not run: the script is not in `benchmarks/`.", ""]
             continue
@@ -267,8 +303,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--timeout", type=float, default=3600.0, help="stop a script after this many seconds (default 3600)"
     )
+    ap.add_argument(
+        "--keep",
+        nargs="+",
+        metavar="NAME",
+        default=[],
+        help="do not run these: copy their sections (with their own command and wall time) from the existing --out",
+    )
     raw = sys.argv[1:] if argv is None else argv
     args = ap.parse_args(raw)
+    keep = {n.removesuffix(".py") for n in args.keep}
+    previous = previous_sections(args.out)
+    missing = sorted(keep - set(previous))
+    if missing:
+        ap.error(f"--keep: no section for {', '.join(missing)} in {args.out}")
     only = None
     if args.only:
         only = {n.removesuffix(".py") for n in args.only}
@@ -279,6 +327,10 @@ def main(argv: list[str] | None = None) -> int:
     outcomes = []
     for name, fixed, quick in SCRIPTS:
         if only is not None and name not in only:
+            continue
+        if name in keep:
+            log(f"{name}.py: kept from {args.out}")
+            outcomes.append(kept_outcome(name, previous[name]))
             continue
         path = HERE / f"{name}.py"
         if not path.is_file():
@@ -294,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
         outcomes.append(o)
     write_results(args.out, outcomes, raw, started)
     log(f"wrote {args.out}")
-    return 0 if all(o.status in ("ok", "not run") for o in outcomes) else 1
+    return 0 if all(o.status in ("ok", "not run") or o.status.startswith("kept") for o in outcomes) else 1
 
 
 if __name__ == "__main__":
