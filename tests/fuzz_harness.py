@@ -403,6 +403,10 @@ _PATTERNS = [
             r"(?: \(ignored\))?$",
         ),
         ("wrong type", r"^(?:get|set)\w+\(" + _VAR + r"\): (?P<rule>value .+ is not an? \w+).*$"),
+        (  # native: an Enumeration (a String in pythonfmu, whose refusal of an unknown item is the law's)
+            "wrong type",
+            r"^set\w+\(" + _VAR + r" = .+?\): (?P<rule>not an item of its Enumeration) .*$",
+        ),
         (
             "bad FMU state",
             r"^(?P<var>setFMUstate|deSerializeFMUstate): (?P<rule>not a state of this FMU|.+\(state unchanged\)).*$",
@@ -946,6 +950,9 @@ class Worker:
     env : dict, optional
         Extra environment variables of the worker process (e.g. ``LD_PRELOAD`` of a
         sanitizer runtime, for FMUs built with one).
+    stderr_limit : int
+        How many characters of the end of the worker's stderr a crash record keeps (a
+        sanitizer's report starts well before the end of its stack trace).
     """
 
     fmu_dir: Path
@@ -953,6 +960,7 @@ class Worker:
     timeout: float = 120.0
     backend: str = "pythonfmu"
     env: dict | None = None
+    stderr_limit: int = 3000
     proc: subprocess.Popen | None = field(default=None, init=False)
     crashes: list[dict] = field(default_factory=list, init=False)
     _lines: queue.Queue | None = field(default=None, init=False)
@@ -988,7 +996,7 @@ class Worker:
             return ""
         self._stderr.flush()
         self._stderr.seek(0)
-        return self._stderr.read()[-3000:]
+        return self._stderr.read()[-self.stderr_limit :]
 
     def run(self, job: dict) -> dict:
         """Play one job; its report, or ``{"crash": {...}}`` if the worker died or hung on it."""

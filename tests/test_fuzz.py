@@ -271,19 +271,35 @@ def test_plant_step_work_is_bounded(env):
     ]
 
 
-def test_float_overflow_is_a_refused_non_finite_value(env, request):
+def test_controller_step_work_is_bounded(env, request):
+    """Found by the C host's fuzzer (``tests/c/ptac_host.c``, seed 0, sequence 2636 of the
+    wing-rock pair): outside the prescribed mode the estimators take ceil(h / 1e-3) RK4
+    sub-steps over a step, so one step of h = 1e9 is 1e12 sub-steps, a hang, in both back
+    ends (the C host's fuzzer now keeps its steps <= 10 s, its ``max_step``). As a plant step
+    over its work limit, such a step must end in bounded time: refused with the rule, or done."""
+    request.applymarker(
+        pytest.mark.xfail(
+            strict=True,
+            reason="the controller's estimator sub-steps have no work limit (1e12 RK4 sub-steps for h = 1e9 in "
+            "the exponential mode): reported to the controller's owners (core/stepping.py, ptac_ctrl.c)",
+        )
+    )
+    info = env[2]["WingRockController"]
+    mode = info.var("mode")
+    exponential = 1 if backend(env) == "native" else "exponential"
+    ops = [["set", mode.type, mode.vr, exponential], *INIT, ["set", "Real", info.var("x1").vr, 0.2]]
+    ops += [["step", None, 1e9], ["get", "Real", [info.var("u").vr]]]
+    with worker(env, timeout=20) as w:
+        report = w.run({"id": 0, "model": "WingRockController", "ops": ops})
+        w.close()
+    assert_clean(report)  # a hang is a crash record
+
+
+def test_float_overflow_is_a_refused_non_finite_value(env):
     """Found by scripts/fuzz_fmus.py (seed 0, sequence 7013): eps_decay = 1.8e308 makes the
     law's Python-float path raise OverflowError (``lam**j``) where numpy gave inf; the reads
-    and the step logged the bare exception. Now an overflow is the non-finite-value rule."""
-    if backend(env) == "native":
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                reason="native controller: the doStep at t = 0 whose u is already non-finite (eps_decay = "
-                "1.8e308) returns OK and the estimates turn NaN; pythonfmu refuses it (Discard, 'the step "
-                "became non-finite over [0.0, +0.01]'). Reported to the controller's owner (issue 16 parity)",
-            )
-        )
+    and the step logged the bare exception. Now an overflow is the non-finite-value rule.
+    (The native controller first accepted that step, its estimates turning NaN: found here.)"""
     info = env[2]["BenchmarkController"]
     outputs = [v.vr for v in info.of("output")]
     ops = [["set", "Real", info.var("eps_decay").vr, 1.7976931348623157e308], *INIT]

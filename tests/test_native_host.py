@@ -81,7 +81,7 @@ def test_closed_loop_through_fmi2_calls_alone(host, wing_rock, tmp_path):
     (its T, Δτ and h_max: 0.5, 0.2, 0.01) and on to its stop time 1 s (the non-stop phase, u = 0)."""
     settings = loop_settings(SCENARIO)
     x0 = {"x0[1]": 0.2, "x0[2]": 0.0}  # the scenario's, set through fmi2SetReal before initialization
-    proc, out = loop(host, wing_rock, tmp_path, settings={"repeat": 20}, starts={"plant": x0})
+    proc, out = loop(host, wing_rock, tmp_path, settings={"repeat": 20, "profile": 1}, starts={"plant": x0})
     print(proc.stdout)
     assert proc.returncode == 0, proc.stderr[-3000:]
     grid = tau_grid(settings["T"], settings["dtau"], settings["h_max"], settings["end"])
@@ -98,7 +98,9 @@ def test_closed_loop_through_fmi2_calls_alone(host, wing_rock, tmp_path):
     assert int(out["logged_errors"]) == 0 and int(out["failures"]) == 0
     print(
         f"C host, wing rock: {out['steps']} steps, {number(out, 'per_step_us'):.3f} µs per step "
-        f"(controller + plant doStep and the exchange; best of {out['repeat']} runs)"
+        f"(controller + plant doStep and the exchange; best of {out['repeat']} runs); of which the "
+        f"controller's calls {number(out, 'ctrl_us_per_step'):.3f} µs, the plant's "
+        f"{number(out, 'plant_us_per_step'):.3f} µs (clock reads around each FMU's calls)"
     )
 
 

@@ -20,7 +20,14 @@
  *   T <prescribed time>      dtau <delta tau>      h_max <largest step>
  *   end <stop time>          (default T(1 - 1e-9); past it: one step onto T, then steps <= h_max)
  *   repeat <n>               (loop: run the whole loop n times, report the best per-step time)
+ *   profile <0|1>            (loop: n more runs with a clock read around each FMU's calls: the
+ *                            per-step time of the controller's calls and of the plant's)
  *   sequences <n>  seed <s>  ops <max calls a sequence>  only <sequence index>  verbose <0|1>
+ *   max_step <h>             (fuzz: a finite step longer than h, or a communication point
+ *                            farther than h from the instance's time, becomes h / that time;
+ *                            default 10, the Python grammar's longest step; 0: no limit. A
+ *                            controller step's RK4 sub-steps grow with h / 1e-3 outside the
+ *                            prescribed mode: h = 1e9 is 1e12 sub-steps, i.e. a hang)
  *
  * loop: the grid is counter-based, as ptac_cosim.schedules.TauUniform: t_i = i h_max while
  * (T - t)(1 - e^-dtau) >= h_max, then t_j = T - (T - t_s) e^(-j dtau') in tau-uniform segments
@@ -122,10 +129,11 @@ typedef struct {
     fmi2ValueReference x_ctrl[MAX_N], x_plant[MAX_N], u_ctrl, u_plant;
     int n, have_u;
     double T, dtau, h_max, end;
-    int repeat;
+    int repeat, profile;
     long sequences, only;
     unsigned long seed;
     int ops, verbose;
+    double max_step;
 } Config;
 
 static const char *const STATUS_NAMES[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
@@ -227,6 +235,7 @@ static void read_config(const char *path, Config *cfg) {
     cfg->sequences = 100;
     cfg->only = -1;
     cfg->ops = 30;
+    cfg->max_step = 10.0;
     while (fgets(line, sizeof line, f)) {
         char key[32], a[256], b[256], c[256], d[256];
         char *s = trim(line);
@@ -292,11 +301,13 @@ static void read_config(const char *path, Config *cfg) {
             else if (strcmp(key, "h_max") == 0) cfg->h_max = value;
             else if (strcmp(key, "end") == 0) cfg->end = value;
             else if (strcmp(key, "repeat") == 0) cfg->repeat = (int)value;
+            else if (strcmp(key, "profile") == 0) cfg->profile = (int)value;
             else if (strcmp(key, "sequences") == 0) cfg->sequences = (long)value;
             else if (strcmp(key, "seed") == 0) cfg->seed = (unsigned long)value;
             else if (strcmp(key, "ops") == 0) cfg->ops = (int)value;
             else if (strcmp(key, "only") == 0) cfg->only = (long)value;
             else if (strcmp(key, "verbose") == 0) cfg->verbose = (int)value;
+            else if (strcmp(key, "max_step") == 0) cfg->max_step = value;
             else die("%s:%d: unknown directive '%s'", path, lineno, key);
         }
     }
@@ -480,8 +491,11 @@ static int run_loop(Config *cfg) {
     make_grid(&g, cfg->T, cfg->dtau, cfg->h_max, end);
     load(ctrl);
     load(plant);
-    for (rep = 0; rep < (cfg->repeat > 0 ? cfg->repeat : 1); rep++) {
-        double start, seconds;
+    const int nrep = cfg->repeat > 0 ? cfg->repeat : 1;
+    double best_ctrl = HUGE_VAL, best_plant = HUGE_VAL;
+    for (rep = 0; rep < nrep * (cfg->profile ? 2 : 1); rep++) {
+        const int prof = rep >= nrep; /* the profiled runs come after the plain ones */
+        double start, seconds, tc = 0.0, tp = 0.0, a = 0.0, b;
         setup_instance(ctrl, "controller", cfg->verbose);
         setup_instance(plant, "plant", cfg->verbose);
         check(CALL(plant, GetReal)(plant->c, cfg->x_plant, (size_t)n, x), plant, "fmi2GetReal(x)", 0.0);
@@ -490,12 +504,25 @@ static int run_loop(Config *cfg) {
         start = now_seconds();
         for (k = 0; k + 1 < g.n; k++) {
             const double t = g.t[k], h = g.t[k + 1] - g.t[k];
+#define LAP(acc)                 \
+    if (prof) {                  \
+        b = now_seconds();       \
+        acc += b - a;            \
+        a = b;                   \
+    }
+            if (prof) a = now_seconds();
             check(CALL(plant, GetReal)(plant->c, cfg->x_plant, (size_t)n, x), plant, "fmi2GetReal(x)", t);
+            LAP(tp)
             check(CALL(ctrl, SetReal)(ctrl->c, cfg->x_ctrl, (size_t)n, x), ctrl, "fmi2SetReal(x)", t);
             check(CALL(ctrl, GetReal)(ctrl->c, &cfg->u_ctrl, 1, &u), ctrl, "fmi2GetReal(u)", t);
+            LAP(tc)
             check(CALL(plant, SetReal)(plant->c, &cfg->u_plant, 1, &u), plant, "fmi2SetReal(u)", t);
+            LAP(tp)
             check(CALL(ctrl, DoStep)(ctrl->c, t, h, fmi2True), ctrl, "fmi2DoStep", t);
+            LAP(tc)
             check(CALL(plant, DoStep)(plant->c, t, h, fmi2True), plant, "fmi2DoStep", t);
+            LAP(tp)
+#undef LAP
             if (fabs(u) > umax || !isfinite(u)) umax = fabs(u);
             if (failures) break;
             if (k + 1 == g.mark6 || k + 1 == g.mark9) {
@@ -518,8 +545,13 @@ static int run_loop(Config *cfg) {
         check(CALL(plant, Terminate)(plant->c), plant, "fmi2Terminate", end);
         CALL(ctrl, FreeInstance)(ctrl->c);
         CALL(plant, FreeInstance)(plant->c);
-        total += seconds;
-        if (seconds < best) best = seconds;
+        if (prof) {
+            if (tc < best_ctrl) best_ctrl = tc;
+            if (tp < best_plant) best_plant = tp;
+        } else {
+            total += seconds;
+            if (seconds < best) best = seconds;
+        }
         if (failures) break;
     }
     unload(ctrl);
@@ -530,8 +562,11 @@ static int run_loop(Config *cfg) {
            (unsigned long)g.mark9);
     printf("norm_x0 %.17g\nnorm_at_1e-6 %.17g\nnorm_at_1e-9 %.17g\nnorm_end %.17g\n", x0n, n6, n9, nend);
     printf("ratio_at_1e-6 %.17g\nmax_abs_u %.17g\n", x0n > 0 ? n6 / x0n : n6, umax);
-    printf("repeat %d\nloop_seconds %.9g\nper_step_us %.6g\nper_step_us_mean %.6g\n", rep < 1 ? 1 : rep, best,
-           1e6 * best / (double)(g.n - 1), 1e6 * total / (double)(rep < 1 ? 1 : rep) / (double)(g.n - 1));
+    printf("repeat %d\nloop_seconds %.9g\nper_step_us %.6g\nper_step_us_mean %.6g\n", nrep, best,
+           1e6 * best / (double)(g.n - 1), 1e6 * total / (double)nrep / (double)(g.n - 1));
+    if (cfg->profile)
+        printf("ctrl_us_per_step %.6g\nplant_us_per_step %.6g\n", 1e6 * best_ctrl / (double)(g.n - 1),
+               1e6 * best_plant / (double)(g.n - 1));
     printf("logged_errors %ld\nlogged_warnings %ld\nfailures %d\n", logged_errors, warnings, failures);
     free(g.t);
     return failures || logged_errors ? 1 : 0;
@@ -581,7 +616,7 @@ static double real_value(Rng *r, double p_special) { return rng_chance(r, p_spec
 static const double STEPS[] = {1e-15, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.5, 1.0, 10.0};
 
 typedef struct {
-    long calls, status[6], bad_status, nonfinite, fatal, sequences;
+    long calls, status[6], bad_status, nonfinite, fatal, sequences, slow;
     long per_fn[FN_COUNT][6];
 } Tally;
 
@@ -594,6 +629,7 @@ typedef struct {
     long seq;
     int op;
     int verbose;
+    double max_step;
     const char *what;
 } Fuzz;
 
@@ -810,6 +846,9 @@ static void fz_op(Fuzz *z, double p_special) {
         else if (how < 16) h = pow(10.0, rng_unit(&z->rng) * 16.0 - 15.0);
         else if (how < 18) h = fabs(plausible(&z->rng));
         else h = special(&z->rng);
+        /* a long step's work grows with its length (the controller's RK4 sub-steps): 'max_step' */
+        if (z->max_step > 0 && isfinite(h) && h > z->max_step && h < 1e300) h = z->max_step;
+        if (z->max_step > 0 && isfinite(t) && fabs(t - z->time) > z->max_step && fabs(t) < 1e300) t = z->time;
         z->what = "(step)";
         s = CALL(m, DoStep)(c, t, h, rng_chance(&z->rng, 0.9) ? fmi2True : fmi2False);
         fz_count(z, FN_DoStep, s);
@@ -955,6 +994,7 @@ static void fuzz_one(Config *cfg, Tally *tally, long seq) {
     z.tally = tally;
     z.seq = seq;
     z.verbose = cfg->verbose;
+    z.max_step = cfg->max_step;
     z.rng.s = 0x5eedULL * (cfg->seed + 1) ^ (0x9E3779B97F4A7C15ULL * (unsigned long long)(seq + 1));
     rng_next(&z.rng);
     snprintf(name, sizeof name, "%s-%ld", m->role, seq);
@@ -984,12 +1024,20 @@ static int run_fuzz(Config *cfg) {
     if (!tally) die("out of memory");
     for (f = 0; f < cfg->nfmu; f++) load(&cfg->fmu[f]);
     for (i = 0; i < cfg->sequences; i++)
-        if (cfg->only < 0 || cfg->only == i) fuzz_one(cfg, tally, i);
+        if (cfg->only < 0 || cfg->only == i) {
+            double t0 = now_seconds(), dt;
+            fuzz_one(cfg, tally, i);
+            dt = now_seconds() - t0;
+            if (dt > 1.0) {
+                tally->slow++;
+                fprintf(stderr, "sequence %ld (%s) took %.1f s\n", i, cfg->fmu[i % cfg->nfmu].role, dt);
+            }
+        }
     for (f = 0; f < cfg->nfmu; f++) unload(&cfg->fmu[f]);
     printf("sequences %ld\ncalls %ld\n", tally->sequences, tally->calls);
     for (s = 0; s < 5; s++) printf("status_%s %ld\n", STATUS_NAMES[s], tally->status[s]);
-    printf("not_a_status %ld\nfatal %ld\nnonfinite_outputs %ld\nseconds %.3f\n", tally->bad_status, tally->fatal,
-           tally->nonfinite, now_seconds() - start);
+    printf("not_a_status %ld\nfatal %ld\nnonfinite_outputs %ld\nslow_sequences %ld\nseconds %.3f\n",
+           tally->bad_status, tally->fatal, tally->nonfinite, tally->slow, now_seconds() - start);
     for (f = 0; f < FN_COUNT; f++)
         printf("calls_%s %ld %ld %ld %ld %ld\n", FN_NAMES[f], tally->per_fn[f][0], tally->per_fn[f][1],
                tally->per_fn[f][2], tally->per_fn[f][3], tally->per_fn[f][4]);
