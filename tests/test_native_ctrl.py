@@ -24,6 +24,7 @@ exception texts and ParameterError texts must be identical strings.
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import hashlib
 import math
 import shutil
@@ -573,7 +574,10 @@ def test_parity(build: Callable[[ControllerSpec], ctypes.CDLL], key: tuple, grid
     label = f"{case.name} {grid} {disc}"
     meas = len(par.py.get("gain_meas", []))
     raised = sum(r > 1.0 for r in par.r_lo)
-    print(f"\n{label}: {steps} steps, largest relative difference {worst:.3g}; {meas} gain measurements, {raised} raised r_lo")
+    print(
+        f"\n{label}: {steps} steps, largest relative difference {worst:.3g}; "
+        f"{meas} gain measurements, {raised} raised r_lo"
+    )
     assert steps > 20
     if case.spec.form == "normal":  # the Theorem 2 arithmetic is all ptac_ctrl.c's, term for term: bit for bit
         assert worst == 0.0
@@ -1017,7 +1021,8 @@ DTAU_05_DRAW = [
 def _dtau_05_case() -> Case:
     scn = load_scenario("wing-rock", overrides=DTAU_05_DRAW)
     assert scn.plant is not None
-    return Case("wing-rock-dtau05-draw", scn.controller_spec(), scn.params, scn.x0, _plant_stepper(scn.plant), 0.01, 0.5)
+    stepper = _plant_stepper(scn.plant)
+    return Case("wing-rock-dtau05-draw", scn.controller_spec(), scn.params, scn.x0, stepper, 0.01, 0.5)
 
 
 def test_measured_gain_bound_dtau_05_draw(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:

@@ -8,8 +8,11 @@ test_native_host.py; here: what the FMI layer, the glue and the build add.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import json
 import math
+import platform
 import shutil
 import struct
 import subprocess
@@ -546,3 +549,32 @@ def test_same_log_and_outputs_as_the_pythonfmu_fmus(native_dir, fmu_dir, scenari
     assert native == python and len(native) > 1  # the same messages, statuses and refusal
     for (xn, un), (xp, up) in zip(native_out, python_out, strict=True):
         assert xn == pytest.approx(xp, rel=1e-9, abs=1e-12) and un == pytest.approx(up, rel=1e-9, abs=1e-12)
+
+
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m")) if ctypes.util.find_library("m") else None
+_FE = {"invalid": 0x01, "divbyzero": 0x04, "overflow": 0x08}  # <fenv.h> on x86-64 Linux
+
+
+@pytest.mark.skipif(_LIBM is None or platform.machine() != "x86_64", reason="x86-64 <fenv.h> values")
+@pytest.mark.parametrize("host_flags", [0, _FE["overflow"], _FE["invalid"] | _FE["divbyzero"]])
+@pytest.mark.parametrize("x", [[0.2, 0.0, -0.2], [1e60, 1e60, -1e60]], ids=["nominal", "overflowing"])
+def test_host_fe_flags_are_left_as_they_were(open_native, host_flags, x):
+    """The controller's arithmetic (its law overflowing, a NaN compared) never changes the host's
+    floating-point exception flags: each fmi2 call that computes puts them back."""
+    inst = open_native("BenchmarkController")
+    inst.initialize(0.0, 1.0)
+    outputs = inst.names("output")
+    slave = inst.slave
+    mask = sum(_FE.values())
+    _LIBM.feclearexcept(mask)
+    _LIBM.feraiseexcept(host_flags)
+    slave.setReal([inst.vr(f"x{i + 1}") for i in range(3)], x)
+    slave.getReal([inst.vr(n) for n in outputs])  # the step-aware law: chain predictions, the law
+    try:
+        slave.doStep(0.0, 1e-3)  # the elapsed step's estimators (an overflowing state may be refused)
+    except FMICallException:
+        pass
+    slave.getReal([inst.vr(n) for n in outputs])
+    after = _LIBM.fetestexcept(mask)
+    _LIBM.feclearexcept(mask)
+    assert after == host_flags

@@ -108,18 +108,32 @@ static double py_sqrt(double x, int *raised) { return py_math(sqrt(x), x, raised
  * raises (ptac_law_api.h). The caller's flags are saved and put back, so the host's sticky
  * flags are the same after the controller ran. (The hardware raises FE_OVERFLOW on a product
  * that overflows, where Python's float multiplication does not raise: the flags may call a
- * point "raised" that Python computes on - only where an intermediate overflows.) */
+ * point "raised" that Python computes on - only where an intermediate overflows.)
+ * fetestexcept is cheap, saving and restoring the flags is not (glibc stores and reloads the
+ * x87 environment: it was three quarters of a controller step), so the common case - no flag
+ * set before, none raised - only tests them. */
 #if PTAC_HAS_EVALUATE || PTAC_FORM == PTAC_FORM_NORMAL || PTAC_FORM == PTAC_FORM_STRICT_FEEDBACK
-static void law_flags_begin(fexcept_t *saved)
+typedef struct {
+    fexcept_t flags;
+    int had; /* the caller had some of PTAC_LAW_FLAGS set (then saved in flags) */
+} LawFlags;
+
+static void law_flags_begin(LawFlags *saved)
 {
-    fegetexceptflag(saved, PTAC_LAW_FLAGS);
-    feclearexcept(PTAC_LAW_FLAGS);
+    saved->had = fetestexcept(PTAC_LAW_FLAGS) != 0;
+    if (saved->had) {
+        fegetexceptflag(&saved->flags, PTAC_LAW_FLAGS);
+        feclearexcept(PTAC_LAW_FLAGS);
+    }
 }
 
-static void law_flags_end(const fexcept_t *saved, int *raised)
+static void law_flags_end(const LawFlags *saved, int *raised)
 {
-    if (fetestexcept(PTAC_LAW_FLAGS)) *raised = 1;
-    fesetexceptflag(saved, PTAC_LAW_FLAGS);
+    if (fetestexcept(PTAC_LAW_FLAGS)) {
+        *raised = 1;
+        feclearexcept(PTAC_LAW_FLAGS);
+    }
+    if (saved->had) fesetexceptflag(&saved->flags, PTAC_LAW_FLAGS);
 }
 #endif
 
@@ -342,7 +356,7 @@ static double poly_eval(const PtacPoly *p, const double *mu, int *raised)
 /* The generated regressors phi[i][a] = phi_{i+1,a+1}(x), raising as regressors_point would. */
 static void regressors(const double *x, double phi[PTAC_N][PTAC_Q], int *raised)
 {
-    fexcept_t saved;
+    LawFlags saved;
     law_flags_begin(&saved);
     ptac_law_regressors(x, phi);
     law_flags_end(&saved, raised);
@@ -402,7 +416,7 @@ static void form_point(const PtacCtrl *c, const double *x, const double *theta_h
      * [update law of delta]; HuaLaw the same, its reduction): the generated evaluate_point, with
      * Gamma as the full q x q matrix. */
     double ubar, gain, delta_dot, psi, wnwn;
-    fexcept_t saved;
+    LawFlags saved;
     law_flags_begin(&saved);
     ptac_law_evaluate(x, theta_hat, delta_hat, mu, eps, c->p.k, (const double (*)[PTAC_Q])c->Gamma,
                       c->p.gamma_delta, o->diag, &ubar, &gain, o->est_dot, &delta_dot, &psi, &wnwn);

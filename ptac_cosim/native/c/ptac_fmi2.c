@@ -27,6 +27,7 @@
  * No mutable globals: every instance is independent. Only the fmi2 functions are exported
  * (FMI2_Export; build with -fvisibility=hidden).
  */
+#include <fenv.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -297,7 +298,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+static fmi2Status exitInitializationMode_work(fmi2Component c) {
     PtacFmu *f = (PtacFmu *)c;
     char msg[PTAC_MSG_LEN];
     int status;
@@ -331,7 +332,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 }
 
 /* ------------------------------------------------------------------------ get / set */
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+static fmi2Status getReal_work(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     PtacFmu *f = (PtacFmu *)c;
     fmi2Status status = fmi2OK;
     size_t i;
@@ -677,7 +678,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2Error;
 }
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+static fmi2Status doStep_work(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     PtacFmu *f = (PtacFmu *)c;
     double t = currentCommunicationPoint, h = communicationStepSize;
@@ -758,4 +759,38 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     if (f == NULL) return fmi2Error;
     if (value != NULL) *value = "";
     return no_status(f, "getStringStatus", (int)s);
+}
+
+/* fmi2ExitInitializationMode: the model's arithmetic runs between a save and a restore of the host's floating-point
+ * exception flags (an overflow or an invalid comparison inside the law never reaches the host). */
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    fexcept_t flags;
+    fmi2Status status;
+    fegetexceptflag(&flags, FE_ALL_EXCEPT);
+    status = exitInitializationMode_work(c);
+    fesetexceptflag(&flags, FE_ALL_EXCEPT);
+    return status;
+}
+
+/* fmi2GetReal: the model's arithmetic runs between a save and a restore of the host's floating-point
+ * exception flags (an overflow or an invalid comparison inside the law never reaches the host). */
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    fexcept_t flags;
+    fmi2Status status;
+    fegetexceptflag(&flags, FE_ALL_EXCEPT);
+    status = getReal_work(c, vr, nvr, value);
+    fesetexceptflag(&flags, FE_ALL_EXCEPT);
+    return status;
+}
+
+/* fmi2DoStep: the model's arithmetic runs between a save and a restore of the host's floating-point
+ * exception flags (an overflow or an invalid comparison inside the law never reaches the host). */
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    fexcept_t flags;
+    fmi2Status status;
+    fegetexceptflag(&flags, FE_ALL_EXCEPT);
+    status = doStep_work(c, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint);
+    fesetexceptflag(&flags, FE_ALL_EXCEPT);
+    return status;
 }
