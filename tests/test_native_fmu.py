@@ -474,9 +474,11 @@ def test_garbled_or_foreign_state_is_refused(open_native, model):
         (foreign, "size" if len(foreign) != len(blob) else "another FMU"),
         (b"\0" * len(blob), "no ptac-cosim FMU state"),
         (_resealed(blob, 96, struct.pack("<i", 7)), "an invalid lifecycle state"),
+        (blob[:24] + b"\xff\n{gu\x01" + blob[30:], "the state of another FMU (GUID ??{gu?"),  # GUID at 24
     ):
         _fails(ERROR, inst.slave.deSerializeFMUstate, bad)
         assert why in _messages(inst)[-1][1] and "not a state of this FMU" in _messages(inst)[-1][1]
+        assert _messages(inst)[-1][1].isprintable()  # a garbled GUID's bytes never reach the log
     assert inst.get_real(inst.names("output")) == before  # nothing changed
     inst.do_step(0.0, 0.01)  # and the instance runs on
 

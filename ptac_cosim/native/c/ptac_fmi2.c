@@ -518,7 +518,12 @@ static int check_state(PtacFmu *f, const unsigned char *bytes, size_t size, char
     if (h.version != PTAC_STATE_VERSION)
         return ptac_msg(msg, len, "version %u, this FMU's is %u", (unsigned)h.version, PTAC_STATE_VERSION), -1;
     h.guid[sizeof h.guid - 1] = '\0';
-    if (strcmp(h.guid, ptac_guid) != 0) return ptac_msg(msg, len, "the state of another FMU (GUID %s)", h.guid), -1;
+    if (strcmp(h.guid, ptac_guid) != 0) {
+        /* the GUID as printable ASCII only: a garbled state's bytes must not reach the log */
+        for (i = 0; h.guid[i] != '\0'; ++i)
+            if (h.guid[i] < 0x20 || h.guid[i] > 0x7e) h.guid[i] = '?';
+        return ptac_msg(msg, len, "the state of another FMU (GUID %s)", h.guid), -1;
+    }
     if (h.core_size != sizeof(PtacCore) || h.model_size != ptac_model_size() || size != state_size())
         return ptac_msg(msg, len, "size %lu, expected %lu", (unsigned long)size, (unsigned long)state_size()), -1;
     if (fnv1a(bytes + CORE_AT, size - CORE_AT) != h.checksum) return ptac_msg(msg, len, "checksum mismatch"), -1;
