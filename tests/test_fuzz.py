@@ -271,19 +271,12 @@ def test_plant_step_work_is_bounded(env):
     ]
 
 
-def test_controller_step_work_is_bounded(env, request):
+def test_controller_step_work_is_bounded(env):
     """Found by the C host's fuzzer (``tests/c/ptac_host.c``, seed 0, sequence 2636 of the
     wing-rock pair): outside the prescribed mode the estimators take ceil(h / 1e-3) RK4
-    sub-steps over a step, so one step of h = 1e9 is 1e12 sub-steps, a hang, in both back
-    ends (the C host's fuzzer now keeps its steps <= 10 s, its ``max_step``). As a plant step
-    over its work limit, such a step must end in bounded time: refused with the rule, or done."""
-    request.applymarker(
-        pytest.mark.xfail(
-            strict=True,
-            reason="the controller's estimator sub-steps have no work limit (1e12 RK4 sub-steps for h = 1e9 in "
-            "the exponential mode): reported to the controller's owners (core/stepping.py, ptac_ctrl.c)",
-        )
-    )
+    sub-steps over a step, so one step of h = 1e9 was 1e12 sub-steps, a hang, in both back
+    ends. As a plant step over its work limit, such a step must end in bounded time: refused
+    with the rule (``stepping.MAX_ESTIMATOR_SUBSTEPS``)."""
     info = env[2]["WingRockController"]
     mode = info.var("mode")
     exponential = 1 if backend(env) == "native" else "exponential"
@@ -293,6 +286,8 @@ def test_controller_step_work_is_bounded(env, request):
         report = w.run({"id": 0, "model": "WingRockController", "ops": ops})
         w.close()
     assert_clean(report)  # a hang is a crash record
+    steps = refusals(report, "doStep")
+    assert [k for k, *_ in steps] == ["Discard"], steps
 
 
 def test_float_overflow_is_a_refused_non_finite_value(env):

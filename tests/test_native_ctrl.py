@@ -806,29 +806,25 @@ def test_extreme_points(
     assert all(raised) if expect_raise else not any(raised)
 
 
-def test_step_count_beyond_int(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
-    """h/h_sub = inf sub-steps: math.ceil raises OverflowError (the step, then the implicit law's output)."""
+def test_step_work_is_bounded(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
+    """Outside the prescribed mode a step needs ceil(h/1e-3) estimator sub-steps: past 50,000 (h > 50 s,
+    up to h/1e-3 = inf) the step is refused with the same rule in both back ends, and nothing changes."""
     case = scenario_case("wing-rock", mode="asymptotic")
     module = load_law_module(case.spec)
-    ceil = "OverflowError: cannot convert float infinity to integer"
-    h = 1e306
     for disc in DISCRETISATIONS:
         fp = fmu_params(case.params, discretisation=disc)
         py, nat = python_controller(module, fp), Native(build(case.spec), fp)
         for ctrl in (py, nat):
             ctrl.set_input(0, 0.1)
+        before = nat.get_state()
+        for h in (50.001, 1e9, 1e306):
+            why = py_step(py, 0.0, h)
+            rule = "the estimators would need more than 50000 RK4 sub-steps of 0.001 s (take smaller steps)"
+            assert why == f"h = {h!r}: {rule}"
+            assert nat.step(0.0, h) == why
+        assert nat.get_state() == before and py.time == 0.0
+        assert nat.step(0.0, 50.0) == py_step(py, 0.0, 50.0) == ""  # 50,000 sub-steps: done
         assert _same(nat.output(), _flat(py.output()))
-        why = py_step(py, 0.0, h)
-        assert nat.step(0.0, h) == why
-        c_out, py_out = outcome(nat.output), outcome(lambda ctrl=py: _flat(ctrl.output()))
-        if disc == "emulation":
-            assert why == f"the step became non-finite over [0.0, +{h!r}] ({ceil})"
-            assert _same(c_out, py_out) and not isinstance(py_out, str)
-        else:
-            assert why == "" and py_out == ceil == c_out
-            assert (
-                nat.step(h, 0.01) == py_step(py, h, 0.01) == f"the step became non-finite over [{h!r}, +0.01] ({ceil})"
-            )
 
 
 # ---------------------------------------------------------------------------------------------- state

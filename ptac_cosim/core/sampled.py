@@ -67,7 +67,15 @@ import numpy as np
 
 from .errors import ParameterError
 from .law import AdaptiveLaw, PointOutput
-from .stepping import GUARD_DTAU, TAU_CAP, _rk4, estimator_step, fixed_step_guard_trips, recommended_step
+from .stepping import (
+    GUARD_DTAU,
+    TAU_CAP,
+    _rk4,
+    estimator_step,
+    estimator_work_error,
+    fixed_step_guard_trips,
+    recommended_step,
+)
 
 __all__ = ["DISCRETISATIONS", "SamplingParams", "SampledController", "SampleOutput", "implicit_control"]
 
@@ -535,7 +543,7 @@ class SampledController:
             return f"t = {t!r}: must be >= 0 (the law starts at t = 0)"
         if not math.isfinite(t + h):
             return f"t + h = {t!r} + {h!r}: must be finite"
-        bad = self.x_error()
+        bad = self.x_error() or estimator_work_error(self.law, float(h))
         if bad:
             return bad
         self._check_guard()

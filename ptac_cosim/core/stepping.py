@@ -30,12 +30,43 @@ import numpy as np
 from .law import AdaptiveLaw
 from .plants import PlantModel
 
-__all__ = ["plant_step", "estimator_step", "recommended_step", "fixed_step_guard_trips", "TAU_CAP", "GUARD_DTAU"]
+__all__ = [
+    "plant_step",
+    "estimator_step",
+    "estimator_work_error",
+    "recommended_step",
+    "fixed_step_guard_trips",
+    "TAU_CAP",
+    "GUARD_DTAU",
+    "H_SUB",
+    "MAX_ESTIMATOR_SUBSTEPS",
+]
 
 #: How far into the remaining interval (in τ) a step that reaches T integrates the estimators.
 TAU_CAP = 6.0
 #: Default Δτ limit of the fixed-step guard (see :func:`fixed_step_guard_trips`).
 GUARD_DTAU = 0.3
+#: Largest RK4 sub-step of the estimators outside the prescribed-time mode (in t; see
+#: :func:`estimator_step`), and the most sub-steps one communication step may take: about
+#: 200,000 law evaluations, the plants' work limit. (In the prescribed-time mode the sub-grid is
+#: in τ and bounded by TAU_CAP: no limit is needed.)
+H_SUB = 1e-3
+MAX_ESTIMATOR_SUBSTEPS = 50_000
+
+
+def estimator_work_error(law: AdaptiveLaw, h: float) -> str:
+    """Why a communication step of length h is too long for the estimators ('' when it is not).
+
+    Outside the prescribed-time mode :func:`estimator_step` takes ceil(h/H_SUB) RK4 sub-steps:
+    a step with more than :data:`MAX_ESTIMATOR_SUBSTEPS` (h > 50 s) is refused instead of
+    taking unbounded time (h = 1e9 would be 1e12 sub-steps).
+    """
+    if law.params.gain.mode == "prescribed" or h / H_SUB <= MAX_ESTIMATOR_SUBSTEPS:
+        return ""
+    return (
+        f"h = {h!r}: the estimators would need more than {MAX_ESTIMATOR_SUBSTEPS} RK4 sub-steps of {H_SUB!r} s "
+        "(take smaller steps)"
+    )
 
 
 def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *, rtol: float = 1e-12) -> np.ndarray:
@@ -93,7 +124,7 @@ def estimator_step(
     *,
     substeps: int = 1,
     dtau_sub: float = 0.02,
-    h_sub: float = 1e-3,
+    h_sub: float = H_SUB,
     x_end: list[float] | np.ndarray | None = None,
 ) -> np.ndarray:
     """Integrate [θ̂, δ̂, ρ̂] over [t, t + h] with x held (RK4, counter-based sub-grid).

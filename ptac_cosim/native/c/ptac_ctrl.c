@@ -151,6 +151,9 @@ static void copy(double *dst, const double *src, int n) { memcpy(dst, src, (size
  * pythonfmu FMU then refuses the output or the step, naming the exception): */
 #define PY_OK 0
 #define PY_POW_OVERFLOW 1  /* float ** overflowing in the law's numpy fallback too (law_raises) */
+/* stepping.H_SUB and stepping.MAX_ESTIMATOR_SUBSTEPS */
+#define PTAC_H_SUB 1e-3
+#define PTAC_MAX_ESTIMATOR_SUBSTEPS 50000
 #define PY_CEIL_INF 2      /* math.ceil(inf) in estimator_step: a sub-step count beyond any int */
 
 /* str(exc) as the pythonfmu base's _describe gives it: "Type: message" */
@@ -671,7 +674,7 @@ static int current_estimates(const PtacCtrl *c, double *est)
     end = c->has_guard ? py_min(c->time, c->guard_t) : c->time;
     if (end <= c->anchor_t) return PY_OK;
     x_at(c, end, c->anchor_t, c->anchor_x, xe);
-    exc = estimator_step(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, 0.02, 1e-3, NULL);
+    exc = estimator_step(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, 0.02, PTAC_H_SUB, NULL);
     if (exc) return exc;
     project(c, est);
     return PY_OK;
@@ -1090,6 +1093,12 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
         return -1;
     }
     if (ptac_ctrl_x_error(c, msg, len)) return -1;
+    /* stepping.estimator_work_error: outside the prescribed-time mode ceil(h/H_SUB) RK4 sub-steps */
+    if (c->p.mode != PTAC_MODE_PRESCRIBED && !(h / PTAC_H_SUB <= PTAC_MAX_ESTIMATOR_SUBSTEPS)) {
+        ptac_msg(msg, len, "h = %s: the estimators would need more than %d RK4 sub-steps of %s s (take smaller steps)",
+                 ptac_repr(h, r1), PTAC_MAX_ESTIMATOR_SUBSTEPS, ptac_repr(PTAC_H_SUB, r2));
+        return -1;
+    }
     if ((exc = check_guard(c)) != 0) return step_exc(exc, t, h, msg, len);
     if (!c->has_guard) {
         double h_next;
@@ -1135,7 +1144,7 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
     } else if (!c->has_guard) {
         double est[PTAC_NEST];
         copy(est, c->est, PTAC_NEST);
-        if ((exc = estimator_step(c, t, h, c->x, est, c->p.substeps, 0.02, 1e-3, NULL)) != 0)
+        if ((exc = estimator_step(c, t, h, c->x, est, c->p.substeps, 0.02, PTAC_H_SUB, NULL)) != 0)
             return step_exc(exc, t, h, msg, len);
         if (!all_finite(est, PTAC_NEST)) {
             ptac_msg(msg, len, "the estimates became non-finite over [%s, +%s]", ptac_repr(t, r1), ptac_repr(h, r2));
