@@ -12,6 +12,7 @@ the test checks the time columns are identical).
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -117,3 +118,42 @@ def test_mixed_system_native_controller_beside_a_pythonfmu_plant(fmu_dir):
     assert len(mixed.data) == len(pure.data)
     for n in ("u", "x1", "x2", "rho_hat", "h_next"):
         np.testing.assert_allclose(mixed.data[n], pure.data[n], rtol=RTOL, atol=FLOOR * np.max(np.abs(pure.data[n])))
+
+
+CAMPAIGN = """
+[campaign]
+name = "native-mc"
+scenario = "wing-rock"
+samples = 6
+seed = 5
+tol = 1e-6
+
+[set]
+"simulation.stop_time" = 0.5
+
+[vary.x0]
+kind = "ball"
+center = [0.0, 0.0]
+radius = 5.0
+"""
+
+
+def test_cli_target_native_on_validate_and_campaign(fmu_dir, tmp_path, capsys):
+    """``--target native`` reaches the FMUs of ``validate`` and ``campaign``: built into
+    ``<fmu dir>/native``, and the campaign's rows are the pythonfmu campaign's."""
+    from ptac_cosim.cli import main
+
+    assert main(["validate", "wing-rock", "--target", "native", "--fmu-dir", str(fmu_dir)]) == 0
+    assert "7 passed, 0 failed" in capsys.readouterr().out
+    spec = tmp_path / "native-mc.toml"
+    spec.write_text(CAMPAIGN)
+    rows = {}
+    for target in ("native", "pythonfmu"):
+        out = tmp_path / target
+        args = ["campaign", str(spec), "--workers", "1", "--out", str(out), "--fmu-dir", str(tmp_path / "fmus")]
+        assert main([*args, "--target", target, "--no-progress"]) == 0
+        with (out / "runs.csv").open() as f:
+            rows[target] = [{k: v for k, v in r.items() if k not in ("wall_time", "worker")} for r in csv.DictReader(f)]
+    assert (tmp_path / "fmus" / "native" / "WingRockController.fmu").is_file()
+    assert len(rows["native"]) == 6 and all(r["met"] == "True" for r in rows["native"])
+    assert rows["native"] == rows["pythonfmu"]
