@@ -20,7 +20,10 @@ import math
 
 import sympy
 
+from .printer import Dialect, number_source, render
+
 __all__ = [
+    "C_DIALECT",
     "SIGN_DEFINITION",
     "SIGN_FUNCTION",
     "c_assignment",
@@ -51,7 +54,6 @@ _C_FUNCTIONS = {
     sympy.Abs: "fabs",
     sympy.sign: SIGN_FUNCTION,
 }
-_HALF = sympy.Rational(1, 2)
 
 
 def _literal(value: float) -> str:
@@ -61,6 +63,14 @@ def _literal(value: float) -> str:
     if math.isinf(value):
         return "HUGE_VAL" if value > 0 else "-HUGE_VAL"
     return repr(value)  # '0.1', '2.0', '1e-05', '1e+22': all C double literals
+
+
+def _c_power(base: str, exponent: str, e: sympy.Expr) -> str:
+    return f"pow({base}, {exponent})"  # an integer exponent prints as a double: x**2 -> pow(x, 2.0)
+
+
+#: The C99 dialect of the shared node printer (:func:`~.printer.render`).
+C_DIALECT = Dialect(_literal, "sqrt", _c_power, _C_FUNCTIONS)
 
 
 def c_number(value: sympy.Expr | float) -> str:
@@ -77,8 +87,7 @@ def c_number(value: sympy.Expr | float) -> str:
         ``repr(float(value))`` (``HUGE_VAL``/``NAN`` for non-finite values), e.g. ``2.0``,
         ``(-0.5)``, ``1e-05``.
     """
-    text = _literal(float(value))
-    return f"({text})" if text.startswith("-") else text
+    return number_source(value, C_DIALECT)
 
 
 def c_atom(atom: sympy.Expr) -> str:
@@ -94,18 +103,6 @@ def c_atom(atom: sympy.Expr) -> str:
     str
     """
     return atom.name if atom.is_Symbol else c_number(atom)
-
-
-def _term(term: sympy.Expr) -> tuple[bool, str]:
-    """(negative, body) of an Add term: an atom or number*atom (as printer._term)."""
-    if term.is_Number:
-        return bool(term < 0), _literal(abs(float(term)))
-    if term.is_Mul:
-        coeff, atom = term.args
-        magnitude = abs(coeff)
-        body = atom.name if magnitude == 1 else f"{_literal(float(magnitude))}*{atom.name}"
-        return bool(coeff < 0), body
-    return False, term.name
 
 
 def c_expression(expr: sympy.Expr) -> str:
@@ -129,38 +126,7 @@ def c_expression(expr: sympy.Expr) -> str:
     TypeError
         For any other expression.
     """
-    if expr.is_Symbol or expr.is_Number:
-        return c_atom(expr)
-    if expr.is_Add:
-        parts = []
-        for i, (negative, body) in enumerate(map(_term, expr.args)):
-            if i == 0:
-                parts.append(f"-{body}" if negative else body)
-            else:
-                parts.append(f" - {body}" if negative else f" + {body}")
-        return "".join(parts)
-    if expr.is_Mul:
-        coeff, factors = expr.as_coeff_mul()
-        body = "*".join(c_atom(f) for f in factors)
-        if coeff == 1:
-            return body
-        if coeff == -1:
-            return f"-{body}"
-        return f"{c_number(coeff)}*{body}"
-    if expr.is_Pow:
-        base, exponent = (c_atom(a) for a in expr.args)
-        e = expr.args[1]
-        if e == _HALF:
-            return f"sqrt({base})"
-        if e == -_HALF:
-            return f"1.0/sqrt({base})"
-        if e == -1:
-            return f"1.0/{base}"
-        return f"pow({base}, {exponent})"  # an integer exponent prints as a double: x**2 -> pow(x, 2.0)
-    name = _C_FUNCTIONS.get(expr.func)
-    if name is None:
-        raise TypeError(f"cannot print {expr}")
-    return f"{name}({c_atom(expr.args[0])})"
+    return render(expr, C_DIALECT)
 
 
 def c_assignment(symbol: sympy.Symbol, expr: sympy.Expr) -> str:
