@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from draws import DTAU_05_DRAW
 from scipy.integrate import solve_ivp
 
 from ptac_cosim.compare import controller_variant
@@ -1000,18 +1001,6 @@ def test_random_call_sequences(build: Callable[[ControllerSpec], ctypes.CDLL], k
 
 
 # ---------------------------------------------------------------------------------------------- the measured gain bound
-#: The robust-wing-rock draw of tests/test_sampled.py (run 704 of the dtau 0.5 campaign, |b|/b_lower = 1.84 near T)
-#: that failed with the prior's minimax reach alone: the measured lower bound of the gain makes its terminal steps
-#: nearly deadbeat.
-DTAU_05_DRAW = [
-    ("x0", [8.6865019516735, 0.859407302400155]),
-    ("controller.params.b_lower", 1.4),
-    ("controller.params.b_upper", 2.6),
-    ("plant.params.theta1", -30.814305249574243),
-    ("plant.params.theta2", 0.7712171925417086),
-    ("plant.params.b0", 2.393488957761723),
-    ("simulation.stop_time", 0.5),
-]
 
 
 def _dtau_05_case() -> Case:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from draws import DTAU_05_DRAW
 from fmpy.util import read_csv
 
 from ptac_cosim import cosim
@@ -240,16 +241,7 @@ def test_learned_gain_makes_the_terminal_steps_deadbeat_at_dtau_05():
     with the prior's minimax reach alone the terminal steps leave −0.29·A(0.5) ≈ −0.85 of s each
     and ‖x(T(1 − 1e-6))‖ is 6e-5·‖x0‖; the measured lower bound of the gain makes them nearly
     deadbeat."""
-    over = [
-        ("x0", [8.6865019516735, 0.859407302400155]),
-        ("controller.params.b_lower", 1.4),
-        ("controller.params.b_upper", 2.6),
-        ("plant.params.theta1", -30.814305249574243),
-        ("plant.params.theta2", 0.7712171925417086),
-        ("plant.params.b0", 2.393488957761723),
-        ("simulation.stop_time", 0.5),
-    ]
-    scn = load_scenario("wing-rock", overrides=over)
+    scn = load_scenario("wing-rock", overrides=DTAU_05_DRAW)
     law = scn.build_law()
     seen = []
 
