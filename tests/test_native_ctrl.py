@@ -48,6 +48,7 @@ from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.plants import PlantModel
 from ptac_cosim.core.sampled import SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
+from ptac_cosim.fmu_build import _controller_defaults
 from ptac_cosim.scenario import Scenario, load_scenario
 from ptac_cosim.schedules import make_schedule
 from ptac_cosim.synthesis import ControllerSpec, law_c_sources, load_law_module
@@ -253,27 +254,10 @@ def build(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[Contro
 
 # ---------------------------------------------------------------------------------------------- parameters
 def fmu_params(params: ControllerParams, **changes: Any) -> dict[str, Any]:
-    """The controller FMU's parameter values for ``params`` and the sampling defaults."""
-    rate_e = params.rate if params.mode == "exponential" else 1.0
-    rate_s = params.rate if params.mode == "super-exponential" else 0.1
+    """The controller FMU's parameter values for ``params`` (as fmu_build gives them, k/Gamma/theta_hat0
+    as lists) and the sampling defaults."""
     fp: dict[str, Any] = {
-        "mode": params.mode,
-        "T": params.T,
-        "k": list(params.k),
-        "Gamma": [params.Gamma[j][j] for j in range(params.q)],
-        "theta_hat0": list(params.theta_hat0),
-        "gamma_delta": params.gamma_delta,
-        "gamma_rho": params.gamma_rho,
-        "eps0": params.eps0,
-        "eps_decay": params.eps_decay,
-        "rate_exponential": rate_e,
-        "rate_super_exponential": rate_s,
-        "delta_hat0": params.delta_hat0,
-        "rho_hat0": params.rho_hat0,
-        "b_lower": params.b_lower,
-        "b_upper": params.b_upper,
-        "b_sign": params.b_sign,
-        "check_conditions": True,
+        **_controller_defaults(params),
         **{name: getattr(SamplingParams(), name) for name in SamplingParams.names()},
     }
     fp.update(changes)
