@@ -13,7 +13,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from .cli_args import add_target_arg
+from .cli_args import add_fmu_dir_arg, add_target_arg
 
 __all__ = ["add_parser", "command"]
 
@@ -40,7 +40,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output directory (default: out/<campaign name>)")
     p.add_argument("--resume", action="store_true", help="continue the campaign in --out: skip its finished runs")
     p.add_argument("--trajectories", action="store_true", help="also write each run's trajectory, <out>/runs/<id>.csv")
-    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)")
+    add_fmu_dir_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_target_arg(p)
     return p

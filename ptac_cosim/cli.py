@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__, campaign_cli
-from .cli_args import add_target_arg, target_overrides
+from .cli_args import add_fmu_dir_arg, add_target_arg, target_overrides
 from .core.errors import ExpressionError, ParameterError
 
 __all__ = ["main"]
@@ -146,9 +146,7 @@ def _parser() -> argparse.ArgumentParser:
         help="variables to record (default: states, u, estimates, mu, diagnostics, h_next); "
         "give the scenario before --record or end the list with --",
     )
-    run.add_argument(
-        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
-    )
+    add_fmu_dir_arg(run)
     add_target_arg(run)
     run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
 
@@ -171,9 +169,7 @@ def _parser() -> argparse.ArgumentParser:
         help="comma-separated: ptac, hua, lqr, asymptotic (default: all four)",
     )
     cmp.add_argument("--reference", action="store_true", help="use the monolithic reference instead of co-simulation")
-    cmp.add_argument(
-        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
-    )
+    add_fmu_dir_arg(cmp)
     add_target_arg(cmp)
 
     val = sub.add_parser(
@@ -206,9 +202,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="directory of <Model>_ref.csv files (default: the committed ones)",
     )
-    val.add_argument(
-        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
-    )
+    add_fmu_dir_arg(val)
     add_target_arg(val)
     _add_validate_system_args(val)
 
@@ -641,9 +635,7 @@ def _add_export_ssp_parser(sub) -> None:
         "--no-check-conditions", action="store_true", help="warn instead of failing on violated theorem conditions"
     )
     exp.add_argument("--out", type=Path, metavar="FILE.ssp", help="the SSP file to write (default ./<scenario>.ssp)")
-    exp.add_argument(
-        "--fmu-dir", type=Path, default=Path("build/fmus"), help="where FMUs are built (default build/fmus)"
-    )
+    add_fmu_dir_arg(exp)
     add_target_arg(exp)
 
 

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-__all__ = ["add_target_arg", "target_overrides"]
+__all__ = ["add_fmu_dir_arg", "add_target_arg", "target_overrides"]
 
 
 def add_target_arg(p: argparse.ArgumentParser, *, building: bool = False) -> None:
@@ -25,3 +26,12 @@ def target_overrides(args: argparse.Namespace) -> list[str]:
     """``--set`` overrides with ``--target`` appended as ``cosim.target=...`` (when given)."""
     target = getattr(args, "target", None)
     return [*args.overrides, *([f"cosim.target={target}"] if target else [])]
+
+
+def add_fmu_dir_arg(p: argparse.ArgumentParser) -> None:
+    """``--fmu-dir DIR``: where the FMUs are built, on demand (:data:`~ptac_cosim.fmu_build.DEFAULT_OUT`)."""
+    from .fmu_build import DEFAULT_OUT
+
+    p.add_argument(
+        "--fmu-dir", type=Path, default=DEFAULT_OUT, help=f"where FMUs are built (default {DEFAULT_OUT.as_posix()})"
+    )
