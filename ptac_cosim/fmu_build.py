@@ -48,6 +48,7 @@ __all__ = [
     "plant_target",
     "default_targets",
     "build_fmu",
+    "existing_build",
     "build_all",
     "DEFAULT_OUT",
     "CONFIG_NAME",
@@ -360,6 +361,18 @@ def default_targets() -> list[FmuTarget]:
     return [t for name in scenario_names() for t in scenario_targets(load_scenario(name))]
 
 
+def existing_build(model: str, fmu: Path, record: Path, digest: str) -> BuildRecord | None:
+    """The :class:`BuildRecord` of an up-to-date build: ``fmu`` exists and its build record
+    ``record`` holds the content hash ``digest`` (None: build it, for either back end)."""
+    if fmu.is_file() and record.is_file():
+        try:
+            if json.loads(record.read_text()).get("hash") == digest:
+                return BuildRecord(model, fmu, False, 0.0, fmu.stat().st_size)
+        except (OSError, json.JSONDecodeError):
+            pass
+    return None
+
+
 def build_fmu(
     target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = False, backend: str = "pythonfmu"
 ) -> BuildRecord:
@@ -388,12 +401,9 @@ def build_fmu(
     fmu = out_dir / f"{target.model}.fmu"
     record = out_dir / f"{target.model}.build.json"
     digest = target.content_hash()
-    if not force and fmu.is_file() and record.is_file():
-        try:
-            if json.loads(record.read_text()).get("hash") == digest:
-                return BuildRecord(target.model, fmu, False, 0.0, fmu.stat().st_size)
-        except (OSError, json.JSONDecodeError):
-            pass
+    done = None if force else existing_build(target.model, fmu, record, digest)
+    if done is not None:
+        return done
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="ptac_fmu_") as tmp:
         tmp = Path(tmp)

@@ -192,7 +192,7 @@ def build_native_fmu(
     ptac_cosim.native.compilers.CompileError
         If a compiler fails (its command line and output in the message).
     """
-    from ..fmu_build import CONFIG_NAME, BuildRecord
+    from ..fmu_build import CONFIG_NAME, BuildRecord, existing_build
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -202,12 +202,9 @@ def build_native_fmu(
     compilers = _compilers(cross)
     files = native_sources(target, table, guid="")
     digest = _content_hash(target, table, files, compilers)
-    if not force and fmu.is_file() and record.is_file():
-        try:
-            if json.loads(record.read_text()).get("hash") == digest:
-                return BuildRecord(target.model, fmu, False, 0.0, fmu.stat().st_size)
-        except (OSError, json.JSONDecodeError):
-            pass
+    done = None if force else existing_build(target.model, fmu, record, digest)
+    if done is not None:
+        return done
     start = time.perf_counter()
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
     files["ptac_vars.c"] = vars_c(table, target.config, guid, _plant_fields(target))
