@@ -1,0 +1,30 @@
+"""The shipped scenarios' co-simulation and reference CSVs are byte for byte those recorded in
+``tests/data/golden.json`` (``scripts/golden_outputs.py``, recorded before the orchestration
+layer was redesigned): a refactoring that changes a trajectory fails here."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORD = json.loads((ROOT / "tests" / "data" / "golden.json").read_text())
+
+spec = importlib.util.spec_from_file_location("golden_outputs", ROOT / "scripts" / "golden_outputs.py")
+golden = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(golden)
+
+#: The cases checked here (the script's --check runs them all; the four-mode reference and the
+#: comparison take two minutes between them).
+FAST = [name for name, _ in golden.CASES if name not in ("reference-wing-rock-all", "compare-wing-rock")]
+
+
+@pytest.mark.parametrize("case", FAST)
+def test_outputs_identical_to_the_record(case, tmp_path, fmu_dir):
+    hashes = golden.run_cases(tmp_path, fmu_dir, [case])
+    expected = {k: v for k, v in RECORD.items() if k.split("/")[0] == case}
+    assert expected, f"no recorded files for {case}"
+    assert hashes == expected
