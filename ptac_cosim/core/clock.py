@@ -1,0 +1,115 @@
+"""The prescribed-time clock: t ↔ τ, the end of the prescribed phase, the τ-uniform step.
+
+The paper's time scale for the prescribed-time phase is τ = ln T − ln(T − t) (SPEC §3, the
+transformation behind (eq:mu) μ = 1/(T − t)): t ∈ [0, T) maps onto τ ∈ [0, ∞), dt/dτ = T − t,
+and a step uniform in τ shrinks geometrically as t → T. Every module that converts between t
+and τ, computes T(1 − δ) or the step (T − t)(1 − e^{−Δτ}) calls these functions — the
+controller (:mod:`~ptac_cosim.core.sampled`, :mod:`~ptac_cosim.core.stepping`), the step
+schedules, the reference and the metrics — so the formulas, and their rounding, are one.
+
+The scalar functions use :mod:`math` (what the FMUs run); :func:`tau_grid` and
+:func:`time_grid` are their numpy forms for arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Clock",
+    "tau_of",
+    "time_of",
+    "dt_dtau",
+    "end_time",
+    "tau_end",
+    "tau_step",
+    "step_dtau",
+    "tau_grid",
+    "time_grid",
+]
+
+
+def tau_of(t: float, T: float) -> float:
+    """τ = ln T − ln(T − t) = −ln(1 − t/T), for 0 ≤ t < T."""
+    return -math.log1p(-t / T)
+
+
+def time_of(tau: float, T: float) -> float:
+    """t = T(1 − e^{−τ}), the inverse of :func:`tau_of`."""
+    return -T * math.expm1(-tau)
+
+
+def dt_dtau(tau: float, T: float) -> float:
+    """dt/dτ = T e^{−τ} = T − t."""
+    return T * math.exp(-tau)
+
+
+def end_time(T: float, delta: float) -> float:
+    """T(1 − δ): where the prescribed-time phase ends and the non-stop phase begins."""
+    return T * (1.0 - delta)
+
+
+def tau_end(delta: float) -> float:
+    """τ at T(1 − δ): −ln δ."""
+    return -math.log(delta)
+
+
+def tau_step(T: float, t: float, dtau: float) -> float:
+    """The step h = (T − t)(1 − e^{−Δτ}) that advances τ by Δτ from t."""
+    return (T - t) * -math.expm1(-dtau)
+
+
+def step_dtau(T: float, t: float, h: float) -> float:
+    """Δτ = −ln(1 − h/(T − t)) of a step h taken from t (the inverse of :func:`tau_step`)."""
+    return -math.log1p(-h / (T - t))
+
+
+def tau_grid(t: np.ndarray, T: float) -> np.ndarray:
+    """:func:`tau_of` on an array of times."""
+    return -np.log1p(-np.asarray(t, dtype=float) / T)
+
+
+def time_grid(tau: np.ndarray, T: float) -> np.ndarray:
+    """:func:`time_of` on an array of τ values."""
+    return -T * np.expm1(-np.asarray(tau, dtype=float))
+
+
+@dataclass(frozen=True)
+class Clock:
+    """The clock of one prescribed-time run: T and δ, and the times derived from them.
+
+    Parameters
+    ----------
+    T : float
+        The prescribed time (> 0).
+    delta : float
+        The prescribed phase ends at T(1 − δ) (0 < δ < 1).
+    """
+
+    T: float
+    delta: float
+
+    @property
+    def t_end(self) -> float:
+        """T(1 − δ) (:func:`end_time`)."""
+        return end_time(self.T, self.delta)
+
+    @property
+    def tau_end(self) -> float:
+        """−ln δ (:func:`tau_end`)."""
+        return tau_end(self.delta)
+
+    def tau(self, t: float) -> float:
+        """τ of t (:func:`tau_of`)."""
+        return tau_of(t, self.T)
+
+    def time(self, tau: float) -> float:
+        """t of τ (:func:`time_of`)."""
+        return time_of(tau, self.T)
+
+    def step(self, t: float, dtau: float) -> float:
+        """The step from t that advances τ by Δτ (:func:`tau_step`)."""
+        return tau_step(self.T, t, dtau)
