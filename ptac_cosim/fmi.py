@@ -193,6 +193,38 @@ class FmuInstance:
         """Real values by name (one FMI call)."""
         return self.slave.getReal([self.vr(n) for n in names])
 
+    # ------------------------------------------------------------------ FMU state
+    def get_state(self) -> object:
+        """fmi2GetFMUstate: a copy of the instance's current state (free it with :meth:`free_state`).
+
+        Returns
+        -------
+        object
+            The FMU's opaque state handle. Raises fmpy's FMICallException on a non-OK status.
+        """
+        return self.slave.getFMUstate()
+
+    def set_state(self, state: object) -> None:
+        """fmi2SetFMUstate: bring the instance back to a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : object
+            A handle :meth:`get_state` returned (and not yet freed). Raises fmpy's
+            FMICallException on a non-OK status.
+        """
+        self.slave.setFMUstate(state)
+
+    def free_state(self, state: object) -> None:
+        """fmi2FreeFMUstate: release a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : object
+            A handle :meth:`get_state` returned; it must not be used afterwards.
+        """
+        self.slave.freeFMUstate(state)
+
     # ------------------------------------------------------------------ lifecycle
     def initialize(
         self, start_time: float = 0.0, stop_time: float | None = None, start_values: dict | None = None

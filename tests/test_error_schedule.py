@@ -44,11 +44,11 @@ def test_loop_rollback_is_bit_identical(fmu_dir):
             plant.do_step(t, h)
             t += h
         at_t = exchange()
-        saved = (ctrl.slave.getFMUstate(), plant.slave.getFMUstate())
+        saved = (ctrl.get_state(), plant.get_state())
         runs = []
         for _ in range(3):
             for inst, state in zip((ctrl, plant), saved, strict=True):
-                inst.slave.setFMUstate(state)
+                inst.set_state(state)
             assert exchange() == at_t
             for k in range(4):  # a few steps of unequal size, across the switch of phase
                 step = h * (k + 1) / 3
@@ -59,9 +59,31 @@ def test_loop_rollback_is_bit_identical(fmu_dir):
         assert runs[:n] == runs[n : 2 * n] == runs[2 * n :]  # bit for bit (float equality)
         assert len({tuple(r) for r in runs[:n]}) == n  # and the steps did change something
         for inst, state in zip((ctrl, plant), saved, strict=True):
-            inst.slave.freeFMUstate(state)
+            inst.free_state(state)
     finally:
         ctrl.free()
+        plant.free()
+
+
+def test_fmu_instance_state_round_trip(fmu_dir):
+    """get_state / set_state / free_state wrap fmi2Get/Set/FreeFMUstate: a step undone by
+    set_state and taken again gives the same outputs, bit for bit."""
+    plant = FmuInstance(fmu_dir / "WingRock.fmu", "plant")
+    try:
+        plant.initialize()
+        plant.set({"u": 0.3})
+        outs = plant.names("output")
+        before = plant.get_real(outs)
+        state = plant.get_state()
+        plant.do_step(0.0, 0.05)
+        after = plant.get_real(outs)
+        assert after != before
+        plant.set_state(state)
+        assert plant.get_real(outs) == before
+        plant.do_step(0.0, 0.05)
+        assert plant.get_real(outs) == after
+        plant.free_state(state)
+    finally:
         plant.free()
 
 
