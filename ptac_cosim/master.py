@@ -9,7 +9,10 @@ low-level API:
    instance's inputs are set from the current outputs of their sources — for the
    controller–plant loop, plant x(t_k) → controller inputs, then the controller's u(x(t_k))
    (direct feedthrough) → plant input; then the point is recorded;
-3. the schedule proposes t_{k+1}; every instance steps doStep(t_k, t_{k+1} − t_k);
+3. the schedule takes the step (:meth:`~ptac_cosim.schedules.StepSchedule.advance`, through a
+   :class:`~ptac_cosim.stepper.Stepper`): it proposes t_{k+1} and every instance steps
+   doStep(t_k, t_{k+1} − t_k) — an error-controlled schedule may first try the step and roll
+   it back;
 4. terminate and free every instance, also when a step failed — or, for a system that
    keeps its instances (:meth:`CoSimulation.keep_instances`, a campaign's workers), terminate
    them and reset (``fmi2Reset``) or re-instantiate them at the next run.
@@ -23,129 +26,24 @@ time. Whatever was recorded until then is kept in the result.
 
 from __future__ import annotations
 
-import math
 import shutil
 import tempfile
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from .fmi import FmuInstance, LogRecord
+from .fmi import FmuInstance
+from .master_types import ConfigurationError, Connection, CoSimResult, Failure, Rows
 from .schedules import StepSchedule
+from .stepper import RunStopped, Stepper, guarded_call
 
 __all__ = ["Connection", "CoSimulation", "CoSimResult", "ConfigurationError", "Failure"]
 
-
-class ConfigurationError(ValueError):
-    """The system cannot be wired as asked (unknown instance or variable, wrong causality)."""
-
-
-@dataclass(frozen=True)
-class Connection:
-    """``source.output`` feeds ``target.input``."""
-
-    source: str
-    output: str
-    target: str
-    input: str
-
-    def __str__(self) -> str:
-        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
-
-
-@dataclass(frozen=True)
-class Failure:
-    """Where and why a run stopped early."""
-
-    kind: str  # "discard" | "error"
-    instance: str
-    call: str
-    time: float
-    message: str
-
-    def __str__(self) -> str:
-        what = "discarded" if self.kind == "discard" else "failed"
-        return f"{self.instance}: {self.call} {what} at t = {self.time!r}: {self.message}"
-
-
-@dataclass
-class CoSimResult:
-    """A co-simulation run: the recorded trajectory and how the run went.
-
-    Attributes
-    ----------
-    data : ndarray (structured)
-        ``time`` first, then the recorded variables and ``h`` (the step taken — or, on the
-        last row of a failed run, attempted — from that point; 0 on the last row of a finished
-        run).
-    status : {"finished", "discarded", "failed"}
-    failure : Failure or None
-    steps : int
-        Number of communication steps taken (doStep rounds).
-    wall_time : float
-    schedule : str
-        Description of the schedule.
-    marks : dict
-        Named instants the grid landed on exactly (e.g. the end of the prescribed phase).
-    logs : dict
-        Every message each instance logged.
-    step_counts : dict
-        For an error-controlled schedule: accepted, rejected and forced steps.
-    """
-
-    data: np.ndarray
-    status: str
-    failure: Failure | None
-    steps: int
-    wall_time: float
-    schedule: str
-    marks: dict = field(default_factory=dict)
-    logs: dict = field(default_factory=dict)
-    step_counts: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "finished"
-
-    def steps_to(self, t: float) -> int:
-        """Communication steps taken to reach time t (the index of the first point ≥ t)."""
-        idx = np.flatnonzero(self.data["time"] >= t)
-        return int(idx[0]) if idx.size else -1
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the trajectory as CSV (fmpy's writer)."""
-        from fmpy.util import write_csv
-
-        write_csv(str(path), self.data)
-        return Path(path)
-
-    def summary(self) -> str:
-        lines = [
-            f"status {self.status}: {self.steps} steps, schedule {self.schedule}, wall time {self.wall_time:.2f} s"
-        ]
-        if self.failure is not None:
-            lines.append(f"  {self.failure}")
-        return "\n".join(lines)
-
-
-class _Rows(list):
-    """The recorded rows, handing each one to a callback as it is appended."""
-
-    def __init__(self, rows: list, names: Sequence[str], callback: Callable[[Sequence[str], tuple], None]) -> None:
-        super().__init__(rows)
-        self._names, self._callback = tuple(names), callback
-
-    def append(self, row: tuple) -> None:
-        super().append(row)
-        self._callback(self._names, row)
-
-
-class _Stop(Exception):
-    def __init__(self, failure: Failure) -> None:
-        self.failure = failure
+#: The master's internal stop (an FMU's Discard or Error, a schedule failure), kept under its old name.
+_Stop = RunStopped
 
 
 class CoSimulation:
@@ -201,9 +99,6 @@ class CoSimulation:
             name: [v for v, d in vs.items() if d.causality == "output" and d.type == "Real"]
             for name, vs in self.variables.items()
         }
-        self._by_target: dict[str, list[Connection]] = {}
-        for c in self.connections:
-            self._by_target.setdefault(c.target, []).append(c)
 
     def _var(self, instance: str, name: str, causality: tuple[str, ...], role: str):
         if instance not in self.variables:
@@ -361,8 +256,15 @@ class CoSimulation:
             raise ConfigurationError(f"duplicate recorded names: {field_names}")
         rows: list[tuple] = []
         if on_row is not None:
-            rows = _Rows(rows, field_names, on_row)
+            rows = Rows(rows, field_names, on_row)
+        pending: list[list] = []  # the point t until its step is known: recorded with h then
+
+        def commit(t: float, t_next: float) -> None:
+            if pending:
+                rows.append((*pending.pop(), t_next - t))
+
         instances: dict[str, FmuInstance] = {}
+        stepper = Stepper(instances, self.order, self.connections, self._real_outputs, time=start_time, on_step=commit)
         failure: Failure | None = None
         steps = 0
         wall = _time.perf_counter()
@@ -370,26 +272,22 @@ class CoSimulation:
         try:
             self._initialize(instances, start_time, stop_time, start_values)
             while True:
-                outputs = self._exchange(instances, t)
+                outputs = stepper.exchange(t)
                 row = [t, *(outputs[(inst, var)] for _, inst, var in recorded)]
                 if t >= stop_time:
                     rows.append((*row, 0.0))
                     break
                 flat = {var: value for (inst, var), value in outputs.items()}
-                if schedule.error_controlled and schedule.controls(t):
-                    t_next = self._controlled_step(instances, schedule, steps, t, flat)
-                    rows.append((*row, t_next - t))
-                else:
-                    t_next = self._propose(schedule, steps, t, flat)
-                    rows.append((*row, t_next - t))
-                    self._step_all(instances, t, t_next)
+                pending[:] = [row]
+                t_next = schedule.advance(stepper, steps, t, flat)
+                commit(t, t_next)  # a step the schedule tried first: recorded once accepted
                 steps += 1
                 t = t_next
                 if progress is not None:
                     progress(t)
                 if steps >= max_steps:
-                    raise _Stop(Failure("error", "master", "run", t, f"more than max_steps = {max_steps} steps"))
-        except _Stop as stop:
+                    raise RunStopped(Failure("error", "master", "run", t, f"more than max_steps = {max_steps} steps"))
+        except RunStopped as stop:
             failure = stop.failure
         finally:
             logs = {name: list(inst.log) for name, inst in instances.items()}
@@ -412,77 +310,15 @@ class CoSimulation:
             step_counts=dict(getattr(schedule, "counts", {})),
         )
 
-    @staticmethod
-    def _propose(schedule: StepSchedule, steps: int, t: float, flat: Mapping[str, float]) -> float:
-        try:
-            t_next = schedule.next_time(steps, t, flat)
-        except (KeyError, ValueError) as exc:
-            raise _Stop(Failure("error", "master", "schedule", t, str(exc))) from None
-        if not t_next > t:
-            raise _Stop(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
-        return t_next
-
-    def _step_all(self, instances: dict, t: float, t_next: float) -> None:
-        for name in self.order:
-            self._call(instances[name], "doStep", t, lambda inst, t=t, h=t_next - t: inst.do_step(t, h))
-
-    def _controlled_step(self, instances: dict, schedule, steps: int, t: float, flat: Mapping[str, float]) -> float:
-        """One error-controlled step (:class:`~ptac_cosim.schedules.ErrorControlled`): step
-        doubling with rollback through fmi2Get/SetFMUstate; returns the accepted next point.
-
-        Every FMU's state is saved at t (after the exchange); the proposed step is taken once,
-        then from the saved state as two half steps (with an exchange between them); the two
-        results' outputs give the error. A rejected step restores the saved state and retries
-        with the schedule's smaller Δτ; a Discard on a trial step counts as a rejection.
-        """
-        saved = {}
-        try:
-            for name in self.order:
-                saved[name] = self._call(instances[name], "getFMUstate", t, lambda i: i.slave.getFMUstate())
-
-            def restore() -> None:
-                for name in self.order:
-                    self._call(instances[name], "setFMUstate", t, lambda i, s=saved[name]: i.slave.setFMUstate(s))
-
-            while True:
-                t_next = self._propose(schedule, steps, t, flat)
-                mid = t + 0.5 * (t_next - t)
-                try:
-                    self._step_all(instances, t, t_next)
-                    full = self._exchange(instances, t_next)
-                    restore()
-                    self._step_all(instances, t, mid)
-                    self._exchange(instances, mid)
-                    self._step_all(instances, mid, t_next)
-                    half = self._exchange(instances, t_next)
-                except _Stop as stop:
-                    if stop.failure.kind != "discard":
-                        raise
-                    restore()
-                    if not schedule.reject(math.inf):
-                        raise
-                    continue
-                err = schedule.error(full, half)
-                if err <= 1.0 or not schedule.reject(err):
-                    schedule.accept(t_next, err, half)
-                    return t_next
-                restore()
-        finally:
-            for name, state in saved.items():
-                try:
-                    instances[name].slave.freeFMUstate(state)
-                except Exception:  # noqa: BLE001 - freeing is best effort
-                    pass
-
     def _initialize(self, instances: dict, start_time: float, stop_time: float, start_values: Mapping) -> None:
         for name in self.order:
             kept = self._kept.pop(name, None)
             if kept is not None:
                 instances[name] = kept
                 try:
-                    self._call(kept, "reset", start_time, lambda i: i.reset())
-                except _Stop as stop:  # whatever the status: free it, the next run instantiates afresh
-                    raise _Stop(replace(stop.failure, kind="error")) from None
+                    guarded_call(kept, "reset", start_time, lambda i: i.reset())
+                except RunStopped as stop:  # whatever the status: free it, the next run instantiates afresh
+                    raise RunStopped(replace(stop.failure, kind="error")) from None
                 continue
             try:
                 instances[name] = FmuInstance(
@@ -492,18 +328,18 @@ class CoSimulation:
                     model_description=self.descriptions[name],
                 )
             except Exception as exc:  # noqa: BLE001 - any failure to load is reported
-                raise _Stop(Failure("error", name, "instantiate", start_time, str(exc))) from None
+                raise RunStopped(Failure("error", name, "instantiate", start_time, str(exc))) from None
         for name in self.order:
             inst = instances[name]
-            self._call(
+            guarded_call(
                 inst,
                 "setupExperiment",
                 start_time,
                 lambda i: i.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
             )
-            self._call(inst, "setStartValues", start_time, lambda i, n=name: i.set(start_values.get(n, {})))
-            self._call(inst, "enterInitializationMode", start_time, lambda i: i.slave.enterInitializationMode())
-            self._call(inst, "exitInitializationMode", start_time, lambda i: i.slave.exitInitializationMode())
+            guarded_call(inst, "setStartValues", start_time, lambda i, n=name: i.set(start_values.get(n, {})))
+            guarded_call(inst, "enterInitializationMode", start_time, lambda i: i.slave.enterInitializationMode())
+            guarded_call(inst, "exitInitializationMode", start_time, lambda i: i.slave.exitInitializationMode())
             inst.initialized = True
 
     def _release(self, instances: dict, failure: Failure | None) -> None:
@@ -519,48 +355,3 @@ class CoSimulation:
                 self._kept[name] = inst
             else:
                 inst.free()
-
-    def _exchange(self, instances: dict, t: float) -> dict:
-        """Gauss–Seidel exchange at t; returns every output (and recorded value) by (instance, name)."""
-        values: dict[tuple[str, str], float] = {}
-
-        def read(inst_name: str) -> None:
-            names = self._real_outputs[inst_name]
-            vals = self._call(instances[inst_name], "getReal", t, lambda i: i.get_real(names))
-            values.update({(inst_name, n): v for n, v in zip(names, vals, strict=True)})
-
-        fresh: set[str] = set()
-        for name in self.order:
-            conns = self._by_target.get(name, [])
-            for c in conns:
-                if c.source not in fresh:
-                    read(c.source)
-                    fresh.add(c.source)
-            if conns:
-                inputs = {c.input: values[(c.source, c.output)] for c in conns}
-                self._call(instances[name], "setReal", t, lambda i, v=inputs: i.set(v))
-                values.update({(name, var): value for var, value in inputs.items()})
-                fresh.discard(name)  # its outputs may depend on the inputs just set
-        for name in self.order:
-            if name not in fresh:
-                read(name)
-        return values
-
-    def _call(self, inst: FmuInstance, call: str, t: float, fn):
-        """Run one FMI call; a non-OK status or a logged Error stops the run with a Failure."""
-        from fmpy.fmi1 import FMICallException
-
-        before = len(inst.log)
-        try:
-            result = fn(inst)
-        except FMICallException as exc:
-            logged = [r for r in inst.log[before:] if r.status >= 2]
-            reason = logged[-1].message if logged else f"status {exc.status}"
-            kind = "discard" if exc.status == 2 else "error"
-            raise _Stop(Failure(kind, inst.name, call, t, reason)) from None
-        except (KeyError, TypeError, ValueError) as exc:
-            raise _Stop(Failure("error", inst.name, call, t, str(exc))) from None
-        errors: list[LogRecord] = [r for r in inst.log[before:] if r.status >= 3]
-        if errors:
-            raise _Stop(Failure("error", inst.name, call, t, errors[0].message))
-        return result

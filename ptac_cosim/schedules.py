@@ -1,7 +1,10 @@
 """Communication-step schedules: small objects that propose the next communication point.
 
-The master owns stepping, status and recording (like scipy's ``OdeSolver`` driver); a
-schedule only answers "where is the next communication point?". Every point comes from
+The master owns the loop, status and recording (like scipy's ``solve_ivp`` driving an
+``OdeSolver``); a schedule owns each communication step: the master calls its
+:meth:`StepSchedule.advance` with a :class:`~ptac_cosim.stepper.Stepper` (step, exchange,
+save/restore the FMUs' state), and the open-loop schedules only answer "where is the next
+communication point?" (:meth:`StepSchedule.next_time`). Every point comes from
 integer counters — ``t0 + i·h``, ``T − D e^{−jΔτ}`` — never from ``t += h``, so a grid is
 exact and reproducible (a test asserts it).
 
@@ -14,10 +17,13 @@ exact and reproducible (a test asserts it).
 * :class:`Hinted` — honours the controller's ``h_next`` output, capped by ``h_max``,
   landing exactly on ``T(1 − δ)``, then onto T and on by ``h_max``.
 * :class:`ErrorControlled` — steps in τ whose size follows an estimate of the step error
-  (step doubling, with rollback through the FMUs' get/set FMU state): the master tries a
-  step, compares one full step with two half steps, accepts or rejects it and lets the
-  schedule grow or shrink Δτ. Where the error allows it the steps grow; where it does not
-  they shrink — in τ, so the schedule stays T-aware.
+  (step doubling, with rollback through the FMUs' get/set FMU state): its ``advance`` tries
+  a step, compares one full step with two half steps, accepts or rejects it and grows or
+  shrinks Δτ. Where the error allows it the steps grow; where it does not they shrink — in
+  τ, so the schedule stays T-aware.
+
+:data:`SCHEDULES` maps each CLI name to its class; :func:`make_schedule` builds one by name
+from the run's settings (each class's :meth:`StepSchedule.from_settings`).
 """
 
 from __future__ import annotations
@@ -25,8 +31,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from .core.clock import end_time, tau_step
 from .core.errors import ParameterError
 from .core.gains import check_finite
+from .master_types import Failure
+from .stepper import RunStopped, Stepper
 
 __all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "ErrorControlled", "make_schedule", "SCHEDULES"]
 
@@ -43,14 +52,45 @@ def _positive(name: str, value: float) -> float:
 
 
 class StepSchedule:
-    """Base class: proposes communication points; the master steps.
+    """Base class: takes each communication step (:meth:`advance`) to the point it proposes.
 
     Subclasses implement :meth:`_next` (the point after ``t``, given the step counter and the
-    last outputs read from the FMUs).
+    last outputs read from the FMUs) and :meth:`from_settings`; one that checks its steps
+    (:class:`ErrorControlled`) overrides :meth:`advance`.
     """
 
-    #: Short name used in results and the CLI.
+    #: Short name used in results and the CLI (the key in :data:`SCHEDULES`).
     name = ""
+
+    @classmethod
+    def from_settings(
+        cls, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None, prescribed: bool = True
+    ) -> StepSchedule:
+        """The schedule for a run's settings (what :func:`make_schedule` calls).
+
+        Parameters
+        ----------
+        T, delta : float
+            Prescribed time and the end of the prescribed phase T(1 − δ).
+        dtau : float
+            Step (or first step) in τ.
+        h_max : float
+            Largest step.
+        h : float, optional
+            Fixed step (the fixed schedule; ``h_max`` if None).
+        prescribed : bool
+            Whether the controller runs the prescribed-time mode (μ = 1/(T − t)).
+
+        Returns
+        -------
+        StepSchedule
+
+        Raises
+        ------
+        ParameterError
+            A setting out of range, or a schedule that does not exist for the mode.
+        """
+        raise NotImplementedError
 
     def start(self, t0: float, stop_time: float) -> None:
         """Called once before the run."""
@@ -74,16 +114,64 @@ class StepSchedule:
             return self.stop_time
         return nxt
 
+    def propose(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """:meth:`next_time`, checked: a point the run can step to.
+
+        Raises
+        ------
+        RunStopped
+            A master failure (call ``schedule``) if :meth:`next_time` raises KeyError or
+            ValueError (e.g. a missing or bad step hint) or proposes a point not after t.
+        """
+        try:
+            t_next = self.next_time(k, t, outputs)
+        except (KeyError, ValueError) as exc:
+            raise RunStopped(Failure("error", "master", "schedule", t, str(exc))) from None
+        if not t_next > t:
+            raise RunStopped(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
+        return t_next
+
+    def advance(self, stepper: Stepper, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """Take the k-th communication step, from t; the master calls this once per step.
+
+        The base class steps every FMU to the point it proposes (:meth:`propose`).
+
+        Parameters
+        ----------
+        stepper : Stepper
+            The master's stepping interface (the FMUs were just exchanged at t).
+        k : int
+            Steps taken so far.
+        t : float
+            The current communication point.
+        outputs : mapping
+            Output name → value read at t.
+
+        Returns
+        -------
+        float
+            The point stepped to.
+
+        Raises
+        ------
+        RunStopped
+            A schedule failure (:meth:`propose`) or an FMU's Discard or Error.
+        """
+        t_next = self.propose(k, t, outputs)
+        stepper.step(t, t_next)
+        return t_next
+
     @property
     def marks(self) -> dict[str, float]:
         """Named instants the grid lands on exactly (e.g. ``{"end_of_prescribed_phase": T(1 − δ)}``)."""
         return {}
 
     def describe(self) -> str:
+        """A one-line description for results (the name, with the parameters)."""
         return self.name
 
-    #: Whether the master estimates each step's error and asks :meth:`controls` (see
-    #: :class:`ErrorControlled`); the other schedules are open-loop.
+    #: Whether :meth:`advance` estimates each step's error (see :class:`ErrorControlled`);
+    #: the other schedules are open-loop.
     error_controlled = False
 
 
@@ -94,6 +182,11 @@ class Fixed(StepSchedule):
 
     def __init__(self, h: float) -> None:
         self.h = _positive("h", h)
+
+    @classmethod
+    def from_settings(cls, *, T, delta, dtau, h_max, h=None, prescribed=True) -> Fixed:
+        """``Fixed(h)``, or ``Fixed(h_max)`` without ``h`` (see :meth:`StepSchedule.from_settings`)."""
+        return cls(h if h is not None else h_max)
 
     def _reset(self) -> None:
         self._i = 0
@@ -120,7 +213,7 @@ class _PrescribedPhases(StepSchedule):
                 "and below that its last steps are not resolved in double precision",
             )
         self.h_max = _positive("h_max", h_max)
-        self.t_end = self.T * (1.0 - self.delta)
+        self.t_end = end_time(self.T, self.delta)
 
     @property
     def marks(self):
@@ -172,6 +265,14 @@ class TauUniform(_PrescribedPhases):
     def __init__(self, dtau: float, h_max: float, *, T: float, delta: float) -> None:
         self.dtau = _positive("dtau", dtau)
         super().__init__(T, delta, h_max)
+
+    @classmethod
+    def from_settings(cls, *, T, delta, dtau, h_max, h=None, prescribed=True) -> TauUniform:
+        """``TauUniform(dtau, h_max, T=T, delta=delta)``; the prescribed-time mode only
+        (see :meth:`StepSchedule.from_settings`)."""
+        if not prescribed:
+            raise ParameterError("schedule", cls.name, "is for the prescribed-time mode only; use fixed or hinted")
+        return cls(dtau, h_max, T=T, delta=delta)
 
     def _reset(self) -> None:
         super()._reset()
@@ -239,6 +340,12 @@ class Hinted(StepSchedule):
         self.hint = hint
         self._phases = _PrescribedPhases(T, delta, h_max) if T is not None else None
 
+    @classmethod
+    def from_settings(cls, *, T, delta, dtau, h_max, h=None, prescribed=True) -> Hinted:
+        """``Hinted(h_max, T=T, delta=delta)``, or ``Hinted(h_max)`` outside the prescribed-time
+        mode (see :meth:`StepSchedule.from_settings`)."""
+        return cls(h_max, T=T, delta=delta) if prescribed else cls(h_max)
+
     @property
     def marks(self):
         return self._phases.marks if self._phases is not None else {}
@@ -274,8 +381,8 @@ class Hinted(StepSchedule):
 class ErrorControlled(_PrescribedPhases):
     """Δτ chosen by step doubling: accept a step when its error estimate is within tolerance.
 
-    The master (:meth:`~ptac_cosim.master.CoSimulation.run`) saves every FMU's state, takes
-    the proposed step h once and, from the saved state, as two steps of h/2; the difference
+    Its :meth:`advance` saves every FMU's state, takes the proposed step h once and, from the
+    saved state, as two steps of h/2 (with an exchange between them); the difference
     of the two results — every real output of every FMU at t + h — is the error estimate of
     the co-simulation step (the exchange is first order: the local error of a held input is
     O(h²), and the two-half-step result is kept). With
@@ -337,6 +444,14 @@ class ErrorControlled(_PrescribedPhases):
             raise ParameterError("growth", growth, "must be > 1")
         self.ignore = tuple(ignore)
 
+    @classmethod
+    def from_settings(cls, *, T, delta, dtau, h_max, h=None, prescribed=True) -> ErrorControlled:
+        """``ErrorControlled(T=T, delta=delta, h_max=h_max, dtau0=dtau)`` (default tolerances);
+        the prescribed-time mode only (see :meth:`StepSchedule.from_settings`)."""
+        if not prescribed:
+            raise ParameterError("schedule", cls.name, "is for the prescribed-time mode only (it steps in tau)")
+        return cls(T=T, delta=delta, h_max=h_max, dtau0=dtau)
+
     def _reset(self) -> None:
         super()._reset()
         self.dtau = self.dtau0
@@ -352,11 +467,70 @@ class ErrorControlled(_PrescribedPhases):
         if self._done or t >= self.t_end:
             self._done = True
             return self._next_tail(t)
-        h = min(self.h_max, (self.T - t) * -math.expm1(-self.dtau))
+        h = min(self.h_max, tau_step(self.T, t, self.dtau))
         nxt = t + h
         if nxt >= self.t_end or (self.t_end - nxt) < 1e-3 * h:
             return self.t_end
         return nxt
+
+    def advance(self, stepper: Stepper, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """One error-controlled step: step doubling with rollback; returns the accepted point.
+
+        Before T(1 − δ) (:meth:`controls`): every FMU's state is saved at t; the proposed step
+        is taken once, then from the saved state as two half steps (with an exchange between
+        them); the two results' outputs give the :meth:`error`. An accepted step keeps the
+        two-half-step result; a rejected one restores the saved state and retries with the
+        smaller Δτ (:meth:`reject`). A Discard on a trial step counts as a rejection with
+        err = ∞ — unless Δτ is already at ``dtau_min``, when the Discard ends the run. After
+        T(1 − δ), a plain step (:meth:`StepSchedule.advance`).
+
+        Parameters
+        ----------
+        stepper : Stepper
+        k : int
+        t : float
+        outputs : mapping
+            As :meth:`StepSchedule.advance`.
+
+        Returns
+        -------
+        float
+            The accepted point.
+
+        Raises
+        ------
+        RunStopped
+            A schedule failure, an FMU's Error, or a Discard that cannot be retried.
+        """
+        if not self.controls(t):
+            return super().advance(stepper, k, t, outputs)
+        saved = stepper.save()
+        try:
+            while True:
+                t_next = self.propose(k, t, outputs)
+                mid = t + 0.5 * (t_next - t)
+                try:
+                    stepper.step(t, t_next)
+                    full = stepper.exchange(t_next)
+                    stepper.restore(saved)
+                    stepper.step(t, mid)
+                    stepper.exchange(mid)
+                    stepper.step(mid, t_next)
+                    half = stepper.exchange(t_next)
+                except RunStopped as stop:
+                    if stop.failure.kind != "discard":
+                        raise
+                    stepper.restore(saved)
+                    if not self.reject(math.inf):
+                        raise
+                    continue
+                err = self.error(full, half)
+                if err <= 1.0 or not self.reject(err):
+                    self.accept(t_next, err, half)
+                    return t_next
+                stepper.restore(saved)
+        finally:
+            stepper.free(saved)
 
     def error(self, full: Mapping, half: Mapping) -> float:
         """The scaled error of a trial step (≤ 1: acceptable), from both results' outputs."""
@@ -404,7 +578,8 @@ class ErrorControlled(_PrescribedPhases):
         )
 
 
-SCHEDULES = ("tau", "fixed", "hinted", "error")
+#: The schedules by their CLI name (:attr:`StepSchedule.name`), in the order the CLI lists them.
+SCHEDULES: dict[str, type[StepSchedule]] = {cls.name: cls for cls in (TauUniform, Fixed, Hinted, ErrorControlled)}
 
 
 def make_schedule(
@@ -414,18 +589,15 @@ def make_schedule(
     ``error`` (error-controlled, first Δτ = ``dtau``; default tolerances).
 
     ``prescribed`` tells whether the controller runs the prescribed-time mode (μ = 1/(T − t));
-    the τ-uniform schedule exists only for it.
+    the τ-uniform and error-controlled schedules exist only for it. The class comes from
+    :data:`SCHEDULES` and builds itself (:meth:`StepSchedule.from_settings`).
+
+    Raises
+    ------
+    ParameterError
+        An unknown name (naming it and the known ones), or a setting the schedule refuses.
     """
-    if kind == "tau":
-        if not prescribed:
-            raise ParameterError("schedule", kind, "is for the prescribed-time mode only; use fixed or hinted")
-        return TauUniform(dtau, h_max, T=T, delta=delta)
-    if kind == "fixed":
-        return Fixed(h if h is not None else h_max)
-    if kind == "hinted":
-        return Hinted(h_max, T=T, delta=delta) if prescribed else Hinted(h_max)
-    if kind == "error":
-        if not prescribed:
-            raise ParameterError("schedule", kind, "is for the prescribed-time mode only (it steps in tau)")
-        return ErrorControlled(T=T, delta=delta, h_max=h_max, dtau0=dtau)
-    raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
+    cls = SCHEDULES.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
+    return cls.from_settings(T=T, delta=delta, dtau=dtau, h_max=h_max, h=h, prescribed=prescribed)
