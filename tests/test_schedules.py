@@ -16,7 +16,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.schedules import Fixed, Hinted, TauUniform, make_schedule
+from ptac_cosim.schedules import SCHEDULES, ErrorControlled, Fixed, Hinted, StepSchedule, TauUniform, make_schedule
+from ptac_cosim.stepper import RunStopped
 
 NAN, INF = float("nan"), float("inf")
 
@@ -332,6 +333,110 @@ def test_make_schedule_kinds():
     assert make_schedule("hinted", **kw).marks == {"end_of_prescribed_phase": 0.5 * (1 - 1e-9)}
     assert make_schedule("hinted", prescribed=False, **kw).marks == {}
     assert isinstance(make_schedule("fixed", prescribed=False, **kw), Fixed)
+
+
+# ---------------------------------------------------------------------------- the registry
+def test_registry_names_the_classes_in_cli_order():
+    assert list(SCHEDULES) == ["tau", "fixed", "hinted", "error"]
+    assert SCHEDULES == {"tau": TauUniform, "fixed": Fixed, "hinted": Hinted, "error": ErrorControlled}
+    assert all(cls.name == name and issubclass(cls, StepSchedule) for name, cls in SCHEDULES.items())
+    assert "tau" in SCHEDULES and "adaptive" not in SCHEDULES
+    assert ", ".join(SCHEDULES) == "tau, fixed, hinted, error"
+
+
+@pytest.mark.parametrize("name", ["tau", "fixed", "hinted", "error"])
+@pytest.mark.parametrize("prescribed", [True, False])
+def test_make_schedule_is_the_registrys_from_settings(name, prescribed):
+    kw = dict(T=0.5, delta=1e-9, dtau=0.2, h_max=0.01, h=None, prescribed=prescribed)
+    try:
+        expected = SCHEDULES[name].from_settings(**kw)
+    except ParameterError as exc:  # tau and error: the prescribed-time mode only
+        assert name in ("tau", "error") and not prescribed and exc.name == "schedule" and exc.value == name
+        with pytest.raises(ParameterError, match="prescribed-time mode only"):
+            make_schedule(name, **kw)
+        return
+    made = make_schedule(name, **kw)
+    made.start(0.0, 1.0)
+    expected.start(0.0, 1.0)
+    assert type(made) is type(expected) and made.describe() == expected.describe()
+    assert made.marks == expected.marks
+
+
+def test_make_schedule_looks_up_the_registry(monkeypatch):
+    class Custom(Fixed):
+        name = "custom"
+
+    monkeypatch.setitem(SCHEDULES, "custom", Custom)
+    made = make_schedule("custom", T=0.5, delta=1e-9, dtau=0.2, h_max=0.01, h=0.02)
+    assert type(made) is Custom and made.h == 0.02
+
+
+@pytest.mark.parametrize("kind", ["adaptive", "", "Tau", None, 3])
+def test_unknown_schedule_names_the_value_and_the_choices(kind):
+    with pytest.raises(ParameterError) as info:
+        make_schedule(kind, T=0.5, delta=1e-9, dtau=0.2, h_max=0.01)
+    assert info.value.name == "schedule"
+    assert str(info.value) == f"schedule = {kind!r}: must be one of tau, fixed, hinted, error"
+
+
+# ---------------------------------------------------------------------------- advance
+class RecordingStepper:
+    """A stand-in for the master's Stepper: records the calls, holds no FMU."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def step(self, t: float, t_next: float) -> None:
+        self.calls.append(("step", t, t_next))
+
+    def exchange(self, t: float) -> dict:
+        self.calls.append(("exchange", t))
+        return {}
+
+    def save(self):
+        raise AssertionError("an open-loop schedule saves no state")
+
+    restore = free = save
+
+
+def test_advance_steps_to_the_proposed_point():
+    sched, stepper = Fixed(0.25), RecordingStepper()
+    sched.start(0.0, 1.0)
+    t, k = 0.0, 0
+    while t < 1.0:
+        t_next = sched.advance(stepper, k, t, {})
+        assert stepper.calls[-1] == ("step", t, t_next)
+        t, k = t_next, k + 1
+    grid = drive(Fixed(0.25), 0.0, 1.0)
+    assert stepper.calls == [("step", a, b) for a, b in zip(grid[:-1], grid[1:], strict=True)]
+    assert grid == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_advance_proposal_failures_are_master_schedule_failures():
+    stepper = RecordingStepper()
+    sched = Hinted(0.01)
+    sched.start(0.0, 1.0)
+    with pytest.raises(RunStopped) as info:  # KeyError: the hint is not among the outputs
+        sched.advance(stepper, 0, 0.0, {})
+    f = info.value.failure
+    assert (f.kind, f.instance, f.call, f.time) == ("error", "master", "schedule", 0.0)
+    assert "h_next" in f.message
+    with pytest.raises(RunStopped) as info:  # ValueError: a bad hint
+        sched.advance(stepper, 0, 0.5, {"h_next": -1.0})
+    assert info.value.failure.call == "schedule" and info.value.failure.time == 0.5
+    assert "finite step > 0" in info.value.failure.message
+
+    class Stuck(Fixed):
+        def _next(self, k, t, outputs):
+            return t
+
+    stuck = Stuck(0.1)
+    stuck.start(0.0, 1.0)
+    with pytest.raises(RunStopped) as info:  # a point not after t
+        stuck.advance(stepper, 0, 0.3, {})
+    assert info.value.failure.call == "schedule"
+    assert info.value.failure.message == "next point 0.3 is not after t"
+    assert stepper.calls == []  # nothing was stepped
 
 
 # ---------------------------------------------------------------------------- property
