@@ -18,8 +18,10 @@ import pytest
 
 from ptac_cosim import cosim
 from ptac_cosim.fmi import FmuInstance
+from ptac_cosim.master_types import Failure
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import ErrorControlled, make_schedule
+from ptac_cosim.stepper import RunStopped
 
 
 def test_loop_rollback_is_bit_identical(fmu_dir):
@@ -108,6 +110,134 @@ def test_schedule_logic():
     assert not s.reject(10.0) and s.counts["forced"] == 1
     with pytest.raises(ValueError, match="growth"):
         ErrorControlled(T=1.0, delta=1e-6, h_max=0.05, growth=1.0)
+
+
+class EulerStepper:
+    """A stand-in for the master's Stepper: one explicit-Euler "FMU" x' = −a·x, whose doStep
+    is refused (Discard, or an Error) for steps longer than ``refuse_above``."""
+
+    def __init__(self, a: float, *, refuse_above: float = math.inf, kind: str = "discard") -> None:
+        self.a, self.refuse_above, self.kind = a, refuse_above, kind
+        self.x, self.time = 1.0, 0.0
+        self.calls: list[tuple] = []
+        self.live: list = []
+
+    def save(self):
+        token = [self.time, self.x]
+        self.live.append(token)
+        self.calls.append(("save", self.time))
+        return token
+
+    def restore(self, token) -> None:
+        self.time, self.x = token
+        self.calls.append(("restore", self.time))
+
+    def free(self, token) -> None:
+        self.live.remove(token)
+        self.calls.append(("free", token[0]))
+
+    def step(self, t: float, t_next: float) -> None:
+        self.calls.append(("step", t, t_next))
+        assert t == self.time
+        if t_next - t > self.refuse_above:
+            raise RunStopped(Failure(self.kind, "plant", "doStep", t, "step too long"))
+        self.x *= 1.0 - self.a * (t_next - t)
+        self.time = t_next
+
+    def exchange(self, t: float) -> dict:
+        self.calls.append(("exchange", t))
+        return {("plant", "x1"): self.x}
+
+
+def _verbs(calls) -> list[str]:
+    return [c[0] for c in calls]
+
+
+def test_advance_accepts_the_two_half_step_result():
+    s = ErrorControlled(T=1.0, delta=1e-6, h_max=0.5, dtau0=0.01)
+    s.start(0.0, 2.0)
+    st = EulerStepper(1.0)
+    t1 = s.advance(st, 0, 0.0, {})
+    assert t1 == pytest.approx(-math.expm1(-0.01)) and t1 == 1.0 * -math.expm1(-0.01)
+    mid = 0.5 * t1
+    assert st.calls == [
+        ("save", 0.0),
+        ("step", 0.0, t1),
+        ("exchange", t1),
+        ("restore", 0.0),
+        ("step", 0.0, mid),
+        ("exchange", mid),
+        ("step", mid, t1),
+        ("exchange", t1),
+        ("free", 0.0),
+    ]
+    assert st.x == (1.0 - mid) * (1.0 - (t1 - mid)) and st.time == t1  # the half-step result is kept
+    assert s.counts == {"accepted": 1, "rejected": 0, "forced": 0} and st.live == []
+
+
+def test_advance_rejects_restores_and_retries_smaller():
+    s = ErrorControlled(T=1.0, delta=1e-6, h_max=0.5, dtau0=0.5)
+    s.start(0.0, 2.0)
+    st = EulerStepper(50.0)  # stiff: the first trial steps' error is far above 1
+    t1 = s.advance(st, 0, 0.0, {})
+    n = s.counts["rejected"]
+    assert n > 0 and s.counts["accepted"] == 1
+    trial = ["step", "exchange", "restore", "step", "exchange", "step", "exchange"]
+    assert _verbs(st.calls) == ["save", *(trial + ["restore"]) * n, *trial, "free"]
+    trials = [c[2] for c in st.calls if c[0] == "step" and c[1] == 0.0][::2]
+    assert len(trials) == n + 1 and trials == sorted(trials, reverse=True) and trials[-1] == t1
+    assert st.time == t1 and st.live == []
+
+
+def test_advance_discard_is_a_rejection():
+    s = ErrorControlled(T=1.0, delta=1e-6, h_max=0.5, dtau0=0.4)
+    s.start(0.0, 2.0)
+    st = EulerStepper(1e-3, refuse_above=0.05)
+    dtau = s.dtau
+    t1 = s.advance(st, 0, 0.0, {})
+    assert t1 <= 0.05 and st.time == t1 and st.live == []
+    assert s.counts == {"accepted": 1, "rejected": 2, "forced": 0}
+    # each Discard: restore, then Δτ / 4 — trials of Δτ = 0.4 and 0.1 are refused, 0.025 passes
+    assert st.calls[:5] == [
+        ("save", 0.0),
+        ("step", 0.0, -math.expm1(-dtau)),
+        ("restore", 0.0),
+        ("step", 0.0, -math.expm1(-dtau * 0.25)),
+        ("restore", 0.0),
+    ]
+    assert t1 == -math.expm1(-dtau * 0.25 * 0.25)
+
+
+def test_advance_discard_at_dtau_min_ends_the_run():
+    s = ErrorControlled(T=1.0, delta=1e-6, h_max=0.5, dtau0=0.01, dtau_min=0.01)
+    s.start(0.0, 2.0)
+    st = EulerStepper(1.0, refuse_above=1e-6)
+    with pytest.raises(RunStopped) as info:
+        s.advance(st, 0, 0.0, {})
+    assert info.value.failure.kind == "discard" and info.value.failure.call == "doStep"
+    assert _verbs(st.calls) == ["save", "step", "restore", "free"] and st.live == []
+    assert s.counts == {"accepted": 0, "rejected": 0, "forced": 1}
+
+
+def test_advance_error_ends_the_run_without_retry():
+    s = ErrorControlled(T=1.0, delta=1e-6, h_max=0.5, dtau0=0.1)
+    s.start(0.0, 2.0)
+    st = EulerStepper(1.0, refuse_above=1e-6, kind="error")
+    with pytest.raises(RunStopped) as info:
+        s.advance(st, 0, 0.0, {})
+    assert info.value.failure.kind == "error"
+    assert _verbs(st.calls) == ["save", "step", "free"] and st.live == []
+    assert s.counts == {"accepted": 0, "rejected": 0, "forced": 0}
+
+
+def test_advance_after_the_prescribed_phase_is_a_plain_step():
+    s = ErrorControlled(T=1.0, delta=1e-3, h_max=0.25, dtau0=0.1)
+    s.start(0.0, 2.0)
+    st = EulerStepper(1.0)
+    st.time = s.t_end
+    assert not s.controls(s.t_end)
+    assert s.advance(st, 5, s.t_end, {}) == 1.0  # onto T itself
+    assert st.calls == [("step", s.t_end, 1.0)]
 
 
 def _outside(result, reference) -> dict:
