@@ -21,10 +21,11 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 from roll_plant import roll_plant_source
 
-from ptac_cosim import cosim, fmi
-from ptac_cosim.master import ConfigurationError, Connection, CoSimulation
+from ptac_cosim import cosim, fmi, master
+from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import Fixed, TauUniform
+from ptac_cosim.stepper import RunStopped, SavedState, Stepper
 
 FAULT_TIME = 0.2
 
@@ -459,3 +460,124 @@ def test_summary_x0_of_a_user_plant(test_fmus, fmu_dir):
             overrides=["plant.x0=[0.5, 0.0]"],
             fmu_dir=fmu_dir,
         )
+
+
+# ---------------------------------------------------------------------------- 7: the stepping interface
+class FakeInstance:
+    """An FmuInstance stand-in: one value ``x`` (output ``y`` = gain·x + input ``u``); doStep
+    adds the step size to x; states are copies of (x, u). ``refuse`` names calls that fail."""
+
+    def __init__(self, name: str, gain: float = 1.0, refuse: tuple[str, ...] = ()) -> None:
+        self.name, self.gain, self.refuse = name, gain, refuse
+        self.x, self.u = 0.0, 0.0
+        self.log: list = []
+        self.calls: list[tuple] = []
+        self.states: dict[int, tuple] = {}
+
+    def _maybe_refuse(self, call: str) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        if call in self.refuse:
+            self.log.append(fmi.LogRecord(self.name, 2, "", f"{call} refused"))
+            raise FMICallException(call, 2)
+
+    def do_step(self, t, h):
+        self.calls.append(("doStep", t, h))
+        self._maybe_refuse("doStep")
+        self.x += h
+
+    def get_real(self, names):
+        self.calls.append(("getReal", tuple(names)))
+        return [self.gain * self.x + self.u for _ in names]
+
+    def set(self, values):
+        self.calls.append(("set", dict(values)))
+        self.u = values.get("u", self.u)
+
+    def get_state(self):
+        self.calls.append(("get_state",))
+        self._maybe_refuse("getFMUstate")
+        key = len(self.states) + 1
+        self.states[key] = (self.x, self.u)
+        return key
+
+    def set_state(self, state):
+        self.calls.append(("set_state", state))
+        self.x, self.u = self.states[state]
+
+    def free_state(self, state):
+        self.calls.append(("free_state", state))
+        del self.states[state]
+
+
+def _stepper(instances, on_step=None):
+    conns = [Connection("b", "y", "a", "u"), Connection("a", "y", "b", "u")]
+    return Stepper(instances, ["a", "b"], conns, {"a": ["y"], "b": ["y"]}, on_step=on_step)
+
+
+def test_stepper_exchange_is_gauss_seidel_in_order():
+    a, b = FakeInstance("a"), FakeInstance("b", gain=2.0)
+    b.x = 1.0
+    stepper = _stepper({"a": a, "b": b})
+    out = stepper.exchange(0.0)
+    # a.u <- b.y = 2; then b.u <- a.y = 0 + 2; b read again (its input changed): 2 + 2
+    assert out == {("b", "y"): 4.0, ("a", "u"): 2.0, ("a", "y"): 2.0, ("b", "u"): 2.0}
+    assert a.calls == [("set", {"u": 2.0}), ("getReal", ("y",))]
+    assert b.calls == [("getReal", ("y",)), ("set", {"u": 2.0}), ("getReal", ("y",))]
+
+
+def test_stepper_save_restore_free_and_on_step():
+    a, b = FakeInstance("a"), FakeInstance("b")
+    seen = []
+    stepper = _stepper({"a": a, "b": b}, on_step=lambda t, t_next: seen.append((t, t_next)))
+    stepper.step(0.0, 0.5)  # the run's own step: reported
+    assert seen == [(0.0, 0.5)] and stepper.time == 0.5 and (a.x, b.x) == (0.5, 0.5)
+    token = stepper.save()
+    assert isinstance(token, SavedState) and token.time == 0.5 and set(token.states) == {"a", "b"}
+    stepper.step(0.5, 0.75)  # tentative (a state is saved): not reported
+    stepper.restore(token)
+    assert (a.x, b.x) == (0.5, 0.5) and stepper.time == 0.5 and seen == [(0.0, 0.5)]
+    stepper.free(token)
+    assert a.states == {} == b.states and token.states == {}
+    stepper.free(token)  # freeing twice is harmless
+    stepper.step(0.5, 1.0)
+    assert seen == [(0.0, 0.5), (0.5, 1.0)]
+    assert [c[0] for c in a.calls] == ["doStep", "get_state", "doStep", "set_state", "free_state", "doStep"]
+
+
+def test_stepper_failures_stop_the_run():
+    a, b = FakeInstance("a"), FakeInstance("b", refuse=("doStep", "getFMUstate"))
+    stepper = _stepper({"a": a, "b": b})
+    with pytest.raises(RunStopped) as info:
+        stepper.step(0.25, 0.5)
+    assert info.value.failure == Failure("discard", "b", "doStep", 0.25, "doStep refused")
+    assert master._Stop is RunStopped  # the master's old name
+    with pytest.raises(RunStopped) as info:  # b cannot save: a's saved state is freed again
+        stepper.save()
+    assert info.value.failure.call == "getFMUstate" and a.states == {}
+    assert [c[0] for c in a.calls][-2:] == ["get_state", "free_state"]
+
+
+def test_no_fmu_state_calls_outside_fmi():
+    """Only ptac_cosim/fmi.py calls the slave's get/set/free FMU state."""
+    root = Path(__file__).resolve().parents[1]
+    offenders = [
+        str(p.relative_to(root))
+        for p in (root / "ptac_cosim").rglob("*.py")
+        if p.name != "fmi.py" and any(f"slave.{c}FMUstate" in p.read_text() for c in ("get", "set", "free"))
+    ]
+    assert offenders == []
+
+
+def test_error_schedule_discard_at_dtau_min_is_a_clean_stop(test_fmus, fmu_dir):
+    """A plant that refuses every step from t = 0.2: the error-controlled schedule rejects the
+    trials down to dtau_min, then the Discard ends the run; the failing point, whose step was
+    never accepted, is not recorded."""
+    before = live_instances()
+    result = cosim.run("wing-rock", plant=test_fmus["discard"], schedule="error", fmu_dir=fmu_dir)
+    assert live_instances() == before
+    c, d = result.cosim, result.data
+    assert c.status == "discarded" and (c.failure.instance, c.failure.call) == ("plant", "doStep")
+    assert c.step_counts["forced"] >= 1 and c.step_counts["rejected"] > 0
+    assert c.failure.time >= FAULT_TIME - 1e-12 and d["time"][-1] < FAULT_TIME - 1e-12
+    assert d["time"][-1] + d["h"][-1] == c.failure.time and c.steps == len(d)
