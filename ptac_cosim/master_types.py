@@ -35,7 +35,21 @@ class Connection:
 
 @dataclass(frozen=True)
 class Failure:
-    """Where and why a run stopped early."""
+    """Where and why a run stopped early.
+
+    Attributes
+    ----------
+    kind : {"discard", "error"}
+        A Discard (a clean stop at the last successful time) or an Error.
+    instance : str
+        The FMU instance that failed, or ``"master"`` (a schedule failure, too many steps).
+    call : str
+        The FMI call (``doStep``, ``getReal``, ...) or the master's step (``schedule``, ``run``).
+    time : float
+        The communication point the call was made at.
+    message : str
+        Why: the FMU's logged message, or the status.
+    """
 
     kind: str  # "discard" | "error"
     instance: str
@@ -85,6 +99,7 @@ class CoSimResult:
 
     @property
     def ok(self) -> bool:
+        """Whether the run finished."""
         return self.status == "finished"
 
     def steps_to(self, t: float) -> int:
@@ -100,6 +115,7 @@ class CoSimResult:
         return Path(path)
 
     def summary(self) -> str:
+        """The status, steps, schedule and wall time, and the failure if any."""
         lines = [
             f"status {self.status}: {self.steps} steps, schedule {self.schedule}, wall time {self.wall_time:.2f} s"
         ]
