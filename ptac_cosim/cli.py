@@ -241,21 +241,24 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load(args, mode: str | None, extra: list | None = None):
-    from .scenario import load_scenario, parse_override
+def _experiment(args, mode: str | None):
+    from .experiment import experiment
 
-    overrides = [parse_override(o) for o in args.overrides] + (extra or [])
+    overrides = list(args.overrides)
     if getattr(args, "delta", None) is not None:
         overrides.append(("simulation.delta", args.delta))
-    return load_scenario(args.scenario, mode=mode, overrides=overrides, check_conditions=not args.no_check_conditions)
+    return experiment(args.scenario, mode=mode, overrides=overrides, check_conditions=not args.no_check_conditions)
 
 
 def _cmd_reference(args) -> int:
-    from fmpy.util import write_csv
-
-    from .plotting import plot_modes, plot_result
-    from .reference import COMPARISON_TIMES, simulate_reference
+    from .experiment import COMPARISON_TIMES
+    from .plotting import plot_modes
     from .scenario import ScenarioError
+    from .simulation import simulate
+
+    def reference(exp):
+        law = exp.scenario.build_law(verbose=True)
+        return simulate(exp, "reference", law=law, rtol=args.rtol, atol=args.atol)
 
     for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not value > 0:
@@ -264,36 +267,23 @@ def _cmd_reference(args) -> int:
         raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the run ends at T(1 - delta)")
     args.out.mkdir(parents=True, exist_ok=True)
     if args.mode != "all":
-        scn = _load(args, args.mode)
-        result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
-        stem = scn.name if args.mode is None else f"{scn.name}_{scn.mode}"
-        csv = args.out / f"{stem}_reference.csv"
-        write_csv(csv, result.data)
-        from .plotting import SIGNAL_LABELS
-
-        png = plot_result(
-            result.data,
-            args.out / f"{stem}_reference.png",
-            title=f"{scn.name}: reference, mode {scn.mode}",
-            T=scn.params.T if scn.is_prescribed else None,
-            labels=SIGNAL_LABELS.get(scn.plant.name),
-        )
+        exp = _experiment(args, args.mode)
+        result = reference(exp)
+        stem = exp.name if args.mode is None else f"{exp.name}_{exp.mode}"
+        csv = result.to_csv(args.out / f"{stem}_reference.csv")
+        png = result.plot(args.out / f"{stem}_reference.png")
         print(result.summary())
         print(f"wrote {csv}\nwrote {png}")
         return 0
     # --mode all: every mode of the scenario, on a common horizon
-    from .scenario import available_modes
-
-    base = _load(args, None)
-    known = available_modes(args.scenario)
-    modes = [m for m in MODE_ORDER if m in known]
+    base = _experiment(args, None)
+    modes = [m for m in MODE_ORDER if m in base.source.modes]
     if len(modes) < 2:
         raise ScenarioError(
             f"scenario {base.name} defines no other modes than {base.mode!r}; --mode all needs [modes.*] tables"
         )
-    scns = [_load(args, m) for m in modes]
-    horizon = max(s.stop_time for s in scns)
-    scns = [_load(args, m, [("simulation.stop_time", horizon)]) for m in modes]
+    horizon = max(base.variant(mode=m).stop_time for m in modes)
+    scns = [base.variant(mode=m, values=[("simulation.stop_time", horizon)]) for m in modes]
     runs = []
     start = time.perf_counter()
     for i, scn in enumerate(scns, start=1):
@@ -303,9 +293,8 @@ def _cmd_reference(args) -> int:
             file=sys.stderr,
             flush=True,
         )
-        result = simulate_reference(scn, law=scn.build_law(verbose=True), rtol=args.rtol, atol=args.atol)
-        csv = args.out / f"{scn.name}_{scn.mode}_reference.csv"
-        write_csv(csv, result.data)
+        result = reference(scn)
+        csv = result.to_csv(args.out / f"{scn.name}_{scn.mode}_reference.csv")
         print(result.summary())
         print(f"wrote {csv}")
         runs.append((scn.mode, result))
@@ -316,8 +305,8 @@ def _cmd_reference(args) -> int:
         [(m, r.data) for m, r in runs],
         args.out / f"{base.name}_modes_reference.png",
         title=f"{base.name}: the convergence modes (reference)",
-        T=base.params.T,
-        labels=SIGNAL_LABELS.get(base.plant.name) if base.plant is not None else None,
+        T=base.T,
+        labels=SIGNAL_LABELS.get(base.scenario.plant.name) if base.scenario.plant is not None else None,
     )
     print(f"wrote {png}\n")
     times = [t for t in COMPARISON_TIMES if t <= horizon]
@@ -327,7 +316,7 @@ def _cmd_reference(args) -> int:
         print(f"  {mode:<18}" + "".join(f"{result.norm_at(t):<14.4e}" for t in times))
     print("paper's ordering (prescribed < super-exponential < exponential < asymptotic):")
     for t in times:
-        print(f"  t = {t:g} s: {_ordering(runs, t, base.params.T)}")
+        print(f"  t = {t:g} s: {_ordering(runs, t, base.T)}")
     return 0
 
 
@@ -387,9 +376,9 @@ def _scenario_from_record(args) -> None:
 
 
 def _cmd_run(args) -> int:
-    from . import cosim
+    from .experiment import experiment
     from .master import ConfigurationError
-    from .scenario import scenario_name
+    from .simulation import simulate
 
     _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
@@ -405,10 +394,8 @@ def _cmd_run(args) -> int:
     if args.connect and args.plant is None:
         raise _UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
     overrides = target_overrides(args) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
-    stem = scenario_name(args.scenario) if args.mode is None else f"{scenario_name(args.scenario)}_{args.mode}"
-    csv = args.out / f"{stem}_cosim.csv"
     try:
-        result = cosim.run(
+        exp = experiment(
             args.scenario,
             mode=args.mode,
             overrides=overrides,
@@ -419,9 +406,17 @@ def _cmd_run(args) -> int:
             plant=args.plant,
             connect=args.connect,
             record=args.record,
+            check_conditions=not args.no_check_conditions,
+        )
+    except ConfigurationError as exc:
+        raise _UsageError(str(exc)) from None
+    stem = exp.name if args.mode is None else f"{exp.name}_{args.mode}"
+    csv = args.out / f"{stem}_cosim.csv"
+    try:
+        result = simulate(
+            exp,
             fmu_dir=args.fmu_dir,
             progress=True,
-            check_conditions=not args.no_check_conditions,
             csv=csv,
             notify=lambda text: print(f"\nptac-cosim: warning: {text}", file=sys.stderr, flush=True),
         )
@@ -657,7 +652,7 @@ def _cmd_export_ssp(args) -> int:
 
 def _cmd_run_ssp(args) -> int:
     """``ptac-cosim run FILE.ssp``: the system, its connections and parameters from the file."""
-    from .ssp_run import run_ssp
+    from .ssp_run import run_ssp, ssp_summary, ssp_verdict
 
     for given, option in ((args.mode, "--mode"), (args.plant, "--plant"), (args.connect, "--connect")):
         if given:
@@ -685,12 +680,12 @@ def _cmd_run_ssp(args) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     stem = Path(args.scenario).stem
     csv = result.to_csv(args.out / f"{stem}_cosim.csv")
-    print(result.summary())
-    if len(result.data) > 1 and result.states:
+    print(ssp_summary(result))
+    if len(result.data) > 1 and result.stats["states"]:
         print(f"wrote {csv}\nwrote {result.plot(args.out / f'{stem}_cosim.png')}")
     else:
         print(f"wrote {csv}")
-    verdict = result.verdict()
+    verdict = ssp_verdict(result)
     print(verdict.line())
     return 0 if verdict.met else 1
 

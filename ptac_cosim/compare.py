@@ -29,14 +29,16 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from . import metrics as m_
 from .baselines import DesignError, LinearDesign, design_state_feedback, linearise
 from .core.errors import ParameterError
 from .core.gains import check_finite
-from .scenario import Scenario, ScenarioError, available_modes, load_scenario, parse_override
+from .experiment import Experiment, experiment
+from .scenario import ScenarioError
+from .trajectory import Trajectory
 
 __all__ = [
     "CONTROLLERS",
@@ -47,7 +49,7 @@ __all__ = [
     "compare",
     "controller_variant",
     "lqr_design",
-    "metrics",
+    "table_metrics",
     "parse_controllers",
 ]
 
@@ -58,7 +60,7 @@ CONTROLLER_LABELS = {
     "lqr": "LQR on the linearisation",
     "asymptotic": "asymptotic (mu = 1)",
 }
-#: ‖x(t)‖ ≤ SETTLE_FRACTION·‖x(0)‖ from the settling time on.
+#: ‖x(t)‖₂ ≤ SETTLE_FRACTION·max(1, ‖x(0)‖₂) from the settling time on.
 SETTLE_FRACTION = 1e-3
 _COMPARE_KEYS = {"theta_nominal", "b_nominal", "lqr"}
 _LQR_KEYS = {"Q", "R", "poles"}
@@ -85,7 +87,8 @@ def parse_controllers(text: str | list[str] | tuple[str, ...]) -> list[str]:
     return names
 
 
-def _nominal(base: Scenario) -> tuple[tuple[float, ...], float, dict]:
+def _nominal(exp: Experiment) -> tuple[tuple[float, ...], float, dict]:
+    base = exp.scenario
     table = dict(base.data.get("compare", {}))
     unknown = sorted(set(table) - _COMPARE_KEYS)
     if unknown:
@@ -102,7 +105,7 @@ def _nominal(base: Scenario) -> tuple[tuple[float, ...], float, dict]:
     return theta, b, lqr
 
 
-def lqr_design(base: Scenario) -> LinearDesign:
+def lqr_design(exp: Experiment) -> LinearDesign:
     """The linear baseline of a scenario: its spec's model linearised at the nominal θ, b.
 
     Raises
@@ -110,106 +113,86 @@ def lqr_design(base: Scenario) -> LinearDesign:
     DesignError
         The linearisation is not controllable (e.g. ``--set compare.b_nominal=0``).
     """
-    theta, b, lqr = _nominal(base)
-    A, B = linearise(base.controller_spec(), theta, b)
+    theta, b, lqr = _nominal(exp)
+    A, B = linearise(exp.scenario.controller_spec(), theta, b)
     try:
         return design_state_feedback(A, B, Q=lqr.get("Q", 1.0), R=lqr.get("R", 1.0), poles=lqr.get("poles"))
     except DesignError as exc:
         raise DesignError(
-            f"lqr baseline of {base.name} (theta_nominal = {list(theta)}, b_nominal = {b}): {exc}"
+            f"lqr baseline of {exp.name} (theta_nominal = {list(theta)}, b_nominal = {b}): {exc}"
         ) from None
 
 
-def controller_variant(
-    scenario: str | Path,
-    controller: str,
-    *,
-    overrides: list[tuple[str, Any]] | None = None,
-    check_conditions: bool = True,
-) -> tuple[Scenario, dict]:
-    """The scenario of one comparison controller, and the schedule settings it runs with.
+def controller_variant(exp: Experiment, controller: str) -> Experiment:
+    """The experiment of one comparison controller: a variant of ``exp`` (same plant, x(0),
+    θ(t), b(t)), on the common horizon max(stop time, T + 1 s).
 
-    Parameters
-    ----------
-    scenario : str or Path
-        A shipped scenario name or a scenario file (its own mode must be prescribed-time).
-    controller : {"ptac", "hua", "lqr", "asymptotic"}
-    overrides : list of (name, value)
-        The user's ``--set`` overrides, applied to every variant first.
+    ``hua`` and ``lqr`` are :func:`dataclasses.replace` of it (another spec form and
+    parameters); ``asymptotic`` is the scenario's ``[modes.asymptotic]`` table when it has one
+    (:meth:`~ptac_cosim.experiment.Experiment.variant`: the tree already read, resolved again),
+    else ``mode = "asymptotic"`` with a decaying ε. The controllers that are not prescribed-time
+    and have no ``[modes.*.cosim]`` table of their own run the ``hinted`` schedule (the
+    controller's h_next, h ≤ c/(b_lower |ρ̂| K)) capped by the experiment's h_max.
 
-    Returns
-    -------
-    (Scenario, dict)
-        The variant, and keyword overrides of the co-simulation schedule for the controllers
-        that are not prescribed-time and have no ``[modes.*.cosim]`` table of their own: the
-        ``hinted`` schedule (the controller's h_next, h <= c/(b_lower |rho_hat| K)) capped by the scenario's h_max.
+    Raises
+    ------
+    ScenarioError
+        ``exp`` is not in prescribed-time mode, or an unknown controller.
+    ParameterError, DesignError
+        The variant's values are invalid (``compare.b_nominal = 0``), or no LQR can be designed.
     """
     parse_controllers([controller])
-    user = list(overrides or [])
-    base = load_scenario(scenario, overrides=user, check_conditions=check_conditions)
-    if not base.is_prescribed:
+    if not exp.is_prescribed:
         raise ScenarioError(
-            f"compare: scenario {base.name} runs in mode {base.mode!r}; the comparison is of prescribed-time designs "
+            f"compare: scenario {exp.name} runs in mode {exp.mode!r}; the comparison is of prescribed-time designs "
             "(its own mode must be 'prescribed')"
         )
-    horizon = max(base.stop_time, base.params.T + 1.0)
-    common = [("simulation.stop_time", horizon)]
-    mode = None
-    schedule: dict = {}
-    # not prescribed-time: follow the controller's stable-step hint h_next (see core.stepping), capped by h_max
-    hinted = {"schedule": "hinted", "h_max": float(base.data.get("cosim", {}).get("h_max", 0.01))}
-    p = "controller.params."
+    horizon = max(exp.stop_time, exp.T + 1.0)
+    hinted = {"schedule": "hinted", "h_max": exp.settings.h_max}
     if controller == "hua":
-        _, b, _ = _nominal(base)
+        _, b, _ = _nominal(exp)
         if b == 0 or not math.isfinite(1.0 / b):
             raise ParameterError("compare.b_nominal", b, "must be non-zero (Hua et al.'s u = ubar / b)")
-        extra = [
-            ("controller.form", "hua"),
-            (p + "gamma_rho", 0.0),
-            (p + "rho_hat0", 1.0 / b),
-            (p + "gamma_delta", 0.0),
-            (p + "delta_hat0", 0.0),
-        ]
-    elif controller == "lqr":
-        design = lqr_design(base)
-        extra = [
-            ("controller.form", "linear"),
-            (p + "mode", "asymptotic"),
-            (p + "k", [float(v) for v in design.K]),
-            (p + "gamma_rho", 0.0),
-            (p + "rho_hat0", 1.0),
-            (p + "gamma_delta", 0.0),
-            (p + "delta_hat0", 0.0),
-        ]
-        schedule = hinted
-    elif controller == "asymptotic":
-        if "asymptotic" in available_modes(scenario):
-            mode, extra = "asymptotic", []
-        else:
-            decay = base.params.eps_decay or 0.1
-            extra = [(p + "mode", "asymptotic"), (p + "eps_decay", decay)]
-            schedule = hinted
-    else:
-        extra = []
-    scn = load_scenario(scenario, mode=mode, overrides=user + extra + common, check_conditions=check_conditions)
-    return scn, schedule
+        return exp.with_controller(
+            form="hua", stop_time=horizon, gamma_rho=0.0, rho_hat0=1.0 / b, gamma_delta=0.0, delta_hat0=0.0
+        )
+    if controller == "lqr":
+        design = lqr_design(exp)
+        return exp.with_controller(
+            form="linear",
+            stop_time=horizon,
+            mode="asymptotic",
+            k=tuple(float(v) for v in design.K),
+            gamma_rho=0.0,
+            rho_hat0=1.0,
+            gamma_delta=0.0,
+            delta_hat0=0.0,
+        ).with_settings(**hinted)
+    if controller == "asymptotic":
+        if "asymptotic" in exp.source.modes:
+            return exp.variant(mode="asymptotic", values=[("simulation.stop_time", horizon)])
+        decay = exp.params.eps_decay or 0.1
+        return exp.with_controller(stop_time=horizon, mode="asymptotic", eps_decay=decay).with_settings(**hinted)
+    return exp.with_controller(stop_time=horizon)
 
 
 # ---------------------------------------------------------------------------------------------- metrics
 @dataclass(frozen=True)
 class Metrics:
-    """What the comparison table reports for one run (norms are Euclidean).
+    """What the comparison table reports for one run (:mod:`ptac_cosim.metrics`; ‖x‖₂).
 
     Attributes
     ----------
     x0 : float
-        ‖x(0)‖.
+        ‖x(0)‖₂.
     at : dict
-        Checkpoint label → ‖x(t)‖ (NaN when the run did not reach t).
+        Checkpoint label → ‖x(t)‖₂ (NaN when the run did not reach t).
+    final : float
+        ‖x‖₂ at the end of the run (T + 1 s on the common horizon).
     max_u, u2 : float
         max|u| and ∫u² dt over the run.
     settling_time : float
-        The time from which on ‖x‖ ≤ 10⁻³‖x(0)‖ (NaN: not settled within the run).
+        The time from which on ‖x‖₂ ≤ 10⁻³·max(1, ‖x(0)‖₂) (NaN: not settled within the run).
     diverged : bool
         The run stopped early or went non-finite, or ended with ‖x‖ > ‖x(0)‖.
     t_end : float
@@ -218,6 +201,7 @@ class Metrics:
 
     x0: float
     at: dict
+    final: float
     max_u: float
     u2: float
     settling_time: float
@@ -225,66 +209,34 @@ class Metrics:
     t_end: float
 
 
-def checkpoints(T: float) -> list[tuple[str, float]]:
-    """The table's checkpoints: 0.5T, 0.9T, T(1 − 10⁻⁶), T + 1 s."""
-    return [("0.5T", 0.5 * T), ("0.9T", 0.9 * T), ("T(1-1e-6)", T * (1 - 1e-6)), ("T+1s", T + 1.0)]
-
-
-def metrics(time: np.ndarray, states: np.ndarray, u: np.ndarray, T: float, *, hold: bool, finished: bool) -> Metrics:
+def table_metrics(
+    time: np.ndarray, norms: np.ndarray, u: np.ndarray, checkpoints: list, *, held: bool, finished: bool
+) -> Metrics:
     """The comparison metrics of a trajectory.
 
     Parameters
     ----------
-    time : ndarray (m,)
-    states : ndarray (m, n)
-    u : ndarray (m,)
-    T : float
-        The prescribed time (checkpoints).
-    hold : bool
-        u is held over each interval (co-simulation: ∫u² = Σ u_k² h_k); else trapezoidal.
+    time, norms, u : ndarray (m,)
+        Time, ‖x‖₂ and u at the recorded points.
+    checkpoints : list of (label, t)
+        The experiment's (:attr:`~ptac_cosim.experiment.Experiment.checkpoints`).
+    held : bool
+        u is held over each interval (co-simulation), else continuous (:func:`~ptac_cosim.metrics.u_energy`).
     finished : bool
         Whether the run reached its stop time.
     """
-    time = np.asarray(time, dtype=float)
-    states = np.asarray(states, dtype=float).reshape(len(time), -1)
-    u = np.asarray(u, dtype=float)
-    norm = np.linalg.norm(states, axis=1)
-    finite = bool(np.all(np.isfinite(norm)) and np.all(np.isfinite(u)))
-    good = np.isfinite(norm)
-    x0 = float(norm[0]) if len(norm) else math.nan
-    at = {}
-    for label, t in checkpoints(T):
-        if len(time) and time[0] <= t <= time[-1] and good.all():
-            at[label] = float(np.linalg.norm([np.interp(t, time, states[:, j]) for j in range(states.shape[1])]))
-        else:
-            at[label] = math.nan
-    uf = np.where(np.isfinite(u), u, 0.0)
-    max_u = float(np.max(np.abs(u))) if len(u) and finite else math.inf
-    if len(time) < 2:
-        u2 = 0.0
-    elif hold:
-        u2 = float(np.sum(uf[:-1] ** 2 * np.diff(time)))
-    else:
-        u2 = float(np.trapezoid(uf**2, time))
-    tol = SETTLE_FRACTION * x0
-    above = np.flatnonzero(~(norm <= tol))
-    if not finite or not len(norm):
-        settle = math.nan
-    elif above.size == 0:
-        settle = float(time[0])
-    elif above[-1] == len(norm) - 1:
-        settle = math.nan
-    else:
-        k = int(above[-1])
-        n0, n1 = norm[k], norm[k + 1]
-        frac = (n0 - tol) / (n0 - n1) if n0 != n1 else 1.0
-        settle = float(time[k] + frac * (time[k + 1] - time[k]))
-    diverged = (not finished) or (not finite) or (len(norm) > 0 and norm[-1] > x0)
+    time, norms, u = (np.asarray(a, dtype=float) for a in (time, norms, u))
+    finite = bool(np.all(np.isfinite(norms)) and np.all(np.isfinite(u)))
+    x0 = float(norms[0]) if len(norms) else math.nan
+    at = {label: (m_.value_at(time, norms, t) if finite else math.nan) for label, t in checkpoints}
+    settle = m_.settling_time(time, norms, SETTLE_FRACTION * m_.scale(x0)) if finite and len(norms) else math.nan
+    diverged = (not finished) or (not finite) or (len(norms) > 0 and norms[-1] > x0)
     return Metrics(
         x0=x0,
         at=at,
-        max_u=max_u,
-        u2=u2,
+        final=float(norms[-1]) if len(norms) and finite else math.nan,
+        max_u=m_.max_abs(u) if finite else math.inf,
+        u2=m_.u_energy(time, u, held=held),
         settling_time=settle,
         diverged=bool(diverged),
         t_end=float(time[-1]) if len(time) else math.nan,
@@ -294,45 +246,70 @@ def metrics(time: np.ndarray, states: np.ndarray, u: np.ndarray, T: float, *, ho
 # ---------------------------------------------------------------------------------------------- runs
 @dataclass
 class ControllerRun:
-    """One controller's run: its scenario, trajectory (structured array) and metrics."""
+    """One controller's run: its trajectory (with its experiment) and the table's metrics."""
 
     controller: str
-    scenario: Scenario
-    data: np.ndarray
+    trajectory: Trajectory
     metrics: Metrics
-    status: str
     detail: str = ""
-    steps: int = 0
 
     @property
     def label(self) -> str:
         return CONTROLLER_LABELS[self.controller]
+
+    @property
+    def experiment(self) -> Experiment:
+        return self.trajectory.experiment
+
+    @property
+    def data(self) -> np.ndarray:
+        return self.trajectory.data
+
+    @property
+    def status(self) -> str:
+        return self.trajectory.status
+
+    @property
+    def steps(self) -> int:
+        return self.trajectory.steps
 
 
 @dataclass
 class ComparisonResult:
     """The runs of ``compare``; :meth:`table` prints, :meth:`plot` draws, :meth:`write` saves."""
 
-    scenario: str
+    experiment: Experiment
     runs: list[ControllerRun]
     reference: bool
-    T: float
     design: LinearDesign | None = None
 
+    @property
+    def scenario(self) -> str:
+        return self.experiment.name
+
+    @property
+    def T(self) -> float:
+        return self.experiment.T
+
+    def _marks(self) -> list[str]:
+        return [label for label, _ in self.experiment.checkpoints]
+
     def table(self) -> str:
-        """One row per controller: ‖x‖ at the checkpoints, max|u|, ∫u², settling time, diverged."""
-        marks = [label for label, _ in checkpoints(self.T)]
+        """One row per controller: ‖x‖₂ at the checkpoints and at the end, max|u|, ∫u², settling
+        time, diverged."""
+        marks = self._marks()
         how = "monolithic reference" if self.reference else "co-simulation"
         x0 = self.runs[0].metrics.x0 if self.runs else math.nan
+        end = self.runs[0].metrics.t_end if self.runs else math.nan
         head = (
-            f"{self.scenario}: controllers compared ({how}), T = {self.T:g} s, ‖x(0)‖ = {x0:.4g}; "
-            f"settling: ‖x‖ ≤ {SETTLE_FRACTION:g}·‖x(0)‖ from then on"
+            f"{self.scenario}: controllers compared ({how}), T = {self.T:g} s, ‖x(0)‖₂ = {x0:.4g}; "
+            f"settling: ‖x‖₂ ≤ {SETTLE_FRACTION:g}·max(1, ‖x(0)‖₂) from then on; end: t = {end:g} s"
         )
-        cols = [f"‖x({m})‖" for m in marks] + ["max|u|", "∫u²dt", "t_settle", "diverged"]
+        cols = [f"‖x({m})‖₂" for m in marks] + ["‖x(end)‖₂", "max|u|", "∫u²dt", "t_settle", "diverged"]
         lines = [head, f"  {'controller':<11}" + "".join(f"{c:>15}" for c in cols) + "  status"]
         for r in self.runs:
             m = r.metrics
-            cells = [f"{m.at[k]:>15.3e}" for k in marks]
+            cells = [f"{m.at[k]:>15.3e}" for k in marks] + [f"{m.final:>15.3e}"]
             cells += [f"{m.max_u:>15.4g}", f"{m.u2:>15.4g}"]
             cells.append(f"{m.settling_time:>15.4g}" if math.isfinite(m.settling_time) else f"{'never':>15}")
             cells.append(f"{'yes' if m.diverged else 'no':>15}")
@@ -347,12 +324,12 @@ class ComparisonResult:
     def to_csv(self, path: str | Path) -> Path:
         """The metrics table as CSV (one row per controller)."""
         path = Path(path)
-        marks = [label for label, _ in checkpoints(self.T)]
-        header = ["controller", *(f"norm_x_{m}" for m in marks), "max_u", "int_u2", "t_settle", "diverged", "status"]
-        rows = [",".join(header)]
+        marks = self._marks()
+        header = ["controller", *(f"norm_x_{m}" for m in marks), "norm_x_end", "max_u", "int_u2", "t_settle"]
+        rows = [",".join([*header, "diverged", "status"])]
         for r in self.runs:
             m = r.metrics
-            cells = [r.controller, *(repr(m.at[k]) for k in marks), repr(m.max_u), repr(m.u2)]
+            cells = [r.controller, *(repr(m.at[k]) for k in marks), repr(m.final), repr(m.max_u), repr(m.u2)]
             cells += [repr(m.settling_time), str(m.diverged).lower(), r.status]
             rows.append(",".join(cells))
         path.write_text("\n".join(rows) + "\n")
@@ -371,62 +348,45 @@ class ComparisonResult:
 
     def write(self, out: str | Path) -> list[Path]:
         """Write the figure, the table and every trajectory into ``out``; return the paths."""
-        from fmpy.util import write_csv
-
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         kind = "reference" if self.reference else "cosim"
         stem = f"{self.scenario}_compare"
         paths = [self.to_csv(out / f"{stem}{'_reference' if self.reference else ''}.csv")]
         for r in self.runs:
-            p = out / f"{self.scenario}_{r.controller}_{kind}.csv"
-            write_csv(str(p), r.data)
-            paths.append(p)
+            paths.append(r.trajectory.to_csv(out / f"{self.scenario}_{r.controller}_{kind}.csv"))
         if self.runs:
             paths.append(self.plot(out / f"{stem}{'_reference' if self.reference else ''}.png"))
         return paths
 
 
 def _run_one(
-    scenario: str | Path,
-    controller: str,
-    *,
-    overrides: list,
-    reference: bool,
-    fmu_dir: Path | None,
-    check_conditions: bool,
-    progress: bool,
-    T: float,
+    exp: Experiment, controller: str, *, marks: list, reference: bool, fmu_dir: Path | None, progress: bool
 ) -> ControllerRun:
-    from . import cosim
-    from .reference import simulate_reference
+    from .simulation import simulate
 
-    scn, schedule = controller_variant(scenario, controller, overrides=overrides, check_conditions=check_conditions)
-    names = [f"x{i + 1}" for i in range(scn.plant.n)]
     if reference:
         try:
-            result = simulate_reference(scn)
+            traj = simulate(exp, engine="reference")
         except (RuntimeError, ValueError, FloatingPointError, OverflowError) as exc:
+            names = [f"x{i + 1}" for i in range(exp.scenario.plant.n)]
             empty = np.zeros(0, dtype=[("time", float), *((n, float) for n in names), ("u", float)])
-            m = metrics(np.zeros(0), np.zeros((0, len(names))), np.zeros(0), T, hold=False, finished=False)
-            return ControllerRun(controller, scn, empty, m, "failed", str(exc).splitlines()[0])
-        d = result.data
-        finished = bool(d["time"][-1] >= scn.stop_time * (1 - 1e-12))
-        m = metrics(d["time"], np.column_stack([d[n] for n in names]), d["u"], T, hold=False, finished=finished)
-        return ControllerRun(controller, scn, d, m, "finished" if finished else "stopped early", steps=len(d))
-    base = load_scenario(scenario, check_conditions=False)
+            traj = Trajectory(empty, status="failed", engine="reference", experiment=exp)
+            m = table_metrics(np.zeros(0), np.zeros(0), np.zeros(0), marks, held=False, finished=False)
+            return ControllerRun(controller, traj, m, str(exc).splitlines()[0])
+        if not traj.time[-1] >= exp.stop_time * (1 - 1e-12):
+            traj.status = "stopped early"
+        m = table_metrics(traj.time, traj.norm(), traj.data["u"], marks, held=False, finished=traj.ok)
+        return ControllerRun(controller, traj, m)
     kwargs = {"fmu_dir": fmu_dir} if fmu_dir is not None else {}
-    result = cosim.run(scn, base=base, progress=progress, **schedule, **kwargs)
-    d = result.data
-    m = metrics(d["time"], np.column_stack([d[n] for n in names]), d["u"], T, hold=True, finished=result.ok)
-    detail = ""
-    if not result.ok and result.cosim.failure is not None:
-        detail = str(result.cosim.failure).splitlines()[0]
-    return ControllerRun(controller, scn, d, m, result.cosim.status, detail, steps=max(len(d) - 1, 0))
+    traj = simulate(exp, progress=progress, **kwargs)
+    m = table_metrics(traj.time, traj.norm(), traj.data["u"], marks, held=True, finished=traj.ok)
+    detail = str(traj.failure).splitlines()[0] if not traj.ok and traj.failure is not None else ""
+    return ControllerRun(controller, traj, m, detail)
 
 
 def compare(
-    scenario: str | Path,
+    scenario: str | Path | Experiment,
     controllers: str | list[str] | tuple[str, ...] = CONTROLLERS,
     *,
     overrides: list | None = None,
@@ -434,13 +394,18 @@ def compare(
     fmu_dir: Path | None = None,
     check_conditions: bool = True,
     progress: bool = False,
+    target: str | None = None,
 ) -> ComparisonResult:
     """Run each controller on the scenario's plant and collect the comparison.
 
+    The scenario is read and resolved once (an :class:`~ptac_cosim.experiment.Experiment`);
+    the controllers are its variants (:func:`controller_variant`), every one of them built —
+    and so checked — before the first (long) run.
+
     Parameters
     ----------
-    scenario : str or Path
-        A shipped scenario name or a scenario file (prescribed-time mode).
+    scenario : str, Path or Experiment
+        A shipped scenario name, a scenario file or an experiment (prescribed-time mode).
     controllers : str or sequence
         Any of ``ptac``, ``hua``, ``lqr``, ``asymptotic`` (comma-separated string or list).
     overrides : list
@@ -449,6 +414,8 @@ def compare(
         Use the monolithic reference instead of the co-simulation.
     fmu_dir : Path, optional
         Where FMUs are built.
+    target : {"pythonfmu", "native"}, optional
+        The FMUs' build (default: the scenario's ``[cosim] target``).
 
     Raises
     ------
@@ -456,28 +423,20 @@ def compare(
         Bad input: unknown controller, bad override, a baseline that cannot be designed.
     """
     names = parse_controllers(controllers)
-    pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
-    base = load_scenario(scenario, overrides=pairs, check_conditions=check_conditions)
-    design = lqr_design(base) if "lqr" in names else None
-    for name in names:  # fail on bad input before the first (long) run
-        controller_variant(scenario, name, overrides=pairs, check_conditions=check_conditions)
+    if isinstance(scenario, Experiment):
+        exp = scenario
+    else:
+        exp = experiment(scenario, overrides=overrides, check_conditions=check_conditions, target=target)
+    design = lqr_design(exp) if "lqr" in names else None
+    variants = {name: controller_variant(exp, name) for name in names}  # bad input fails before any run
     runs = []
-    for name in names:
+    for name, variant in variants.items():
         if progress:
             print(f"compare: {name} ({CONTROLLER_LABELS[name]}) ...", file=sys.stderr, flush=True)
         runs.append(
-            _run_one(
-                scenario,
-                name,
-                overrides=pairs,
-                reference=reference,
-                fmu_dir=fmu_dir,
-                check_conditions=check_conditions,
-                progress=progress,
-                T=base.params.T,
-            )
+            _run_one(variant, name, marks=exp.checkpoints, reference=reference, fmu_dir=fmu_dir, progress=progress)
         )
-    return ComparisonResult(scenario=base.name, runs=runs, reference=reference, T=base.params.T, design=design)
+    return ComparisonResult(experiment=exp, runs=runs, reference=reference, design=design)
 
 
-__all__ += ["DesignError", "checkpoints"]
+__all__ += ["DesignError"]

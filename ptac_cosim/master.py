@@ -36,11 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from .fmi import FmuInstance
-from .master_types import ConfigurationError, Connection, CoSimResult, Failure, Rows
+from .master_types import ConfigurationError, Connection, Failure, Rows
 from .schedules import StepSchedule
 from .stepper import RunStopped, Stepper, guarded_call
+from .trajectory import Trajectory
 
-__all__ = ["Connection", "CoSimulation", "CoSimResult", "ConfigurationError", "Failure"]
+__all__ = ["Connection", "CoSimulation", "ConfigurationError", "Failure"]
 
 #: The master's internal stop (an FMU's Discard or Error, a schedule failure), kept under its old name.
 _Stop = RunStopped
@@ -223,7 +224,7 @@ class CoSimulation:
         max_steps: int = 10_000_000,
         start_values: Mapping[str, Mapping] | None = None,
         on_row: Callable[[Sequence[str], tuple], None] | None = None,
-    ) -> CoSimResult:
+    ) -> Trajectory:
         """Run from ``start_time`` to ``stop_time`` with the schedule; returns the result.
 
         Parameters
@@ -298,7 +299,7 @@ class CoSimulation:
         dtype = np.dtype([(name, np.float64) for name in field_names])
         rows = list(rows)
         data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
-        return CoSimResult(
+        return Trajectory(
             data=data,
             status=status,
             failure=failure,

@@ -1,19 +1,17 @@
-"""The co-simulation master's value types: connections, configuration errors, failures, results.
+"""The co-simulation master's value types: connections, configuration errors, failures.
 
 :class:`Connection` wires an output to an input; :class:`ConfigurationError` is raised when a
-system cannot be wired as asked; a run that stops early reports a :class:`Failure`; a run's
-outcome is a :class:`CoSimResult`. All of them are re-exported by :mod:`ptac_cosim.master`.
+system cannot be wired as asked; a run that stops early reports a :class:`Failure` (a run's
+outcome is a :class:`~ptac_cosim.trajectory.Trajectory`). All of them are re-exported by
+:mod:`ptac_cosim.master`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
-import numpy as np
-
-__all__ = ["Connection", "CoSimResult", "ConfigurationError", "Failure"]
+__all__ = ["Connection", "ConfigurationError", "Failure"]
 
 
 class ConfigurationError(ValueError):
@@ -60,68 +58,6 @@ class Failure:
     def __str__(self) -> str:
         what = "discarded" if self.kind == "discard" else "failed"
         return f"{self.instance}: {self.call} {what} at t = {self.time!r}: {self.message}"
-
-
-@dataclass
-class CoSimResult:
-    """A co-simulation run: the recorded trajectory and how the run went.
-
-    Attributes
-    ----------
-    data : ndarray (structured)
-        ``time`` first, then the recorded variables and ``h`` (the step taken — or, on the
-        last row of a failed run, attempted — from that point; 0 on the last row of a finished
-        run).
-    status : {"finished", "discarded", "failed"}
-    failure : Failure or None
-    steps : int
-        Number of communication steps taken (doStep rounds).
-    wall_time : float
-    schedule : str
-        Description of the schedule.
-    marks : dict
-        Named instants the grid landed on exactly (e.g. the end of the prescribed phase).
-    logs : dict
-        Every message each instance logged.
-    step_counts : dict
-        For an error-controlled schedule: accepted, rejected and forced steps.
-    """
-
-    data: np.ndarray
-    status: str
-    failure: Failure | None
-    steps: int
-    wall_time: float
-    schedule: str
-    marks: dict = field(default_factory=dict)
-    logs: dict = field(default_factory=dict)
-    step_counts: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """Whether the run finished."""
-        return self.status == "finished"
-
-    def steps_to(self, t: float) -> int:
-        """Communication steps taken to reach time t (the index of the first point ≥ t)."""
-        idx = np.flatnonzero(self.data["time"] >= t)
-        return int(idx[0]) if idx.size else -1
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the trajectory as CSV (fmpy's writer)."""
-        from fmpy.util import write_csv
-
-        write_csv(str(path), self.data)
-        return Path(path)
-
-    def summary(self) -> str:
-        """The status, steps, schedule and wall time, and the failure if any."""
-        lines = [
-            f"status {self.status}: {self.steps} steps, schedule {self.schedule}, wall time {self.wall_time:.2f} s"
-        ]
-        if self.failure is not None:
-            lines.append(f"  {self.failure}")
-        return "\n".join(lines)
 
 
 class Rows(list):

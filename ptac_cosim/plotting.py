@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import metrics
+
 __all__ = ["plot_result", "plot_modes", "plot_cosim", "plot_compare", "SIGNAL_LABELS", "signal_label"]
 
 
@@ -36,19 +38,19 @@ def _mark_T(ax, T: float | None) -> None:
 def plot_result(
     data: np.ndarray, path: Path, *, title: str, T: float | None = None, labels: dict | None = None
 ) -> Path:
-    """One monolithic run, one quantity per axis: each state and u (row 1), ‖x‖∞ (log) and each
+    """One monolithic run, one quantity per axis: each state and u (row 1), ‖x‖₂ (log) and each
     estimate (row 2, log where it spans decades), T marked and labelled; returns the PNG path."""
     plt = _plt()
     t = data["time"]
-    states = _state_names(data)
-    estimates = _names(data, ("theta_hat", "delta_hat", "rho_hat"))
+    states = metrics.state_names(data)
+    estimates = _names(data, metrics.ESTIMATE_PREFIXES)
     rows = [[*states, "u"], ["norm", *estimates]]
     fig = plt.figure(figsize=(3.8 * max(len(r) for r in rows), 6.6), constrained_layout=True)
     for sub, row in zip(fig.subfigures(2, 1), rows, strict=True):
         for ax, panel in zip(np.atleast_1d(sub.subplots(1, len(row))), row, strict=True):
             if panel == "norm":
-                ax.semilogy(t, np.maximum(_norm_inf(data, states), 1e-300))
-                ax.set(title="‖x(t)‖∞ (log)", ylabel="‖x‖∞ = max_i |x_i|")
+                ax.semilogy(t, np.maximum(metrics.norm(data), 1e-300))
+                ax.set(title="‖x(t)‖₂ (log)", ylabel="‖x‖₂")
             else:
                 ax.plot(t, data[panel], color="C3" if panel == "u" else "C0" if panel in states else "C1")
                 if panel in estimates and _spans_decades(data[panel]):
@@ -75,14 +77,14 @@ def plot_modes(
 ) -> Path:
     """The modes on shared axes (paper Figs. 6–9), one quantity per axis.
 
-    Row 1, on [0, 2T] where the prescribed-time mode acts: each state, u and ‖x‖∞ (log), T
+    Row 1, on [0, 2T] where the prescribed-time mode acts: each state, u and ‖x‖₂ (log), T
     marked. Row 2, the same window: each estimate on its own axis. Row 3, the long run over
-    the whole horizon: ‖x‖∞ (log).
+    the whole horizon: ‖x‖₂ (log).
     """
     plt = _plt()
     first = runs[0][1]
-    states = _state_names(first)
-    estimates = _names(first, ("theta_hat", "delta_hat", "rho_hat"))
+    states = metrics.state_names(first)
+    estimates = _names(first, metrics.ESTIMATE_PREFIXES)
     horizon = max(float(d["time"][-1]) for _, d in runs if len(d))
     window = min(2 * T, horizon) if T is not None else horizon
     rows = [([*states, "u", "norm"], window), (estimates, window), (["norm"], horizon)]
@@ -97,11 +99,11 @@ def plot_modes(
                 keep = data["time"] <= end
                 t = data["time"][keep]
                 if panel == "norm":
-                    ax.semilogy(t, np.maximum(_norm_inf(data, states)[keep], 1e-300), label=label)
+                    ax.semilogy(t, np.maximum(metrics.norm(data)[keep], 1e-300), label=label)
                 else:
                     ax.plot(t, data[panel][keep], label=label)
             if panel == "norm":
-                ax.set(title="‖x(t)‖∞ (log)", ylabel="‖x‖∞ = max_i |x_i|")
+                ax.set(title="‖x(t)‖₂ (log)", ylabel="‖x‖₂")
             else:
                 ax.set(title=panel, ylabel=signal_label(panel, labels))
             ax.set(xlabel="t [s]", xlim=(0, end))
@@ -122,7 +124,7 @@ def plot_compare(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: s
     log-log axes (t < T), where the approach to T is visible.
     """
     plt = _plt()
-    states = _names(runs[0][1], ("x",))
+    states = metrics.state_names(runs[0][1])
     panels = [*states, "u", "norm", "approach"]
     cols = 2
     rows = -(-len(panels) // cols)
@@ -134,7 +136,7 @@ def plot_compare(runs: Sequence[tuple[str, np.ndarray]], path: Path, *, title: s
                 continue
             t = data["time"]
             if panel in ("norm", "approach"):
-                norm = np.maximum(np.linalg.norm(np.column_stack([data[n] for n in states]), axis=1), floor)
+                norm = np.maximum(metrics.norm(data), floor)
                 if panel == "norm":
                     ax.semilogy(t, norm, label=label)
                 else:
@@ -210,20 +212,12 @@ def _log_limits(ax, *arrays: np.ndarray, axis: str = "y") -> None:
     (ax.yaxis if axis == "y" else ax.xaxis).set_minor_formatter(NullFormatter())
 
 
-def _norm_inf(data: np.ndarray, states: list[str]) -> np.ndarray:
-    return np.max(np.abs(np.column_stack([data[n] for n in states])), axis=1)
-
-
 def _spans_decades(y: np.ndarray) -> bool:
     """Positive values whose range covers more than two decades (then a log axis reads better)."""
     y = y[np.isfinite(y)]
     if not y.size or np.any(y <= 0):
         return False
     return bool(np.max(y) / np.min(y) > 100.0)
-
-
-def _state_names(data: np.ndarray) -> list[str]:
-    return [n for n in data.dtype.names if n.startswith("x") and n[1:].isdigit()]
 
 
 def plot_cosim(
@@ -238,16 +232,16 @@ def plot_cosim(
     """A co-simulation, one quantity per axis.
 
     Row 1: each state and u (drawn as held: steps-post), the monolithic ``reference`` (when
-    given) in grey under them. Row 2: ‖x‖∞ (log, with the reference's), the step size h (log)
-    and, for the prescribed-time mode, ‖x‖∞ and h against the time to go T − t (log–log).
+    given) in grey under them. Row 2: ‖x‖₂ (log, with the reference's), the step size h (log)
+    and, for the prescribed-time mode, ‖x‖₂ and h against the time to go T − t (log–log).
     Row 3: each estimate on its own axis (log where it spans decades). T is marked and
     labelled; ``labels`` gives the signals' axis labels (see :data:`SIGNAL_LABELS`).
     """
     plt = _plt()
     t = data["time"]
-    states = _state_names(data)
-    estimates = _names(data, ("theta_hat", "delta_hat", "rho_hat"))
-    norm = _norm_inf(data, states)
+    states = metrics.state_names(data)
+    estimates = _names(data, metrics.ESTIMATE_PREFIXES)
+    norm = metrics.norm(data)
     ref = reference if reference is not None and len(reference) else None
     ref_style = dict(color="0.6", lw=2.2, alpha=0.8, label="reference (monolithic)")
     rows = [[*states, "u"], ["norm", "h", *(["approach"] if T is not None else [])]]
@@ -260,9 +254,9 @@ def plot_cosim(
         for ax, panel in zip(axes, row, strict=True):
             if panel == "norm":
                 if ref is not None:
-                    ax.semilogy(ref["time"], np.maximum(_norm_inf(ref, states), 1e-300), **ref_style)
+                    ax.semilogy(ref["time"], np.maximum(metrics.norm(ref), 1e-300), **ref_style)
                 ax.semilogy(t, np.maximum(norm, 1e-300), ".-", ms=2, color="C0", label="co-simulation")
-                ax.set(xlabel="t [s]", ylabel="‖x‖∞ = max_i |x_i|", title="‖x(t)‖∞ (log)")
+                ax.set(xlabel="t [s]", ylabel="‖x‖₂", title="‖x(t)‖₂ (log)")
                 ax.legend(fontsize=8)
                 _mark_T_labelled(ax, T)
             elif panel == "h":
@@ -276,7 +270,7 @@ def plot_cosim(
             elif panel == "approach":
                 h = data["h"]
                 before = t < T
-                ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖∞")
+                ax.loglog(T - t[before], np.maximum(norm[before], 1e-300), ".-", ms=2, label="‖x‖₂")
                 ax.loglog(T - t[before & (h > 0)], h[before & (h > 0)], ".", ms=3, label="h [s]")
                 _log_limits(ax, T - t[before], axis="x")
                 _log_limits(ax, norm[before], h[before & (h > 0)])

@@ -25,99 +25,23 @@ The result is a structured numpy array with ``time`` first and the FMU variable 
 
 from __future__ import annotations
 
-import math
 import time as _time
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from .core.clock import dt_dtau, end_time, tau_end, tau_grid, time_grid, time_of
 from .core.law import AdaptiveLaw
+from .experiment import COMPARISON_TIMES, Experiment
 from .scenario import Scenario
+from .trajectory import Trajectory
 
-__all__ = ["ReferenceResult", "simulate_reference", "result_dtype", "CHECKPOINT_FRACTIONS"]
-
-#: Fractions of T at which the summary reports ‖x‖, and their labels.
-CHECKPOINT_FRACTIONS = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
-CHECKPOINT_LABELS = ("0.5T", "0.9T", "0.99T", "T(1-1e-3)", "T(1-1e-6)")
-#: Absolute times (s) always put on the output grid when inside the run (mode comparison).
-COMPARISON_TIMES = (0.25, 0.5, 1.0, 2.0)
+__all__ = ["simulate_reference", "result_dtype"]
 
 
 def result_dtype(law: AdaptiveLaw, n: int) -> np.dtype:
     """The structured dtype of a result: ``time`` first, then the FMU variable names."""
     names = ["time", *(f"x{i + 1}" for i in range(n)), "u", *law.estimate_names, *law.diagnostic_names, "mu"]
     return np.dtype([(name, np.float64) for name in names])
-
-
-@dataclass
-class ReferenceResult:
-    """A reference run: the trajectory and how it was obtained.
-
-    Attributes
-    ----------
-    data : ndarray (structured)
-        ``time`` first; see the module docstring for the fields.
-    scenario : Scenario
-    stats : dict
-        Solver statistics: method, rtol, atol, pieces, nfev, handover time.
-    wall_time : float
-        Seconds spent in the simulation.
-    """
-
-    data: np.ndarray
-    scenario: Scenario
-    stats: dict = field(default_factory=dict)
-    wall_time: float = 0.0
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return self.scenario.plant.state_names
-
-    def states(self) -> np.ndarray:
-        """The states as an array of shape ``(len(time), n)``."""
-        return np.column_stack([self.data[name] for name in self.state_names])
-
-    def norm_at(self, t: float) -> float:
-        """‖x(t)‖₂ at a grid time (the grid holds every checkpoint), else by interpolation."""
-        times = self.data["time"]
-        idx = np.flatnonzero(times == t)
-        x = self.states()
-        if idx.size:
-            return float(np.linalg.norm(x[idx[0]]))
-        return float(np.linalg.norm([np.interp(t, times, x[:, i]) for i in range(x.shape[1])]))
-
-    def checkpoint_times(self) -> list[float]:
-        scn = self.scenario
-        if scn.is_prescribed:
-            return [scn.params.T * f for f in CHECKPOINT_FRACTIONS]
-        return [t for t in COMPARISON_TIMES if t <= scn.stop_time]
-
-    def summary(self) -> str:
-        """A human-readable summary: max|u|, ‖x‖ at checkpoints, final estimates, solver stats."""
-        scn, d = self.scenario, self.data
-        lines = [f"scenario {scn.name} — mode {scn.mode}, T = {scn.params.T:g} s, stop time {scn.stop_time:g} s"]
-        lines.append(f"  ‖x(0)‖ = {np.linalg.norm(scn.x0):.6g}    max|u| = {np.max(np.abs(d['u'])):.6g}")
-        times = self.checkpoint_times()
-        labels = CHECKPOINT_LABELS if scn.is_prescribed else [f"{t:g} s" for t in times]
-        for t, label in zip(times, labels, strict=True):
-            lines.append(f"  ‖x‖ at t = {label:<10} = {self.norm_at(t):.6e}")
-        if scn.is_prescribed:
-            t_end = self.stats["handover_time"]
-            k = int(np.flatnonzero(d["time"] == t_end)[0])
-            lines.append(f"  at T(1 - δ) = {t_end:.12g}: ‖x‖ = {self.norm_at(t_end):.6e}, |u| = {abs(d['u'][k]):.3e}")
-        est = ", ".join(f"{n} = {d[n][-1]:.6g}" for n in self.scenario_estimates())
-        lines.append(f"  final estimates: {est}")
-        st = self.stats
-        lines.append(
-            f"  solver: {st['method']} rtol={st['rtol']:g} atol={st['atol']:g}"
-            + (f" (τ phase {st['atol_tau']:g})" if scn.is_prescribed else "")
-            + f", {st['pieces']} pieces, "
-            f"{st['nfev']} RHS evaluations; wall time {self.wall_time:.2f} s"
-        )
-        return "\n".join(lines)
-
-    def scenario_estimates(self) -> list[str]:
-        return [n for n in self.data.dtype.names if n.startswith(("theta_hat", "delta_hat", "rho_hat"))]
 
 
 class _Clock:
@@ -128,11 +52,11 @@ class _Clock:
 
     def __call__(self, s: float, params: dict) -> tuple[float, float]:
         if params["clock"] == "tau":
-            return -self.T * math.expm1(-s), self.T * math.exp(-s)
+            return time_of(s, self.T), dt_dtau(s, self.T)
         return s, 1.0
 
 
-def _systems(scn: Scenario, law: AdaptiveLaw, counter: list[int]):
+def _systems(scn, law: AdaptiveLaw, counter: list[int]):
     import control as ct
 
     plant, n = scn.plant, scn.plant.n
@@ -207,7 +131,7 @@ def _pieces(grid: np.ndarray, cuts: np.ndarray) -> list[np.ndarray]:
 
 
 def simulate_reference(
-    scn: Scenario,
+    exp: Experiment | Scenario,
     *,
     law: AdaptiveLaw | None = None,
     rtol: float = 1e-10,
@@ -217,14 +141,16 @@ def simulate_reference(
     stiff_method: str = "Radau",
     points_per_tau: int = 40,
     points_t: int = 2000,
-) -> ReferenceResult:
+) -> Trajectory:
     """Simulate the scenario's closed loop monolithically (python-control on scipy).
 
     Parameters
     ----------
-    scn : Scenario
+    exp : Experiment or Scenario
+        What to simulate (its plant, law, x(0), T, δ and stop time); a resolved scenario is
+        taken as :meth:`Experiment.from_scenario`.
     law : AdaptiveLaw, optional
-        The law to use (default: ``scn.build_law()``).
+        The law to use (default: the experiment's, synthesised or loaded from the cache).
     rtol, atol : float
         solve_ivp tolerances of the phases integrated in t (atol applies to every state, so
         states below it are not resolved there).
@@ -245,9 +171,17 @@ def simulate_reference(
 
     Returns
     -------
-    ReferenceResult
+    Trajectory
+        ``engine = "reference"``; ``stats`` holds the solver statistics (method, rtol, atol,
+        pieces, nfev, handover time).
     """
     import control as ct
+
+    from .metrics import CHECKPOINT_FRACTIONS
+
+    if not isinstance(exp, Experiment):  # a scenario already resolved
+        exp = Experiment.from_scenario(exp)
+    scn = exp.scenario
 
     law = law or scn.build_law()
     plant, n, p = scn.plant, scn.plant.n, scn.params
@@ -258,11 +192,11 @@ def simulate_reference(
     X = np.concatenate([np.asarray(scn.x0, float), p.initial_estimates])
     exact = [t for t in COMPARISON_TIMES if t <= stop] + [stop]
     if scn.is_prescribed:
-        tau_end = -math.log(scn.delta)
-        t_end = -T * math.expm1(-tau_end)
+        tau_last = tau_end(scn.delta)
+        t_end = end_time(T, scn.delta)
         exact += [T * f for f in CHECKPOINT_FRACTIONS] + [t_end, T]
-        tau_uniform = np.linspace(0, tau_end, int(points_per_tau * tau_end) + 1)
-        dense = np.concatenate([np.linspace(0.0, stop, points_t + 1), -T * np.expm1(-tau_uniform)])
+        tau_uniform = np.linspace(0, tau_last, int(points_per_tau * tau_last) + 1)
+        dense = np.concatenate([np.linspace(0.0, stop, points_t + 1), time_grid(tau_uniform, T)])
     else:
         t_end = stop
         dense = np.linspace(0.0, stop, points_t + 1)
@@ -280,7 +214,7 @@ def simulate_reference(
         for k, piece in enumerate(_pieces(t_grid, plant.switching_times(t_grid[0], t_grid[-1]))):
             params = {"clock": clock_name, "branch": plant.branch(piece[0], piece[-1]), "on": on}
             piece_method = stiff_method if (on and clock_name == "t") else method
-            s_piece = -np.log1p(-piece / T) if clock_name == "tau" else piece
+            s_piece = tau_grid(piece, T) if clock_name == "tau" else piece
             resp = ct.input_output_response(
                 loop,
                 T=s_piece,
@@ -315,7 +249,16 @@ def simulate_reference(
         "nfev": counter[0],
         "handover_time": t_end,
     }
-    return ReferenceResult(data=data, scenario=scn, stats=stats, wall_time=wall)
+    return Trajectory(
+        data=data,
+        steps=max(len(data) - 1, 0),
+        wall_time=wall,
+        schedule=f"{methods} rtol={rtol:g} atol={atol:g}",
+        marks={"end_of_prescribed_phase": t_end} if scn.is_prescribed else {},
+        engine="reference",
+        experiment=exp,
+        stats=stats,
+    )
 
 
 def _tabulate(law: AdaptiveLaw, n: int, t: np.ndarray, X: np.ndarray, on: np.ndarray) -> np.ndarray:

@@ -49,6 +49,9 @@ __all__ = [
     "value_paths",
     "Scenario",
     "load_scenario",
+    "read_scenario",
+    "resolve_scenario",
+    "ScenarioSource",
     "scenario_names",
     "available_modes",
     "parse_override",
@@ -141,11 +144,7 @@ class ExternalPlant:
 
 def external_plant_path(name_or_path: str | Path) -> Path | None:
     """The plant FMU a scenario file names (``[plant] fmu``), None for a shipped model."""
-    tree, origin = _read(name_or_path)
-    table = tree.get("plant", {})
-    if not isinstance(table, dict) or "fmu" not in table:
-        return None
-    return ExternalPlant.from_table(table, origin, _base_dir(name_or_path)).path
+    return read_scenario(name_or_path).external_plant
 
 
 def _base_dir(name_or_path: str | Path) -> Path:
@@ -189,7 +188,13 @@ def read_source(name_or_path: str | Path, *, package: str, kind: str, file_label
     return res.read_text(), None
 
 
+#: How many times a scenario file was read (:func:`read_scenario`) in this process: the tests
+#: count with it that a run reads its scenario once.
+READS = [0]
+
+
 def _read(name_or_path: str | Path) -> tuple[dict, str]:
+    READS[0] += 1
     text, path = read_source(name_or_path, package="ptac_cosim.scenarios", kind="scenario", file_label="scenario file")
     origin = str(path) if path is not None else f"{name_or_path} (shipped)"
     try:
@@ -200,21 +205,18 @@ def _read(name_or_path: str | Path) -> tuple[dict, str]:
 
 def value_paths(name_or_path: str | Path) -> list[str]:
     """The dotted paths of a scenario file's values (what ``--set`` can name), ``[modes.*]`` aside."""
-    tree, _ = _read(name_or_path)
-    return [".".join(p) for p in _leaf_paths(tree)]
+    return read_scenario(name_or_path).value_paths
 
 
 def scenario_name(name_or_path: str | Path) -> str:
     """A scenario's name: its ``name`` value, else the file's stem (output files are named by it)."""
-    tree, _ = _read(name_or_path)
-    return str(tree.get("name", Path(str(name_or_path)).stem))
+    source = read_scenario(name_or_path)
+    return str(source.tree.get("name", source.stem))
 
 
 def available_modes(name_or_path: str | Path) -> list[str]:
     """The modes a scenario can run in: its own and those of its ``[modes.*]`` tables."""
-    tree, _ = _read(name_or_path)
-    own = tree.get("controller", {}).get("params", {}).get("mode", "prescribed")
-    return [own, *(m for m in tree.get("modes", {}) if m != own)]
+    return read_scenario(name_or_path).modes
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -368,14 +370,70 @@ def load_controller_file(path: str | Path, *, check_conditions: bool = True):
     return name, ControllerSpec.from_dict(ctrl), params
 
 
+@dataclass(frozen=True)
+class ScenarioSource:
+    """A scenario file as read, before any mode or override: read once, resolved as often as
+    variants need (:func:`resolve_scenario`), never read again.
+
+    Attributes
+    ----------
+    tree : dict
+        The TOML tree, ``[modes.*]`` included.
+    origin : str
+        The file's path, or ``<name> (shipped)``: for messages.
+    base_dir : Path
+        The folder relative paths in the file are taken from.
+    stem : str
+        The name a scenario without a ``name`` value gets (the file's stem).
+    """
+
+    tree: dict
+    origin: str
+    base_dir: Path
+    stem: str
+
+    @property
+    def value_paths(self) -> list[str]:
+        """The dotted paths of the file's values (what ``--set`` can name), ``[modes.*]`` aside."""
+        return [".".join(p) for p in _leaf_paths(self.tree)]
+
+    @property
+    def modes(self) -> list[str]:
+        """The modes the scenario can run in: its own and those of its ``[modes.*]`` tables."""
+        own = self.tree.get("controller", {}).get("params", {}).get("mode", "prescribed")
+        return [own, *(m for m in self.tree.get("modes", {}) if m != own)]
+
+    @property
+    def external_plant(self) -> Path | None:
+        """The plant FMU the file names (``[plant] fmu``), None for a shipped model."""
+        table = self.tree.get("plant", {})
+        if not isinstance(table, dict) or "fmu" not in table:
+            return None
+        return ExternalPlant.from_table(table, self.origin, self.base_dir).path
+
+
+def read_scenario(name_or_path: str | Path) -> ScenarioSource:
+    """Read a scenario file (or a shipped scenario by name): the one read of it.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown scenario, missing file, bad TOML.
+    """
+    tree, origin = _read(name_or_path)
+    return ScenarioSource(tree, origin, _base_dir(name_or_path), Path(str(name_or_path)).stem)
+
+
 def load_scenario(
-    name_or_path: str | Path,
+    name_or_path: str | Path | ScenarioSource,
     *,
     mode: str | None = None,
     overrides: list[tuple[str, Any]] | None = None,
     check_conditions: bool = True,
 ) -> Scenario:
     """Load a scenario, apply a ``--mode`` table and ``--set`` overrides, validate it.
+
+    ``name_or_path`` may be a :class:`ScenarioSource` already read (then nothing is read).
 
     Raises
     ------
@@ -384,7 +442,31 @@ def load_scenario(
     ParameterError
         An invalid value (names the parameter, the value and the rule).
     """
-    tree, origin = _read(name_or_path)
+    source = name_or_path if isinstance(name_or_path, ScenarioSource) else read_scenario(name_or_path)
+    return resolve_scenario(source, mode=mode, overrides=overrides, check_conditions=check_conditions)
+
+
+#: How many times a scenario was resolved and validated (:func:`resolve_scenario`) in this
+#: process — the tests count with it that a run validates its scenario once.
+RESOLVED = [0]
+
+
+def resolve_scenario(
+    source: ScenarioSource,
+    *,
+    mode: str | None = None,
+    overrides: list[tuple[str, Any]] | None = None,
+    check_conditions: bool = True,
+) -> Scenario:
+    """A scenario file's tree with a ``--mode`` table and overrides applied, validated.
+
+    Raises
+    ------
+    ScenarioError, ParameterError
+        As :func:`load_scenario`.
+    """
+    RESOLVED[0] += 1
+    tree, origin = copy.deepcopy(source.tree), source.origin
     modes = tree.get("modes", {})
     if mode is not None and mode != tree.get("controller", {}).get("params", {}).get("mode"):
         if mode not in modes:
@@ -404,7 +486,7 @@ def load_scenario(
     if "fmu" in plant_tab:
         if "model" in plant_tab:
             raise ScenarioError(f"scenario {origin}: [plant] names both a model and an fmu; give one")
-        external = ExternalPlant.from_table(plant_tab, origin, _base_dir(name_or_path))
+        external = ExternalPlant.from_table(plant_tab, origin, source.base_dir)
         plant, x0 = None, ()
         for key, what in (("b_lower", "a lower bound of |b(t)|"), ("b_sign", "the sign of b(t), 1 or -1")):
             if key not in cparams:
@@ -437,7 +519,7 @@ def load_scenario(
     if params.mode == "prescribed" and stop_time < params.T:
         raise ParameterError("simulation.stop_time", stop_time, f"must be >= T = {params.T}")
     return Scenario(
-        name=str(tree.get("name", Path(str(name_or_path)).stem)),
+        name=str(tree.get("name", source.stem)),
         mode=params.mode,
         data=tree,
         plant=plant,

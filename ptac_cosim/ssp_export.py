@@ -180,19 +180,15 @@ def export_scenario(
     SspError
         An unknown target.
     """
-    from .cosim import CONTROLLER, PLANT, CosimSettings, scenario_system
+    from .experiment import experiment
     from .fmu_build import DEFAULT_OUT
-    from .scenario import load_scenario, parse_override
+    from .system import CONTROLLER, PLANT, experiment_system
 
     if target is not None and target not in TARGETS:
         raise SspError(f"--target {target}: unknown FMU target (available: {', '.join(TARGETS)})")
-    pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
-    scn = load_scenario(scenario, mode=mode, overrides=pairs, check_conditions=check_conditions)
-    base = load_scenario(scenario, check_conditions=False)
-    system = scenario_system(
-        scn, base=base, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT, target=target
-    )
-    settings = CosimSettings.from_scenario(scn)
+    exp = experiment(scenario, mode=mode, overrides=overrides, check_conditions=check_conditions, target=target)
+    scn, settings = exp.scenario, exp.settings
+    system = experiment_system(exp, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT)
     schedule = {"schedule": settings.schedule, "dtau": settings.dtau, "h_max": settings.h_max, "h": settings.h}
     schedule["delta"] = scn.delta
     out = Path(out) if out is not None else Path(f"{scn.name}.ssp")

@@ -6,7 +6,7 @@ bound value. When one component is this project's controller FMU — recognised 
 description (:func:`is_ptac_controller`) — the master follows the T-aware τ schedule, T and the
 mode read from the controller's parameter set (else its FMU's start values), the schedule's
 settings from the file's :data:`~ptac_cosim.ssp.SCHEDULE_ANNOTATION` (else the defaults of
-:class:`ptac_cosim.cosim.CosimSettings`); otherwise a fixed step. The Gauss–Seidel order puts
+:class:`ptac_cosim.experiment.CosimSettings`); otherwise a fixed step. The Gauss–Seidel order puts
 the controller first (its u is a direct feedthrough of x), then the file's order. Inputs that no
 connection feeds keep their start values (the controller's must all be connected).
 """
@@ -16,15 +16,17 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from .master import ConfigurationError, CoSimResult, CoSimulation
+from .core.clock import end_time
+from .master import ConfigurationError, CoSimulation
+from .metrics import Verdict
+from .scenario import DEFAULTS
+from .schedules import make_schedule
 from .ssp import SspError, SspSystem, read_ssp
+from .trajectory import Trajectory
 
-__all__ = ["is_ptac_controller", "run_ssp", "SspResult", "parse_ssp_overrides"]
+__all__ = ["is_ptac_controller", "run_ssp", "ssp_verdict", "ssp_summary", "parse_ssp_overrides"]
 
 #: What a model description of this project's controller FMU has: parameters and outputs.
 CONTROLLER_PARAMETERS = {"mode": "String", "T": "Real", "b_lower": "Real", "rho_hat0": "Real"}
@@ -71,99 +73,6 @@ def parse_ssp_overrides(system: SspSystem, overrides: list) -> dict[str, dict]:
     return out
 
 
-@dataclass
-class SspResult:
-    """An SSP system's run: the master's result and what the schedule was made of.
-
-    Attributes
-    ----------
-    cosim : CoSimResult
-    system : SspSystem
-    controller : str or None
-        The component that is this project's controller FMU (None: fixed-step system).
-    T, delta : float or None
-        The prescribed time and δ of the controller (None without one, or not prescribed).
-    mode : str or None
-        The controller's convergence mode (None without one).
-    states : list of str
-        The recorded fields that are the measured states (the controller's inputs).
-    """
-
-    cosim: CoSimResult
-    system: SspSystem
-    controller: str | None
-    T: float | None
-    delta: float | None
-    states: list
-    mode: str | None = None
-
-    @property
-    def data(self) -> np.ndarray:
-        return self.cosim.data
-
-    @property
-    def ok(self) -> bool:
-        return self.cosim.ok
-
-    def norm_inf(self) -> np.ndarray:
-        """‖x‖∞ of the measured states at every recorded point."""
-        return np.max(np.abs(np.column_stack([self.data[n] for n in self.states])), axis=1)
-
-    def verdict(self, x_tol: float | None = None):
-        """The run's :class:`~ptac_cosim.cosim.Verdict`: it finished and, with this project's
-        prescribed-time controller in the system, ‖x‖∞ ≤ x_tol·‖x(0)‖∞ at T(1 − δ).
-
-        Parameters
-        ----------
-        x_tol : float, optional
-            Default: :class:`~ptac_cosim.validate.ValidationSettings`'s (1e-6), as for a plant of
-            one's own.
-        """
-        from .cosim import Verdict, property_check
-        from .validate import ValidationSettings
-
-        checks = []
-        t_end = self.T * (1 - self.delta) if self.T is not None and self.delta is not None else None
-        if self.states and t_end is not None:
-            x = self.norm_inf() if len(self.data) else self.data["time"]
-            tol = ValidationSettings().x_tol if x_tol is None else float(x_tol)
-            checks.append(property_check(self.data["time"], x, float(x[0]) if len(x) else 0.0, t_end, "T(1 − δ)", tol))
-        if not self.ok:
-            checks.append(("finished", False, f"the run {self.cosim.status} ({self.cosim.failure})"))
-        elif not checks:
-            checks.append(("finished", True, "the run finished (no prescribed-time controller: no property to check)"))
-        return Verdict(met=all(c[1] for c in checks), checks=tuple(checks))
-
-    def to_csv(self, path: str | Path) -> Path:
-        return self.cosim.to_csv(path)
-
-    def plot(self, path: str | Path) -> Path:
-        from .plotting import plot_cosim
-
-        return plot_cosim(self.data, Path(path), title=f"{self.system.name}: {self.cosim.schedule}", T=self.T)
-
-    def summary(self) -> str:
-        d = self.data
-        lines = [f"SSP system {self.system.name} ({self.system.path.name}), {len(self.system.components)} components"]
-        if self.controller is None:
-            lines.append("  no controller FMU of this project: fixed step")
-        elif self.T is not None:
-            lines.append(f"  controller: {self.controller}, T = {self.T:g} s")
-        else:
-            lines.append(f"  controller: {self.controller}, mode {self.mode}")
-        lines.append(f"  {self.cosim.summary()}")
-        if len(d) and self.states:
-            x = self.norm_inf()
-            lines.append(f"  ‖x(0)‖∞ = {x[0]:.6g}")
-            t_end = self.cosim.marks.get("end_of_prescribed_phase")
-            if t_end is not None and t_end <= d["time"][-1]:
-                k = int(np.flatnonzero(d["time"] >= t_end)[0])
-                ratio = x[k] / x[0] if x[0] else math.nan
-                lines.append(f"  at T(1 - δ) = {d['time'][k]:.12g} (step {k}): ‖x‖∞ = {x[k]:.4e} = {ratio:.3e}·‖x(0)‖∞")
-            lines.append(f"  final: t = {d['time'][-1]:.6g}, ‖x‖∞ = {x[-1]:.4e}")
-        return "\n".join(lines)
-
-
 def _controller_of(sim: CoSimulation) -> str | None:
     found = [name for name, md in sim.descriptions.items() if is_ptac_controller(md)]
     if len(found) > 1:
@@ -183,7 +92,7 @@ def run_ssp(
     stop_time: float | None = None,
     record: list[str] | None = None,
     progress: bool = False,
-) -> SspResult:
+) -> Trajectory:
     """Run an SSP system with this project's master.
 
     Parameters
@@ -205,7 +114,11 @@ def run_ssp(
 
     Returns
     -------
-    SspResult
+    Trajectory
+        Its ``stats`` say what the schedule was made of: ``ssp`` (the SspSystem),
+        ``controller`` (the component that is this project's controller FMU, None: a
+        fixed-step system), ``T`` and ``delta`` (None without a prescribed-time controller),
+        ``mode``; its verdict is :func:`ssp_verdict`.
 
     Raises
     ------
@@ -213,8 +126,9 @@ def run_ssp(
         The file cannot be read, or overrides or the schedule do not fit it.
     """
     from .core.errors import ParameterError
-    from .cosim import CosimSettings, Progress, schedule_start_values
-    from .schedules import make_schedule
+    from .experiment import CosimSettings
+    from .progress import RunProgress
+    from .system import schedule_start_values
 
     system = read_ssp(path)
     settings = {**system.schedule}
@@ -248,33 +162,28 @@ def run_ssp(
         kind = settings.get("schedule", default_kind)
         if kind != "fixed" and ctrl is None:
             raise SspError(f"--schedule {kind}: the system has no controller FMU of this project; use fixed")
-        base = CosimSettings()
-        dl = float(settings.get("delta", 1e-9))
+        dl = float(settings.get("delta", DEFAULTS["simulation.delta"]))
         if not 1e-12 <= dl < 1:
             raise ParameterError("--delta", dl, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
         h_default = settings.get("h") or (None if ctrl else (stop - system.start_time) / 1000)
+        given = {k: settings[k] for k in ("dtau", "h_max") if k in settings}
+        cosim = CosimSettings(schedule=kind, h=h_default, **{k: float(v) for k, v in given.items()})
         sched = make_schedule(
             kind,
             T=T if T is not None else math.inf,
             delta=dl,
-            dtau=float(settings.get("dtau", base.dtau)),
-            h_max=float(settings.get("h_max", base.h_max)),
-            h=h_default,
+            dtau=cosim.dtau,
+            h_max=cosim.h_max,
+            h=cosim.h,
             prescribed=prescribed,
         )
         if ctrl is not None:
-            extra = schedule_start_values(
-                [v.name for v in probe.descriptions[ctrl].modelVariables],
-                sched,
-                kind,
-                float(settings.get("dtau", base.dtau)),
-                float(settings.get("h_max", base.h_max)),
-            )
+            extra = schedule_start_values([v.name for v in probe.descriptions[ctrl].modelVariables], cosim)
             start[ctrl] = {**start.get(ctrl, {}), **extra}
         order = [ctrl, *(n for n in fmus if n != ctrl)] if ctrl else list(fmus)
         sim = CoSimulation(fmus, system.connections, order=order, start_values=start)
         rec, states = _record(sim, ctrl, record)
-        bar = Progress(system.start_time, stop) if progress else None
+        bar = RunProgress(system.start_time, stop) if progress else None
         try:
             result = sim.run(sched, stop_time=stop, start_time=system.start_time, record=rec, progress=bar)
         finally:
@@ -284,11 +193,61 @@ def run_ssp(
             names = [n.split(".", 1)[1] if n.startswith(f"{ctrl}.") else n for n in result.data.dtype.names]
             result.data.dtype.names = tuple(names)
             states = [s.split(".", 1)[1] for s in states]
-        return SspResult(result, system, ctrl, T if prescribed else None, dl if prescribed else None, states, mode)
+        traj = result
+        traj.stats = {
+            "ssp": system,
+            "controller": ctrl,
+            "T": T if prescribed else None,
+            "delta": dl if prescribed else None,
+            "mode": mode,
+            "states": states,
+        }
+        return traj
     except ConfigurationError as exc:
         raise SspError(f"{Path(path).name}: {exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def ssp_verdict(traj: Trajectory, x_tol: float | None = None) -> Verdict:
+    """The verdict of an SSP system's run (:func:`run_ssp`): it finished and, with this
+    project's prescribed-time controller in the system, the prescribed-time property at
+    T(1 − δ) (:func:`ptac_cosim.metrics.property_check`).
+
+    Parameters
+    ----------
+    x_tol : float, optional
+        Default: :class:`~ptac_cosim.experiment.ValidationSettings`'s (1e-6), as for a plant of
+        one's own.
+    """
+    from .experiment import ValidationSettings
+
+    T, delta = traj.stats.get("T"), traj.stats.get("delta")
+    if T is None or delta is None or not traj.stats.get("states"):
+        if not traj.ok:
+            return Verdict.of([("finished", False, f"the run {traj.status} ({traj.failure})")])
+        text = "the run finished (no prescribed-time controller: no property to check)"
+        return Verdict.of([("finished", True, text)])
+    tol = ValidationSettings().x_tol if x_tol is None else float(x_tol)
+    return traj.verdict(tol=tol, t_check=end_time(T, delta))
+
+
+def ssp_summary(traj: Trajectory) -> str:
+    """What ``run FILE.ssp`` prints: the system, its controller, the run (:mod:`ptac_cosim.reports`)."""
+    from .reports import cosim_lines, status_lines
+
+    system, ctrl, st = traj.stats["ssp"], traj.stats["controller"], traj.stats
+    lines = [f"SSP system {system.name} ({system.path.name}), {len(system.components)} components"]
+    if ctrl is None:
+        lines.append("  no controller FMU of this project: fixed step")
+    elif st["T"] is not None:
+        lines.append(f"  controller: {ctrl}, T = {st['T']:g} s")
+    else:
+        lines.append(f"  controller: {ctrl}, mode {st['mode']}")
+    lines += [f"  {line}" for line in status_lines(traj)]
+    if st["states"]:
+        lines += cosim_lines(traj, T=st["T"])
+    return "\n".join(lines)
 
 
 def _record(sim: CoSimulation, ctrl: str | None, record: list[str] | None) -> tuple[list[str], list[str]]:

@@ -8,7 +8,8 @@ checks, with the tolerances of the scenario's ``[validation]`` table:
 * every signal in ``band_signals`` lies within fmpy's ``validate_signal`` bands of the
   committed cross-check reference (``ptac_cosim/references/<Model>_ref.csv``, written by
   ``ptac-cosim build --cross-check`` and committed);
-* the prescribed-time property at T(1 − δ): ‖x‖∞ ≤ x_tol·‖x(0)‖∞, u finite everywhere and
+* the prescribed-time property at T(1 − δ): ‖x‖₂ ≤ x_tol·max(1, ‖x(0)‖₂) (:mod:`ptac_cosim.metrics`),
+  u finite everywhere and
   |u| ≤ u_tol·max|u| there, the estimates settled (their change over the last 1 % of [0, T]
   at most settle_tol).
 
@@ -20,15 +21,15 @@ system (an ``.ssp`` file, or a controller and a plant FMU) is validated by
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from .core.errors import ParameterError
-from .core.gains import check_finite
+from . import metrics
+from .experiment import ValidationSettings
 
 __all__ = ["Check", "ValidationSettings", "validate_scenario", "write_junit", "reference_dir", "property_checks"]
 
@@ -49,32 +50,6 @@ class Check:
     seconds: float = 0.0
 
 
-@dataclass(frozen=True)
-class ValidationSettings:
-    """A scenario's ``[validation]`` table."""
-
-    x_tol: float = 1e-6
-    u_tol: float = 1e-3
-    settle_tol: float = 1e-6
-    band_signals: tuple[str, ...] = ("x1", "u")
-    cosim: dict = field(default_factory=dict)
-
-    @classmethod
-    def from_scenario(cls, scn) -> ValidationSettings:
-        table = dict(scn.data.get("validation", {}))
-        known = {"x_tol", "u_tol", "settle_tol", "band_signals", "schedule", "dtau", "h_max", "h"}
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ParameterError(f"validation.{unknown[0]}", table[unknown[0]], "unknown [validation] setting")
-        cosim = {k: table.pop(k) for k in ("schedule", "dtau", "h_max", "h") if k in table}
-        for name in ("x_tol", "u_tol", "settle_tol"):
-            if name in table and not check_finite(f"validation.{name}", table[name]) > 0:
-                raise ParameterError(f"validation.{name}", table[name], "must be > 0")
-        if "band_signals" in table:
-            table["band_signals"] = tuple(str(s) for s in table["band_signals"])
-        return cls(**table, cosim=cosim)
-
-
 def _timed(fn):
     start = _time.perf_counter()
     passed, message = fn()
@@ -88,15 +63,16 @@ def validate_scenario(
     from fmpy.util import read_csv, validate_signal
     from fmpy.validation import validate_fmu
 
-    from . import cosim
+    from .experiment import experiment
     from .fmu_build import DEFAULT_OUT, backend_dir
-    from .scenario import load_scenario, parse_override
+    from .reports import status_lines
+    from .simulation import simulate
+    from .system import fmu_targets
 
-    pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
-    scn = load_scenario(name, overrides=pairs)
-    base = load_scenario(name, check_conditions=False)
+    exp = experiment(name, overrides=overrides)
+    exp = exp.with_settings("[validation]", **exp.validation.cosim)  # the validation's schedule
+    scn, settings = exp.scenario, exp.validation
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT
-    settings = ValidationSettings.from_scenario(scn)
     references = Path(references) if references is not None else reference_dir()
     checks: list[Check] = []
 
@@ -105,10 +81,10 @@ def validate_scenario(
         checks.append(Check(scn.name, check_name, passed, message, seconds))
 
     start = _time.perf_counter()
-    result = cosim.run(name, overrides=pairs, fmu_dir=fmu_dir, **settings.cosim)
+    result = simulate(exp, fmu_dir=fmu_dir)
     run_seconds = _time.perf_counter() - start
-    built = backend_dir(fmu_dir, result.settings.target)  # where run() built this target's FMUs
-    system_fmus = {t.model: built / f"{t.model}.fmu" for t in cosim.fmu_targets(scn, base)}
+    built = backend_dir(fmu_dir, exp.settings.target)  # where simulate() built this target's FMUs
+    system_fmus = {t.model: built / f"{t.model}.fmu" for t in fmu_targets(scn, exp.fmu_base)}
 
     def fmu_problems(path: Path):
         problems = validate_fmu(str(path))
@@ -116,7 +92,8 @@ def validate_scenario(
 
     for model, path in system_fmus.items():
         add(f"validate_fmu {model}", lambda p=path: fmu_problems(p))
-    checks.append(Check(scn.name, "co-simulation finished", result.ok, result.cosim.summary(), run_seconds))
+    status = "\n".join(status_lines(result))
+    checks.append(Check(scn.name, "co-simulation finished", result.ok, status, run_seconds))
     d = result.data
 
     def bands():
@@ -141,15 +118,14 @@ def validate_scenario(
 
     add("reference bands", bands)
     if scn.is_prescribed:
-        t_end = result.cosim.marks.get("end_of_prescribed_phase")
-        x0 = float(np.max(np.abs(scn.x0)))
-        for check_name, fn in property_checks(d, result.norm_inf(), x0, t_end, scn.params.T, settings):
+        t_end = result.marks.get("end_of_prescribed_phase")
+        for check_name, fn in property_checks(d, t_end, exp.T, settings, list(exp.estimate_names)):
             add(check_name, fn)
     return checks
 
 
 def property_checks(
-    data: np.ndarray, xinf: np.ndarray, x0: float, t_end: float | None, T: float, settings: ValidationSettings
+    data: np.ndarray, t_end: float | None, T: float, settings, estimates: list[str] | None = None
 ) -> list:
     """The prescribed-time property checks of a run, as (name, check) pairs; each check returns
     (passed, message).
@@ -157,39 +133,34 @@ def property_checks(
     Parameters
     ----------
     data : ndarray (structured)
-        The recorded run (``time``, ``u``, the estimates ``theta_hat_*``, ``delta_hat``, ``rho_hat``).
-    xinf : ndarray
-        ‖x‖∞ at every recorded point.
-    x0 : float
-        ‖x(0)‖∞.
+        The recorded run (``time``, ``x1..xn``, ``u``, the estimates).
     t_end : float or None
         T(1 − δ), where the grid ends the prescribed phase (None: not marked).
     T : float
     settings : ValidationSettings
         ``x_tol``, ``u_tol``, ``settle_tol``.
+    estimates : list of str, optional
+        The estimates' names (default: the recorded ``theta_hat_*``, ``delta_hat``, ``rho_hat``).
     """
     d = data
-    k = None
-    if t_end is not None and len(d) and d["time"][-1] >= t_end:
-        k = int(np.flatnonzero(d["time"] >= t_end)[0])
+    k = metrics.index_at(d["time"], t_end) if t_end is not None else None
+    names = [n for n in (estimates or d.dtype.names) if n in d.dtype.names and n.startswith(metrics.ESTIMATE_PREFIXES)]
 
     def prescribed_time():
-        ratio = float(xinf[k]) / x0
-        ok = ratio <= settings.x_tol
-        return ok, f"‖x(T(1-δ))‖∞ = {ratio:.3e}·‖x(0)‖∞ ({'≤' if ok else '>'} x_tol = {settings.x_tol:g})"
+        _, ok, text = metrics.property_check(d["time"], metrics.norm(d), t_end, "T(1 − δ)", settings.x_tol)
+        return ok, text
 
     def control():
         u = d["u"]
         if not np.all(np.isfinite(u)):
             return False, "u is not finite everywhere"
-        umax = float(np.max(np.abs(u)))
+        umax = metrics.max_abs(u)
         ratio = abs(float(u[k])) / umax if umax else 0.0
         ok = ratio <= settings.u_tol
         return ok, f"|u(T(1-δ))| = {ratio:.3e}·max|u| ({'≤' if ok else '>'} u_tol = {settings.u_tol:g}), u finite"
 
     def settled():
         last = (d["time"] >= 0.99 * T) & (np.arange(len(d)) <= k)
-        names = [n for n in d.dtype.names if n.startswith(("theta_hat", "delta_hat", "rho_hat"))]
         changes = {n: float(np.ptp(d[n][last])) for n in names}
         worst = max(changes, key=changes.get)
         ok = changes[worst] <= settings.settle_tol

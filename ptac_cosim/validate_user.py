@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .experiment import ValidationSettings
 from .ssp import SspError
-from .validate import Check, ValidationSettings, property_checks
+from .validate import Check, property_checks
 
 __all__ = ["validate_system", "system_ssp", "read_reference", "tolerance_check"]
 
@@ -42,9 +43,9 @@ def system_ssp(
 ) -> Path:
     """An ``.ssp`` file of a controller FMU and a plant FMU (``validate --controller --plant``),
     connected by equal names and the ``OUT=IN`` pairs of ``connect`` (as ``run --plant``)."""
-    from .cosim import CONTROLLER, PLANT, fmu_system
     from .master import ConfigurationError
     from .ssp_export import write_ssp
+    from .system import CONTROLLER, PLANT, fmu_system
 
     for option, path in (("--controller", controller), ("--plant", plant)):
         if not Path(path).is_file():
@@ -168,7 +169,7 @@ def validate_system(
     from .core.gains import check_finite
     from .scenario import parse_override
     from .ssp import read_ssp
-    from .ssp_run import run_ssp
+    from .ssp_run import run_ssp, ssp_summary
 
     path = Path(path)
     label = label or path.name
@@ -213,7 +214,7 @@ def validate_system(
         for comp, fmu in system.extract(tmp).items():
             problems = validate_fmu(str(fmu))
             checks.append(Check(label, f"validate_fmu {comp}", not problems, "; ".join(problems) or "no problem"))
-    checks.append(Check(label, "co-simulation finished", result.ok, result.summary(), seconds))
+    checks.append(Check(label, "co-simulation finished", result.ok, ssp_summary(result), seconds))
     d = result.data
     if ref is not None:
         if rtol is not None or atol is not None:
@@ -221,12 +222,11 @@ def validate_system(
         else:
             names = list(settings_table.get("band_signals", ()))
             if not names:
-                skip = UNBOUNDED_AT_T if result.controller else ()
+                skip = UNBOUNDED_AT_T if result.stats["controller"] else ()
                 names = [n for n in ref.dtype.names if n != "time" and n not in skip]
             add("reference bands", lambda: _bands(d, ref, names))
-    if result.T is not None and result.states:
-        xinf = result.norm_inf()
-        t_end = result.cosim.marks.get("end_of_prescribed_phase")
-        for name, fn in property_checks(d, xinf, float(xinf[0]), t_end, result.T, settings):
+    if result.stats["T"] is not None and result.stats["states"]:
+        t_end = result.marks.get("end_of_prescribed_phase")
+        for name, fn in property_checks(d, t_end, result.stats["T"], settings):
             add(name, fn)
     return checks

@@ -28,7 +28,7 @@ import numpy as np
 from .errors import ParameterError
 from .params import ControllerParams
 
-__all__ = ["AdaptiveLaw", "LawOutput", "PointOutput"]
+__all__ = ["AdaptiveLaw", "LawOutput", "PointOutput", "estimate_names"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,13 @@ class PointOutput(NamedTuple):
     ff: float = math.nan
 
 
+def estimate_names(q: int) -> tuple[str, ...]:
+    """The estimates' names, in the estimator state's order: θ̂_1..θ̂_q, δ̂, ρ̂ (the update laws
+    [update-normal] of Theorem 2 and TABLE I of Theorem 1) — the FMU outputs and the
+    trajectories' columns."""
+    return (*(f"theta_hat_{i + 1}" for i in range(q)), "delta_hat", "rho_hat")
+
+
 class AdaptiveLaw:
     """Base class of the Theorem 1 and Theorem 2 laws.
 
@@ -128,8 +135,8 @@ class AdaptiveLaw:
 
     @property
     def estimate_names(self) -> tuple[str, ...]:
-        """Names of the estimator states, in ``est`` order."""
-        return (*(f"theta_hat_{i + 1}" for i in range(self.q)), "delta_hat", "rho_hat")
+        """Names of the estimator states, in ``est`` order (:func:`estimate_names`)."""
+        return estimate_names(self.q)
 
     def _evaluate(
         self,
