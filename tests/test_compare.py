@@ -18,10 +18,12 @@ import pytest
 
 from ptac_cosim.baselines import DesignError, design_state_feedback, linearise
 from ptac_cosim.cli import main
-from ptac_cosim.compare import compare, controller_variant, metrics, parse_controllers
+from ptac_cosim.compare import compare, controller_variant, parse_controllers, table_metrics
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
+from ptac_cosim.experiment import experiment
+from ptac_cosim.metrics import CHECKPOINT_FRACTIONS, checkpoint_label
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import ScenarioError
 from ptac_cosim.synthesis import ControllerSpec, load_law_module
@@ -124,10 +126,11 @@ TIME_INVARIANT = [  # Example 1 with θ ≡ θ0 = 1 and b ≡ 1 (Hua et al.'s se
 
 
 def test_hua_reaches_prescribed_time_on_time_invariant_example1():
-    scn, _ = controller_variant("benchmark", "hua", overrides=TIME_INVARIANT)
+    exp = controller_variant(experiment("benchmark", overrides=TIME_INVARIANT), "hua")
+    scn = exp.scenario
     assert scn.form == "hua" and scn.params.rho_hat0 == 1.0 and scn.params.gamma_rho == 0.0
     assert scn.plant.b(0.3) == 1.0 and scn.plant.theta(0.3, np.array([0.2, 0.1, 0.4]))[0] == 1.0
-    r = simulate_reference(scn)
+    r = simulate_reference(exp)
     d, T = r.data, scn.params.T
     x = np.column_stack([d[f"x{i}"] for i in (1, 2, 3)])
     norm = np.linalg.norm(x, axis=1)
@@ -185,14 +188,19 @@ def test_metrics_on_known_signals():
     t = np.linspace(0.0, 3.0, 3001)
     x = np.column_stack([np.exp(-3 * t), np.zeros_like(t)])  # ‖x‖ = e^{−3t}
     u = np.ones_like(t)
-    m = metrics(t, x, u, 2.0, hold=True, finished=True)
+    marks = [(checkpoint_label(f), 2.0 * f) for f in CHECKPOINT_FRACTIONS]  # T = 2
+
+    def norms(x):
+        return np.linalg.norm(x, axis=1)
+
+    m = table_metrics(t, norms(x), u, marks, held=True, finished=True)
     assert m.at["0.5T"] == pytest.approx(math.exp(-3.0), rel=1e-5)
-    assert m.at["T+1s"] == pytest.approx(math.exp(-9.0), rel=1e-4)
+    assert m.final == pytest.approx(math.exp(-9.0), rel=1e-4)  # at t = 3 = T + 1 s
     assert m.settling_time == pytest.approx(math.log(1e3) / 3, abs=1e-5)
     assert m.u2 == pytest.approx(3.0) and m.max_u == 1.0 and not m.diverged
-    growing = metrics(t, x[::-1], u, 2.0, hold=False, finished=True)
+    growing = table_metrics(t, norms(x[::-1]), u, marks, held=False, finished=True)
     assert growing.diverged and math.isnan(growing.settling_time)
-    stopped = metrics(t[:10], x[:10], u[:10], 2.0, hold=True, finished=False)
+    stopped = table_metrics(t[:10], norms(x[:10]), u[:10], marks, held=True, finished=False)
     assert stopped.diverged and math.isnan(stopped.at["0.9T"])
 
 
@@ -236,8 +244,8 @@ def test_compare_reference_table_and_figure(capsys, tmp_path):
     assert code == 0, err
     rows = {line.split()[0]: line.split() for line in out.splitlines() if line.startswith(("  ptac", "  lqr "))}
     assert set(rows) == {"ptac", "lqr"}
-    ptac, lqr = (list(map(float, rows[c][1:5])) for c in ("ptac", "lqr"))
-    assert ptac[2] < 1e-12 * 0.2 < lqr[2]  # ‖x(T(1−1e-6))‖: prescribed time vs exponential decay
+    ptac, lqr = (list(map(float, rows[c][1:8])) for c in ("ptac", "lqr"))
+    assert ptac[4] < 1e-12 * 0.2 < lqr[4]  # ‖x(T(1−1e-6))‖: prescribed time vs exponential decay
     assert "lqr: lqr gain K = " in out
     for name in ("wing-rock_compare_reference.png", "wing-rock_compare_reference.csv", "wing-rock_lqr_reference.csv"):
         assert (tmp_path / name).stat().st_size > 0
@@ -256,7 +264,7 @@ def test_compare_cosim_all_four_with_fmu_variants(tmp_path):
     x0 = by["ptac"].x0
     assert by["ptac"].at["T(1-1e-6)"] <= 1e-12 * x0 and by["hua"].at["T(1-1e-6)"] <= 1e-6 * x0
     assert by["lqr"].at["T(1-1e-6)"] > 1e-2 * x0 and by["asymptotic"].at["T(1-1e-6)"] > 1e-3 * x0
-    assert by["ptac"].at["T+1s"] <= 1e-20 * x0  # u = 0 after T, from a state ~1e-26
+    assert by["ptac"].final <= 1e-20 * x0  # at T + 1 s: u = 0 after T, from a state ~1e-26
     for model in ("WingRockController", "WingRockHuaController", "WingRockLinearController", "WingRock"):
         assert validate_fmu(str(fmus / f"{model}.fmu")) == [], model
     # each run's FMU really carries its own law: the co-simulated max|u| is the reference's
