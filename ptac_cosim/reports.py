@@ -60,19 +60,19 @@ def cosim_lines(traj: Trajectory, *, T: float | None) -> list[str]:
     u = d["u"] if "u" in d.dtype.names else np.zeros(len(d))
     norm = traj.norm()
     ref = metrics.scale(norm[0])
-    lines = [f"  {N}(0) = {norm[0]:.6g}    max|u| = {metrics.max_abs(u):.6g}"]
+    lines = [f"  ‖x(0)‖₂ = {norm[0]:.6g}    max|u| = {metrics.max_abs(u):.6g}"]
     t_end = traj.marks.get("end_of_prescribed_phase")
     k = metrics.index_at(d["time"], t_end) if t_end is not None else None
     if k is not None:
         lines.append(
             f"  at T(1 - δ) = {d['time'][k]:.12g} (step {k}): {N} = {norm[k]:.4e} "
-            f"= {norm[k] / ref:.3e}·max(1, {N}(0)), |u| = {abs(u[k]):.3e}"
+            f"= {norm[k] / ref:.3e}·max(1, ‖x(0)‖₂), |u| = {abs(u[k]):.3e}"
         )
     if T is not None:
         for delta in (1e-3, 1e-6, 1e-9):
             n = traj.steps_to(end_time(T, delta) * (1 - 1e-15))
             where = (
-                f"{n} (at t = {d['time'][n]:.12g}, {N} = {norm[n] / ref:.3e}·max(1, {N}(0)))"
+                f"{n} (at t = {d['time'][n]:.12g}, {N} = {norm[n] / ref:.3e}·max(1, ‖x(0)‖₂))"
                 if n >= 0
                 else "not reached"
             )
@@ -85,7 +85,7 @@ def _reference_summary(traj: Trajectory) -> str:
     exp, d, st = traj.experiment, traj.data, traj.stats
     lines = [_header(traj)]
     norm = traj.norm()
-    lines.append(f"  {N}(0) = {norm[0]:.6g}    max|u| = {metrics.max_abs(d['u']):.6g}")
+    lines.append(f"  ‖x(0)‖₂ = {norm[0]:.6g}    max|u| = {metrics.max_abs(d['u']):.6g}")
     for label, t in exp.checkpoints:
         if label != "T(1-δ)":
             lines.append(f"  {N} at t = {label:<10} = {traj.norm_at(t):.6e}")

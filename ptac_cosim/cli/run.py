@@ -1,0 +1,137 @@
+"""``ptac-cosim run``: a scenario's co-simulation (or an SSP file's), its summary, files and verdict."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..cli_args import target_overrides
+from ..core.errors import ParameterError
+from .common import UsageError
+
+
+def _scenario_from_record(args) -> None:
+    """``--record x1 u wing-rock``: the greedy --record list took the scenario; take it back."""
+    from ..scenario import scenario_names
+
+    if args.scenario is not None:
+        return
+    last = args.record[-1] if args.record else None
+    if last is not None and (last in scenario_names() or last.endswith((".toml", ".ssp"))):
+        args.scenario = last
+        args.record = args.record[:-1] or None
+        return
+    raise UsageError("run needs a SCENARIO (give it before --record, or end the --record list with --)")
+
+
+def _cmd_run(args) -> int:
+    from ..experiment import experiment
+    from ..master import ConfigurationError
+    from ..simulation import simulate
+
+    _scenario_from_record(args)
+    if str(args.scenario).endswith(".ssp"):
+        return _cmd_run_ssp(args)
+    if args.delta is not None and not 1e-12 <= args.delta < 1:
+        raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    if args.plant is not None and not args.plant.is_file():
+        raise UsageError(f"--plant {args.plant}: no such FMU file")
+    if args.connect and args.plant is None:
+        raise UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
+    overrides = target_overrides(args) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    try:
+        exp = experiment(
+            args.scenario,
+            mode=args.mode,
+            overrides=overrides,
+            schedule=args.schedule,
+            dtau=args.dtau,
+            h_max=args.h_max,
+            h=args.h,
+            plant=args.plant,
+            connect=args.connect,
+            record=args.record,
+            check_conditions=not args.no_check_conditions,
+        )
+    except ConfigurationError as exc:
+        raise UsageError(str(exc)) from None
+    stem = exp.name if args.mode is None else f"{exp.name}_{args.mode}"
+    csv = args.out / f"{stem}_cosim.csv"
+    try:
+        result = simulate(
+            exp,
+            fmu_dir=args.fmu_dir,
+            progress=True,
+            csv=csv,
+            notify=lambda text: print(f"\nptac-cosim: warning: {text}", file=sys.stderr, flush=True),
+        )
+    except ConfigurationError as exc:
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        if csv.is_file():
+            print(f"\nptac-cosim: the trajectory up to the interruption is in {csv}", file=sys.stderr)
+        raise
+    for message in result.fmu_messages():
+        print(f"ptac-cosim: {message}", file=sys.stderr)
+    args.out.mkdir(parents=True, exist_ok=True)
+    csv = result.to_csv(csv)
+    print(result.summary())
+    comparison = None
+    if result.ok and not args.no_reference and result.own_plant:
+        comparison = result.compare(result.reference())  # the figure then draws the reference under it
+    if len(result.data) > 1:
+        png = result.plot(args.out / f"{stem}_cosim.png")
+        print(f"wrote {csv}\nwrote {png}")
+    else:
+        print(f"wrote {csv}")
+    if comparison is not None:
+        print(comparison.table())
+    elif not result.own_plant:
+        print("(no reference comparison for a plant from outside the package)")
+    verdict = result.verdict(comparison)
+    print(verdict.line())
+    return 0 if verdict.met else 1
+
+
+def _cmd_run_ssp(args) -> int:
+    """``ptac-cosim run FILE.ssp``: the system, its connections and parameters from the file."""
+    from ..ssp_run import run_ssp, ssp_summary, ssp_verdict
+
+    for given, option in ((args.mode, "--mode"), (args.plant, "--plant"), (args.connect, "--connect")):
+        if given:
+            raise UsageError(
+                f"{option}: an SSP file brings its own components and connections; "
+                "set parameters with --set component.variable=VALUE"
+            )
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    if not Path(args.scenario).is_file():
+        raise UsageError(f"{args.scenario}: no such SSP file")
+    result = run_ssp(
+        args.scenario,
+        overrides=args.overrides,
+        schedule=args.schedule,
+        dtau=args.dtau,
+        h_max=args.h_max,
+        h=args.h,
+        delta=args.delta,
+        record=args.record,
+        progress=True,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = Path(args.scenario).stem
+    csv = result.to_csv(args.out / f"{stem}_cosim.csv")
+    print(ssp_summary(result))
+    if len(result.data) > 1 and result.stats["states"]:
+        print(f"wrote {csv}\nwrote {result.plot(args.out / f'{stem}_cosim.png')}")
+    else:
+        print(f"wrote {csv}")
+    verdict = ssp_verdict(result)
+    print(verdict.line())
+    return 0 if verdict.met else 1
