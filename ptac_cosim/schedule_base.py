@@ -1,0 +1,192 @@
+"""The step schedules' base: the interface every schedule implements, and the phases the
+T-aware ones share (the end of the prescribed phase at T(1 − δ), the non-stop tail).
+
+:mod:`ptac_cosim.schedules` has the schedules and their registry.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from .core.clock import end_time
+from .core.errors import ParameterError
+from .core.gains import check_finite
+from .master_types import Failure
+from .stepper import RunStopped, Stepper
+
+__all__ = ["StepSchedule", "MIN_DELTA"]
+
+
+#: Smallest δ: T(1 − δ) and the last τ points before it must stay distinct in double precision.
+MIN_DELTA = 1e-12
+
+
+def _positive(name: str, value: float) -> float:
+    v = check_finite(name, value)
+    if v <= 0:
+        raise ParameterError(name, value, "must be > 0")
+    return v
+
+
+class StepSchedule:
+    """Base class: takes each communication step (:meth:`advance`) to the point it proposes.
+
+    Subclasses implement :meth:`_next` (the point after ``t``, given the step counter and the
+    last outputs read from the FMUs) and :meth:`from_settings`; one that checks its steps
+    (:class:`ErrorControlled`) overrides :meth:`advance`.
+    """
+
+    #: Short name used in results and the CLI (the key in :data:`SCHEDULES`).
+    name = ""
+
+    @classmethod
+    def from_settings(
+        cls, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None, prescribed: bool = True
+    ) -> StepSchedule:
+        """The schedule for a run's settings (what :func:`make_schedule` calls).
+
+        Parameters
+        ----------
+        T, delta : float
+            Prescribed time and the end of the prescribed phase T(1 − δ).
+        dtau : float
+            Step (or first step) in τ.
+        h_max : float
+            Largest step.
+        h : float, optional
+            Fixed step (the fixed schedule; ``h_max`` if None).
+        prescribed : bool
+            Whether the controller runs the prescribed-time mode (μ = 1/(T − t)).
+
+        Returns
+        -------
+        StepSchedule
+
+        Raises
+        ------
+        ParameterError
+            A setting out of range, or a schedule that does not exist for the mode.
+        """
+        raise NotImplementedError
+
+    def start(self, t0: float, stop_time: float) -> None:
+        """Called once before the run."""
+        if not stop_time > t0:
+            raise ParameterError("stop_time", stop_time, f"must be > the start time {t0}")
+        self.t0, self.stop_time = float(t0), float(stop_time)
+        self._reset()
+
+    def _reset(self) -> None:
+        """Reset the counters (subclass hook)."""
+
+    def _next(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """The next communication point after t (the k-th step starts at t)."""
+        raise NotImplementedError
+
+    def next_time(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """The next communication point after ``t``, clamped to the stop time (and stretched to it
+        when the point would leave a sliver shorter than 1e-6 of the step before the stop)."""
+        nxt = self._next(k, t, outputs)
+        if nxt >= self.stop_time or self.stop_time - nxt < 1e-6 * (nxt - t):
+            return self.stop_time
+        return nxt
+
+    def propose(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """:meth:`next_time`, checked: a point the run can step to.
+
+        Raises
+        ------
+        RunStopped
+            A master failure (call ``schedule``) if :meth:`next_time` raises KeyError or
+            ValueError (e.g. a missing or bad step hint) or proposes a point not after t.
+        """
+        try:
+            t_next = self.next_time(k, t, outputs)
+        except (KeyError, ValueError) as exc:
+            raise RunStopped(Failure("error", "master", "schedule", t, str(exc))) from None
+        if not t_next > t:
+            raise RunStopped(Failure("error", "master", "schedule", t, f"next point {t_next!r} is not after t"))
+        return t_next
+
+    def advance(self, stepper: Stepper, k: int, t: float, outputs: Mapping[str, float]) -> float:
+        """Take the k-th communication step, from t; the master calls this once per step.
+
+        The base class steps every FMU to the point it proposes (:meth:`propose`).
+
+        Parameters
+        ----------
+        stepper : Stepper
+            The master's stepping interface (the FMUs were just exchanged at t).
+        k : int
+            Steps taken so far.
+        t : float
+            The current communication point.
+        outputs : mapping
+            Output name → value read at t.
+
+        Returns
+        -------
+        float
+            The point stepped to.
+
+        Raises
+        ------
+        RunStopped
+            A schedule failure (:meth:`propose`) or an FMU's Discard or Error.
+        """
+        t_next = self.propose(k, t, outputs)
+        stepper.step(t, t_next)
+        return t_next
+
+    @property
+    def marks(self) -> dict[str, float]:
+        """Named instants the grid lands on exactly (e.g. ``{"end_of_prescribed_phase": T(1 − δ)}``)."""
+        return {}
+
+    def describe(self) -> str:
+        """A one-line description for results (the name, with the parameters)."""
+        return self.name
+
+    #: Whether :meth:`advance` estimates each step's error (see :class:`ErrorControlled`);
+    #: the other schedules are open-loop.
+    error_controlled = False
+
+
+class _PrescribedPhases(StepSchedule):
+    """Shared by the T-aware schedules: the end of the prescribed phase and the non-stop tail."""
+
+    def __init__(self, T: float, delta: float, h_max: float) -> None:
+        self.T = _positive("T", T)
+        self.delta = check_finite("delta", delta)
+        if not MIN_DELTA <= self.delta < 1:
+            raise ParameterError(
+                "delta",
+                delta,
+                f"must be in [{MIN_DELTA:g}, 1): the prescribed phase ends at T(1 - delta), "
+                "and below that its last steps are not resolved in double precision",
+            )
+        self.h_max = _positive("h_max", h_max)
+        self.t_end = end_time(self.T, self.delta)
+
+    @property
+    def marks(self):
+        return {"end_of_prescribed_phase": self.t_end}
+
+    def _reset(self) -> None:
+        self._tail = 0
+        self._tail_start = max(self.T, self.t0)
+        span = self.stop_time - self._tail_start
+        self._tail_n = max(1, math.ceil(span / self.h_max - 1e-9)) if span > 0 else 1
+        self._tail_h = span / self._tail_n if span > 0 else self.h_max
+
+    def _next_tail(self, t: float) -> float:
+        """After T(1 − δ): one step onto T itself — where the law switches off, so the last
+        control is held for only Tδ — then the non-stop phase in equal steps h ≤ h_max from T
+        (or the start, if later) that land exactly on the stop time: T + m·h."""
+        if t < self.T:
+            return self.T
+        self._tail += 1
+        if self._tail >= self._tail_n:
+            return self.stop_time
+        return self._tail_start + self._tail * self._tail_h
