@@ -39,6 +39,7 @@ from .core.gains import check_finite
 from .core.law import AdaptiveLaw
 from .core.params import ControllerParams
 from .core.plants import PlantModel, get_plant
+from .overrides import ScenarioError, apply_override, leaf_paths, merge, parse_override
 
 __all__ = [
     "DEFAULTS",
@@ -57,10 +58,6 @@ __all__ = [
     "parse_override",
     "ScenarioError",
 ]
-
-
-class ScenarioError(ValueError):
-    """A scenario cannot be found, read or overridden as asked."""
 
 
 #: Built-in defaults of the values a scenario may leave out (dotted path -> value). ``None``
@@ -219,65 +216,6 @@ def available_modes(name_or_path: str | Path) -> list[str]:
     return read_scenario(name_or_path).modes
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def _leaf_paths(tree: dict, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
-    out = []
-    for key, value in tree.items():
-        if key == "modes" and not prefix:
-            continue
-        path = (*prefix, key)
-        out.extend(_leaf_paths(value, path) if isinstance(value, dict) else [path])
-    return out
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """Split ``name=value`` and read the value as TOML (falling back to a bare string)."""
-    if "=" not in text:
-        raise ScenarioError(f"override {text!r}: expected name=value")
-    name, raw = (s.strip() for s in text.split("=", 1))
-    if not name:
-        raise ScenarioError(f"override {text!r}: empty name")
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return name, value
-
-
-def _apply_override(tree: dict, name: str, value: Any) -> None:
-    parts = tuple(name.split("."))
-    leaves = _leaf_paths(tree)
-    matches = [p for p in leaves if p[-len(parts) :] == parts]
-    if not matches:
-        # a new key inside an existing table, given by its full path (e.g. controller.params.rate)
-        parent = tree
-        for key in parts[:-1]:
-            parent = parent.get(key) if isinstance(parent, dict) else None
-            if parent is None:
-                break
-        if isinstance(parent, dict) and len(parts) > 1:
-            parent[parts[-1]] = value
-            return
-        raise ScenarioError(f"--set {name}: no such scenario value (known: {', '.join('.'.join(p) for p in leaves)})")
-    if len(matches) > 1:
-        raise ScenarioError(
-            f"--set {name}: ambiguous, matches {', '.join('.'.join(p) for p in matches)}; use a longer path"
-        )
-    node = tree
-    for key in matches[0][:-1]:
-        node = node[key]
-    node[matches[0][-1]] = value
-
-
 @dataclass(frozen=True)
 class Scenario:
     """A scenario resolved into validated objects.
@@ -395,7 +333,7 @@ class ScenarioSource:
     @property
     def value_paths(self) -> list[str]:
         """The dotted paths of the file's values (what ``--set`` can name), ``[modes.*]`` aside."""
-        return [".".join(p) for p in _leaf_paths(self.tree)]
+        return [".".join(p) for p in leaf_paths(self.tree)]
 
     @property
     def modes(self) -> list[str]:
@@ -472,10 +410,10 @@ def resolve_scenario(
         if mode not in modes:
             known = sorted({tree["controller"]["params"].get("mode", "prescribed"), *modes})
             raise ScenarioError(f"scenario {origin}: unknown mode {mode!r} (known: {', '.join(known)})")
-        tree = _merge(tree, modes[mode])
+        tree = merge(tree, modes[mode])
     tree = {k: v for k, v in tree.items() if k != "modes"}
     for name, value in overrides or []:
-        _apply_override(tree, name, value)
+        apply_override(tree, name, value)
     for key in ("plant", "controller", "simulation"):
         if not isinstance(tree.get(key), dict):
             raise ScenarioError(f"scenario {origin}: missing table [{key}]")
