@@ -36,7 +36,7 @@ from . import metrics as m_
 from .baselines import DesignError, LinearDesign, design_state_feedback, linearise
 from .core.errors import ParameterError
 from .core.gains import check_finite
-from .experiment import Experiment, experiment
+from .experiments import Experiment, experiment
 from .scenario import ScenarioError
 from .trajectory import Trajectory
 
@@ -129,7 +129,7 @@ def controller_variant(exp: Experiment, controller: str) -> Experiment:
 
     ``hua`` and ``lqr`` are :func:`dataclasses.replace` of it (another spec form and
     parameters); ``asymptotic`` is the scenario's ``[modes.asymptotic]`` table when it has one
-    (:meth:`~ptac_cosim.experiment.Experiment.variant`: the tree already read, resolved again),
+    (:meth:`~ptac_cosim.experiments.Experiment.variant`: the tree already read, resolved again),
     else ``mode = "asymptotic"`` with a decaying ε. The controllers that are not prescribed-time
     and have no ``[modes.*.cosim]`` table of their own run the ``hinted`` schedule (the
     controller's h_next, h ≤ c/(b_lower |ρ̂| K)) capped by the experiment's h_max.
@@ -219,7 +219,7 @@ def table_metrics(
     time, norms, u : ndarray (m,)
         Time, ‖x‖₂ and u at the recorded points.
     checkpoints : list of (label, t)
-        The experiment's (:attr:`~ptac_cosim.experiment.Experiment.checkpoints`).
+        The experiment's (:attr:`~ptac_cosim.experiments.Experiment.checkpoints`).
     held : bool
         u is held over each interval (co-simulation), else continuous (:func:`~ptac_cosim.metrics.u_energy`).
     finished : bool
@@ -398,7 +398,7 @@ def compare(
 ) -> ComparisonResult:
     """Run each controller on the scenario's plant and collect the comparison.
 
-    The scenario is read and resolved once (an :class:`~ptac_cosim.experiment.Experiment`);
+    The scenario is read and resolved once (an :class:`~ptac_cosim.experiments.Experiment`);
     the controllers are its variants (:func:`controller_variant`), every one of them built —
     and so checked — before the first (long) run.
 

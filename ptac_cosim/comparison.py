@@ -1,7 +1,7 @@
 """One trajectory against another — a co-simulation against its monolithic reference.
 
 fmpy's ``validate_signal`` bands for x, u and the estimates, ‖x‖₂ at the experiment's
-checkpoints (:attr:`~ptac_cosim.experiment.Experiment.checkpoints`) and max|u|, each from
+checkpoints (:attr:`~ptac_cosim.experiments.Experiment.checkpoints`) and max|u|, each from
 :mod:`ptac_cosim.metrics`; :meth:`Comparison.table` says what being outside a band means.
 """
 

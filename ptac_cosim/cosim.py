@@ -1,4 +1,4 @@
-"""A scenario's co-simulation in one call: :func:`run` = :func:`~ptac_cosim.experiment.experiment`
+"""A scenario's co-simulation in one call: :func:`run` = :func:`~ptac_cosim.experiments.experiment`
 then :func:`~ptac_cosim.simulation.simulate`.
 
     from ptac_cosim import cosim
@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from .experiment import Experiment, experiment
+from .experiments import Experiment, experiment
 from .fmu_build import DEFAULT_OUT
 from .scenario import Scenario
 from .simulation import HINT_FACTOR, simulate
@@ -40,7 +40,7 @@ def run(
     ----------
     scenario : str, Path, Scenario or Experiment
         A shipped scenario name or a scenario file (resolved with ``options``, the keywords of
-        :func:`~ptac_cosim.experiment.experiment`: ``mode``, ``overrides``, ``schedule``,
+        :func:`~ptac_cosim.experiments.experiment`: ``mode``, ``overrides``, ``schedule``,
         ``dtau``, ``h_max``, ``h``, ``discretisation``, ``target``, ``plant``, ``connect``,
         ``record``, ``check_conditions``); a scenario already resolved (options: the schedule
         settings and ``base``, :meth:`Experiment.from_scenario`); or an experiment (no options).

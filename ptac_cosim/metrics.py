@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 #: The checkpoints of every report, as fractions of T (plus T(1 − δ) itself, see
-#: :attr:`ptac_cosim.experiment.Experiment.checkpoints`); the reference lands on each exactly.
+#: :attr:`ptac_cosim.experiments.Experiment.checkpoints`); the reference lands on each exactly.
 CHECKPOINT_FRACTIONS: tuple[float, ...] = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
 
 #: How the norm is labelled wherever it is printed.

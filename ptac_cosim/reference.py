@@ -31,7 +31,7 @@ import numpy as np
 
 from .core.clock import dt_dtau, end_time, tau_end, tau_grid, time_grid, time_of
 from .core.law import AdaptiveLaw
-from .experiment import COMPARISON_TIMES, Experiment
+from .experiments import COMPARISON_TIMES, Experiment
 from .scenario import Scenario
 from .trajectory import Trajectory
 

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .core.clock import end_time
-from .experiment import Experiment
+from .experiments import Experiment
 from .fmu_build import DEFAULT_OUT
 from .trajectory import ENGINES, Trajectory
 
@@ -42,7 +42,7 @@ def simulate(
     Parameters
     ----------
     experiment : Experiment
-        What to simulate (:func:`ptac_cosim.experiment.experiment`).
+        What to simulate (:func:`ptac_cosim.experiments.experiment`).
     engine : {"cosim", "reference"}
         The FMUs with the fmpy master, or the monolithic reference (python-control).
     fmu_dir : Path

@@ -180,7 +180,7 @@ def export_scenario(
     SspError
         An unknown target.
     """
-    from .experiment import experiment
+    from .experiments import experiment
     from .fmu_build import DEFAULT_OUT
     from .system import CONTROLLER, PLANT, experiment_system
 

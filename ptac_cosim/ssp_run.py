@@ -6,7 +6,7 @@ bound value. When one component is this project's controller FMU — recognised 
 description (:func:`is_ptac_controller`) — the master follows the T-aware τ schedule, T and the
 mode read from the controller's parameter set (else its FMU's start values), the schedule's
 settings from the file's :data:`~ptac_cosim.ssp.SCHEDULE_ANNOTATION` (else the defaults of
-:class:`ptac_cosim.experiment.CosimSettings`); otherwise a fixed step. The Gauss–Seidel order puts
+:class:`ptac_cosim.experiments.CosimSettings`); otherwise a fixed step. The Gauss–Seidel order puts
 the controller first (its u is a direct feedthrough of x), then the file's order. Inputs that no
 connection feeds keep their start values (the controller's must all be connected).
 """
@@ -126,7 +126,7 @@ def run_ssp(
         The file cannot be read, or overrides or the schedule do not fit it.
     """
     from .core.errors import ParameterError
-    from .experiment import CosimSettings
+    from .experiments import CosimSettings
     from .progress import RunProgress
     from .system import schedule_start_values
 
@@ -217,10 +217,10 @@ def ssp_verdict(traj: Trajectory, x_tol: float | None = None) -> Verdict:
     Parameters
     ----------
     x_tol : float, optional
-        Default: :class:`~ptac_cosim.experiment.ValidationSettings`'s (1e-6), as for a plant of
+        Default: :class:`~ptac_cosim.experiments.ValidationSettings`'s (1e-6), as for a plant of
         one's own.
     """
-    from .experiment import ValidationSettings
+    from .experiments import ValidationSettings
 
     T, delta = traj.stats.get("T"), traj.stats.get("delta")
     if T is None or delta is None or not traj.stats.get("states"):

@@ -1,7 +1,7 @@
 """The FMUs of an experiment, built on demand and wired into a co-simulation system.
 
 :func:`experiment_system` builds (only what changed) the controller FMU and the plant FMU of an
-:class:`~ptac_cosim.experiment.Experiment` — or takes the plant FMU of one's own — and connects
+:class:`~ptac_cosim.experiments.Experiment` — or takes the plant FMU of one's own — and connects
 them by name (x1..xn → controller inputs, u → plant input); :func:`start_values` gives every FMU
 the experiment's numbers: the controller's parameters, the plant's data and x(0), and the
 schedule's Δτ and h_max (so the controller's ``h_next`` follows the schedule the master runs).
@@ -263,7 +263,7 @@ def split_plant_overrides(
 
 def schedule_start_values(ctrl_vars, settings) -> dict:
     """The controller FMU's start values the schedule settings (a
-    :class:`~ptac_cosim.experiment.CosimSettings`) imply, for the variables the FMU has.
+    :class:`~ptac_cosim.experiments.CosimSettings`) imply, for the variables the FMU has.
 
     * ``dtau`` and ``h_max`` for the τ, hinted and error-controlled schedules: the controller's
       ``h_next`` and the step-aware law's first step prediction follow the schedule's settings,

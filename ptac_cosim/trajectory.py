@@ -23,7 +23,7 @@ from . import metrics
 
 if TYPE_CHECKING:
     from .comparison import Comparison
-    from .experiment import Experiment
+    from .experiments import Experiment
 
 __all__ = ["Trajectory", "ENGINES"]
 

@@ -29,7 +29,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from . import metrics
-from .experiment import ValidationSettings
+from .experiments import ValidationSettings
 
 __all__ = ["Check", "ValidationSettings", "validate_scenario", "write_junit", "reference_dir", "property_checks"]
 
@@ -63,7 +63,7 @@ def validate_scenario(
     from fmpy.util import read_csv, validate_signal
     from fmpy.validation import validate_fmu
 
-    from .experiment import experiment
+    from .experiments import experiment
     from .fmu_build import DEFAULT_OUT, backend_dir
     from .reports import status_lines
     from .simulation import simulate

@@ -22,7 +22,7 @@ from ptac_cosim.compare import compare, controller_variant, parse_controllers, t
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
-from ptac_cosim.experiment import experiment
+from ptac_cosim.experiments import experiment
 from ptac_cosim.metrics import CHECKPOINT_FRACTIONS, checkpoint_label
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import ScenarioError

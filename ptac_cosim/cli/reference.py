@@ -10,7 +10,7 @@ from .common import MODE_ORDER, UsageError
 
 
 def _experiment(args, mode: str | None):
-    from ..experiment import experiment
+    from ..experiments import experiment
 
     overrides = list(args.overrides)
     if getattr(args, "delta", None) is not None:
@@ -19,7 +19,7 @@ def _experiment(args, mode: str | None):
 
 
 def _cmd_reference(args) -> int:
-    from ..experiment import COMPARISON_TIMES
+    from ..experiments import COMPARISON_TIMES
     from ..plotting import plot_modes
     from ..scenario import ScenarioError
     from ..simulation import simulate

@@ -25,7 +25,7 @@ def _scenario_from_record(args) -> None:
 
 
 def _cmd_run(args) -> int:
-    from ..experiment import experiment
+    from ..experiments import experiment
     from ..master import ConfigurationError
     from ..simulation import simulate
 
