@@ -2,15 +2,16 @@
 
 Gain functions (:mod:`.gains`), parameters (:mod:`.params`), the laws (:mod:`.law`,
 :mod:`.normal_form`, :mod:`.strict_feedback`, and the linear baseline :mod:`.linear`), the
-plants (:mod:`.plants`) and what an FMU does inside a communication step (:mod:`.stepping`).
+plants (:mod:`.plants`), the prescribed-time clock t ↔ τ (:mod:`.clock`) and what an FMU does
+inside a communication step (:mod:`.stepping`, :mod:`.sampled`).
 Only relative imports inside, so the package can be bundled into an FMU under another name;
 importing it imports every module at once, so that a bundled copy never needs its directory
 again after the first import.
 """
 
-from . import errors, gains, law, laws, linear, normal_form, params, plants, sampled, stepping, strict_feedback
+from . import clock, errors, gains, law, laws, linear, normal_form, params, plants, sampled, stepping, strict_feedback
 
 __all__ = [
-    "errors", "gains", "law", "laws", "linear", "normal_form", "params", "plants", "sampled", "stepping",
+    "clock", "errors", "gains", "law", "laws", "linear", "normal_form", "params", "plants", "sampled", "stepping",
     "strict_feedback",
 ]

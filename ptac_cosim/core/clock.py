@@ -33,47 +33,129 @@ __all__ = [
 
 
 def tau_of(t: float, T: float) -> float:
-    """τ = ln T − ln(T − t) = −ln(1 − t/T), for 0 ≤ t < T."""
+    """τ = ln T − ln(T − t) = −ln(1 − t/T), the prescribed-time scale of t.
+
+    Parameters
+    ----------
+    t : float
+        Time, 0 ≤ t < T (t = T gives ∞, t > T a ValueError of :func:`math.log1p`).
+    T : float
+        The prescribed time (> 0).
+
+    Returns
+    -------
+    float
+        τ ≥ 0; dτ/dt = 1/(T − t) = μ(t) of (eq:mu).
+    """
     return -math.log1p(-t / T)
 
 
 def time_of(tau: float, T: float) -> float:
-    """t = T(1 − e^{−τ}), the inverse of :func:`tau_of`."""
+    """t = T(1 − e^{−τ}), the inverse of :func:`tau_of`.
+
+    Parameters
+    ----------
+    tau : float
+        τ ≥ 0.
+    T : float
+        The prescribed time (> 0).
+
+    Returns
+    -------
+    float
+        t ∈ [0, T).
+    """
     return -T * math.expm1(-tau)
 
 
 def dt_dtau(tau: float, T: float) -> float:
-    """dt/dτ = T e^{−τ} = T − t."""
+    """dt/dτ = T e^{−τ} = T − t = 1/μ: the factor of a right-hand side moved onto the τ axis.
+
+    Parameters
+    ----------
+    tau : float
+        τ of the point.
+    T : float
+        The prescribed time (> 0).
+    """
     return T * math.exp(-tau)
 
 
 def end_time(T: float, delta: float) -> float:
-    """T(1 − δ): where the prescribed-time phase ends and the non-stop phase begins."""
+    """T(1 − δ): where the prescribed-time phase ends and the non-stop phase begins.
+
+    Parameters
+    ----------
+    T : float
+        The prescribed time (> 0).
+    delta : float
+        The fraction of T left at the end of the phase (0 < δ < 1).
+    """
     return T * (1.0 - delta)
 
 
 def tau_end(delta: float) -> float:
-    """τ at T(1 − δ): −ln δ."""
+    """τ at T(1 − δ): −ln δ (independent of T).
+
+    Parameters
+    ----------
+    delta : float
+        As :func:`end_time` (0 < δ < 1).
+    """
     return -math.log(delta)
 
 
 def tau_step(T: float, t: float, dtau: float) -> float:
-    """The step h = (T − t)(1 − e^{−Δτ}) that advances τ by Δτ from t."""
+    """The step h = (T − t)(1 − e^{−Δτ}) that advances τ by Δτ from t.
+
+    The τ-uniform rule of the step schedules and of the controller's ``h_next``
+    (:func:`~ptac_cosim.core.stepping.recommended_step`); also the fixed-step guard's bound
+    (:func:`~ptac_cosim.core.stepping.fixed_step_guard_trips`).
+
+    Parameters
+    ----------
+    T : float
+        The prescribed time (> 0).
+    t : float
+        Where the step starts (t < T).
+    dtau : float
+        Δτ > 0 (∞ gives the whole remaining interval T − t).
+
+    Returns
+    -------
+    float
+        h ∈ (0, T − t].
+    """
     return (T - t) * -math.expm1(-dtau)
 
 
 def step_dtau(T: float, t: float, h: float) -> float:
-    """Δτ = −ln(1 − h/(T − t)) of a step h taken from t (the inverse of :func:`tau_step`)."""
+    """Δτ = −ln(1 − h/(T − t)) of a step h taken from t (the inverse of :func:`tau_step`).
+
+    Parameters
+    ----------
+    T : float
+        The prescribed time (> 0).
+    t : float
+        Where the step starts (t < T).
+    h : float
+        The step, 0 ≤ h < T − t (h = T − t gives ∞).
+
+    Returns
+    -------
+    float
+        Δτ ≥ 0; Δτ/h is the mean of μ = 1/(T − t) (eq:mu) over [t, t + h].
+    """
     return -math.log1p(-h / (T - t))
 
 
 def tau_grid(t: np.ndarray, T: float) -> np.ndarray:
-    """:func:`tau_of` on an array of times."""
+    """:func:`tau_of` on an array of times (numpy; same formula, elementwise)."""
     return -np.log1p(-np.asarray(t, dtype=float) / T)
 
 
 def time_grid(tau: np.ndarray, T: float) -> np.ndarray:
-    """:func:`time_of` on an array of τ values."""
+    """:func:`time_of` on an array of τ values (numpy; same formula, elementwise)."""
     return -T * np.expm1(-np.asarray(tau, dtype=float))
 
 

@@ -65,6 +65,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .clock import step_dtau, tau_step
 from .errors import ParameterError
 from .law import AdaptiveLaw, PointOutput
 from .stepping import (
@@ -409,16 +410,16 @@ class SampledController:
         elif h_last is None:
             h = s.h_max
             if prescribed:
-                h = min(h, (g.T - t) * -math.expm1(-s.dtau))
+                h = min(h, tau_step(g.T, t, s.dtau))
         elif h_prev is not None and abs(h_last - h_prev) <= 1e-9 * max(h_last, h_prev):
             h = h_last
         elif prescribed and 0 < h_last < g.T - (t - h_last):
-            dtau_last = -math.log1p(-h_last / (g.T - (t - h_last)))
-            h = (g.T - t) * -math.expm1(-dtau_last)
+            dtau_last = step_dtau(g.T, t - h_last, h_last)
+            h = tau_step(g.T, t, dtau_last)
         else:
             h = h_last
         if prescribed:
-            h = min(h, (g.T - t) * -math.expm1(-TAU_CAP))
+            h = min(h, tau_step(g.T, t, TAU_CAP))
         return h
 
     def _gain_measurement(self) -> float | None:
@@ -472,7 +473,7 @@ class SampledController:
         theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
         g_fn = p.gain
         if g_fn.mode == "prescribed":
-            k_mu = p.k[-1] * -math.log1p(-h / (g_fn.T - t)) / h
+            k_mu = p.k[-1] * step_dtau(g_fn.T, t, h) / h
         else:
             k_mu = p.k[-1] * g_fn.mu_point(t + h, 0)[0]
         eps = g_fn.eps_point(t + h, 0)[0]
@@ -528,7 +529,7 @@ class SampledController:
             self.guard_t = t
             self._version += 1
             residual = math.sqrt(sum(v * v for v in self.x))
-            dtau = math.inf if h_last >= T - t else -math.log1p(-h_last / (T - t))
+            dtau = math.inf if h_last >= T - t else step_dtau(T, t, h_last)
             self.warnings.append(
                 f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
                 f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "

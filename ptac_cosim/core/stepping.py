@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .clock import dt_dtau, step_dtau, tau_of, tau_step, time_of
 from .law import AdaptiveLaw
 from .plants import PlantModel
 
@@ -169,14 +170,13 @@ def estimator_step(
         T = gain.T
         if t >= T:
             return est
-        tau0 = -math.log1p(-t / T) if t > 0 else 0.0
-        remaining = T - t
-        tau1 = tau0 + (TAU_CAP if t + h >= T else -math.log1p(-h / remaining))
+        tau0 = tau_of(t, T) if t > 0 else 0.0
+        tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
         m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
 
         def f(tau: float, y: list[float]) -> list[float]:
-            scale = T * math.exp(-tau)  # dt/dτ = T − t
-            s = -T * math.expm1(-tau)
+            scale = dt_dtau(tau, T)  # dt/dτ = T − t
+            s = time_of(tau, T)
             return [scale * v for v in point(s, x_at(s), y).est_dot]
 
         return np.array(_rk4(f, tau0, tau1, y0, m))
@@ -223,7 +223,7 @@ def recommended_step(
     if g.mode == "prescribed":
         if t >= g.T:
             return h_max
-        h = min(h, (g.T - t) * -math.expm1(-dtau))
+        h = min(h, tau_step(g.T, t, dtau))
     loop = gain_value * abs(rho_hat) * law.params.b_lower
     if loop > 0 and math.isfinite(loop):
         h = min(h, gain_factor / loop)
@@ -272,4 +272,4 @@ def fixed_step_guard_trips(
         return False
     if abs(h_last - h_prev) > rel_tol * max(h_last, h_prev):
         return False
-    return h_last > (T - t) * -math.expm1(-dtau_limit)
+    return h_last > tau_step(T, t, dtau_limit)
