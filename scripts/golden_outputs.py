@@ -34,7 +34,10 @@ CASES: tuple[tuple[str, list[str]], ...] = (
     ("run-wing-rock-error", ["run", "wing-rock", "--schedule", "error", "--no-reference"]),
     ("run-wing-rock-hinted", ["run", "wing-rock", "--schedule", "hinted", "--no-reference"]),
     ("run-wing-rock-fixed", ["run", "wing-rock", "--schedule", "fixed", "--h", "0.005", "--no-reference"]),
-    ("run-wing-rock-exponential", ["run", "wing-rock", "--mode", "exponential", "--set", "stop_time=1.5", "--no-reference"]),
+    (
+        "run-wing-rock-exponential",
+        ["run", "wing-rock", "--mode", "exponential", "--set", "stop_time=1.5", "--no-reference"],
+    ),
     ("reference-wing-rock", ["reference", "wing-rock"]),
     ("reference-benchmark", ["reference", "benchmark"]),
     ("reference-wing-rock-all", ["reference", "wing-rock", "--mode", "all"]),
@@ -54,7 +57,8 @@ def run_cases(out: Path, fmu_dir: Path, names: list[str] | None = None) -> dict[
         folder.mkdir(parents=True, exist_ok=True)
         sink = io.StringIO()
         with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-            status = main([*argv, "--out", str(folder), *(["--fmu-dir", str(fmu_dir)] if argv[0] != "reference" else [])])
+            fmu_args = ["--fmu-dir", str(fmu_dir)] if argv[0] != "reference" else []
+            status = main([*argv, "--out", str(folder), *fmu_args])
         if status not in (0, 1):
             raise SystemExit(f"{name}: ptac-cosim {' '.join(argv)} exited {status}:\n{sink.getvalue()}")
         for csv in sorted(folder.glob("*.csv")):
