@@ -3,8 +3,9 @@
 A co-simulation master (or any FMI importer) sets the measured x at t_k, reads u, and calls
 doStep(t_k, h); u is then held over [t_k, t_k + h]. How the continuous law of Theorems 1 and
 2 is turned into that held u, and how the estimators move between samples, is the
-*discretisation* — a controller parameter, implemented here once for every FMU target and for
-the sampled-data mode of the reference (:func:`ptac_cosim.reference.simulate_sampled`):
+*discretisation* — a controller parameter (:class:`~ptac_cosim.core.sampling.SamplingParams`),
+implemented here once for every FMU target and for the sampled-data mode of the reference
+(:func:`ptac_cosim.reference.simulate_sampled`):
 
 ``"emulation"``
     The paper's law evaluated at the sample and held: u_k = ρ̂ ū(t_k, x_k, est_k); the
@@ -13,29 +14,11 @@ the sampled-data mode of the reference (:func:`ptac_cosim.reference.simulate_sam
     h → 0 and is what validation against the continuous reference uses.
 
 ``"implicit"`` (the default)
-    Step-aware. The coordinate e the law drives (s for Theorem 2, z_n for Theorem 1) is
-    predicted at the end of the coming step on the nominal chain — θ(t) → θ̂ frozen,
-    b(t) → b_lower·sgn(b), RK4 sub-steps — as e⁺ = w + g·u (w: the chain under u = 0;
-    g = ∂e⁺/∂u). u is chosen so that e⁺ satisfies the law's own decay equation at the step's
-    end (backward Euler), with the damping terms of ū evaluated at e⁺:
-
-        e⁺ (1 + g ρ̂ k_n μ̄) + g ρ̂ [ψ² e⁺/√(ψ² e⁺² + ε²) + δ̂ F e⁺/√(F e⁺² + ε²)] = w,
-
-    μ̄ = Δτ/h the mean of μ over the step (prescribed-time mode), ψ and F = φᵀφ (w_nᵀw_n)
-    at the sample. The left side is increasing in e⁺, so the root lies in [0, w/(1 + gρ̂k_nμ̄)]
-    and a safeguarded Newton iteration finds it; u = (e⁺ − w)/g = −ρ̂ (k_n μ̄ + D(e⁺)) e⁺,
-    which is the paper's ρ̂ ū as h → 0.
-
-    The control is robust to the unknown input gain up to the known bound b_upper of |b(t)|
-    (:attr:`~ptac_cosim.core.params.ControllerParams.b_ratio` = b_upper/b_lower, 2 unless
-    b_upper is given): the real end value is e⁺ = w + r·(e⁺_model − w) with r = |b|/b_lower ∈
-    [1, b_ratio], so removing a fraction c of w leaves 1 − r c; u is capped to remove at most
-    c = 2/(r_lo + r_hi) of w in one step — the minimax choice for r ∈ [r_lo, r_hi], with
-    |1 − r c| ≤ (r_hi − r_lo)/(r_hi + r_lo). The interval is the prior [1, b_ratio]
-    (c* = 2/(1 + b_ratio)) unless the last two steps measured r: each step that was the
-    predicted one gives r = (e_meas − w)/(g·u) at its end; two consecutive measurements that
-    agree raise r_lo to their smaller one less a margin (:meth:`gain_interval`), so c ≤ c*:
-    the measured gain only ever makes the step gentler. As h → 0 the cap never binds.
+    Step-aware (:mod:`~ptac_cosim.core.implicit`, which also predicts the coming step h and
+    bounds u by the known range of the input gain). The coordinate e the law drives (s for
+    Theorem 2, z_n for Theorem 1) is predicted at the end of the coming step on the nominal
+    chain as e⁺ = w + g·u, and u is chosen so that e⁺ satisfies the law's own decay equation at
+    the step's end (backward Euler); u → the paper's ρ̂ ū as h → 0.
 
     The estimators are integrated over the *elapsed* step once its second sample arrives,
     with x held at that later sample (the backward rectangle rule, the mirror of emulation's
@@ -43,16 +26,11 @@ the sampled-data mode of the reference (:func:`ptac_cosim.reference.simulate_sam
     already moved it; ρ̂ is projected onto [ρ̂(0), ρ_max] (sgn b = +1; mirrored for −1), so it
     stays monotone as the paper needs.
 
-**The step h.** In FMI 2.0 u is read (direct feedthrough) before doStep says how long it will
-be held. The implicit law predicts h from what the importer has done: the controller's own
-``h_next`` when the last step followed it; the last step again when the last two were equal (a
-fixed-step importer); the last step's Δτ again in the prescribed-time mode otherwise (a
-τ-uniform grid); before any step, min(h_max, (T − t)(1 − e^{−Δτ})) with the controller's
-``dtau`` and ``h_max``. A prediction longer than the real step makes u gentler (safe); a
-shorter one makes it stronger.
-
 The fixed-step guard and the non-stop phase (u = 0, estimators frozen for t ≥ T) hold in both
 discretisations.
+
+:class:`SamplingParams`, :data:`DISCRETISATIONS`, :func:`implicit_control` and the gain-bound
+constants are re-exported here from :mod:`.sampling` and :mod:`.implicit`.
 
 numpy-free apart from what :mod:`.stepping` needs: bundled into the controller FMU.
 """
@@ -60,92 +38,41 @@ numpy-free apart from what :mod:`.stepping` needs: bundled into the controller F
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 
-from .clock import step_dtau, tau_step
+from .clock import step_dtau
 from .errors import ParameterError
+from .implicit import (
+    GAIN_AGREEMENT,
+    GAIN_DOMINANCE,
+    GAIN_MARGIN,
+    gain_interval,
+    implicit_control,
+    measure_gain,
+    predicted_step,
+    step_aware_u,
+)
 from .law import AdaptiveLaw, PointOutput
+from .sampling import DISCRETISATIONS, SamplingParams
 from .stepping import (
-    GUARD_DTAU,
-    TAU_CAP,
-    _rk4,
     estimator_step,
     estimator_work_error,
     fixed_step_guard_trips,
     recommended_step,
 )
 
-__all__ = ["DISCRETISATIONS", "SamplingParams", "SampledController", "SampleOutput", "implicit_control"]
-
-#: The discretisations of the law (see the module docstring); the first is the default.
-DISCRETISATIONS = ("implicit", "emulation")
-
-# The measured lower bound of the input gain in the implicit law (module docstring; docs/discretisation.md,
-# step 3 and "The measured lower bound of the gain"):
-#: two consecutive measurements of r = |b|/b_lower raise the lower end of its interval only when they
-#: agree to this relative tolerance;
-GAIN_AGREEMENT = 0.05
-#: a step measures r only when its control moved the predicted end value by at least this fraction of |w|;
-GAIN_DOMINANCE = 0.5
-#: the measured lower bound of r is the smaller measurement divided by 1 + this margin.
-GAIN_MARGIN = 0.1
-
-
-@dataclass(frozen=True)
-class SamplingParams:
-    """How the controller is sampled: its discretisation and its step rules, validated once.
-
-    Parameters
-    ----------
-    discretisation : {"implicit", "emulation"}
-        The held u and the estimators between samples (module docstring).
-    dtau, h_max, gain_factor : float
-        The ``h_next`` rules (:func:`~ptac_cosim.core.stepping.recommended_step`); ``dtau`` and
-        ``h_max`` also give the implicit law's first step prediction.
-    substeps : int
-        Minimum RK4 sub-steps of the estimators per communication step.
-    fixed_step_guard : bool
-        Whether the fixed-step guard may end the prescribed-time phase early.
-    guard_dtau : float
-        The guard's Δτ limit.
-    rho_max : float
-        Projection bound of |ρ̂| in the implicit discretisation (> |ρ̂(0)|).
-    chain_substeps : int
-        RK4 sub-steps of the nominal-chain prediction.
-    """
-
-    discretisation: str = DISCRETISATIONS[0]
-    dtau: float = 0.05
-    h_max: float = 0.05
-    gain_factor: float = 0.5
-    substeps: int = 1
-    fixed_step_guard: bool = True
-    guard_dtau: float = GUARD_DTAU
-    rho_max: float = 1e3
-    chain_substeps: int = 4
-
-    def __post_init__(self) -> None:
-        if self.discretisation not in DISCRETISATIONS:
-            raise ParameterError("discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}")
-        for name in ("dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
-                raise ParameterError(name, v, "must be finite and > 0")
-        for name, top in (("substeps", 10000), ("chain_substeps", 1000)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 1 <= v <= top:
-                raise ParameterError(name, v, f"must be an integer in [1, {top}]")
-            object.__setattr__(self, name, int(v))
-        object.__setattr__(self, "fixed_step_guard", bool(self.fixed_step_guard))
-
-
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        """The parameter names, in declaration order (the FMU's stepping parameters)."""
-        return tuple(f.name for f in fields(cls))
+__all__ = [
+    "DISCRETISATIONS",
+    "SamplingParams",
+    "SampledController",
+    "SampleOutput",
+    "implicit_control",
+    "GAIN_AGREEMENT",
+    "GAIN_DOMINANCE",
+    "GAIN_MARGIN",
+]
 
 
 class SampleOutput(NamedTuple):
@@ -173,68 +100,6 @@ def _tau_schedule_limit(dtau: float) -> float:
     schedule is about to shrink its steps, which the controller cannot see coming.
     """
     return -math.log(2.0 - math.exp(dtau)) if dtau < math.log(2.0) else math.inf
-
-
-def _damping(e: float, psi: float, ff: float, delta_hat: float, eps: float) -> tuple[float, float]:
-    """D(e) = ψ² e/√(ψ²e² + ε²) + δ̂ F e/√(F e² + ε²) and D'(e) ≥ 0."""
-    e2 = eps * eps
-    a2, b = psi * psi, delta_hat * ff
-    na = math.sqrt(a2 * e * e + e2)
-    nb = math.sqrt(ff * e * e + e2)
-    return a2 * e / na + b * e / nb, a2 * e2 / na**3 + b * e2 / nb**3
-
-
-def implicit_control(
-    w: float,
-    g: float,
-    *,
-    rho_hat: float,
-    k_mu: float,
-    psi: float,
-    ff: float,
-    delta_hat: float,
-    eps: float,
-    reach: float = 1.0,
-) -> tuple[float, float]:
-    """Solve the step-aware law for the end value e⁺ and return ``(u, e⁺)``.
-
-    Solves e⁺ (1 + gρ̂ k_n μ̄) + gρ̂ D(e⁺) = w (module docstring) by Newton's method kept
-    inside the bracket [0, w/(1 + gρ̂ k_n μ̄)] (bisection where a Newton step leaves it);
-    u = (e⁺ − w)/g.
-
-    Parameters
-    ----------
-    w, g : float
-        The predicted end value under u = 0 and its sensitivity to u (g ρ̂ > 0).
-    rho_hat, k_mu : float
-        ρ̂ and k_n μ̄.
-    psi, ff, delta_hat, eps : float
-        ψ, F = φᵀφ, δ̂ and ε of the damping terms.
-    """
-    G = g * rho_hat
-    a = 1.0 + G * k_mu
-    lo, hi = (0.0, w / a) if w >= 0 else (w / a, 0.0)
-    e = w / a
-    for _ in range(60):
-        d, dd = _damping(e, psi, ff, delta_hat, eps)
-        f = a * e + G * d - w
-        if f > 0:
-            hi = e
-        elif f < 0:
-            lo = e
-        else:
-            break
-        step = f / (a + G * dd)
-        new = e - step
-        if not lo < new < hi:
-            new = 0.5 * (lo + hi)
-        if abs(new - e) <= 1e-15 * max(abs(e), 1e-300) or hi - lo <= 1e-15 * max(abs(lo), abs(hi), 1e-300):
-            e = new
-            break
-        e = new
-    if reach < 1.0 and abs(w - e) > reach * abs(w):  # never remove more than ``reach`` of w in one step
-        e = (1.0 - reach) * w
-    return (e - w) / g, e
 
 
 class SampledController:
@@ -398,119 +263,48 @@ class SampledController:
 
     # ------------------------------------------------------------------ the step-aware law
     def predicted_step(self, h_next: float) -> float:
-        """The step the importer is expected to take next (module docstring, "The step h")."""
-        s, g = self.sampling, self.law.params.gain
-        t = self.time
-        h_prev, h_last = self.steps
-        prescribed = g.mode == "prescribed"
-        if self.known_step is not None:
-            h = self.known_step
-        elif self.followed:
-            h = h_next
-        elif h_last is None:
-            h = s.h_max
-            if prescribed:
-                h = min(h, tau_step(g.T, t, s.dtau))
-        elif h_prev is not None and abs(h_last - h_prev) <= 1e-9 * max(h_last, h_prev):
-            h = h_last
-        elif prescribed and 0 < h_last < g.T - (t - h_last):
-            dtau_last = step_dtau(g.T, t - h_last, h_last)
-            h = tau_step(g.T, t, dtau_last)
-        else:
-            h = h_last
-        if prescribed:
-            h = min(h, tau_step(g.T, t, TAU_CAP))
-        return h
+        """The step the importer is expected to take next (:func:`~ptac_cosim.core.implicit.predicted_step`)."""
+        s = self.sampling
+        return predicted_step(
+            self.law.params.gain, self.time, self.steps, h_next=h_next, followed=self.followed,
+            known_step=self.known_step, dtau=s.dtau, h_max=s.h_max,
+        )  # fmt: skip
 
     def _gain_measurement(self) -> float | None:
         """r = |b|/b_lower measured over the step just completed, or None.
 
-        r = (e − w)/(g·u) with [t_end, w, g·u] the step's prediction (:attr:`gain_pred`) and e
-        the driven coordinate at the new sample, evaluated with the estimates the prediction
-        used (the anchor's). None when the step was not the predicted one (no prediction, or it
-        ends elsewhere), or when its control moved the end value by less than
-        :data:`GAIN_DOMINANCE`·|w| (the model's drift error, not b, would dominate the ratio).
+        :func:`~ptac_cosim.core.implicit.measure_gain` of the step's prediction
+        (:attr:`gain_pred`) at the new sample, with the estimates the prediction used (the
+        anchor's).
         """
-        pred = self.gain_pred
-        if pred is None or pred[0] != self.time:
-            return None
-        w, gu = pred[1], pred[2]
-        if gu == 0.0 or not abs(gu) >= GAIN_DOMINANCE * abs(w):
-            return None
-        e = float(self.law.evaluate_point(self.time, self.x, self.est).diag[-1])
-        m = (e - w) / gu
-        return m if math.isfinite(m) else None
+        return measure_gain(self.law, self.gain_pred, self.time, self.x, self.est)
 
     def gain_interval(self, m: float | None) -> tuple[float, float]:
         """The interval [r_lo, r_hi] of r = |b|/b_lower the coming step's reach is chosen for.
 
-        The prior [1, b_ratio] (b_lower, b_upper), its lower end raised by the measurements: when
-        the last two (:attr:`gain_meas` and ``m``, now) both exist, agree to
-        :data:`GAIN_AGREEMENT` (max − min ≤ GAIN_AGREEMENT·min) and lie in
-        [1/(1 + GAIN_AGREEMENT), b_ratio·(1 + GAIN_AGREEMENT)], r_lo = min/(1 + GAIN_MARGIN)
-        clamped into [1, b_ratio]. r_hi stays b_ratio: a measurement can make the reach
-        2/(r_lo + r_hi) gentler than the prior's minimax, never more aggressive, so a biased one
-        never makes a step overshoot more than the prior allows.
+        :func:`~ptac_cosim.core.implicit.gain_interval` of the last measurement
+        (:attr:`gain_meas`) and ``m``, now.
         """
-        rb = self.law.params.b_ratio
-        m0, tol = self.gain_meas, GAIN_AGREEMENT
-        if m is None or m0 is None:
-            return 1.0, rb
-        a, b = min(m0, m), max(m0, m)
-        if not (b - a <= tol * a and a * (1.0 + tol) >= 1.0 and b <= rb * (1.0 + tol)):
-            return 1.0, rb
-        return min(max(a / (1.0 + GAIN_MARGIN), 1.0), rb), rb
+        return gain_interval(self.law.params.b_ratio, self.gain_meas, m)
 
     def _implicit_u(self, out: PointOutput, est: list[float], h_next: float, m: float | None = None) -> float:
-        law, p = self.law, self.law.params
+        """The step-aware u (:func:`~ptac_cosim.core.implicit.step_aware_u`), or the emulated one."""
         if not (math.isfinite(out.psi) and math.isfinite(out.ff) and math.isfinite(out.u)):
             return out.u
-        t = self.time
         h = self.predicted_step(h_next)
         if not h > 0:
             return out.u
-        q = law.q
-        theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
-        g_fn = p.gain
-        if g_fn.mode == "prescribed":
-            k_mu = p.k[-1] * step_dtau(g_fn.T, t, h) / h
-        else:
-            k_mu = p.k[-1] * g_fn.mu_point(t + h, 0)[0]
-        eps = g_fn.eps_point(t + h, 0)[0]
-        bu = p.b_lower * p.b_sign
-        try:
-            w = self._chain_end(t, h, theta_hat, est, 0.0)
-            u_probe = out.u if out.u != 0.0 else 1.0
-            g = (self._chain_end(t, h, theta_hat, est, bu * u_probe) - w) / u_probe
-        except (ArithmeticError, ValueError):
-            return out.u
-        if not math.isfinite(w):
-            return out.u
-        if not math.isfinite(g) or g * p.b_sign <= 0:
-            g = h * bu
         # the real input gain is r·g with r = |b|/b_lower in [r_lo, r_hi]: the minimax cap
         r_lo, r_hi = self.gain_interval(m)
-        reach = 2.0 / (r_lo + r_hi)
-        u, _ = implicit_control(
-            w, g, rho_hat=rho_hat, k_mu=k_mu, psi=out.psi, ff=out.ff, delta_hat=delta_hat, eps=eps, reach=reach
-        )
-        if not math.isfinite(u):
+        model = step_aware_u(
+            self.law, self.time, self.x, h, out, est, reach=2.0 / (r_lo + r_hi),
+            chain_substeps=self.sampling.chain_substeps,
+        )  # fmt: skip
+        if model is None:
             return out.u
+        u, w, g = model
         self._step_model = (m, h, w, g * u)
         return u
-
-    def _chain_end(self, t: float, h: float, theta_hat: list[float], est: list[float], bu: float) -> float:
-        """e at t + h on the nominal chain from the current x with b·u = ``bu`` held (RK4)."""
-        law = self.law
-        n = law.n
-
-        def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
-            d = law.drift_point(y, theta_hat)
-            d[n - 1] += bu
-            return d
-
-        y = _rk4(f, 0.0, h, list(self.x), self.sampling.chain_substeps)
-        return float(law.evaluate_point(t + h, y, est).diag[-1])
 
     # ------------------------------------------------------------------ doStep
     def _check_guard(self) -> None:
