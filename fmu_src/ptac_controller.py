@@ -1,6 +1,7 @@
 """pythonfmu adapter: the Ye & Song controller and its three estimators as an FMI 2.0 CS FMU.
 
-A thin map from FMI variables to ``ptac_cosim.core``: the law of Theorem 1 or 2 and the
+A thin map from FMI variables to ``ptac_cosim.core`` (the parameters through
+``ControllerParams.from_fmu_values`` and ``SamplingParams.from_fmu_values``): the law of Theorem 1 or 2 and the
 sampled controller around it (``core.sampled.SampledController``: the discretisation, the
 estimators between samples, h_next, the fixed-step guard), bundled in the FMU's resources
 under a versioned package name, next to the generated law module, the safe FMU base class and
@@ -57,9 +58,6 @@ if "_CFG" not in globals():
 _base = importlib.import_module(_CFG["base"])
 _core = importlib.import_module(_CFG["core"])  # imports every core module at once
 
-#: FMU-only parameters (not part of ControllerParams): the sampling of the law and its step
-#: rules (``core.sampled.SamplingParams``).
-STEP_DEFAULTS = {name: getattr(_core.sampled.SamplingParams(), name) for name in _core.sampled.SamplingParams.names()}
 #: The pythonfmu variable class and Python type of each type of the variable table.
 _KINDS = {"Real": (Real, float), "Integer": (Integer, int), "Boolean": (Boolean, bool), "String": (String, str)}
 
@@ -134,31 +132,9 @@ class PtacController(_base.SafeSlave):
         p, q = self._p, self._q
         return [float(p[f"theta_hat0[{j + 1}]"]) for j in range(q)] + [float(p["delta_hat0"]), float(p["rho_hat0"])]
 
-    def _controller_params(self):
-        p, n, q = self._p, self._n, self._q
-        rate = {"exponential": p["rate_exponential"], "super-exponential": p["rate_super_exponential"]}
-        return _core.params.ControllerParams(
-            k=tuple(p[f"k[{i + 1}]"] for i in range(n)),
-            theta_hat0=tuple(p[f"theta_hat0[{j + 1}]"] for j in range(q)),
-            Gamma=[p[f"Gamma[{j + 1}]"] for j in range(q)],
-            gamma_delta=p["gamma_delta"],
-            gamma_rho=p["gamma_rho"],
-            delta_hat0=p["delta_hat0"],
-            rho_hat0=p["rho_hat0"],
-            b_lower=p["b_lower"],
-            b_upper=p["b_upper"],
-            b_sign=p["b_sign"],
-            mode=p["mode"],
-            T=p["T"],
-            rate=rate.get(p["mode"]),
-            eps0=p["eps0"],
-            eps_decay=p["eps_decay"],
-            check_conditions=p["check_conditions"],
-        )
-
     def _build_controller(self, t0):
-        sampling = _core.sampled.SamplingParams(**{name: self._p[name] for name in STEP_DEFAULTS})
-        law = _core.laws.law_from_module(self._law_module, self._controller_params())
+        sampling = _core.sampling.SamplingParams.from_fmu_values(self._p)
+        law = _core.laws.law_from_module(self._law_module, _core.params.ControllerParams.from_fmu_values(self._p))
         ctrl = _core.sampled.SampledController(law, sampling, t0=t0)
         for i, v in enumerate(self._x):
             ctrl.set_input(i, v)

@@ -96,3 +96,20 @@ def test_table_rules():
     with pytest.raises(ValueError, match=r"'fast' is not an item of Mode \(prescribed, exponential"):
         MODE_TYPE.value("fast")
     assert EnumType("E", ("a", "b")).value("b") == 1
+
+
+@pytest.mark.parametrize("model", ["WingRockController", "BenchmarkController"])
+def test_from_fmu_values_of_the_table_is_the_scenarios_controller(model):
+    """The controller FMU's parameters as the adapter holds them (the start values of its table's
+    pythonfmu view, by name) map back to the scenario's ControllerParams and the sampling defaults:
+    the adapter's ControllerParams.from_fmu_values / SamplingParams.from_fmu_values."""
+    from ptac_cosim.core.params import ControllerParams
+    from ptac_cosim.core.sampling import SamplingParams
+    from ptac_cosim.fmu_build import default_discretisation
+
+    scn = load_scenario(MODELS[model])
+    view = _target(model).table().for_pythonfmu()
+    values = {v.name: v.start for v in view.variables if v.causality == "parameter"}
+    assert ControllerParams.from_fmu_values(values) == scn.params
+    form = scn.controller_spec().form
+    assert SamplingParams.from_fmu_values(values) == SamplingParams(discretisation=default_discretisation(form))

@@ -266,26 +266,8 @@ def fmu_params(params: ControllerParams, **changes: Any) -> dict[str, Any]:
 
 def python_controller(module: ModuleType, fp: dict[str, Any], t0: float = 0.0) -> SampledController:
     """The Python controller as fmu_src/ptac_controller.py builds it from its parameters."""
-    sampling = SamplingParams(**{name: fp[name] for name in SamplingParams.names()})
-    rate = {"exponential": fp["rate_exponential"], "super-exponential": fp["rate_super_exponential"]}
-    params = ControllerParams(
-        k=tuple(fp["k"]),
-        theta_hat0=tuple(fp["theta_hat0"]),
-        Gamma=list(fp["Gamma"]),
-        gamma_delta=fp["gamma_delta"],
-        gamma_rho=fp["gamma_rho"],
-        delta_hat0=fp["delta_hat0"],
-        rho_hat0=fp["rho_hat0"],
-        b_lower=fp["b_lower"],
-        b_upper=fp["b_upper"],
-        b_sign=fp["b_sign"],
-        mode=fp["mode"],
-        T=fp["T"],
-        rate=rate.get(fp["mode"]),
-        eps0=fp["eps0"],
-        eps_decay=fp["eps_decay"],
-        check_conditions=fp["check_conditions"],
-    )
+    sampling = SamplingParams.from_fmu_values(fp)
+    params = ControllerParams.from_fmu_values(fp)
     return SampledController(law_from_module(module, params), sampling, t0=t0)
 
 

@@ -133,3 +133,80 @@ def test_hua_does_not_need_the_rho_conditions():
 def test_from_mapping_rejects_unknown_key():
     with pytest.raises(ParameterError, match="Tee = 1.*unknown controller parameter"):
         ControllerParams.from_mapping({**WING, "Tee": 1.0})
+
+
+# ---------------------------------------------------------------------------------------------- from_fmu_values
+def _fmu_values(p: ControllerParams) -> dict:
+    """The controller FMU's parameter values (FMI names) for p, and the sampling defaults."""
+    from ptac_cosim.core.sampling import SamplingParams
+    from ptac_cosim.fmu_build import controller_start_values
+
+    s = SamplingParams()
+    return {**controller_start_values(p), **{name: getattr(s, name) for name in s.names()}}
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"mode": "exponential", "rate": 2.0},
+        {"mode": "super-exponential", "rate": 0.3, "eps0": 1.0, "eps_decay": 0.1},
+        {"mode": "asymptotic", "b_upper": 4.0, "b_sign": -1, "rho_hat0": -1.0},
+        {"Gamma": (2.0, 0.5), "gamma_delta": 0.0, "check_conditions": False},
+    ],
+)
+def test_from_fmu_values_round_trips_the_fmu_parameters(changes):
+    """ControllerParams -> the FMU's parameter values (fmu_build) -> from_fmu_values is the identity,
+    for the FMI names (k[i], Gamma[j], theta_hat0[j]) and for the vectors given whole."""
+    from ptac_cosim.fmu_build import _controller_defaults
+
+    p = ControllerParams(**{**WING, **changes})
+    values = _fmu_values(p)
+    assert "k[1]" in values and "h_max" in values  # FMI names; the sampling parameters are ignored
+    back = ControllerParams.from_fmu_values(values)
+    assert back == p
+    assert back.rate == p.rate and back.gain == p.gain
+    assert ControllerParams.from_fmu_values(_controller_defaults(p)) == p
+
+
+def test_from_fmu_values_uses_the_rate_of_its_mode_only():
+    values = {**_fmu_values(ControllerParams(**WING)), "rate_exponential": 3.0, "rate_super_exponential": 0.7}
+    assert ControllerParams.from_fmu_values(values).rate == 0.0  # prescribed: the mode's default
+    assert ControllerParams.from_fmu_values({**values, "mode": "exponential"}).rate == 3.0
+    assert ControllerParams.from_fmu_values({**values, "mode": "super-exponential"}).rate == 0.7
+
+
+@pytest.mark.parametrize(
+    "fmi, change",
+    [
+        ({"b_lower": -1.0}, {"b_lower": -1.0}),
+        ({"T": 0.0}, {"T": 0.0}),
+        ({"Gamma[2]": -1.0}, {"Gamma": [1.0, -1.0]}),  # the adapter has always passed diag Γ as a list
+        ({"k[2]": float("nan")}, {"k": (3.0, float("nan"))}),
+        ({"mode": "bogus"}, {"mode": "bogus"}),
+        ({"b_sign": 2}, {"b_sign": 2}),
+        ({"b_upper": 1.0}, {"b_upper": 1.0}),
+        ({"rho_hat0": 0.0}, {"rho_hat0": 0.0}),
+    ],
+)
+def test_from_fmu_values_raises_the_constructors_error(fmi, change):
+    """An invalid FMU value raises the ParameterError the constructor raises for it (same message)."""
+    with pytest.raises(ParameterError) as direct:
+        ControllerParams(**{**WING, **change})
+    with pytest.raises(ParameterError) as mapped:
+        ControllerParams.from_fmu_values({**_fmu_values(ControllerParams(**WING)), **fmi})
+    assert str(mapped.value) == str(direct.value)
+    assert mapped.value.name == direct.value.name
+
+
+def test_sampling_params_from_fmu_values():
+    from ptac_cosim.core.sampling import SamplingParams
+
+    values = {**_fmu_values(ControllerParams(**WING)), "discretisation": "emulation", "h_max": 0.01, "substeps": 3}
+    s = SamplingParams.from_fmu_values(values)
+    assert s == SamplingParams(discretisation="emulation", h_max=0.01, substeps=3)
+    with pytest.raises(ParameterError, match="h_max") as err:
+        SamplingParams.from_fmu_values({**values, "h_max": -1.0})
+    with pytest.raises(ParameterError) as direct:
+        SamplingParams(discretisation="emulation", h_max=-1.0, substeps=3)
+    assert str(err.value) == str(direct.value)

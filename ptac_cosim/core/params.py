@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -263,3 +265,73 @@ class ControllerParams:
         if check_conditions is not None:
             kwargs["check_conditions"] = check_conditions
         return cls(**kwargs)
+
+    @classmethod
+    def from_fmu_values(cls, values: Mapping[str, Any]) -> ControllerParams:
+        """Build from the controller FMU's parameter values (its FMI variables).
+
+        The one map from the FMU's parameters to the law's, used by the controller FMU
+        (``fmu_src/ptac_controller.py``) and by the tests that mirror it. The FMU declares Γ by
+        its diagonal and the gain rate twice, once per mode that has one, so:
+
+        * ``k[i]``, ``theta_hat0[j]``, ``Gamma[j]`` (i = 1..n, j = 1..q, consecutive from 1) give
+          k, θ̂(0) and diag Γ; a vector may also be given whole under its own name (``"k"``: a
+          sequence);
+        * ``rate`` is ``rate_exponential`` in the exponential mode, ``rate_super_exponential`` in
+          the super-exponential one, and the mode's default otherwise;
+        * ``gamma_delta``, ``gamma_rho``, ``delta_hat0``, ``rho_hat0``, ``b_lower``, ``b_upper``,
+          ``b_sign``, ``mode``, ``T``, ``eps0``, ``eps_decay`` and ``check_conditions`` are taken
+          as they are.
+
+        Every other key (the sampling parameters, :class:`~ptac_cosim.core.sampling.SamplingParams`)
+        is ignored.
+
+        Parameters
+        ----------
+        values : mapping
+            Parameter values by FMI name (the variables of
+            :func:`ptac_cosim.fmu_vars.controller_table`).
+
+        Returns
+        -------
+        ControllerParams
+            Validated as the constructor validates (hard rules; the theorem conditions are
+            checked against a law by :meth:`check_theorem`).
+
+        Raises
+        ------
+        ParameterError
+            A value breaks a hard rule (the message names the parameter, its value and the rule).
+        KeyError
+            A scalar parameter is missing.
+        """
+
+        def vector(name: str) -> tuple:
+            if name in values:
+                return tuple(values[name])
+            out, i = [], 1
+            while f"{name}[{i}]" in values:
+                out.append(values[f"{name}[{i}]"])
+                i += 1
+            return tuple(out)
+
+        mode = values["mode"]
+        rate = {"exponential": values["rate_exponential"], "super-exponential": values["rate_super_exponential"]}
+        return cls(
+            k=vector("k"),
+            theta_hat0=vector("theta_hat0"),
+            Gamma=list(vector("Gamma")),
+            gamma_delta=values["gamma_delta"],
+            gamma_rho=values["gamma_rho"],
+            delta_hat0=values["delta_hat0"],
+            rho_hat0=values["rho_hat0"],
+            b_lower=values["b_lower"],
+            b_upper=values["b_upper"],
+            b_sign=values["b_sign"],
+            mode=mode,
+            T=values["T"],
+            rate=rate.get(mode),
+            eps0=values["eps0"],
+            eps_decay=values["eps_decay"],
+            check_conditions=values["check_conditions"],
+        )
