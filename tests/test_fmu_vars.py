@@ -113,3 +113,20 @@ def test_from_fmu_values_of_the_table_is_the_scenarios_controller(model):
     assert ControllerParams.from_fmu_values(values) == scn.params
     form = scn.controller_spec().form
     assert SamplingParams.from_fmu_values(values) == SamplingParams(discretisation=default_discretisation(form))
+
+
+def test_the_controller_tables_h_max_is_the_core_default():
+    """h_max exists once (core.sampled.DEFAULT_H_MAX): the controller FMU's start value and its
+    h_next before initialization (pythonfmu and native: the native ptac_vars.c prints this table),
+    and the controller's DefaultExperiment stepSize."""
+    from ptac_cosim.core.sampled import DEFAULT_H_MAX, SamplingParams
+    from ptac_cosim.native.ctable import vars_c
+
+    assert SamplingParams().h_max == DEFAULT_H_MAX == 0.02
+    target = _target("WingRockController")
+    table = target.table()
+    assert table["h_max"].start == table["h_next"].start == DEFAULT_H_MAX
+    assert target.experiment()["step_size"] == DEFAULT_H_MAX
+    c_text = vars_c(table, target.config, "{guid}")
+    (line,) = [row for row in c_text.splitlines() if f"/* vr {table['h_max'].vr} */" in row]
+    assert "0.02" in line, line

@@ -24,6 +24,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from ptac_cosim.core.sampled import DEFAULT_H_MAX
 from ptac_cosim.fmi import FmuInstance
 from ptac_cosim.fmu_build import backend_dir, build_all, build_fmu, scenario_targets
 from ptac_cosim.native.binaries import read_macho, read_pe
@@ -113,8 +114,9 @@ def test_model_description_content(native_dir):
     (u,) = [o for o in md.outputs if o.variable.name == "u"]
     assert sorted(d.name for d in u.dependencies) == ["x1", "x2"]
     assert {v.variable.name for v in md.initialUnknowns} == set(md_outputs(md))
-    exp = md.defaultExperiment  # the controller's own: 2T, its h_max
-    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, 0.05)
+    exp = md.defaultExperiment  # the controller's own: 2T, its h_max (core.sampled.DEFAULT_H_MAX)
+    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 1.0, DEFAULT_H_MAX)
+    assert float(by_name["h_max"].start) == DEFAULT_H_MAX == 0.02
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
     assert not cs.needsExecutionTool

@@ -29,7 +29,7 @@ implemented here once for every FMU target and for the sampled-data mode of the 
 The fixed-step guard and the non-stop phase (u = 0, estimators frozen for t ≥ T) hold in both
 discretisations.
 
-:class:`SamplingParams`, :data:`DISCRETISATIONS`, :func:`implicit_control` and the gain-bound
+:class:`SamplingParams`, :data:`DISCRETISATIONS`, :data:`DEFAULT_H_MAX`, :func:`implicit_control` and the gain-bound
 constants are re-exported here from :mod:`.sampling` and :mod:`.implicit`.
 
 numpy-free apart from what :mod:`.stepping` needs: bundled into the controller FMU.
@@ -55,7 +55,7 @@ from .implicit import (
     step_aware_u,
 )
 from .law import AdaptiveLaw, PointOutput
-from .sampling import DISCRETISATIONS, SamplingParams
+from .sampling import DEFAULT_H_MAX, DISCRETISATIONS, SamplingParams
 from .stepping import (
     estimator_step,
     estimator_work_error,
@@ -64,6 +64,7 @@ from .stepping import (
 )
 
 __all__ = [
+    "DEFAULT_H_MAX",
     "DISCRETISATIONS",
     "SamplingParams",
     "SampledController",

@@ -18,10 +18,19 @@ from dataclasses import dataclass, fields
 from .errors import ParameterError
 from .stepping import GUARD_DTAU
 
-__all__ = ["DISCRETISATIONS", "SamplingParams"]
+__all__ = ["DEFAULT_H_MAX", "DISCRETISATIONS", "SamplingParams"]
 
 #: The discretisations of the law (:mod:`~ptac_cosim.core.sampled`); the first is the default.
 DISCRETISATIONS = ("implicit", "emulation")
+
+#: The default largest communication step h_max (s), the one value of it: the controller's
+#: :attr:`SamplingParams.h_max` (the largest ``h_next`` it recommends, also once the law is off,
+#: and its first step prediction), hence the controller FMUs' ``h_max`` start value and
+#: DefaultExperiment stepSize (pythonfmu and native, through the variable table), and the
+#: co-simulation's default ``[cosim] h_max`` (``scenario.DEFAULTS["cosim.h_max"]``). The
+#: τ-uniform schedule steps h = min(h_max, (T − t)(1 − e^{−Δτ})), so h_max bounds its steps
+#: until T − t ≤ h_max/(1 − e^{−Δτ}).
+DEFAULT_H_MAX = 0.02
 
 
 @dataclass(frozen=True)
@@ -34,7 +43,8 @@ class SamplingParams:
         The held u and the estimators between samples (:mod:`~ptac_cosim.core.sampled`).
     dtau, h_max, gain_factor : float
         The ``h_next`` rules (:func:`~ptac_cosim.core.stepping.recommended_step`); ``dtau`` and
-        ``h_max`` also give the implicit law's first step prediction.
+        ``h_max`` also give the implicit law's first step prediction. ``h_max`` defaults to
+        :data:`DEFAULT_H_MAX`.
     substeps : int
         Minimum RK4 sub-steps of the estimators per communication step.
     fixed_step_guard : bool
@@ -49,7 +59,7 @@ class SamplingParams:
 
     discretisation: str = DISCRETISATIONS[0]
     dtau: float = 0.05
-    h_max: float = 0.05
+    h_max: float = DEFAULT_H_MAX
     gain_factor: float = 0.5
     substeps: int = 1
     fixed_step_guard: bool = True
