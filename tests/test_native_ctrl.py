@@ -46,7 +46,7 @@ from ptac_cosim.core.errors import ConditionWarning, ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.plants import PlantModel
-from ptac_cosim.core.sampled import SampledController, SampleOutput, SamplingParams
+from ptac_cosim.core.sampled import DEFAULT_H_MAX, SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
 from ptac_cosim.fmu_build import _controller_defaults
 from ptac_cosim.scenario import Scenario, load_scenario
@@ -292,7 +292,7 @@ class Case:
     params: ControllerParams
     x0: tuple[float, ...]
     step_plant: Callable[[float, float, np.ndarray, float], np.ndarray]
-    h_max: float = 0.01
+    h_max: float = DEFAULT_H_MAX
     dtau: float = 0.2
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -315,7 +315,7 @@ def scenario_case(scenario: str, controller: str = "ptac", mode: str | None = No
         scn.params,
         scn.x0,
         _plant_stepper(scn.plant),
-        h_max=float(cosim.get("h_max", 0.01)),
+        h_max=float(cosim.get("h_max", DEFAULT_H_MAX)),
         dtau=float(cosim.get("dtau", 0.2)),
     )
 
