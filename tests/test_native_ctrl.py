@@ -46,7 +46,7 @@ from ptac_cosim.core.errors import ConditionWarning, ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.plants import PlantModel
-from ptac_cosim.core.sampled import SampledController, SampleOutput, SamplingParams
+from ptac_cosim.core.sampled import DEFAULT_H_MAX, SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
 from ptac_cosim.fmu_build import _controller_defaults
 from ptac_cosim.scenario import Scenario, load_scenario
@@ -266,26 +266,8 @@ def fmu_params(params: ControllerParams, **changes: Any) -> dict[str, Any]:
 
 def python_controller(module: ModuleType, fp: dict[str, Any], t0: float = 0.0) -> SampledController:
     """The Python controller as fmu_src/ptac_controller.py builds it from its parameters."""
-    sampling = SamplingParams(**{name: fp[name] for name in SamplingParams.names()})
-    rate = {"exponential": fp["rate_exponential"], "super-exponential": fp["rate_super_exponential"]}
-    params = ControllerParams(
-        k=tuple(fp["k"]),
-        theta_hat0=tuple(fp["theta_hat0"]),
-        Gamma=list(fp["Gamma"]),
-        gamma_delta=fp["gamma_delta"],
-        gamma_rho=fp["gamma_rho"],
-        delta_hat0=fp["delta_hat0"],
-        rho_hat0=fp["rho_hat0"],
-        b_lower=fp["b_lower"],
-        b_upper=fp["b_upper"],
-        b_sign=fp["b_sign"],
-        mode=fp["mode"],
-        T=fp["T"],
-        rate=rate.get(fp["mode"]),
-        eps0=fp["eps0"],
-        eps_decay=fp["eps_decay"],
-        check_conditions=fp["check_conditions"],
-    )
+    sampling = SamplingParams.from_fmu_values(fp)
+    params = ControllerParams.from_fmu_values(fp)
     return SampledController(law_from_module(module, params), sampling, t0=t0)
 
 
@@ -310,7 +292,7 @@ class Case:
     params: ControllerParams
     x0: tuple[float, ...]
     step_plant: Callable[[float, float, np.ndarray, float], np.ndarray]
-    h_max: float = 0.01
+    h_max: float = DEFAULT_H_MAX
     dtau: float = 0.2
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -333,7 +315,7 @@ def scenario_case(scenario: str, controller: str = "ptac", mode: str | None = No
         scn.params,
         scn.x0,
         _plant_stepper(scn.plant),
-        h_max=float(cosim.get("h_max", 0.01)),
+        h_max=float(cosim.get("h_max", DEFAULT_H_MAX)),
         dtau=float(cosim.get("dtau", 0.2)),
     )
 
