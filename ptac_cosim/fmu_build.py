@@ -323,10 +323,9 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
 
 def scenario_experiment(scn: Scenario) -> dict:
     """The DefaultExperiment of a scenario's FMUs: its stop time and its co-simulation's h_max."""
-    from .scenario import DEFAULTS
+    from .experiments import CosimSettings
 
-    h_max = scn.data.get("cosim", {}).get("h_max", DEFAULTS["cosim.h_max"])
-    return {"stop_time": float(scn.stop_time), "step_size": float(h_max)}
+    return {"stop_time": float(scn.stop_time), "step_size": float(CosimSettings.from_scenario(scn).h_max)}
 
 
 def scenario_targets(scn: Scenario) -> list[FmuTarget]:

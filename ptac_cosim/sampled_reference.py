@@ -14,68 +14,47 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .core.law import AdaptiveLaw
 from .core.sampled import SampledController, SamplingParams
 from .core.stepping import plant_step
+from .experiments import Experiment
 from .scenario import Scenario
 from .schedules import make_schedule
+from .trajectory import Trajectory
 
-__all__ = ["SampledResult", "simulate_sampled"]
-
-
-@dataclass
-class SampledResult:
-    """A sampled-data reference run.
-
-    Attributes
-    ----------
-    data : ndarray (structured)
-        ``time`` first, then x1..xn, u (held from each row's time on), the estimates, the
-        diagnostics, mu and h_next.
-    status : str
-        ``"finished"``, or why the run stopped (``"diverged: ..."``).
-    steps : int
-        Communication steps taken.
-    wall_time : float
-    """
-
-    data: np.ndarray
-    status: str
-    steps: int
-    wall_time: float = 0.0
-    stats: dict = field(default_factory=dict)
+__all__ = ["simulate_sampled"]
 
 
 def simulate_sampled(
-    scn: Scenario,
+    exp: Experiment | Scenario,
     *,
     law: AdaptiveLaw | None = None,
     sampling: SamplingParams | None = None,
-    schedule: str = "tau",
-    dtau: float = 0.2,
-    h_max: float = 0.01,
+    schedule: str | None = None,
+    dtau: float | None = None,
+    h_max: float | None = None,
     h: float | None = None,
     stop_time: float | None = None,
     oracle_step: bool = False,
     max_steps: int = 1_000_000,
     blowup: float = 1e12,
-) -> SampledResult:
-    """Run the scenario's loop as the co-simulation does, without FMUs.
+) -> Trajectory:
+    """Run the experiment's loop as the co-simulation does, without FMUs.
 
     Parameters
     ----------
-    scn : Scenario
+    exp : Experiment or Scenario
+        What to simulate (a resolved scenario is taken as :meth:`Experiment.from_scenario`).
     law : AdaptiveLaw, optional
         Default ``scn.build_law()``.
     sampling : SamplingParams, optional
         The controller's discretisation and step rules (default: the defaults, with the
         schedule's ``dtau`` and ``h_max``, as ``ptac-cosim run`` hands them to the FMU).
     schedule, dtau, h_max, h
-        As :func:`ptac_cosim.schedules.make_schedule`.
+        As :func:`ptac_cosim.schedules.make_schedule`; default: the experiment's settings.
     stop_time : float, optional
         Default: the scenario's.
     oracle_step : bool
@@ -86,6 +65,13 @@ def simulate_sampled(
     blowup : float
         ‖x‖∞ beyond which the run is stopped as diverged.
     """
+    if not isinstance(exp, Experiment):
+        exp = Experiment.from_scenario(exp)
+    scn, settings = exp.scenario, exp.settings
+    schedule = settings.schedule if schedule is None else schedule
+    dtau = settings.dtau if dtau is None else dtau
+    h_max = settings.h_max if h_max is None else h_max
+    h = settings.h if h is None else h
     law = law or scn.build_law()
     if sampling is None:
         sampling = SamplingParams(dtau=dtau, h_max=h_max)
@@ -132,4 +118,13 @@ def simulate_sampled(
             rows.append([t, *x, math.nan, *out.est, *out.diag, out.mu, out.h_next])
             break
     data = np.array([tuple(r) for r in rows], dtype=[(nm, np.float64) for nm in names])
-    return SampledResult(data=data, status=status, steps=k, wall_time=_time.perf_counter() - start)
+    return Trajectory(
+        data=data,
+        status=status,
+        steps=k,
+        wall_time=_time.perf_counter() - start,
+        schedule=sched.describe(),
+        marks=sched.marks,
+        engine="sampled",
+        experiment=exp,
+    )

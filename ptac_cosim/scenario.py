@@ -39,6 +39,7 @@ from .core.gains import check_finite
 from .core.law import AdaptiveLaw
 from .core.params import ControllerParams
 from .core.plants import PlantModel, get_plant
+from .core.sampling import DEFAULT_H_MAX
 from .overrides import ScenarioError, apply_override, leaf_paths, merge, parse_override
 
 __all__ = [
@@ -67,7 +68,7 @@ DEFAULTS: dict[str, Any] = {
     "simulation.delta": 1e-9,
     "cosim.schedule": "tau",
     "cosim.dtau": 0.15,
-    "cosim.h_max": 0.02,
+    "cosim.h_max": DEFAULT_H_MAX,  # the controller FMU's own default too (core.sampling)
     "cosim.h": None,
     # which build of the FMUs a run uses: "pythonfmu" (Python inside) or "native" (C, no Python)
     "cosim.target": "pythonfmu",

@@ -17,9 +17,9 @@ from pathlib import Path
 from .core.clock import end_time
 from .experiments import Experiment
 from .fmu_build import DEFAULT_OUT
-from .trajectory import ENGINES, Trajectory
+from .trajectory import Trajectory
 
-__all__ = ["simulate", "HINT_FACTOR"]
+__all__ = ["simulate", "HINT_FACTOR", "ENGINE_RUNNERS"]
 
 #: The step-over-hint ratio (master's step / the controller's ``h_next``) above which a run warns.
 HINT_FACTOR = 10.0
@@ -35,7 +35,7 @@ def simulate(
     csv: str | Path | None = None,
     notify: Callable[[str], None] | None = None,
     hint_factor: float = HINT_FACTOR,
-    **reference_options,
+    **options,
 ) -> Trajectory:
     """Simulate an experiment.
 
@@ -43,8 +43,11 @@ def simulate(
     ----------
     experiment : Experiment
         What to simulate (:func:`ptac_cosim.experiments.experiment`).
-    engine : {"cosim", "reference"}
-        The FMUs with the fmpy master, or the monolithic reference (python-control).
+    engine : {"cosim", "reference", "sampled"}
+        The FMUs with the fmpy master (:data:`ENGINE_RUNNERS`), the monolithic reference
+        (python-control, :func:`~ptac_cosim.reference.simulate_reference`), or the sampled-data
+        reference (the co-simulation's loop without FMUs,
+        :func:`~ptac_cosim.sampled_reference.simulate_sampled`).
     fmu_dir : Path
         Where the FMUs are built (on demand, only when out of date). ``cosim`` only.
     system : CoSimulation, optional
@@ -59,8 +62,9 @@ def simulate(
     notify : callable, optional
         Called with a warning text as soon as it arises (a step more than ``hint_factor`` times
         the controller's ``h_next`` before T(1 − δ)); the trajectory's ``notes`` keep it too.
-    reference_options
-        ``reference`` only: the solver options of :func:`~ptac_cosim.reference.simulate_reference`.
+    options
+        ``reference`` and ``sampled``: the options of their functions (solver tolerances, the
+        law, ``oracle_step`` ...).
 
     Returns
     -------
@@ -72,18 +76,39 @@ def simulate(
         The FMUs cannot be wired.
     ValueError
         An unknown engine, or a reference asked for a plant from outside the package.
+    TypeError
+        Options given to the ``cosim`` engine.
     """
-    if engine not in ENGINES or engine == "sampled":
-        raise ValueError(f"engine {engine!r}: must be 'cosim' or 'reference'")
-    if engine == "reference":
-        if not experiment.own_plant:
-            raise ValueError("no reference for a plant from outside the package")
-        from .reference import simulate_reference
+    run = ENGINE_RUNNERS.get(engine)
+    if run is None:
+        raise ValueError(f"engine {engine!r}: must be one of {', '.join(ENGINE_RUNNERS)}")
+    if engine == "cosim":
+        if options:
+            raise TypeError(f"simulate(engine='cosim'): unknown options {sorted(options)}")
+        return _cosimulate(
+            experiment,
+            fmu_dir=fmu_dir,
+            system=system,
+            progress=progress,
+            csv=csv,
+            notify=notify,
+            hint_factor=hint_factor,
+        )
+    if not experiment.own_plant:
+        raise ValueError(f"engine {engine!r}: no model of a plant from outside the package (only 'cosim' runs it)")
+    return run(experiment, **options)
 
-        return simulate_reference(experiment, **reference_options)
-    return _cosimulate(
-        experiment, fmu_dir=fmu_dir, system=system, progress=progress, csv=csv, notify=notify, hint_factor=hint_factor
-    )
+
+def _reference(exp: Experiment, **options) -> Trajectory:
+    from .reference import simulate_reference
+
+    return simulate_reference(exp, **options)
+
+
+def _sampled(exp: Experiment, **options) -> Trajectory:
+    from .sampled_reference import simulate_sampled
+
+    return simulate_sampled(exp, **options)
 
 
 def _cosimulate(exp: Experiment, *, fmu_dir, system, progress, csv, notify, hint_factor) -> Trajectory:
@@ -164,3 +189,7 @@ class _RowWatch:
         if self.file is not None:
             self.file.close()
             self.file = None
+
+
+#: The engines by name: what :func:`simulate` runs (the ``cosim`` one takes the keywords above).
+ENGINE_RUNNERS = {"cosim": _cosimulate, "reference": _reference, "sampled": _sampled}

@@ -25,10 +25,7 @@ if TYPE_CHECKING:
     from .comparison import Comparison
     from .experiments import Experiment
 
-__all__ = ["Trajectory", "ENGINES"]
-
-#: The engines a trajectory can come from (:func:`ptac_cosim.simulate`).
-ENGINES = ("cosim", "reference", "sampled")
+__all__ = ["Trajectory"]
 
 
 @dataclass
@@ -56,7 +53,8 @@ class Trajectory:
     step_counts : dict
         An error-controlled schedule's accepted, rejected and forced steps.
     engine : str
-        One of :data:`ENGINES`.
+        The engine it came from: ``cosim``, ``reference`` or ``sampled``
+        (:data:`ptac_cosim.simulation.ENGINE_RUNNERS`).
     experiment : Experiment or None
         What was simulated (None for a bare system run).
     stats : dict

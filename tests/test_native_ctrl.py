@@ -42,6 +42,7 @@ from draws import DTAU_05_DRAW
 from scipy.integrate import solve_ivp
 
 from ptac_cosim.compare import controller_variant
+from ptac_cosim.experiments import experiment
 from ptac_cosim.core.errors import ConditionWarning, ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
@@ -305,7 +306,7 @@ def scenario_case(scenario: str, controller: str = "ptac", mode: str | None = No
     if controller == "ptac":
         scn: Scenario = load_scenario(scenario, mode=mode)
     else:
-        scn, _ = controller_variant(scenario, controller)
+        scn = controller_variant(experiment(scenario), controller).scenario
     assert scn.plant is not None
     cosim = scn.data.get("cosim", {})
     name = f"{scenario}-{controller}" + (f"-{mode}" if mode else "")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from types import ModuleType
 
 from .law import AdaptiveLaw
@@ -10,7 +11,16 @@ from .normal_form import NormalFormLaw
 from .params import ControllerParams
 from .strict_feedback import HuaLaw, StrictFeedbackLaw
 
-__all__ = ["law_from_module"]
+__all__ = ["law_from_module", "LAW_FORMS"]
+
+#: The law class of each controller form (a generated module's ``FORM``): the registry
+#: :func:`law_from_module` looks the form up in.
+LAW_FORMS: dict[str, Callable[[ModuleType, ControllerParams], AdaptiveLaw]] = {
+    "normal": NormalFormLaw.from_module,
+    "strict-feedback": StrictFeedbackLaw,
+    "hua": HuaLaw,
+    "linear": LinearFeedbackLaw.from_module,
+}
 
 
 def law_from_module(module: ModuleType, params: ControllerParams) -> AdaptiveLaw:
@@ -21,12 +31,7 @@ def law_from_module(module: ModuleType, params: ControllerParams) -> AdaptiveLaw
     ParameterError
         If the parameters do not fit the module (n, q) or break a theorem condition.
     """
-    if module.FORM == "normal":
-        return NormalFormLaw.from_module(module, params)
-    if module.FORM == "strict-feedback":
-        return StrictFeedbackLaw(module, params)
-    if module.FORM == "hua":
-        return HuaLaw(module, params)
-    if module.FORM == "linear":
-        return LinearFeedbackLaw.from_module(module, params)
-    raise ValueError(f"law module {module.__name__}: unknown FORM {module.FORM!r}")
+    make = LAW_FORMS.get(module.FORM)
+    if make is None:
+        raise ValueError(f"law module {module.__name__}: unknown FORM {module.FORM!r} (known: {', '.join(LAW_FORMS)})")
+    return make(module, params)
