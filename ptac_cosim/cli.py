@@ -11,7 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__, campaign_cli
+from . import __version__
+from .campaign import command as campaign_cli
 from .cli_args import add_fmu_dir_arg, add_target_arg, target_overrides
 from .core.errors import ExpressionError, ParameterError
 

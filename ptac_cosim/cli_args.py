@@ -1,4 +1,4 @@
-"""Command-line options shared by several ``ptac-cosim`` sub-commands (and by :mod:`.campaign_cli`)."""
+"""Command-line options shared by several ``ptac-cosim`` sub-commands (and by :mod:`.campaign.command`)."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from .cli_args import add_fmu_dir_arg, add_target_arg
+from ..cli_args import add_fmu_dir_arg, add_target_arg
 
 __all__ = ["add_parser", "command"]
 
@@ -48,7 +48,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def command(args: argparse.Namespace) -> int:
     """Run ``ptac-cosim campaign``; 0 when every run met the prescribed-time property, else 1."""
-    from .campaign import load_campaign, run_campaign
+    from .driver import run_campaign
+    from .spec import load_campaign
 
     spec = load_campaign(args.spec)
     if args.target is not None:  # as a [set] value of the spec: cosim.target

@@ -1,0 +1,218 @@
+"""One campaign run: its task (the resolved :class:`~ptac_cosim.experiment.Experiment` and where
+its FMUs are), its row of the table, and :func:`execute`, which a worker process calls.
+
+A task carries its experiment — the grid point's experiment with the run's draws, resolved in
+the calling process from the scenario tree read once — so a worker never reads the scenario
+file. Every number of the row comes from :mod:`ptac_cosim.metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import metrics
+from ..experiment import Experiment
+from .spec import CampaignSpec
+
+__all__ = ["RunTask", "execute", "KILL_ENV"]
+
+#: Fault injection for tests: run ids (comma-separated) whose worker kills itself at the first attempt
+#: (``7*``: at every attempt).
+KILL_ENV = "PTAC_CAMPAIGN_KILL"
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """Everything a worker needs for one run (picklable; the inputs depend on (seed, run) only).
+
+    Attributes
+    ----------
+    run, grid, sample : int
+        The run's id i = grid·samples + sample.
+    experiment : Experiment or None
+        The run, resolved: the campaign's scenario with its ``[set]`` values, the grid point's
+        and the draws. None when the draws made it invalid (``error`` says why).
+    error : str
+        Why there is no experiment (``ParameterError: ...``): the run's row is an ``error``.
+    inputs : tuple of (column, value)
+        The row's input columns (grid values and draws, a list value one column per entry).
+    fmus, unzip : tuple of str
+        The controller and plant ``.fmu`` and their extracted copies.
+    fmu_key : tuple
+        Identifies the FMU pair (the worker keeps one system per key).
+    tol, settle_tol : float
+    checkpoints : tuple of float
+        Fractions of T (of the stop time without T) at which ‖x‖₂ is recorded.
+    estimates : tuple of str
+        The estimate columns (the law's estimates of every grid point).
+    trajectory : str or None
+        Where to write the run's trajectory.
+    attempts_file : str or None
+        The run's attempt counter (a file that grows a byte per attempt).
+    kill : str
+        Fault injection (tests): ``first`` or ``always`` — this run's worker kills itself.
+    """
+
+    run: int
+    grid: int
+    sample: int
+    experiment: Experiment | None
+    inputs: tuple
+    fmus: tuple[str, str]
+    unzip: tuple[str, str]
+    fmu_key: tuple
+    tol: float
+    settle_tol: float
+    checkpoints: tuple[float, ...]
+    estimates: tuple[str, ...]
+    error: str = ""
+    trajectory: str | None = None
+    attempts_file: str | None = None
+    kill: str = ""
+
+
+def columns(spec: CampaignSpec, inputs: list[str], estimates: list[str]) -> list[str]:
+    """The table's columns, in order."""
+    cols = ["run", "grid", "sample", *inputs, "status", "met", "xnorm_0"]
+    if "checkpoints" in spec.metrics:
+        cols += [f"xnorm_{c:g}T" for c in spec.checkpoints]
+    cols += ["xnorm_end", "t_end"]
+    cols += [m for m in ("settling_time", "max_u") if m in spec.metrics]
+    cols += ["u_0"] if "max_u" in spec.metrics else []
+    cols += estimates if "estimates" in spec.metrics else []
+    cols += [m for m in ("steps", "step_over_hint", "wall_time") if m in spec.metrics]
+    return [*cols, "attempts", "worker", "error"]
+
+
+def input_items(key: str, value: Any) -> list[tuple[str, Any]]:
+    """The row's columns of one input: ``key``, or ``key[1]``, ``key[2]`` ... for a list."""
+    if isinstance(value, list):
+        return [(f"{key}[{i + 1}]", v) for i, v in enumerate(value)]
+    return [(key, value)]
+
+
+def _initial_norm(exp: Experiment) -> float:
+    """‖x(0)‖₂ of a run that recorded nothing: the experiment's x(0), as a one-point record."""
+    x0 = exp.scenario.x0
+    if not x0:
+        return 0.0
+    record = np.array([tuple(x0)], dtype=[(f"x{i + 1}", float) for i in range(len(x0))])
+    return float(metrics.norm(record)[0])
+
+
+def row_metrics(traj, task: RunTask) -> dict:
+    """The row's metrics of one run's trajectory (see :mod:`ptac_cosim.campaign`)."""
+    exp, d = traj.experiment, traj.data
+    t = d["time"]
+    norms = metrics.norm(d)
+    x0 = float(norms[0]) if len(d) else _initial_norm(exp)
+    t_end = exp.t_check
+    if exp.is_prescribed:
+        t_end = float(traj.marks.get("end_of_prescribed_phase", t_end))
+    horizon = exp.T if exp.is_prescribed else exp.stop_time
+    row: dict[str, Any] = {
+        "status": traj.status,
+        "xnorm_0": x0,
+        "xnorm_end": metrics.value_at(t, norms, t_end),
+        "t_end": t_end,
+    }
+    for frac in task.checkpoints:
+        row[f"xnorm_{frac:g}T"] = metrics.value_at(t, norms, frac * horizon)
+    u = d["u"] if "u" in d.dtype.names else np.zeros(len(d))
+    row["max_u"] = metrics.max_abs(u)
+    row["u_0"] = metrics.max_abs(u[:1])
+    if traj.ok and not (math.isfinite(row["xnorm_end"]) and math.isfinite(row["max_u"])):
+        row["status"] = "non-finite"
+    scale = metrics.scale(x0)
+    threshold = task.settle_tol * scale
+    row["settling_time"] = (
+        metrics.settling_time(t, norms, threshold, until=t_end)
+        if row["status"] == "finished" and row["xnorm_end"] <= threshold
+        else math.nan
+    )
+    for name in task.estimates:  # the final estimates
+        row[name] = float(d[name][-1]) if len(d) and name in d.dtype.names else math.nan
+    row["steps"] = traj.steps
+    row["step_over_hint"] = metrics.step_over_hint(d, t_end)
+    row["met"] = row["status"] == "finished" and row["xnorm_end"] <= task.tol * scale
+    row["error"] = str(traj.failure) if traj.failure is not None else ""
+    if row["status"] == "non-finite":
+        row["error"] = "non-finite ‖x(T(1-δ))‖ or max|u| in the recorded trajectory"
+    return row
+
+
+#: Worker-side cache: one system per FMU pair (and extracted copies), its instances reset between runs.
+_SYSTEMS: dict[tuple, Any] = {}
+_MAX_SYSTEMS = 4
+
+
+def _system(task: RunTask):
+    from ..system import CONTROLLER, PLANT, fmu_system
+
+    system = _SYSTEMS.get(task.fmu_key)
+    if system is None:
+        for key in [k for k in _SYSTEMS if not all(Path(p).is_dir() for p in k[-1])]:
+            _SYSTEMS.pop(key).close()  # a finished campaign's copies are gone
+        while len(_SYSTEMS) >= _MAX_SYSTEMS:
+            _SYSTEMS.pop(next(iter(_SYSTEMS))).close()
+        system = fmu_system(*task.fmus).keep_instances(
+            "reset", unzip_dirs=dict(zip((CONTROLLER, PLANT), task.unzip, strict=True))
+        )
+        _SYSTEMS[task.fmu_key] = system
+    return system
+
+
+def _count_attempt(task: RunTask) -> int:
+    if task.attempts_file is None:
+        return 1
+    try:
+        with open(task.attempts_file, "a") as f:
+            f.write("x")
+            f.flush()
+        return os.path.getsize(task.attempts_file)
+    except OSError:
+        return 1
+
+
+def base_row(task: RunTask) -> dict:
+    """The columns every row has: the run's id and inputs."""
+    return {"run": task.run, "grid": task.grid, "sample": task.sample, **dict(task.inputs)}
+
+
+def execute(task: RunTask) -> dict:
+    """Run one campaign run in this process and return its row (never raises for a failed run)."""
+    from ..simulation import simulate
+
+    start = time.perf_counter()
+    attempt = _count_attempt(task)
+    if task.kill == "always" or (task.kill == "first" and attempt <= 1):  # fault injection (tests)
+        os.kill(os.getpid(), getattr(signal, "SIGKILL", signal.SIGTERM))
+    row = base_row(task)
+    if task.experiment is None:  # the draws made the run invalid: found when it was resolved
+        row.update(status="error", met=False, error=task.error)
+    else:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # overflow in a diverging run: its status says it
+                traj = simulate(task.experiment, system=_system(task))
+            row.update(row_metrics(traj, task))
+            if task.trajectory is not None:
+                traj.to_csv(task.trajectory)
+        except Exception as exc:  # noqa: BLE001 - a failed run is a row, never the end of the campaign
+            row.update(status="error", met=False, error=f"{type(exc).__name__}: {exc}")
+    row.update(wall_time=time.perf_counter() - start, attempts=attempt, worker=os.getpid())
+    return row
+
+
+def worker_init() -> None:
+    """A pool worker's start: Ctrl-C is the parent's to handle."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
