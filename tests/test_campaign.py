@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import pickle
 import shutil
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import numpy as np
 import pytest
 
 from ptac_cosim import campaign as cp
-from ptac_cosim import cosim
+from ptac_cosim import metrics
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.scenario import ScenarioError, load_scenario
 
@@ -153,7 +154,7 @@ def test_resume_runs_only_the_missing_runs(reference, spec_file, fmu_dir, tmp_pa
 def test_interrupted_campaign_keeps_its_rows_and_resumes(spec_file, fmu_dir, tmp_path, monkeypatch):
     spec = cp.load_campaign(spec_file)
     spec = cp.campaign_from_dict({**spec.data, "campaign": {**spec.data["campaign"], "samples": 6}, "grid": {}})
-    append = cp._RunTable.append
+    append = cp.RunTable.append
     calls = []
 
     def interrupting(self, row):  # Ctrl-C arrives once two rows are written
@@ -162,12 +163,12 @@ def test_interrupted_campaign_keeps_its_rows_and_resumes(spec_file, fmu_dir, tmp
         if len(calls) == 2:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cp._RunTable, "append", interrupting)
+    monkeypatch.setattr(cp.RunTable, "append", interrupting)
     with pytest.raises(KeyboardInterrupt):
         cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, progress=False)
     done = _run_ids(tmp_path)
     assert 2 <= len(done) < 6 and sorted(calls) == done, (calls, done)
-    monkeypatch.setattr(cp._RunTable, "append", append)
+    monkeypatch.setattr(cp.RunTable, "append", append)
     r = cp.run_campaign(spec, workers=2, out=tmp_path, fmu_dir=fmu_dir, resume=True, progress=False)
     assert r.executed == 6 - len(done)
     assert _run_ids(tmp_path) == list(range(6))
@@ -291,37 +292,41 @@ def test_robustness_campaigns_stay_within_the_assumptions(name, b_terms):
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning", "ignore::UserWarning")  # the diverging run, inside the FMUs
 def test_reset_reuse_matches_fresh_instances(fmu_dir):
+    from ptac_cosim.experiment import experiment
     from ptac_cosim.fmu_build import controller_start_values, plant_start_values
     from ptac_cosim.schedules import Fixed
+    from ptac_cosim.simulation import simulate
+    from ptac_cosim.system import CONTROLLER, PLANT, experiment_system
 
-    over = [("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)]
-    first = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])
-    diverging = load_scenario(  # the emulated law diverges from here
-        "wing-rock", overrides=[*over, ("plant.x0", [10.0, 10.0]), ("cosim.discretisation", "emulation")]
+    base = experiment("wing-rock", overrides=[("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)])
+    first = base.variant(values=[("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])
+    diverging = base.variant(  # the emulated law diverges from here
+        values=[("plant.x0", [10.0, 10.0]), ("cosim.discretisation", "emulation")]
     )
-    last = load_scenario("wing-rock", overrides=[*over, ("plant.x0", [-0.3, 0.8])])
+    last = base.variant(values=[("plant.x0", [-0.3, 0.8])])
     bad = {  # an FMU parameter the controller refuses at exitInitializationMode: an Error, the instances freed
-        cosim.CONTROLLER: {**controller_start_values(first.params), "substeps": 0},
-        cosim.PLANT: plant_start_values(first),
+        CONTROLLER: {**controller_start_values(first.params), "substeps": 0},
+        PLANT: plant_start_values(first.scenario),
     }
-    with cosim.scenario_system(first, fmu_dir=fmu_dir).keep_instances("reset") as system:
-        a = cosim.run(first, system=system)
+    with experiment_system(first, fmu_dir=fmu_dir).keep_instances("reset") as system:
+        a = simulate(first, system=system)
         refused = system.run(Fixed(0.01), stop_time=0.05, record=["u"], start_values=bad)
-        b = cosim.run(diverging, system=system)
-        c = cosim.run(last, system=system)
-        d = cosim.run(first, system=system)
+        b = simulate(diverging, system=system)
+        c = simulate(last, system=system)
+        d = simulate(first, system=system)
     assert refused.status == "failed" and "substeps" in str(refused.failure), refused.summary()
-    assert a.ok and c.ok and d.ok and not b.ok, [r.cosim.status for r in (a, b, c, d)]
+    assert a.ok and c.ok and d.ok and not b.ok, [r.status for r in (a, b, c, d)]
     assert np.array_equal(a.data, d.data), "the same scenario again on reset instances"
-    for scn, kept in ((first, a), (last, c)):
-        fresh = cosim.run(scn, fmu_dir=fmu_dir)
+    for exp, kept in ((first, a), (last, c)):
+        fresh = simulate(exp, fmu_dir=fmu_dir)
         assert np.array_equal(fresh.data, kept.data), "a reset instance runs bit-identically to a fresh one"
 
 
 def test_command_line(reference, spec_file, fmu_dir, tmp_path, capsys):
     import argparse
 
-    from ptac_cosim import campaign_cli, cli
+    from ptac_cosim import cli
+    from ptac_cosim.campaign import command as campaign_cli
 
     parser = argparse.ArgumentParser(prog="ptac-cosim")
     campaign_cli.add_parser(parser.add_subparsers(dest="command"))
@@ -366,6 +371,12 @@ def test_relative_out_and_fmu_dir(fmu_dir, tmp_path, monkeypatch):
     assert [row["status"] for row in r.rows] == ["finished", "finished"], r.rows
     assert all(row["met"] for row in r.rows)
     assert (tmp_path / "rel-out" / "runs.csv").is_file()
+    # the default checkpoints are the reports' (metrics.CHECKPOINT_FRACTIONS): 0.5T .. T(1 - 1e-6)
+    assert spec.checkpoints == metrics.CHECKPOINT_FRACTIONS
+    checkpoint_columns = [c for c in r.rows[0] if c.startswith("xnorm_") and c.endswith("T")]
+    assert checkpoint_columns == ["xnorm_0.5T", "xnorm_0.9T", "xnorm_0.99T", "xnorm_0.999T", "xnorm_0.999999T"]
+    for row in r.rows:
+        assert row["xnorm_0.99T"] < row["xnorm_0.9T"] and row["xnorm_0.999T"] == row["xnorm_end"]  # δ = 1e-3
 
 
 def test_step_over_hint_is_the_largest_step_to_hint_ratio_before_t_end():
@@ -373,8 +384,8 @@ def test_step_over_hint_is_the_largest_step_to_hint_ratio_before_t_end():
     d["time"] = [0.0, 0.1, 0.2, 0.3, 0.4]
     d["h"] = [0.1, 0.1, 0.1, 0.1, 0.0]
     d["h_next"] = [0.2, 0.05, 0.1, 0.001, 0.3]  # the 0.3 -> 0.001 step starts at t_end: not counted
-    assert cp._step_over_hint(d, t_end=0.3) == pytest.approx(2.0)
-    assert math.isnan(cp._step_over_hint(d[["time", "h"]], t_end=0.3))  # no h_next recorded
+    assert metrics.step_over_hint(d, until=0.3) == pytest.approx(2.0)
+    assert math.isnan(metrics.step_over_hint(d[["time", "h"]], until=0.3))  # no h_next recorded
 
 
 def test_diverged_runs_stepped_past_the_controllers_hint(fmu_dir, tmp_path):
@@ -394,3 +405,31 @@ def test_diverged_runs_stepped_past_the_controllers_hint(fmu_dir, tmp_path):
     assert max(row["step_over_hint"] for row in small) < 10 < min(row["step_over_hint"] for row in large), r.rows
     assert "largest step/h_next" in r.verdict(), r.verdict()
     assert max(row["u_0"] for row in small) < 10 < min(row["u_0"] for row in large), r.rows  # |u(0)|
+
+
+def test_tasks_carry_their_experiment_and_the_worker_reads_no_file(spec_file, fmu_dir, tmp_path):
+    """The plan reads the scenario once (the base experiment); every task carries its run's
+    experiment — the grid point's values and the draws — and pickles; a worker reads nothing."""
+    from ptac_cosim import scenario
+    from ptac_cosim.campaign import driver, runs
+
+    spec = cp.load_campaign(spec_file)
+    reads = scenario.READS[0]
+    cols, make_task = driver._plan(spec, tmp_path, fmu_dir, False)
+    tasks = [make_task(i) for i in range(spec.n_runs)]
+    assert scenario.READS[0] == reads + 1, "one read: the base experiment"
+    task = pickle.loads(pickle.dumps(tasks[13]))
+    exp = task.experiment
+    assert exp == tasks[13].experiment and exp.scenario.plant.b0 == 2.2 and task.grid == 1 and task.sample == 3
+    inputs = dict(task.inputs)
+    assert list(exp.scenario.x0) == [inputs["x0[1]"], inputs["x0[2]"]]
+    assert exp.scenario.plant.theta1 == inputs["plant.params.theta1"] and exp.delta == 1e-3
+    assert task.estimates == exp.estimate_names == ("theta_hat_1", "theta_hat_2", "delta_hat", "rho_hat")
+    try:
+        row = cp.execute(task)
+    finally:
+        for system in runs._SYSTEMS.values():
+            system.close()
+        runs._SYSTEMS.clear()
+    assert scenario.READS[0] == reads + 1, "the worker read no scenario file"
+    assert row["status"] == "finished" and row["met"] and set(cols) <= set(row), row
