@@ -3,7 +3,7 @@
 A campaign runs many scenarios on the same two FMUs (the wing-rock controller and plant). A
 worker can
 
-* ``fresh`` — what ``cosim.run`` does for a single run: extract each ``.fmu``, instantiate,
+* ``fresh`` — what ``simulate`` does for a single run: extract each ``.fmu``, instantiate,
   run, free, remove the copy;
 * ``reinstantiate`` — extract once, then instantiate and free the instances at every run
   (:meth:`ptac_cosim.master.CoSimulation.keep_instances` with ``"reinstantiate"``);
@@ -13,7 +13,8 @@ worker can
   (``keep_instances("reset")``).
 
 For each way it times ``--runs`` one-step runs (the lifecycle cost: what reuse can save),
-each with other start values (x0 in [-0.3, 0.3]², θ₁ scaled ±20 %, as a campaign varies them), and ``--full``
+each with other start values (x0 in [-0.3, 0.3]², θ₁ scaled ±20 %, as a campaign varies them: variants of one
+:class:`~ptac_cosim.experiment.Experiment`, the scenario read once), and ``--full``
 complete wing-rock runs to T(1 − 1e-9) and on to the stop time (for scale), and checks that
 the three give bit-identical trajectories. Prints a Markdown table; the campaign
 (``ptac_cosim.campaign``) uses the fastest way measured here.
@@ -31,44 +32,43 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim
-from ptac_cosim.fmu_build import DEFAULT_OUT, controller_start_values, plant_start_values
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.experiment import experiment
+from ptac_cosim.fmu_build import DEFAULT_OUT
 from ptac_cosim.schedules import Fixed
+from ptac_cosim.simulation import simulate
+from ptac_cosim.system import experiment_system, start_values
 
 WAYS = ("fresh", "reinstantiate", "reset")
 
 
-def _scenarios(count: int) -> list:
+def _experiments(count: int) -> list:
+    """``count`` wing-rock experiments with other x0 and θ₁: variants of one, the file read once."""
     rng = np.random.default_rng(1)
+    base = experiment("wing-rock")
     out = []
     for _ in range(count):
         x0 = [float(v) for v in rng.uniform(-0.3, 0.3, 2)]
         theta1 = float(-26.6667 * rng.uniform(0.8, 1.2))
-        out.append(load_scenario("wing-rock", overrides=[("plant.x0", x0), ("plant.params.theta1", theta1)]))
+        out.append(base.variant(values=[("plant.x0", x0), ("plant.params.theta1", theta1)]))
     return out
 
 
-def _start(scn) -> dict:
-    return {cosim.CONTROLLER: controller_start_values(scn.params), cosim.PLANT: plant_start_values(scn)}
-
-
 def _system(way: str, fmu_dir: Path):
-    base = load_scenario("wing-rock")
-    system = cosim.scenario_system(base, fmu_dir=fmu_dir)
+    system = experiment_system(experiment("wing-rock"), fmu_dir=fmu_dir)
     if way != "fresh":
         system.keep_instances(way)
     return system
 
 
-def lifecycle(way: str, scenarios: list, fmu_dir: Path) -> list[float]:
+def lifecycle(way: str, experiments: list, fmu_dir: Path) -> list[float]:
     """Seconds per one-step run (instantiate or reset, set up, one step, free or keep)."""
     system = _system(way, fmu_dir)
     times = []
     try:
-        for scn in scenarios:
+        for exp in experiments:
             t0 = time.perf_counter()
-            res = system.run(Fixed(1e-3), stop_time=1e-3, record=["x1", "u"], start_values=_start(scn))
+            start = start_values(exp, system)
+            res = system.run(Fixed(1e-3), stop_time=1e-3, record=["x1", "u"], start_values=start)
             times.append(time.perf_counter() - t0)
             assert res.ok, res.summary()
     finally:
@@ -76,14 +76,14 @@ def lifecycle(way: str, scenarios: list, fmu_dir: Path) -> list[float]:
     return times
 
 
-def full_runs(way: str, scenarios: list, fmu_dir: Path) -> tuple[list[float], list[np.ndarray]]:
+def full_runs(way: str, experiments: list, fmu_dir: Path) -> tuple[list[float], list[np.ndarray]]:
     """Seconds per complete wing-rock run and the trajectories."""
     system = _system(way, fmu_dir)
     times, data = [], []
     try:
-        for scn in scenarios:
+        for exp in experiments:
             t0 = time.perf_counter()
-            res = cosim.run(scn, system=system)
+            res = simulate(exp, system=system)
             times.append(time.perf_counter() - t0)
             assert res.ok, res.summary()
             data.append(res.data)
@@ -98,10 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--full", type=int, default=5, help="complete wing-rock runs per way (default 5)")
     ap.add_argument("--fmu-dir", type=Path, default=DEFAULT_OUT)
     args = ap.parse_args(argv)
-    scenarios = _scenarios(max(args.runs, args.full))
-    lifecycle("reset", scenarios[:3], args.fmu_dir)  # warm-up: build the FMUs, first imports
-    life = {way: lifecycle(way, scenarios[: args.runs], args.fmu_dir) for way in WAYS}
-    full = {way: full_runs(way, scenarios[: args.full], args.fmu_dir) for way in WAYS}
+    experiments = _experiments(max(args.runs, args.full))
+    lifecycle("reset", experiments[:3], args.fmu_dir)  # warm-up: build the FMUs, first imports
+    life = {way: lifecycle(way, experiments[: args.runs], args.fmu_dir) for way in WAYS}
+    full = {way: full_runs(way, experiments[: args.full], args.fmu_dir) for way in WAYS}
     ref = full["fresh"][1]
     identical = {
         way: all(np.array_equal(a, b) for a, b in zip(ref, full[way][1], strict=True)) for way in WAYS if way != "fresh"
