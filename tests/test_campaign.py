@@ -433,3 +433,20 @@ def test_tasks_carry_their_experiment_and_the_worker_reads_no_file(spec_file, fm
         runs._SYSTEMS.clear()
     assert scenario.READS[0] == reads + 1, "the worker read no scenario file"
     assert row["status"] == "finished" and row["met"] and set(cols) <= set(row), row
+
+
+def test_progress_bar_into_a_file_writes_the_final_line_once(reference, spec_file, fmu_dir, tmp_path, capsys):
+    """The package's progress bar (not a terminal: a line every 10 s and the final one, once);
+    a resumed campaign's bar counts the runs already in the table."""
+    import re
+
+    out = tmp_path / "out"
+    shutil.copytree(reference.out, out)
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join(lines[:-2]))  # the last two runs to do again
+    capsys.readouterr()
+    r = cp.run_campaign(spec_file, workers=2, out=out, fmu_dir=fmu_dir, resume=True, progress=True)
+    assert r.executed == 2
+    bars = [line for line in capsys.readouterr().err.splitlines() if line.startswith("campaign test-mc [")]
+    assert len(bars) == 1, bars
+    assert re.fullmatch(r"campaign test-mc \[#{30}\] 20/20 runs  \d+\.\d\d runs/s  ETA 0s  0 not met", bars[0]), bars
