@@ -450,3 +450,16 @@ def test_progress_bar_into_a_file_writes_the_final_line_once(reference, spec_fil
     bars = [line for line in capsys.readouterr().err.splitlines() if line.startswith("campaign test-mc [")]
     assert len(bars) == 1, bars
     assert re.fullmatch(r"campaign test-mc \[#{30}\] 20/20 runs  \d+\.\d\d runs/s  ETA 0s  0 not met", bars[0]), bars
+
+
+def test_public_names_and_a_light_command_import():
+    """Every public name resolves from its module; ``ptac-cosim`` imports only the command."""
+    import subprocess
+    import sys
+
+    assert set(cp.__all__) == set(cp._HOMES)
+    for name in cp.__all__:
+        assert getattr(cp, name) is getattr(__import__(f"ptac_cosim.campaign.{cp._HOMES[name]}", fromlist=[name]), name)
+    code = "import sys, ptac_cosim.cli; print(sorted(m for m in sys.modules if m.startswith('ptac_cosim.campaign')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "['ptac_cosim.campaign', 'ptac_cosim.campaign.command']", out

@@ -81,16 +81,52 @@ The modules: :mod:`~ptac_cosim.campaign.spec` (the spec), :mod:`~ptac_cosim.camp
 run's task, row and :func:`execute`), :mod:`~ptac_cosim.campaign.executors` (process pool,
 dask), :mod:`~ptac_cosim.campaign.table` (``runs.csv``), :mod:`~ptac_cosim.campaign.result`
 (verdict, summary, figure), :mod:`~ptac_cosim.campaign.driver` (the plan, :func:`run_campaign`)
-and :mod:`~ptac_cosim.campaign.command` (``ptac-cosim campaign``).
+and :mod:`~ptac_cosim.campaign.command` (``ptac-cosim campaign``). The names below are
+imported from them when first used, so that ``ptac-cosim`` (which imports the command) starts
+without them.
 """
 
 from __future__ import annotations
 
-from .driver import base_experiment, run_campaign
-from .result import CampaignResult
-from .runs import KILL_ENV, RunTask, execute
-from .spec import CAMPAIGN_KEYS, KINDS, METRICS, CampaignSpec, Vary, campaign_from_dict, campaign_names, load_campaign
-from .table import TABLE, RunTable, read_table
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .driver import base_experiment, run_campaign
+    from .result import CampaignResult
+    from .runs import KILL_ENV, RunTask, execute
+    from .spec import (
+        CAMPAIGN_KEYS,
+        KINDS,
+        METRICS,
+        CampaignSpec,
+        Vary,
+        campaign_from_dict,
+        campaign_names,
+        load_campaign,
+    )
+    from .table import TABLE, RunTable, read_table
+
+#: Each public name and the module it lives in.
+_HOMES = {
+    "CampaignSpec": "spec",
+    "Vary": "spec",
+    "load_campaign": "spec",
+    "campaign_from_dict": "spec",
+    "campaign_names": "spec",
+    "METRICS": "spec",
+    "KINDS": "spec",
+    "CAMPAIGN_KEYS": "spec",
+    "RunTask": "runs",
+    "execute": "runs",
+    "KILL_ENV": "runs",
+    "read_table": "table",
+    "RunTable": "table",
+    "TABLE": "table",
+    "CampaignResult": "result",
+    "run_campaign": "driver",
+    "base_experiment": "driver",
+}
 
 __all__ = [
     "CampaignSpec",
@@ -111,3 +147,16 @@ __all__ = [
     "TABLE",
     "RunTable",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_HOMES})
