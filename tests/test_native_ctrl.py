@@ -42,13 +42,13 @@ from draws import DTAU_05_DRAW
 from scipy.integrate import solve_ivp
 
 from ptac_cosim.compare import controller_variant
-from ptac_cosim.experiments import experiment
 from ptac_cosim.core.errors import ConditionWarning, ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.plants import PlantModel
 from ptac_cosim.core.sampled import DEFAULT_H_MAX, SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
+from ptac_cosim.experiments import experiment
 from ptac_cosim.fmu_build import _controller_defaults
 from ptac_cosim.scenario import Scenario, load_scenario
 from ptac_cosim.schedules import make_schedule

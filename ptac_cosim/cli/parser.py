@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from .. import __version__
-from ..campaign_cli import add_parser as add_campaign_parser
+from ..campaign.command import add_parser as add_campaign_parser
 from ..cli_args import add_fmu_dir_arg, add_target_arg
 
 
