@@ -25,7 +25,7 @@ def _signal_note(name: str, out: int, total: int, deviation: float) -> str:
     dev = f"off by up to {deviation:.2%} of its peak"
     if out == 0:
         return f"within the band ({dev})"
-    if name.startswith(metrics.ESTIMATE_PREFIXES):
+    if metrics.estimate_fields([name]):
         why = "the estimators integrate x held over each step, the reference a continuous x; not in the verdict"
     elif name == "u":
         why = "u is held over each step and computed from the sampled x"

@@ -26,6 +26,7 @@ __all__ = [
     "CHECKPOINT_FRACTIONS",
     "NORM",
     "ESTIMATE_PREFIXES",
+    "estimate_fields",
     "Verdict",
     "state_names",
     "states",
@@ -49,9 +50,18 @@ CHECKPOINT_FRACTIONS: tuple[float, ...] = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
 #: How the norm is labelled wherever it is printed.
 NORM = "‖x‖₂"
 
-#: The prefixes of the estimate outputs (θ̂_j, δ̂, ρ̂) — the names themselves come from the law,
-#: :func:`ptac_cosim.fmu_vars.estimate_names`.
+#: The prefixes of the estimate outputs (θ̂_j, δ̂, ρ̂), for data without a law to name them
+#: (:func:`estimate_fields`); with one, the names come from :func:`ptac_cosim.core.law.estimate_names`.
 ESTIMATE_PREFIXES = ("theta_hat", "delta_hat", "rho_hat")
+
+
+def estimate_fields(names: Sequence[str], known: Sequence[str] | None = None) -> list[str]:
+    """The estimates among ``names``: those of ``known`` (the law's names,
+    :attr:`~ptac_cosim.experiments.Experiment.estimate_names`) in their order, else — for a
+    system without an experiment, e.g. an SSP file's — the names with an estimate's prefix."""
+    if known is not None:
+        return [n for n in known if n in names]
+    return [n for n in names if n.startswith(ESTIMATE_PREFIXES)]
 
 
 def checkpoint_label(fraction: float) -> str:

@@ -26,10 +26,6 @@ def _plt():
     return plt
 
 
-def _names(data: np.ndarray, prefix: tuple[str, ...]) -> list[str]:
-    return [n for n in data.dtype.names if n.startswith(prefix)]
-
-
 def _mark_T(ax, T: float | None) -> None:
     if T is not None:
         ax.axvline(T, color="0.5", lw=0.8, ls="--")
@@ -43,7 +39,7 @@ def plot_result(
     plt = _plt()
     t = data["time"]
     states = metrics.state_names(data)
-    estimates = _names(data, metrics.ESTIMATE_PREFIXES)
+    estimates = metrics.estimate_fields(data.dtype.names)
     rows = [[*states, "u"], ["norm", *estimates]]
     fig = plt.figure(figsize=(3.8 * max(len(r) for r in rows), 6.6), constrained_layout=True)
     for sub, row in zip(fig.subfigures(2, 1), rows, strict=True):
@@ -84,7 +80,7 @@ def plot_modes(
     plt = _plt()
     first = runs[0][1]
     states = metrics.state_names(first)
-    estimates = _names(first, metrics.ESTIMATE_PREFIXES)
+    estimates = metrics.estimate_fields(first.dtype.names)
     horizon = max(float(d["time"][-1]) for _, d in runs if len(d))
     window = min(2 * T, horizon) if T is not None else horizon
     rows = [([*states, "u", "norm"], window), (estimates, window), (["norm"], horizon)]
@@ -240,7 +236,7 @@ def plot_cosim(
     plt = _plt()
     t = data["time"]
     states = metrics.state_names(data)
-    estimates = _names(data, metrics.ESTIMATE_PREFIXES)
+    estimates = metrics.estimate_fields(data.dtype.names)
     norm = metrics.norm(data)
     ref = reference if reference is not None and len(reference) else None
     ref_style = dict(color="0.6", lw=2.2, alpha=0.8, label="reference (monolithic)")

@@ -109,10 +109,8 @@ class Trajectory:
 
     def estimate_names(self) -> list[str]:
         """The recorded estimates: the experiment's (from the law), else those the data holds."""
-        names = self.data.dtype.names
-        if self.experiment is not None:
-            return [n for n in self.experiment.estimate_names if n in names]
-        return [n for n in names if n.startswith(metrics.ESTIMATE_PREFIXES)]
+        known = self.experiment.estimate_names if self.experiment is not None else None
+        return metrics.estimate_fields(self.data.dtype.names, known)
 
     def at(self, t: float) -> int:
         """Index of the last recorded point at or before t (0 when there is none)."""
@@ -204,6 +202,8 @@ class Trajectory:
             Without an experiment (a bare system run): the tolerance and the time of the check.
         """
         exp = self.experiment
+        if exp is None and (tol is None or t_check is None):
+            raise ValueError("verdict of a trajectory without an experiment: give tol and t_check")
         tol = tol if tol is not None else exp.validation.x_tol
         where = exp.t_check_label if exp is not None and t_check is None else "T(1 − δ)"
         t_check = t_check if t_check is not None else exp.t_check

@@ -64,10 +64,10 @@ def validate_scenario(
     from fmpy.validation import validate_fmu
 
     from .experiments import experiment
-    from .fmu_build import DEFAULT_OUT, backend_dir
+    from .fmu_build import DEFAULT_OUT
     from .reports import status_lines
     from .simulation import simulate
-    from .system import fmu_targets
+    from .system import experiment_system
 
     exp = experiment(name, overrides=overrides)
     exp = exp.with_settings("[validation]", **exp.validation.cosim)  # the validation's schedule
@@ -81,10 +81,10 @@ def validate_scenario(
         checks.append(Check(scn.name, check_name, passed, message, seconds))
 
     start = _time.perf_counter()
-    result = simulate(exp, fmu_dir=fmu_dir)
+    system = experiment_system(exp, fmu_dir=fmu_dir)  # the FMUs, built on demand
+    result = simulate(exp, system=system)
     run_seconds = _time.perf_counter() - start
-    built = backend_dir(fmu_dir, exp.settings.target)  # where simulate() built this target's FMUs
-    system_fmus = {t.model: built / f"{t.model}.fmu" for t in fmu_targets(scn, exp.fmu_base)}
+    system_fmus = {Path(p).stem: Path(p) for p in system.fmus.values()}
 
     def fmu_problems(path: Path):
         problems = validate_fmu(str(path))
@@ -144,7 +144,7 @@ def property_checks(
     """
     d = data
     k = metrics.index_at(d["time"], t_end) if t_end is not None else None
-    names = [n for n in (estimates or d.dtype.names) if n in d.dtype.names and n.startswith(metrics.ESTIMATE_PREFIXES)]
+    names = metrics.estimate_fields(d.dtype.names, estimates)
 
     def prescribed_time():
         _, ok, text = metrics.property_check(d["time"], metrics.norm(d), t_end, "T(1 − δ)", settings.x_tol)
