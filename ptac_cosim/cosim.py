@@ -11,41 +11,35 @@ which is ``simulate(experiment("wing-rock", dtau=0.2))``; the result is a
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import inspect
 from pathlib import Path
 
 from .experiments import Experiment, experiment
-from .fmu_build import DEFAULT_OUT
 from .scenario import Scenario
-from .simulation import HINT_FACTOR, simulate
+from .simulation import simulate
 from .trajectory import Trajectory
 
 __all__ = ["run"]
 
+#: The keywords that go to :func:`~ptac_cosim.simulation.simulate` (the rest describe the experiment).
+_SIMULATE = frozenset(inspect.signature(simulate).parameters) - {"experiment", "engine", "options"}
 
-def run(
-    scenario: str | Path | Experiment,
-    *,
-    fmu_dir: Path = DEFAULT_OUT,
-    progress: bool = False,
-    system=None,
-    csv: str | Path | None = None,
-    notify: Callable[[str], None] | None = None,
-    hint_factor: float = HINT_FACTOR,
-    **options,
-) -> Trajectory:
+
+def run(scenario: str | Path | Scenario | Experiment, **options) -> Trajectory:
     """Co-simulate a scenario: controller FMU + plant FMU driven by the fmpy master.
 
     Parameters
     ----------
     scenario : str, Path, Scenario or Experiment
-        A shipped scenario name or a scenario file (resolved with ``options``, the keywords of
-        :func:`~ptac_cosim.experiments.experiment`: ``mode``, ``overrides``, ``schedule``,
+        A shipped scenario name or a scenario file; a scenario already resolved; or an
+        experiment.
+    **options
+        :func:`~ptac_cosim.simulation.simulate`'s keywords (``fmu_dir``, ``progress``,
+        ``system``, ``csv``, ``notify``, ``hint_factor``) and, for a file, those of
+        :func:`~ptac_cosim.experiments.experiment` (``mode``, ``overrides``, ``schedule``,
         ``dtau``, ``h_max``, ``h``, ``discretisation``, ``target``, ``plant``, ``connect``,
-        ``record``, ``check_conditions``); a scenario already resolved (options: the schedule
-        settings and ``base``, :meth:`Experiment.from_scenario`); or an experiment (no options).
-    fmu_dir, progress, system, csv, notify, hint_factor
-        As :func:`~ptac_cosim.simulation.simulate`.
+        ``record``, ``check_conditions``) or, for a resolved scenario, the schedule settings and
+        ``base`` (:meth:`~ptac_cosim.experiments.Experiment.from_scenario`).
 
     Returns
     -------
@@ -58,8 +52,9 @@ def run(
     ConfigurationError
         The FMUs cannot be wired.
     TypeError
-        Options given with an Experiment.
+        Experiment options given with an Experiment.
     """
+    sim = {k: options.pop(k) for k in list(options) if k in _SIMULATE}
     if isinstance(scenario, Experiment):
         if options:
             raise TypeError(f"run(Experiment, ...): options {sorted(options)} belong in the experiment")
@@ -68,6 +63,4 @@ def run(
         exp = Experiment.from_scenario(scenario, base=options.pop("base", None), **options)
     else:
         exp = experiment(scenario, **options)
-    return simulate(
-        exp, "cosim", fmu_dir=fmu_dir, progress=progress, system=system, csv=csv, notify=notify, hint_factor=hint_factor
-    )
+    return simulate(exp, "cosim", **sim)
