@@ -45,14 +45,15 @@ def test_wing_rock_default_schedule_reaches_T(fmu_dir, wing_default, wing_refere
     r = wing_default
     if discretisation is not None:
         r = cosim.run("wing-rock", overrides=[("cosim.discretisation", discretisation)], fmu_dir=fmu_dir)
-    assert r.ok, r.cosim.failure
-    T = r.scenario.params.T
-    x0 = np.max(np.abs(r.scenario.x0))
+    assert r.ok, r.failure
+    T = r.experiment.scenario.params.T
+    x0 = np.max(np.abs(r.experiment.scenario.x0))
     t9 = T * (1 - 1e-9)
     k = _index(r, t9)
     assert r.data["time"][k] == t9, "the grid lands exactly on T(1 - 1e-9)"
     assert k <= 150, f"{k} communication steps to T(1 - 1e-9)"
-    assert r.norm_inf()[k] <= 1e-9 * x0
+    # the bound was on ‖x‖∞; ‖x‖₂ ≥ ‖x‖∞, so the same bound on ‖x‖₂ is no weaker
+    assert r.norm()[k] <= 1e-9 * x0
     assert np.all(np.isfinite(r.data["u"]))
     ref = wing_reference
     umax, ref_umax = np.max(np.abs(r.data["u"])), np.max(np.abs(ref.data["u"]))
@@ -67,9 +68,10 @@ def test_benchmark_default_schedule_reaches_T(fmu_dir):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         r = cosim.run("benchmark", fmu_dir=fmu_dir)
-    assert r.ok, r.cosim.failure
-    k = _index(r, r.scenario.params.T * (1 - 1e-9))
-    assert r.norm_inf()[k] <= 1e-6 * np.max(np.abs(r.scenario.x0))
+    assert r.ok, r.failure
+    k = _index(r, r.experiment.scenario.params.T * (1 - 1e-9))
+    # the bound was on ‖x‖∞; ‖x‖₂ ≥ ‖x‖∞, so the same bound on ‖x‖₂ is no weaker
+    assert r.norm()[k] <= 1e-6 * np.max(np.abs(r.experiment.scenario.x0))
     assert np.all(np.isfinite(r.data["u"]))
 
 
@@ -81,13 +83,13 @@ def test_step_aware_default_matches_the_continuous_loop(fmu_dir, name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         r = cosim.run(name, fmu_dir=fmu_dir)
-    assert r.ok, r.cosim.failure
-    T = r.scenario.params.T
+    assert r.ok, r.failure
+    T = r.experiment.scenario.params.T
     k = _index(r, T * (1 - 1e-9))
-    x = np.stack([r.data[f"x{i + 1}"] for i in range(r.scenario.plant.n)])
+    x = np.stack([r.data[f"x{i + 1}"] for i in range(r.experiment.scenario.plant.n)])
     norm = np.linalg.norm(x, axis=0)
     assert norm[k] <= 1e-9 * norm[0], norm[k] / norm[0]
-    ref = simulate_reference(r.scenario)
+    ref = simulate_reference(r.experiment)
     umax, ref_umax = np.max(np.abs(r.data["u"])), np.max(np.abs(ref.data["u"]))
     assert abs(umax - ref_umax) <= 0.15 * ref_umax, (umax, ref_umax)
     tv, ref_tv = _total_variation(r.data, T / 2), _total_variation(ref.data, T / 2)
@@ -98,11 +100,14 @@ def test_fixed_step_is_reported_honestly(fmu_dir):
     """A fixed step of 1e-3 cannot resolve the approach to T: it steps from T - h onto T."""
     r = cosim.run("wing-rock", schedule="fixed", h_max=1e-3, fmu_dir=fmu_dir)
     assert r.ok
-    T = r.scenario.params.T
-    assert r.cosim.steps_to(T * (1 - 1e-3)) == r.cosim.steps_to(T * (1 - 1e-9)) == 500
+    T = r.experiment.scenario.params.T
+    assert r.steps_to(T * (1 - 1e-3)) == r.steps_to(T * (1 - 1e-9)) == 500
     k = _index(r, T)
-    residual = r.norm_inf()[k] / np.max(np.abs(r.scenario.x0))
-    assert 1e-7 < residual < 1e-3, "the fixed grid stalls at a residual the tau grid goes far below"
+    x0 = np.max(np.abs(r.experiment.scenario.x0))
+    # the upper bound was on ‖x‖∞: now on ‖x‖₂ (≥ ‖x‖∞, so no weaker); the lower bound stays on
+    # ‖x‖∞ (on ‖x‖₂ it would be weaker)
+    assert r.norm()[k] / x0 < 1e-3, "the fixed grid stalls at a residual the tau grid goes far below"
+    assert 1e-7 < np.max(np.abs(r.states()[k])) / x0, "the fixed grid stalls at a residual the tau grid goes far below"
     summary = r.summary()
     assert "steps to T(1 - 1e-09): 500 (at t = 0.5" in summary
 
@@ -125,8 +130,8 @@ def test_cosimulation_within_reference_bands(fmu_dir, name, mode, overrides, set
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         r = cosim.run(name, mode=mode, overrides=overrides, fmu_dir=fmu_dir, **settings)
-    assert r.ok, r.cosim.failure
-    comparison = r.compare(simulate_reference(r.scenario))
+    assert r.ok, r.failure
+    comparison = r.compare(simulate_reference(r.experiment))
     outside = {k: v for k, v in comparison.bands.items() if v[0]}
     assert not outside, comparison.table()
     assert {"x1", "u", "rho_hat", "delta_hat", "theta_hat_1"} <= set(comparison.bands)
@@ -148,7 +153,7 @@ def test_overrides_reach_the_fmus(fmu_dir):
     r = cosim.run("wing-rock", overrides=["T=0.8", "plant.x0=[0.5, 0.0]"], fmu_dir=fmu_dir)
     assert r.ok
     assert r.data["x1"][0] == 0.5
-    assert r.cosim.marks["end_of_prescribed_phase"] == 0.8 * (1 - 1e-9)
+    assert r.marks["end_of_prescribed_phase"] == 0.8 * (1 - 1e-9)
     assert sorted(p.name for p in fmu_dir.glob("*.fmu")) == [
         "Benchmark.fmu",
         "BenchmarkController.fmu",
