@@ -21,11 +21,14 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 from roll_plant import roll_plant_source
 
-from ptac_cosim import cosim, fmi, master
+from ptac_cosim import cosim, fmi, master, reports
+from ptac_cosim.experiment import Experiment, experiment
 from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import Fixed, TauUniform
 from ptac_cosim.stepper import RunStopped, SavedState, Stepper
+from ptac_cosim.system import experiment_system
+from ptac_cosim.trajectory import Trajectory
 
 FAULT_TIME = 0.2
 
@@ -140,7 +143,7 @@ def wing_rock(fmu_dir):
 @pytest.fixture(scope="session")
 def system(fmu_dir, wing_rock):
     """The wing-rock CoSimulation (shipped FMUs, already built by ``wing_rock``)."""
-    return cosim.scenario_system(load_scenario("wing-rock"), fmu_dir=fmu_dir)
+    return experiment_system(experiment("wing-rock"), fmu_dir=fmu_dir)
 
 
 def live_instances() -> set:
@@ -159,19 +162,20 @@ def test_user_plant_with_connect(test_fmus, fmu_dir):
         "wing-rock", plant=test_fmus["ext"], connect=["roll=x1", "roll_rate=x2", "u=aileron"], fmu_dir=fmu_dir
     )
     assert live_instances() == before
-    assert result.ok, result.cosim.summary()
+    assert result.ok, "\n".join(reports.status_lines(result))
     assert result.own_plant is False
-    scn = result.scenario
+    scn = result.experiment.scenario
     t_end = scn.params.T * (1 - scn.delta)
-    assert result.cosim.marks["end_of_prescribed_phase"] == t_end
+    assert result.marks["end_of_prescribed_phase"] == t_end
     d = result.data
     assert d["time"][-1] == scn.stop_time
     k = int(np.flatnonzero(d["time"] == t_end)[0])
     assert result.norm()[k] <= 1e-6 * 0.2, result.norm()[k]
     assert result.norm()[0] == pytest.approx(0.2)
     assert np.all(np.isfinite(d["u"])) and np.max(np.abs(d["u"])) > 0
-    wired = cosim.scenario_system(
-        scn, fmu_dir=fmu_dir, plant_fmu=test_fmus["ext"], connect=["roll=x1", "roll_rate=x2", "u=aileron"]
+    wired = experiment_system(
+        experiment("wing-rock", plant=test_fmus["ext"], connect=["roll=x1", "roll_rate=x2", "u=aileron"]),
+        fmu_dir=fmu_dir,
     )
     assert {str(c) for c in wired.connections} == {
         "plant.roll -> controller.x1",
@@ -213,11 +217,11 @@ def test_fault_is_reported_and_trajectory_kept(test_fmus, fmu_dir, tmp_path, kin
     result = cosim.run("wing-rock", plant=test_fmus[kind], fmu_dir=fmu_dir)
     assert live_instances() == before  # every instance freed
     status, instance, call = FAULT_EXPECT[kind]
-    c = result.cosim
+    c = result
     assert c.status == status and not result.ok
     f = c.failure
     assert (f.instance, f.call) == (instance, call), f
-    h_max = result.settings.h_max
+    h_max = result.experiment.settings.h_max
     assert FAULT_TIME - h_max - 1e-12 <= f.time <= FAULT_TIME + h_max, f
     if kind == "nan":
         assert "x1 = nan" in f.message and "input must be finite" in f.message
@@ -230,7 +234,7 @@ def test_fault_is_reported_and_trajectory_kept(test_fmus, fmu_dir, tmp_path, kin
     assert str(f) in result.summary()
 
     d = result.data
-    assert len(d) > 1 and d["time"][-1] < result.scenario.stop_time
+    assert len(d) > 1 and d["time"][-1] < result.experiment.scenario.stop_time
     if kind == "nan":  # the exchange at the failing point failed: that point is not recorded
         assert d["time"][-1] < f.time == d["time"][-1] + d["h"][-1]
         assert c.steps == len(d)
@@ -253,12 +257,13 @@ def test_faults_repeated_then_normal_run(test_fmus, fmu_dir):
     before = live_instances()
     for _ in range(2):
         for kind in FAULT_EXPECT:
-            assert cosim.run("wing-rock", plant=test_fmus[kind], fmu_dir=fmu_dir).cosim.status != "finished"
+            assert cosim.run("wing-rock", plant=test_fmus[kind], fmu_dir=fmu_dir).status != "finished"
     assert live_instances() == before
     result = cosim.run("wing-rock", fmu_dir=fmu_dir)
     assert result.ok and result.data["time"][-1] == 1.0
     k = int(np.flatnonzero(result.data["time"] == 0.5 * (1 - 1e-9))[0])
-    assert result.norm_inf()[k] <= 1e-9 * 0.2
+    # the bound was on ‖x‖∞; ‖x‖₂ ≥ ‖x‖∞, so the same bound on ‖x‖₂ is no weaker
+    assert result.norm()[k] <= 1e-9 * 0.2
 
 
 def test_discard_through_cosimulation_directly(test_fmus, fmu_dir, system):
@@ -345,7 +350,7 @@ def test_default_record(wing_rock):
     )
     assert np.array_equal(d["h"][:-1], d["time"][1:] - d["time"][:-1])
     assert d["h"][-1] == 0.0
-    assert wing_rock.cosim.steps == len(d) - 1
+    assert wing_rock.steps == len(d) - 1
     assert d["time"][0] == 0.0 and d["time"][-1] == 1.0
     assert wing_rock.state_names() == ["x1", "x2"]
 
@@ -426,18 +431,15 @@ def test_configuration_errors_other(system, tmp_path):
 
 
 # ---------------------------------------------------------------------------- 6: the summary
-def test_summary_x0_is_the_infinity_norm():
+def test_summary_x0_is_the_euclidean_norm():
     scn = load_scenario("benchmark")
     names = ("time", "x1", "x2", "x3", "u", "h")
     data = np.array(
         [(0.0, 0.2, 0.0, -0.2, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)], dtype=[(n, float) for n in names]
     )
-    res = cosim.Result(
-        cosim=cosim.CoSimResult(data, "finished", None, 1, 0.0, "fixed(h = 1)"),
-        scenario=scn,
-        settings=cosim.CosimSettings(),
-    )
-    assert "‖x(0)‖∞ = 0.2 " in res.summary()
+    res = Trajectory(data, "finished", None, 1, 0.0, "fixed(h = 1)", experiment=Experiment.from_scenario(scn))
+    # ‖(0.2, 0, -0.2)‖₂ = 0.2·√2 (the text was "‖x(0)‖∞ = 0.2 " when the norm was ‖x‖∞)
+    assert "‖x‖₂(0) = 0.282843 " in res.summary()
 
 
 def test_summary_x0_of_a_user_plant(test_fmus, fmu_dir):
@@ -450,7 +452,7 @@ def test_summary_x0_of_a_user_plant(test_fmus, fmu_dir):
         fmu_dir=fmu_dir,
     )
     assert result.ok and result.data["x1"][0] == 0.2  # the plant's own x0
-    assert "‖x(0)‖∞ = 0.2 " in result.summary()
+    assert "‖x‖₂(0) = 0.2 " in result.summary()  # was "‖x(0)‖∞ = 0.2 " (the norm is ‖x‖₂ now)
     # the scenario's plant values do not reach a plant of one's own: refused, not ignored
     with pytest.raises(ConfigurationError, match="plant values apply to the scenario's own plant"):
         cosim.run(
@@ -576,7 +578,7 @@ def test_error_schedule_discard_at_dtau_min_is_a_clean_stop(test_fmus, fmu_dir):
     before = live_instances()
     result = cosim.run("wing-rock", plant=test_fmus["discard"], schedule="error", fmu_dir=fmu_dir)
     assert live_instances() == before
-    c, d = result.cosim, result.data
+    c, d = result, result.data
     assert c.status == "discarded" and (c.failure.instance, c.failure.call) == ("plant", "doStep")
     assert c.step_counts["forced"] >= 1 and c.step_counts["rejected"] > 0
     assert c.failure.time >= FAULT_TIME - 1e-12 and d["time"][-1] < FAULT_TIME - 1e-12
