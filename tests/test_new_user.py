@@ -43,7 +43,7 @@ def test_failing_fixed_step_run_exits_1_with_verdict_and_guard_warning(capsys, f
     assert code == 1, out + err
     verdict = [line for line in out.splitlines() if line.startswith("verdict:")]
     assert len(verdict) == 1 and verdict[0].startswith("verdict: NOT met"), out
-    assert "> x_tol = 1e-09" in verdict[0], verdict[0]
+    assert "> tol = 1e-09" in verdict[0], verdict[0]  # was "> x_tol = 1e-09"
     # the held u of h = 0.1 overshoots the reference's max|u| (9.6) by far more than 10 %
     above = r"max\|u\| [0-9.]+ against the reference's 9\.59855: \+\d+\.\d%, more than 10% above it"
     assert re.search(above, verdict[0]), verdict[0]
@@ -63,8 +63,9 @@ def test_met_run_exits_0_with_verdict(capsys, fmu_dir, tmp_path):
     code, out, err = run_cli(capsys, "run", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path))
     assert code == 0, out + err
     verdict = out.strip().splitlines()[-1]
-    assert verdict.startswith("verdict: met — ‖x‖∞ at T(1 − δ) = "), verdict
-    assert "≤ x_tol = 1e-09" in verdict and "at most 10% above it" in verdict
+    # was "verdict: met — ‖x‖∞ at T(1 − δ) = " and "≤ x_tol = 1e-09" (the norm is ‖x‖₂ now, against max(1, ‖x(0)‖₂))
+    assert verdict.startswith("verdict: met — ‖x‖₂ at T(1 − δ) = "), verdict
+    assert "·max(1, ‖x(0)‖₂) ≤ tol = 1e-09" in verdict and "at most 10% above it" in verdict
     assert "settings: schedule tau ([cosim]), dtau 0.2 ([cosim]), h_max 0.01 ([cosim])" in out
     # one line per signal that says what being outside the band means
     assert re.search(r"theta_hat_1 +\d+ of \d+ samples outside the band, off by up to .*held over each step", out)
@@ -342,14 +343,14 @@ def test_step_far_over_the_hint_warns_once(capsys, fmu_dir, tmp_path):
 
 
 def test_an_interrupted_run_keeps_its_trajectory(fmu_dir, tmp_path, monkeypatch):
-    from ptac_cosim import cosim, fmi
+    from ptac_cosim import cosim, fmi, progress
 
     def interrupt(self, t):
         self.steps += 1
         if self.steps == 50:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim.Progress, "__call__", interrupt)
+    monkeypatch.setattr(progress.RunProgress, "__call__", interrupt)
     before = set(fmi._HANDLERS)
     csv = tmp_path / "partial" / "run.csv"
     with pytest.raises(KeyboardInterrupt):
@@ -414,7 +415,7 @@ def test_cosim_figure_labels_steps_reference_and_estimate_axes(monkeypatch, fmu_
         assert any(t.get_text() == "T = 0.5 s" for t in ax.texts)  # T marked and labelled
     estimates = [ax for label, ax in axes.items() if "estimate" in label]
     assert len(estimates) == 4  # theta_hat_1, theta_hat_2, delta_hat, rho_hat: one axis each
-    assert any("‖x‖∞" in label for label in axes)  # the norm is named
+    assert any("‖x‖₂" in label for label in axes)  # the norm is named (was "‖x‖∞")
 
 
 def test_modes_figure_window_and_long_run(monkeypatch, tmp_path):
@@ -463,12 +464,12 @@ def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
     r = cosim.run("wing-rock", mode="asymptotic", fmu_dir=fmu_dir)
     v = r.verdict()
     assert v.met, v.line()
-    assert "at the stop time 10 s" in v.line() and "≤ x_tol = 1e-09" in v.line()
+    assert "at the stop time 10 s" in v.line() and "≤ tol = 1e-09" in v.line()  # was "≤ x_tol = 1e-09"
 
 
 def test_set_names_go_to_the_plant_fmu_or_the_scenario(user_plant):
-    from ptac_cosim.cosim import split_plant_overrides
     from ptac_cosim.scenario import ScenarioError, value_paths
+    from ptac_cosim.system import split_plant_overrides
 
     pairs = [("T", 1.5), ("q0", [1.0, 2.0, 3.0]), ("plant.force", 0.5), ("x0", [1, 0, 0])]
     scenario, fmu = split_plant_overrides(pairs, user_plant, external=False, scenario_paths=value_paths("benchmark"))
