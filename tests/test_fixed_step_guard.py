@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
-from ptac_cosim.cosim import CONTROLLER, default_record, scenario_system
+from ptac_cosim.experiment import Experiment
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
+from ptac_cosim.system import CONTROLLER, default_record, experiment_system
 
 
 def test_guard_rule():
@@ -36,7 +37,7 @@ def test_guard_rule():
 def run_fixed(fmu_dir, name: str, division: int, **controller_start):
     scn = load_scenario(name)
     T = scn.params.T
-    system = scenario_system(scn, fmu_dir=fmu_dir)
+    system = experiment_system(Experiment.from_scenario(scn), fmu_dir=fmu_dir)
     system.start_values[CONTROLLER].update(controller_start)
     h = T / division
     sched = make_schedule("fixed", T=T, delta=scn.delta, dtau=0.1, h_max=h, h=h, prescribed=True)
@@ -93,7 +94,7 @@ def test_benchmark_fixed_step_step_aware_law_stays_bounded_without_the_guard(fmu
 
 def test_shrinking_schedules_never_trip_the_guard(fmu_dir):
     scn = load_scenario("wing-rock")
-    system = scenario_system(scn, fmu_dir=fmu_dir)
+    system = experiment_system(Experiment.from_scenario(scn), fmu_dir=fmu_dir)
     sched = make_schedule("tau", T=scn.params.T, delta=scn.delta, dtau=0.2, h_max=0.01, prescribed=True)
     res = system.run(sched, stop_time=scn.stop_time, record=default_record(system))
     assert res.status == "finished"

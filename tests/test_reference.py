@@ -23,15 +23,15 @@ def _at(data, t):
 def test_fields_named_like_the_fmus(run):
     names = run.data.dtype.names
     assert names[0] == "time"
-    n = run.scenario.plant.n
+    n = run.experiment.scenario.plant.n
     assert names[1 : n + 1] == tuple(f"x{i + 1}" for i in range(n))
     assert {"u", "delta_hat", "rho_hat", "mu", "theta_hat_1"} <= set(names)
-    assert ("s" in names) == (run.scenario.form == "normal")
+    assert ("s" in names) == (run.experiment.scenario.form == "normal")
     assert np.all(np.diff(run.data["time"]) > 0)
 
 
 def test_prescribed_time_property(run):
-    d, scn = run.data, run.scenario
+    d, scn = run.data, run.experiment.scenario
     T = scn.params.T
     x0 = np.linalg.norm(scn.x0)
     t_check = T * (1 - 1e-6)
@@ -49,18 +49,18 @@ def test_prescribed_time_property(run):
 
 
 def test_estimates_monotone_and_settled(run):
-    d, T = run.data, run.scenario.params.T
+    d, T = run.data, run.experiment.scenario.params.T
     assert np.all(np.diff(d["rho_hat"]) >= 0), "rho_hat must be non-decreasing (b > 0)"
     assert np.all(np.diff(d["delta_hat"]) >= 0), "delta_hat must be non-decreasing"
     last = (d["time"] >= 0.99 * T) & (d["time"] <= run.stats["handover_time"])
-    for name in run.scenario_estimates():
+    for name in run.estimate_names():
         change = np.ptp(d[name][last])
         assert change <= 1e-6, f"{name} changed by {change:.3g} over the last 1 % of [0, T]"
 
 
 def test_agrees_with_plain_scipy_in_t(run):
     """Independent integration: scipy in physical time t, no python-control, no τ."""
-    scn = run.scenario
+    scn = run.experiment.scenario
     law, plant, n = scn.build_law(), scn.plant, scn.plant.n
 
     def rhs(t, y):
