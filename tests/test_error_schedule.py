@@ -249,8 +249,8 @@ def test_error_schedule_fewer_steps_within_bands(fmu_dir, name):
     scn = load_scenario(name)
     T, delta = scn.params.T, scn.delta
     err = cosim.run(name, schedule="error", fmu_dir=fmu_dir)
-    assert err.ok and err.cosim.marks["end_of_prescribed_phase"] == T * (1 - delta)
-    counts = err.cosim.step_counts
+    assert err.ok and err.marks["end_of_prescribed_phase"] == T * (1 - delta)
+    counts = err.step_counts
     assert counts["accepted"] > 0 and counts["rejected"] > 0  # it did control something
     ref = err.reference()
     assert _outside(err, ref) == {}
@@ -258,9 +258,9 @@ def test_error_schedule_fewer_steps_within_bands(fmu_dir, name):
     tau = cosim.run(name, schedule="tau", dtau=val["dtau"], h_max=val["h_max"], fmu_dir=fmu_dir)
     assert _outside(tau, ref) == {}
     end = T * (1 - delta) * (1 - 1e-15)
-    n_err, n_tau = err.cosim.steps_to(end), tau.cosim.steps_to(end)
+    n_err, n_tau = err.steps_to(end), tau.steps_to(end)
     assert 0 < n_err < n_tau, (n_err, n_tau)  # measured: wing rock 199 vs 358, benchmark 557 vs 4498
-    k = err.cosim.steps_to(end) + 1
+    k = err.steps_to(end) + 1
     x = np.array([err.data[f"x{i + 1}"][k] for i in range(scn.plant.n)])
     assert np.max(np.abs(x)) <= float(val["x_tol"]) * max(abs(v) for v in scn.x0)
 
@@ -274,7 +274,7 @@ def test_hinted_schedule_takes_the_scenarios_step_settings(fmu_dir):
     # the controller's h_next follows the scenario's [cosim] dtau and h_max (0.2, 0.01 for wing
     # rock): 315 steps to T(1 - 1e-9); with dtau 0.05 (the FMU's own default) it takes 500
     r = cosim.run("wing-rock", schedule="hinted", fmu_dir=fmu_dir)
-    T = r.scenario.params.T
-    n = r.cosim.steps_to(T * (1 - 1e-9) * (1 - 1e-15))
+    T = r.experiment.scenario.params.T
+    n = r.steps_to(T * (1 - 1e-9) * (1 - 1e-15))
     assert r.ok and 0 < n <= 350, n
     assert float(np.max(np.abs(r.data["h"]))) <= 0.01 + 1e-15
