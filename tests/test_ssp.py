@@ -183,17 +183,20 @@ def test_run_ssp_gives_the_verdict_and_its_exit_status(exported, tmp_path, capsy
     T(1 - delta), exit 1 with the failed check when a fixed step h = 0.1 cannot reach it."""
     assert main(["run", str(exported), "--out", str(tmp_path / "met")]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("verdict: met — ‖x‖∞ at T(1 − δ) = ") and "≤ x_tol = 1e-06" in last, last
+    # was "verdict: met — ‖x‖∞ at T(1 − δ) = " and "≤ x_tol = 1e-06" (the unified property: ‖x‖₂, max(1, ‖x(0)‖₂))
+    assert last.startswith("verdict: met — ‖x‖₂ at T(1 − δ) = ") and "·max(1, ‖x(0)‖₂) ≤ tol = 1e-06" in last, last
     assert main(["run", str(exported), "--schedule", "fixed", "--h", "0.1", "--out", str(tmp_path / "not")]) == 1
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("verdict: NOT met — ‖x‖∞ at T(1 − δ) (first grid point after it, t = 0.5)"), last
-    assert "> x_tol = 1e-06" in last
+    # was "verdict: NOT met — ‖x‖∞ at T(1 − δ) (first grid point after it, t = 0.5)" and "> x_tol = 1e-06": the
+    # property is now checked at the last grid point at or before T(1 − δ)
+    assert last.startswith("verdict: NOT met — ‖x‖₂ at T(1 − δ) (last grid point before it, t = 0.4) = "), last
+    assert "·max(1, ‖x(0)‖₂) > tol = 1e-06" in last
 
 
 def test_run_ssp_set_overrides_the_file(exported):
     result = run_ssp(exported, overrides=["controller.T=0.6", "x0[1]=0.1"])
-    assert result.ok and result.T == 0.6
-    assert result.cosim.marks["end_of_prescribed_phase"] == pytest.approx(0.6 * (1 - 1e-9), rel=1e-15)
+    assert result.ok and result.stats["T"] == 0.6
+    assert result.marks["end_of_prescribed_phase"] == pytest.approx(0.6 * (1 - 1e-9), rel=1e-15)
     assert result.data["x1"][0] == 0.1
 
 
@@ -211,7 +214,7 @@ def test_system_level_binding_overrides_the_components(exported, tmp_path):
         _schema("SystemStructureDescription.xsd").validate(zf.read(SSD_NAME).decode())
     assert read_ssp(path).components["controller"].parameters["T"] == 0.6
     result = run_ssp(path, stop_time=0.7)
-    assert result.ok and result.T == 0.6 and result.cosim.marks["end_of_prescribed_phase"] > 0.59
+    assert result.ok and result.stats["T"] == 0.6 and result.marks["end_of_prescribed_phase"] > 0.59
 
 
 def test_users_ssp_runs_and_converges(user_ssp, tmp_path, capsys):
@@ -244,8 +247,8 @@ def test_system_without_our_controller_runs_fixed_step(user_plant, tmp_path):
         stop_time=0.2,
     )
     result = run_ssp(path)
-    assert result.ok and result.controller is None
-    assert result.cosim.schedule == "fixed(h = 0.0002)"
+    assert result.ok and result.stats["controller"] is None
+    assert result.schedule == "fixed(h = 0.0002)"
     assert len(result.data) == 1001 and result.data["time"][-1] == 0.2
     with pytest.raises(ValueError, match="no controller FMU of this project"):
         run_ssp(path, schedule="tau")
@@ -417,7 +420,7 @@ def test_validate_users_ssp_fails_when_a_tolerance_is_tightened(user_ssp, user_r
     args = ["validate", str(user_ssp), "--set", "validation.x_tol=1e-60", "--junit", str(junit2)]
     assert main(args) == 1
     failure = _junit(junit2)["prescribed-time property: states"]
-    assert failure is not None and "x_tol = 1e-60" in failure.get("message")
+    assert failure is not None and "> tol = 1e-60" in failure.get("message")  # was "x_tol = 1e-60"
 
 
 def test_validate_users_fmus_with_connect(fmu_dir, user_plant, user_reference, tmp_path, capsys):
