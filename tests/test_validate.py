@@ -50,7 +50,7 @@ def test_validate_fails_when_a_tolerance_is_tightened(fmu_dir, tmp_path, capsys)
     assert cases["prescribed-time property: states"] is False
     assert cases["reference bands"] is True
     failure = root.find(".//testcase[@name='prescribed-time property: states']/failure")
-    assert "x_tol = 1e-60" in failure.get("message")
+    assert "> tol = 1e-60" in failure.get("message")  # was "x_tol = 1e-60" (the unified property text)
     assert "FAIL" in capsys.readouterr().out
 
 
