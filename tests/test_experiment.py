@@ -1,0 +1,163 @@
+"""The Experiment: a scenario read and resolved once, variants without a re-read; the clock
+helpers and the metrics every report computes its numbers with."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ptac_cosim import compare, cosim, metrics, scenario
+from ptac_cosim.core.clock import Clock, end_time, step_dtau, tau_of, tau_step, time_of
+from ptac_cosim.experiment import Experiment, experiment
+from ptac_cosim.scenario import load_scenario
+
+
+class Count:
+    """The scenario files read (:data:`ptac_cosim.scenario.READS`) and the scenarios resolved
+    (:data:`~ptac_cosim.scenario.RESOLVED`) since it was made."""
+
+    def __init__(self) -> None:
+        self.reads0, self.resolved0 = scenario.READS[0], scenario.RESOLVED[0]
+
+    @property
+    def reads(self) -> int:
+        return scenario.READS[0] - self.reads0
+
+    @property
+    def resolved(self) -> int:
+        return scenario.RESOLVED[0] - self.resolved0
+
+
+# ---------------------------------------------------------------------------- read and resolved once
+def test_a_run_reads_and_resolves_its_scenario_once(fmu_dir):
+    count = Count()
+    r = cosim.run("wing-rock", fmu_dir=fmu_dir)
+    assert r.ok
+    assert (count.reads, count.resolved) == (1, 1)
+
+
+def test_a_run_with_overrides_reads_once_and_resolves_twice(fmu_dir):
+    count = Count()
+    r = cosim.run("wing-rock", overrides=["T=0.6"], fmu_dir=fmu_dir)
+    assert r.ok and r.experiment.T == 0.6
+    # one read; two resolves of the tree read: the experiment's values (T = 0.6) and the file's
+    # own values (T = 0.5), which the FMUs are built from, so that an override becomes a start
+    # value of the FMUs instead of a rebuild (Experiment.fmu_base)
+    assert (count.reads, count.resolved) == (1, 2)
+    assert r.experiment.fmu_base.params.T == 0.5
+    assert r.marks["end_of_prescribed_phase"] == end_time(0.6, r.experiment.delta)
+
+
+def test_compare_reads_the_scenario_once():
+    count = Count()
+    result = compare.compare("wing-rock", ["ptac", "hua", "lqr", "asymptotic"], reference=True)
+    assert [r.controller for r in result.runs] == ["ptac", "hua", "lqr", "asymptotic"]
+    assert all(r.status == "finished" for r in result.runs), [(r.controller, r.status) for r in result.runs]
+    assert count.reads == 1
+
+
+def test_a_variant_reads_nothing():
+    exp = experiment("wing-rock")
+    count = Count()
+    asymptotic = exp.variant(mode="asymptotic")
+    shorter = exp.variant(values=[("T", 0.7)])
+    assert count.reads == 0
+    assert asymptotic.mode == "asymptotic" and not asymptotic.is_prescribed
+    assert shorter.T == 0.7 and exp.T == 0.5  # the original is unchanged (frozen)
+    assert shorter.fmu_base is exp.fmu_base  # the FMUs are the same
+    with pytest.raises(ValueError, match="no file to vary"):
+        Experiment.from_scenario(load_scenario("wing-rock")).variant(mode="asymptotic")
+
+
+# ---------------------------------------------------------------------------- the clock
+@pytest.mark.parametrize("T", [0.5, 1.0, 3.7])
+def test_clock_round_trips(T):
+    for t in (0.0, 0.1 * T, 0.5 * T, 0.9 * T, T * (1 - 1e-6)):
+        assert time_of(tau_of(t, T), T) == pytest.approx(t, rel=1e-12, abs=0)
+    for tau in (0.0, 0.3, 2.0, 20.0):
+        # t = T(1 − e^{−τ}) is rounded to eps·T, which is eps·e^τ in τ = −ln(1 − t/T): the bound
+        assert tau_of(time_of(tau, T), T) == pytest.approx(tau, rel=0, abs=4 * np.finfo(float).eps * math.exp(tau))
+    for delta in (1e-3, 1e-6, 1e-9):
+        assert end_time(T, delta) == T * (1 - delta)
+        assert time_of(-math.log(delta), T) == pytest.approx(end_time(T, delta), rel=1e-15)
+        clock = Clock(T, delta)
+        assert clock.t_end == end_time(T, delta) and clock.tau_end == pytest.approx(-math.log(delta))
+    for t in (0.0, 0.5 * T, 0.99 * T):
+        for dtau in (0.05, 0.2, 1.0):
+            h = tau_step(T, t, dtau)
+            assert 0 < h < T - t
+            assert step_dtau(T, t, h) == pytest.approx(dtau, rel=1e-12)
+            assert tau_of(t + h, T) - tau_of(t, T) == pytest.approx(dtau, rel=1e-9)
+        assert tau_step(T, t, step_dtau(T, t, 0.25 * (T - t))) == pytest.approx(0.25 * (T - t), rel=1e-12)
+
+
+def test_experiment_checkpoints():
+    exp = experiment("wing-rock")
+    T, delta = exp.T, exp.delta
+    cps = exp.checkpoints
+    assert cps[-1] == ("T(1-δ)", T * (1 - delta))
+    assert cps[:-1] == [(metrics.checkpoint_label(f), T * f) for f in metrics.CHECKPOINT_FRACTIONS]
+    assert [label for label, _ in cps[:-1]] == ["0.5T", "0.9T", "0.99T", "T(1-1e-3)", "T(1-1e-6)"]
+    assert exp.t_check == exp.clock.t_end == cps[-1][1]
+
+
+# ---------------------------------------------------------------------------- metrics on known signals
+def test_settling_time_of_an_exponential_is_exact():
+    t = np.linspace(0.0, 5.0, 501)
+    norms = np.exp(-3 * t)
+    # log-linear interpolation between the last point above 1e-3 and the next: exact for e^{-3t}
+    assert metrics.settling_time(t, norms, 1e-3) == pytest.approx(math.log(1e3) / 3, rel=1e-12)
+    assert metrics.settling_time(t, norms, 2.0) == 0.0  # never above: the first time
+    assert math.isnan(metrics.settling_time(t, norms, 1e-9))  # still above at the end
+    assert math.isnan(metrics.settling_time(t, norms, 1e-3, until=1.0))  # still above at t = 1
+    assert math.isnan(metrics.settling_time(t, np.where(t > 4, np.nan, norms), 1e-3))
+
+
+def test_value_at_is_the_last_point_at_or_before_t():
+    time = np.array([0.0, 1.0, 2.0, 3.0])
+    values = np.array([10.0, 11.0, 12.0, 13.0])
+    assert metrics.value_at(time, values, 1.5) == 11.0
+    assert metrics.value_at(time, values, 2.0) == 12.0  # exactly on a point: that point
+    assert metrics.value_at(time, values, 1.999999) == 11.0
+    assert metrics.value_at(time, values, 3.0) == 13.0
+    assert math.isnan(metrics.value_at(time, values, 3.5))  # the run ended before t
+    assert math.isnan(metrics.value_at(time, values, -1.0))
+    assert metrics.index_at(time, 2.5) == 2 and metrics.index_at(time, 4.0) is None
+
+
+def test_u_energy_held_and_trapezoidal():
+    time = np.array([0.0, 1.0, 3.0])
+    u = np.array([1.0, 2.0, 3.0])
+    assert metrics.u_energy(time, u, held=True) == 1.0 * 1 + 4.0 * 2  # u_k² h_k, the last u not held
+    assert metrics.u_energy(time, u, held=False) == (1 + 4) / 2 * 1 + (4 + 9) / 2 * 2
+    assert metrics.u_energy(time, np.array([1.0, np.nan, 3.0]), held=True) == 1.0  # non-finite: 0
+    assert metrics.u_energy(time[:1], u[:1], held=True) == 0.0
+
+
+def test_total_variation_and_scale_and_max_abs():
+    time = np.array([0.0, 1.0, 2.0, 3.0])
+    u = np.array([0.0, 1.0, -1.0, 2.0])
+    assert metrics.total_variation(time, u) == 6.0
+    assert metrics.total_variation(time, u, until=2.0) == 3.0
+    assert metrics.total_variation(time, u, until=0.5) == 0.0
+    assert metrics.scale(0.5) == 1.0 and metrics.scale(3.0) == 3.0 and metrics.scale(0.0) == 1.0
+    assert metrics.max_abs(u) == 2.0 and metrics.max_abs(np.array([1.0, np.inf])) == math.inf
+    assert math.isnan(metrics.max_abs(np.array([])))
+
+
+def test_norm_is_euclidean_and_the_property_uses_max_1_x0():
+    data = np.zeros(3, dtype=[("time", float), ("x1", float), ("x2", float), ("u", float)])
+    data["time"] = [0.0, 0.5, 1.0]
+    data["x1"], data["x2"] = [0.3, 3e-4, 0.0], [0.4, 4e-4, 0.0]
+    assert metrics.state_names(data) == ["x1", "x2"]
+    np.testing.assert_allclose(metrics.norm(data), [0.5, 5e-4, 0.0], rtol=1e-15)
+    # ‖x(0)‖₂ = 0.5 < 1: the bound is absolute, tol·1
+    name, ok, text = metrics.property_check(data["time"], metrics.norm(data), 0.7, "T(1 − δ)", 1e-3)
+    assert name == "property" and ok
+    assert text == "‖x‖₂ at T(1 − δ) (last grid point before it, t = 0.5) = 5.000e-04·max(1, ‖x(0)‖₂) ≤ tol = 0.001"
+    _, ok, text = metrics.property_check(data["time"], metrics.norm(data), 0.5, "T(1 − δ)", 1e-4)
+    assert not ok and text == "‖x‖₂ at T(1 − δ) = 5.000e-04·max(1, ‖x(0)‖₂) > tol = 0.0001"
+    _, ok, text = metrics.property_check(data["time"], metrics.norm(data), 2.0, "T(1 − δ)", 1e-3)
+    assert not ok and text == "the run stopped at t = 1 s, before T(1 − δ) = 2"
