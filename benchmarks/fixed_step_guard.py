@@ -29,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim.cosim import CONTROLLER, default_record, scenario_system
+from ptac_cosim.experiment import Experiment
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
+from ptac_cosim.system import CONTROLLER, default_record, experiment_system
 
 
 def run_fixed(
@@ -44,7 +45,7 @@ def run_fixed(
 ) -> dict:
     scn = load_scenario(name)
     T = scn.params.T
-    system = scenario_system(scn, fmu_dir=fmu_dir)
+    system = experiment_system(Experiment.from_scenario(scn), fmu_dir=fmu_dir)
     system.start_values[CONTROLLER]["fixed_step_guard"] = guard
     system.start_values[CONTROLLER]["discretisation"] = discretisation
     if guard_dtau is not None:

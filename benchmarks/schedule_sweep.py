@@ -1,6 +1,6 @@
 """Sweep of the τ-uniform schedule (Δτ, h_max) for the wing-rock co-simulation.
 
-For each pair: communication steps to T(1 − 1e-9), ‖x‖∞/‖x(0)‖ there, max|u| and its error
+For each pair: communication steps to T(1 − 1e-9), ‖x‖₂/‖x(0)‖₂ there, max|u| and its error
 against the monolithic reference, the total variation of u over [0, T/2] against the
 reference's (a chattering u — steps too long for the sampled loop — shows as a ratio well
 above 1), and the number of samples outside fmpy's validate_signal bands for x, u and the
@@ -35,13 +35,13 @@ def main() -> None:
     args = ap.parse_args()
     scn = load_scenario(args.scenario)
     ref = simulate_reference(scn)
-    T, x0 = scn.params.T, float(np.linalg.norm(scn.x0, np.inf))
+    T, x0 = scn.params.T, float(np.linalg.norm(scn.x0))
     t9 = T * (1 - 1e-9)
     ref_tv = total_variation(ref.data["time"], ref.data["u"], T / 2)
     ref_umax = float(np.max(np.abs(ref.data["u"])))
     print(f"scenario {scn.name}: T = {T}, reference max|u| = {ref_umax:.6g}, TV(u) on [0, T/2] = {ref_tv:.4g}\n")
     print(
-        "| Δτ | h_max | steps to T(1−1e-9) | ‖x‖∞/‖x0‖ at T(1−1e-9) | max|u| error | TV(u) ratio "
+        "| Δτ | h_max | steps to T(1−1e-9) | ‖x‖₂/‖x0‖₂ at T(1−1e-9) | max|u| error | TV(u) ratio "
         "| outside bands: x / u / estimates |"
     )
     print("|---|---|---|---|---|---|---|")
@@ -52,13 +52,13 @@ def main() -> None:
                 d = r.data
                 if not r.ok:
                     print(
-                        f"| {dtau:g} | {h_max:g} | {r.cosim.status} at t = {r.cosim.failure.time:.6g} "
-                        f"({r.cosim.failure.message}) | – | – | – | – |",
+                        f"| {dtau:g} | {h_max:g} | {r.status} at t = {r.failure.time:.6g} "
+                        f"({r.failure.message}) | – | – | – | – |",
                         flush=True,
                     )
                     continue
                 k = int(np.flatnonzero(d["time"] >= t9 * (1 - 1e-15))[0]) if r.ok else -1
-                xinf = r.norm_inf()[k] / x0 if k >= 0 else float("nan")
+                rel = r.norm()[k] / x0 if k >= 0 else float("nan")
                 umax = float(np.max(np.abs(d["u"])))
                 tv = total_variation(d["time"], d["u"], T / 2) / ref_tv
                 c = r.compare(ref)
@@ -66,7 +66,7 @@ def main() -> None:
                 bu = c.bands["u"][0]
                 be = sum(v[0] for n, v in c.bands.items() if n not in r.state_names() and n != "u")
                 print(
-                    f"| {dtau:g} | {h_max:g} | {k} | {xinf:.2e} | {abs(umax - ref_umax) / ref_umax:.2%} | {tv:.2f} | "
+                    f"| {dtau:g} | {h_max:g} | {k} | {rel:.2e} | {abs(umax - ref_umax) / ref_umax:.2%} | {tv:.2f} | "
                     f"{bx} / {bu} / {be} |",
                     flush=True,
                 )

@@ -6,7 +6,7 @@ reach T(1 − δ) in three ways:
 
 * **τ-uniform** — the scenario's default ``[cosim]`` schedule (``dtau``, ``h_max``), run with
   ``simulation.delta = δ`` and ``simulation.stop_time = T``, so the grid lands exactly on
-  T(1 − δ); the count is ``Result.cosim.steps_to(T(1 − δ))``.
+  T(1 − δ); the count is ``Trajectory.steps_to(T(1 − δ))``.
 * **hinted** — ``schedule="hinted"``: the controller's ``h_next`` output (its own FMU
   parameters ``dtau``, ``h_max``, ``gain_factor``, left at their defaults as ``cosim.run``
   leaves them), capped by the scenario's ``h_max``; same overrides, same count.
@@ -51,10 +51,11 @@ from pathlib import Path
 import numpy as np
 
 from ptac_cosim import cosim
-from ptac_cosim.cosim import CONTROLLER
+from ptac_cosim.experiment import CosimSettings, Experiment
 from ptac_cosim.fmu_build import DEFAULT_OUT
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
+from ptac_cosim.system import CONTROLLER, default_record, experiment_system
 
 
 def log(msg: str) -> None:
@@ -102,7 +103,7 @@ def scheduled_run(name: str, schedule: str | None, T: float, delta: float, fmu_d
     d = res.data
     x = np.column_stack([d[s] for s in res.state_names()])
     t_end = T * (1 - delta)
-    p = _point(d["time"], x, d["u"], t_end, float(np.linalg.norm(res.scenario.x0)), res.cosim.status, wall)
+    p = _point(d["time"], x, d["u"], t_end, float(np.linalg.norm(res.experiment.scenario.x0)), res.status, wall)
     if p.steps >= 0 and d["time"][p.steps] != t_end:
         log(f"  note: {schedule or 'tau'} grid does not land on T(1 - δ): t = {d['time'][p.steps]!r}")
     return p
@@ -113,7 +114,7 @@ def fixed_run(system, T: float, delta: float, N: int, x0: float) -> Point:
     t_end = T * (1 - delta)
     sched = make_schedule("fixed", T=T, delta=delta, dtau=0.1, h_max=h, h=h, prescribed=True)
     start = time.perf_counter()
-    res = system.run(sched, stop_time=t_end, record=cosim.default_record(system), max_steps=N + 10)
+    res = system.run(sched, stop_time=t_end, record=default_record(system), max_steps=N + 10)
     wall = time.perf_counter() - start
     d = res.data
     states = [c.input for c in system.connections if c.target == CONTROLLER]
@@ -189,8 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         base = load_scenario(name)
         T = base.params.T
         x0 = float(np.linalg.norm(base.x0))
-        settings = cosim.CosimSettings.from_scenario(base)
-        system = cosim.scenario_system(base, fmu_dir=args.fmu_dir)  # builds the FMUs if needed
+        settings = CosimSettings.from_scenario(base)
+        system = experiment_system(Experiment.from_scenario(base), fmu_dir=args.fmu_dir)  # builds the FMUs if needed
         system.start_values[CONTROLLER]["fixed_step_guard"] = False
         for delta in deltas:
             log(f"{name}, δ = {delta:g}: τ-uniform and hinted runs")

@@ -55,9 +55,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ptac_cosim import cosim
+from ptac_cosim.experiment import Experiment
 from ptac_cosim.fmu_build import BACKENDS, DEFAULT_OUT
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import Scenario, load_scenario
+from ptac_cosim.system import experiment_system
 
 
 def log(msg: str) -> None:
@@ -138,7 +140,7 @@ def measure(name: str, args: argparse.Namespace) -> dict:
     targets = args.targets
     for target in targets:
         log(f"{name}: building the {target} FMUs (untimed), one untimed co-simulation")
-        cosim.scenario_system(scn, fmu_dir=args.fmu_dir, target=target)
+        experiment_system(Experiment.from_scenario(scn, target=target), fmu_dir=args.fmu_dir)
         cosim.run(scn, fmu_dir=args.fmu_dir, target=target)
 
     atol_tau = args.tight_atol_tau if args.tight_atol_tau is not None else TIGHT_ATOL_TAU.get(name, 1e-30)
@@ -175,11 +177,11 @@ def measure(name: str, args: argparse.Namespace) -> dict:
             start = time.perf_counter()
             res = cosim.run(scn, fmu_dir=args.fmu_dir, target=target)
             walls[key].append(time.perf_counter() - start)
-            extra[f"master:{target}"].append(res.cosim.wall_time)
+            extra[f"master:{target}"].append(res.wall_time)
             if not res.ok:
-                raise RuntimeError(f"{name}: co-simulation ({target}) {res.cosim.status}: {res.cosim.failure}")
+                raise RuntimeError(f"{name}: co-simulation ({target}) {res.status}: {res.failure}")
             d = res.data
-            k = res.cosim.steps_to(t_end)
+            k = res.steps_to(t_end)
             xs = np.array([d[s][k] for s in res.state_names()])
             extra[f"{key}_acc"] = acc(float(np.linalg.norm(xs)) / x0, float(np.max(np.abs(d["u"][: k + 1]))))
             extra[f"{key}_work"] = f"{k} steps"
