@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptac_cosim import cosim
+from ptac_cosim import cosim, reports
 from ptac_cosim.compare import controller_variant
+from ptac_cosim.experiment import experiment
 from ptac_cosim.fmu_build import backend_dir
-from ptac_cosim.scenario import load_scenario
 
 #: Relative tolerance of the comparison, and the absolute floor as a fraction of a signal's peak
 #: (where a signal is at the last bits of its own scale — the states near T are 1e-24 of their
@@ -47,23 +47,19 @@ def _user_scenario(tmp_path: Path) -> Path:
 
 
 def _case(name: str, tmp_path: Path):
-    """(scenario, base, schedule keywords) of a case."""
+    """The experiment of a case (the FMUs built from the scenario file's own values)."""
     short = [("simulation.stop_time", 1.5)]  # the infinite-horizon modes: long enough to see them act
     if name.startswith("wing-rock:"):
         mode = name.split(":", 1)[1]
-        scn = load_scenario("wing-rock", mode=mode, overrides=short if mode != "prescribed" else [])
-        return scn, load_scenario("wing-rock", check_conditions=False), {}
+        return experiment("wing-rock", mode=mode, overrides=short if mode != "prescribed" else [])
     if name in ("hua", "lqr"):
-        scn, schedule = controller_variant("wing-rock", name)
-        return scn, load_scenario("wing-rock", check_conditions=False), schedule
+        return controller_variant(experiment("wing-rock"), name)
     if name == "benchmark":
-        return load_scenario("benchmark"), load_scenario("benchmark", check_conditions=False), {}
+        return experiment("benchmark")
     if name == "benchmark:emulation":
-        scn = load_scenario("benchmark", overrides=[("cosim.discretisation", "emulation")])
-        return scn, load_scenario("benchmark", check_conditions=False), {}
+        return experiment("benchmark", overrides=[("cosim.discretisation", "emulation")])
     if name == "user-q2":
-        path = _user_scenario(tmp_path)
-        return load_scenario(path), load_scenario(path, check_conditions=False), {}
+        return experiment(_user_scenario(tmp_path))
     raise AssertionError(name)
 
 
@@ -82,14 +78,11 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES)
 def test_native_fmus_give_the_pythonfmu_trajectory(case, fmu_dir, tmp_path):
-    scn, base, schedule = _case(case, tmp_path)
-    runs = {
-        target: cosim.run(scn, base=base, fmu_dir=fmu_dir, target=target, **schedule)
-        for target in ("pythonfmu", "native")
-    }
+    exp = _case(case, tmp_path)
+    runs = {target: cosim.run(exp.with_settings(target=target), fmu_dir=fmu_dir) for target in ("pythonfmu", "native")}
     py, nat = runs["pythonfmu"], runs["native"]
-    assert py.ok and nat.ok, (py.cosim.summary(), nat.cosim.summary())
-    assert nat.settings.target == "native" and py.settings.target == "pythonfmu"
+    assert py.ok and nat.ok, (reports.status_lines(py), reports.status_lines(nat))
+    assert nat.experiment.settings.target == "native" and py.experiment.settings.target == "pythonfmu"
     assert nat.fmu_files == py.fmu_files  # the same models, one build of each in its own folder
     assert all((backend_dir(fmu_dir, "native") / f).is_file() for f in nat.fmu_files.values())
     a, b = py.data, nat.data
@@ -114,7 +107,7 @@ def test_mixed_system_native_controller_beside_a_pythonfmu_plant(fmu_dir):
     plant = fmu_dir / "WingRock.fmu"  # the pythonfmu plant of the session's FMUs
     mixed = cosim.run("wing-rock", fmu_dir=fmu_dir, target="native", plant=plant)
     pure = cosim.run("wing-rock", fmu_dir=fmu_dir, target="pythonfmu")
-    assert mixed.ok and mixed.settings.target == "native"
+    assert mixed.ok and mixed.experiment.settings.target == "native"
     assert len(mixed.data) == len(pure.data)
     for n in ("u", "x1", "x2", "rho_hat", "h_next"):
         np.testing.assert_allclose(mixed.data[n], pure.data[n], rtol=RTOL, atol=FLOOR * np.max(np.abs(pure.data[n])))
