@@ -31,8 +31,9 @@ import numpy as np
 
 from . import __version__
 from .fmu_build import DEFAULT_OUT, build_fmu, scenario_targets
-from .reference import ReferenceResult, simulate_reference
+from .reference import simulate_reference
 from .scenario import Scenario, load_scenario, scenario_names
+from .trajectory import Trajectory
 
 __all__ = [
     "write_cross_check",
@@ -79,7 +80,7 @@ def write_csv(path: Path, data: np.ndarray, names: list[str], *, digits: int = 1
     return path
 
 
-def _readme(model: str, kind: str, scn: Scenario, ref: ReferenceResult, step: float, outputs: list[str]) -> str:
+def _readme(model: str, kind: str, scn: Scenario, ref: Trajectory, step: float, outputs: list[str]) -> str:
     inputs = "x1..xn (the reference states)" if kind == "controller" else "u (the reference control)"
     return f"""# {model} — FMI cross-check files
 

@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
+from ptac_cosim.experiment import Experiment, experiment
 from roll_plant import roll_plant_source
 
 from ptac_cosim import cosim, fmi, master, reports
-from ptac_cosim.experiment import Experiment, experiment
 from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import Fixed, TauUniform
@@ -439,7 +439,7 @@ def test_summary_x0_is_the_euclidean_norm():
     )
     res = Trajectory(data, "finished", None, 1, 0.0, "fixed(h = 1)", experiment=Experiment.from_scenario(scn))
     # ‖(0.2, 0, -0.2)‖₂ = 0.2·√2 (the text was "‖x(0)‖∞ = 0.2 " when the norm was ‖x‖∞)
-    assert "‖x‖₂(0) = 0.282843 " in res.summary()
+    assert "‖x(0)‖₂ = 0.282843 " in res.summary()
 
 
 def test_summary_x0_of_a_user_plant(test_fmus, fmu_dir):
@@ -452,7 +452,7 @@ def test_summary_x0_of_a_user_plant(test_fmus, fmu_dir):
         fmu_dir=fmu_dir,
     )
     assert result.ok and result.data["x1"][0] == 0.2  # the plant's own x0
-    assert "‖x‖₂(0) = 0.2 " in result.summary()  # was "‖x(0)‖∞ = 0.2 " (the norm is ‖x‖₂ now)
+    assert "‖x(0)‖₂ = 0.2 " in result.summary()  # was "‖x(0)‖∞ = 0.2 " (the norm is ‖x‖₂ now)
     # the scenario's plant values do not reach a plant of one's own: refused, not ignored
     with pytest.raises(ConfigurationError, match="plant values apply to the scenario's own plant"):
         cosim.run(
