@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ptac_cosim.experiment import Experiment
 
+from ptac_cosim.experiments import Experiment
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
 from ptac_cosim.system import CONTROLLER, default_record, experiment_system

@@ -49,9 +49,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from ptac_cosim.experiment import CosimSettings, Experiment
 
 from ptac_cosim import cosim
+from ptac_cosim.experiments import CosimSettings, Experiment
 from ptac_cosim.fmu_build import DEFAULT_OUT
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule

@@ -52,10 +52,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ptac_cosim.experiment import Experiment
 from scipy.integrate import solve_ivp
 
 from ptac_cosim import cosim
+from ptac_cosim.experiments import Experiment
 from ptac_cosim.fmu_build import BACKENDS, DEFAULT_OUT
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import Scenario, load_scenario

@@ -306,13 +306,13 @@ class ComparisonResult:
             f"settling: ‖x‖₂ ≤ {SETTLE_FRACTION:g}·max(1, ‖x(0)‖₂) from then on; end: t = {end:g} s"
         )
         cols = [f"‖x({m})‖₂" for m in marks] + ["‖x(end)‖₂", "max|u|", "∫u²dt", "t_settle", "diverged"]
-        lines = [head, f"  {'controller':<11}" + "".join(f"{c:>15}" for c in cols) + "  status"]
+        lines = [head, f"  {'controller':<11}" + "".join(f"{c:>17}" for c in cols) + "  status"]
         for r in self.runs:
             m = r.metrics
-            cells = [f"{m.at[k]:>15.3e}" for k in marks] + [f"{m.final:>15.3e}"]
-            cells += [f"{m.max_u:>15.4g}", f"{m.u2:>15.4g}"]
-            cells.append(f"{m.settling_time:>15.4g}" if math.isfinite(m.settling_time) else f"{'never':>15}")
-            cells.append(f"{'yes' if m.diverged else 'no':>15}")
+            cells = [f"{m.at[k]:>17.3e}" for k in marks] + [f"{m.final:>17.3e}"]
+            cells += [f"{m.max_u:>17.4g}", f"{m.u2:>17.4g}"]
+            cells.append(f"{m.settling_time:>17.4g}" if math.isfinite(m.settling_time) else f"{'never':>17}")
+            cells.append(f"{'yes' if m.diverged else 'no':>17}")
             status = r.status + (f" ({r.detail})" if r.detail else "")
             lines.append(f"  {r.controller:<11}" + "".join(cells) + f"  {status}")
         if self.design is not None:

@@ -121,7 +121,7 @@ def compare_trajectories(run: Trajectory, reference: Trajectory) -> Comparison:
             continue
         _, _, _, out = validate_signal(d["time"][keep], d[name][keep], r["time"].copy(), r[name])
         bands[name] = (int(np.count_nonzero(out)), int(np.count_nonzero(keep)))
-        peak = float(np.max(np.abs(r[name]))) if len(r) else 0.0
+        peak = metrics.max_abs(r[name]) if len(r) else 0.0
         diff = np.abs(d[name][keep] - np.interp(d["time"][keep], r["time"], r[name]))
         deviation[name] = float(np.max(diff)) / peak if peak > 0 and diff.size else 0.0
     exp = run.experiment
@@ -133,10 +133,10 @@ def compare_trajectories(run: Trajectory, reference: Trajectory) -> Comparison:
         tc = float(d["time"][k])
         if _near(run, tc, t):
             ref_x = [np.interp(tc, r["time"], r[n]) for n in run.state_names()]
-            checkpoints.append((label, tc, float(norm[k]), float(np.linalg.norm(ref_x))))
+            checkpoints.append((label, tc, float(norm[k]), metrics.norm_of(ref_x)))
         else:  # the grid jumps over it (or the run stopped before): not shown as if reached
             ref_x = [np.interp(t, r["time"], r[n]) for n in run.state_names()]
-            checkpoints.append((label, None, math.nan, float(np.linalg.norm(ref_x))))
+            checkpoints.append((label, None, math.nan, metrics.norm_of(ref_x)))
     cu, ru = metrics.max_abs(d["u"]), metrics.max_abs(r["u"])
     return Comparison(
         bands=bands,

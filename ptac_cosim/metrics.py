@@ -31,6 +31,7 @@ __all__ = [
     "state_names",
     "states",
     "norm",
+    "norm_of",
     "scale",
     "index_at",
     "value_at",
@@ -85,7 +86,13 @@ def states(data: np.ndarray) -> np.ndarray:
 
 def norm(data: np.ndarray) -> np.ndarray:
     """‖x‖₂ at every recorded point."""
-    return np.linalg.norm(states(data), axis=1)
+    return norm_of(states(data))
+
+
+def norm_of(x: np.ndarray) -> np.ndarray | float:
+    """‖x‖₂ of one state (a vector) or of each row of an (m, n) array of states."""
+    x = np.asarray(x, dtype=float)
+    return float(np.linalg.norm(x)) if x.ndim == 1 else np.linalg.norm(x, axis=-1)
 
 
 def scale(x0_norm: float) -> float:

@@ -34,6 +34,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .core.clock import check_delta
 from .core.errors import ParameterError
 from .core.gains import check_finite
 from .core.law import AdaptiveLaw
@@ -445,14 +446,7 @@ def resolve_scenario(
     sim = tree["simulation"]
     stop_default = DEFAULTS["simulation.stop_time"]
     stop_time = check_finite("simulation.stop_time", sim.get("stop_time", stop_default or 2 * params.T))
-    delta = check_finite("simulation.delta", sim.get("delta", DEFAULTS["simulation.delta"]))
-    if not 1e-12 <= delta < 1:
-        raise ParameterError(
-            "simulation.delta",
-            delta,
-            "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta), "
-            "and below 1e-12 its last steps are not resolved in double precision",
-        )
+    delta = check_delta("simulation.delta", sim.get("delta", DEFAULTS["simulation.delta"]))
     if stop_time <= 0:
         raise ParameterError("simulation.stop_time", stop_time, "must be > 0")
     if params.mode == "prescribed" and stop_time < params.T:

@@ -9,17 +9,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from .core.clock import end_time
+from .core.clock import check_delta, end_time
 from .core.errors import ParameterError
 from .core.gains import check_finite
 from .master_types import Failure
 from .stepper import RunStopped, Stepper
 
-__all__ = ["StepSchedule", "MIN_DELTA"]
+__all__ = ["StepSchedule"]
 
 
-#: Smallest δ: T(1 − δ) and the last τ points before it must stay distinct in double precision.
-MIN_DELTA = 1e-12
 
 
 def _positive(name: str, value: float) -> float:
@@ -158,14 +156,7 @@ class _PrescribedPhases(StepSchedule):
 
     def __init__(self, T: float, delta: float, h_max: float) -> None:
         self.T = _positive("T", T)
-        self.delta = check_finite("delta", delta)
-        if not MIN_DELTA <= self.delta < 1:
-            raise ParameterError(
-                "delta",
-                delta,
-                f"must be in [{MIN_DELTA:g}, 1): the prescribed phase ends at T(1 - delta), "
-                "and below that its last steps are not resolved in double precision",
-            )
+        self.delta = check_delta("delta", delta)
         self.h_max = _positive("h_max", h_max)
         self.t_end = end_time(self.T, self.delta)
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 
+from .core.clock import step_fraction
 from .core.errors import ParameterError
 from .error_schedule import ErrorControlled
 from .schedule_base import StepSchedule, _positive, _PrescribedPhases
@@ -102,7 +103,7 @@ class TauUniform(_PrescribedPhases):
         self._phase = 1
         self._i = 0
         self._j = 0
-        self._switch_distance = self.h_max / -math.expm1(-self.dtau)
+        self._switch_distance = self.h_max / step_fraction(self.dtau)
 
     def _enter_tau_phase(self, t: float) -> None:
         self._phase = 2

@@ -18,7 +18,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from .core.clock import end_time
+from .core.clock import check_delta, end_time
 from .master import ConfigurationError, CoSimulation
 from .metrics import Verdict
 from .scenario import DEFAULTS
@@ -125,7 +125,6 @@ def run_ssp(
     SspError
         The file cannot be read, or overrides or the schedule do not fit it.
     """
-    from .core.errors import ParameterError
     from .experiments import CosimSettings
     from .progress import RunProgress
     from .system import schedule_start_values
@@ -162,9 +161,7 @@ def run_ssp(
         kind = settings.get("schedule", default_kind)
         if kind != "fixed" and ctrl is None:
             raise SspError(f"--schedule {kind}: the system has no controller FMU of this project; use fixed")
-        dl = float(settings.get("delta", DEFAULTS["simulation.delta"]))
-        if not 1e-12 <= dl < 1:
-            raise ParameterError("--delta", dl, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
+        dl = check_delta("--delta", float(settings.get("delta", DEFAULTS["simulation.delta"])))
         h_default = settings.get("h") or (None if ctrl else (stop - system.start_time) / 1000)
         given = {k: settings[k] for k in ("dtau", "h_max") if k in settings}
         cosim = CosimSettings(schedule=kind, h=h_default, **{k: float(v) for k, v in given.items()})

@@ -464,3 +464,21 @@ def test_public_names_and_a_light_command_import():
     code = "import sys, ptac_cosim.cli; print(sorted(m for m in sys.modules if m.startswith('ptac_cosim.campaign')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "['ptac_cosim.campaign', 'ptac_cosim.campaign.command']", out
+
+
+def test_more_set_values_give_their_own_base_experiment(spec_file):
+    """``campaign --target native`` adds a [set] value after the spec was read: the base
+    experiment follows it (a variant, no second read), and a spec whose values changed
+    otherwise never reuses a base resolved without them."""
+    import dataclasses
+
+    from ptac_cosim import scenario
+    from ptac_cosim.campaign import base_experiment
+
+    spec = cp.load_campaign(spec_file)
+    assert base_experiment(spec).settings.target == "pythonfmu"
+    reads = scenario.READS[0]
+    native = spec.with_fixed(("cosim.target", "native"))
+    assert base_experiment(native).settings.target == "native" and scenario.READS[0] == reads
+    changed = dataclasses.replace(spec, fixed=(*spec.fixed, ("cosim.target", "native")))
+    assert base_experiment(changed).settings.target == "native"

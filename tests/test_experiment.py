@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
-from ptac_cosim.experiment import Experiment, experiment
 
 from ptac_cosim import compare, cosim, metrics, scenario
 from ptac_cosim.core.clock import Clock, end_time, step_dtau, tau_of, tau_step, time_of
+from ptac_cosim.experiments import Experiment, experiment
 from ptac_cosim.scenario import load_scenario
 
 

@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 import pytest
-from ptac_cosim.experiment import Experiment
 
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
+from ptac_cosim.experiments import Experiment
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import make_schedule
 from ptac_cosim.system import CONTROLLER, default_record, experiment_system

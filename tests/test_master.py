@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
-from ptac_cosim.experiment import Experiment, experiment
 from roll_plant import roll_plant_source
 
 from ptac_cosim import cosim, fmi, master, reports
+from ptac_cosim.experiments import Experiment, experiment
 from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
 from ptac_cosim.scenario import load_scenario
 from ptac_cosim.schedules import Fixed, TauUniform

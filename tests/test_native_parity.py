@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ptac_cosim.experiment import experiment
 
 from ptac_cosim import cosim, reports
 from ptac_cosim.compare import controller_variant
+from ptac_cosim.experiments import experiment
 from ptac_cosim.fmu_build import backend_dir
 
 #: Relative tolerance of the comparison, and the absolute floor as a fraction of a signal's peak

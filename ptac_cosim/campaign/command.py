@@ -10,7 +10,6 @@ which ``ptac-cosim`` turns into one line and exit status 2.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 from ..cli_args import add_fmu_dir_arg, add_target_arg
@@ -53,7 +52,7 @@ def command(args: argparse.Namespace) -> int:
 
     spec = load_campaign(args.spec)
     if args.target is not None:  # as a [set] value of the spec: cosim.target
-        spec = dataclasses.replace(spec, fixed=(*spec.fixed, ("cosim.target", args.target)))
+        spec = spec.with_fixed(("cosim.target", args.target))
     result = run_campaign(
         spec,
         workers=args.workers,

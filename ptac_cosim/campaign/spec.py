@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -134,6 +135,12 @@ class CampaignSpec:
     check_conditions: bool = True
     data: dict = field(default_factory=dict, repr=False)
     base: Experiment | None = field(default=None, repr=False, compare=False)
+
+    def with_fixed(self, *pairs: tuple) -> CampaignSpec:
+        """The spec with more ``[set]`` values (``("cosim.target", "native")``); its base
+        experiment is their variant of the one already resolved (no file read)."""
+        base = self.base.variant(values=list(pairs)) if self.base is not None else None
+        return dataclasses.replace(self, fixed=(*self.fixed, *pairs), base=base)
 
     @property
     def grid_points(self) -> list[tuple]:

@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
         "communication grid that shrinks approaching T (--schedule tau), through the non-stop phase (u = 0) "
         "to the stop time. Writes <out>/<scenario>[_<mode>]_cosim.csv (as the run goes) and .png, prints a "
         "summary, the comparison with the monolithic reference and the verdict: the prescribed-time property "
-        "||x(T(1 - delta))||inf <= x_tol ||x(0)||inf (the infinite-horizon modes: at the stop time; x_tol from "
+        "||x(T(1 - delta))||_2 <= x_tol max(1, ||x(0)||_2) (the infinite-horizon modes: at the stop time; x_tol from "
         "[validation], as ptac-cosim validate takes it) and max|u| at most "
         f"{DEFAULTS['verdict.max_u_rtol']:.0%} above the reference's. Exit status 0: met, 1: not met, 2: invalid "
         "input.",
@@ -133,8 +133,9 @@ def _parser() -> argparse.ArgumentParser:
         help="run the paper's controller and simpler designs (Hua et al., LQR, asymptotic) on the same plant",
         description="Run each controller on the scenario's plant (same theta(t), b(t), x(0)) over "
         "max(stop time, T + 1 s) — co-simulated (controller FMU + plant FMU), or with --reference the "
-        "monolithic reference — draw x_i, u and ||x|| (log) on shared axes, and print a table: ||x|| at 0.5T, "
-        "0.9T, T(1 - 1e-6), T + 1 s; max|u|; integral of u^2; settling time to 1e-3 ||x(0)||; divergence. "
+        "monolithic reference — draw x_i, u and ||x||_2 (log) on shared axes, and print a table: ||x||_2 at "
+        "0.5T, 0.9T, 0.99T, T(1 - 1e-3), T(1 - 1e-6), T(1 - delta) and at the end (T + 1 s); max|u|; integral "
+        "of u^2; settling time to 1e-3 max(1, ||x(0)||_2); divergence. "
         "ptac: the scenario's controller; hua: Hua et al.'s reduction (v_i = 0, certainty equivalence, b "
         "known = [compare] b_nominal); lqr: u = -Kx, LQR on the linearisation at [compare] theta_nominal, "
         "b_nominal with [compare.lqr] Q, R (or poles); asymptotic: the paper's law with mu = 1. Writes "
@@ -155,7 +156,7 @@ def _parser() -> argparse.ArgumentParser:
         help="CI check: co-simulate scenarios and check FMUs, reference bands and the prescribed-time property",
         description="For each scenario (default: all shipped), run its co-simulation and check: validate_fmu "
         "clean; the run finishes; the [validation] band_signals within fmpy's validate_signal bands of the "
-        "committed cross-check reference; at T(1 - delta) ||x||inf <= x_tol ||x(0)||inf, u finite and "
+        "committed cross-check reference; at T(1 - delta) ||x||_2 <= x_tol max(1, ||x(0)||_2), u finite and "
         "|u| <= u_tol max|u|, estimates settled. Tolerances come from the scenario's [validation] table "
         "(override with --set validation.x_tol=...). Exit status 0 only when every check passes.",
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..core.errors import ParameterError
+from ..core.clock import check_delta
 from .common import MODE_ORDER, UsageError
 
 
@@ -31,8 +31,8 @@ def _cmd_reference(args) -> int:
     for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not value > 0:
             raise UsageError(f"{name} = {value}: must be > 0")
-    if args.delta is not None and not 1e-12 <= args.delta < 1:
-        raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the run ends at T(1 - delta)")
+    if args.delta is not None:
+        check_delta("--delta", args.delta)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.mode != "all":
         exp = _experiment(args, args.mode)

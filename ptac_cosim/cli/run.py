@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..cli_args import target_overrides
+from ..core.clock import check_delta
 from ..core.errors import ParameterError
 from .common import UsageError
 
@@ -32,8 +33,8 @@ def _cmd_run(args) -> int:
     _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
         return _cmd_run_ssp(args)
-    if args.delta is not None and not 1e-12 <= args.delta < 1:
-        raise ParameterError("--delta", args.delta, "must be in [1e-12, 1): the prescribed phase ends at T(1 - delta)")
+    if args.delta is not None:
+        check_delta("--delta", args.delta)
     for name in ("dtau", "h_max", "h"):
         value = getattr(args, name)
         if value is not None and not (value > 0 and value < float("inf")):

@@ -18,6 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ParameterError
+from .gains import check_finite
+
 __all__ = [
     "Clock",
     "tau_of",
@@ -25,6 +28,9 @@ __all__ = [
     "dt_dtau",
     "end_time",
     "tau_end",
+    "MIN_DELTA",
+    "check_delta",
+    "step_fraction",
     "tau_step",
     "step_dtau",
     "tau_grid",
@@ -105,6 +111,34 @@ def tau_end(delta: float) -> float:
     return -math.log(delta)
 
 
+#: Smallest δ: T(1 − δ) and the last τ points before it must stay distinct in double precision.
+MIN_DELTA = 1e-12
+
+
+def check_delta(name: str, delta: float) -> float:
+    """δ validated: finite and in [:data:`MIN_DELTA`, 1) (``name`` is what the message calls it).
+
+    Raises
+    ------
+    ParameterError
+        Naming the value and the rule.
+    """
+    value = check_finite(name, delta)
+    if not MIN_DELTA <= value < 1:
+        raise ParameterError(
+            name,
+            delta,
+            f"must be in [{MIN_DELTA:g}, 1): the prescribed phase ends at T(1 - delta), "
+            f"and below {MIN_DELTA:g} its last steps are not resolved in double precision",
+        )
+    return value
+
+
+def step_fraction(dtau: float) -> float:
+    """1 − e^{−Δτ}: the fraction of the time left to T that a step of Δτ in τ covers."""
+    return -math.expm1(-dtau)
+
+
 def tau_step(T: float, t: float, dtau: float) -> float:
     """The step h = (T − t)(1 − e^{−Δτ}) that advances τ by Δτ from t.
 
@@ -126,7 +160,7 @@ def tau_step(T: float, t: float, dtau: float) -> float:
     float
         h ∈ (0, T − t].
     """
-    return (T - t) * -math.expm1(-dtau)
+    return (T - t) * step_fraction(dtau)
 
 
 def step_dtau(T: float, t: float, h: float) -> float:
