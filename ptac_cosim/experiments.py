@@ -439,7 +439,7 @@ def _build(
     scn = resolve_scenario(source, mode=mode, overrides=values, check_conditions=check_conditions)
     check_before_run(scn, check_conditions=check_conditions)
     if base is None:
-        base = scn if mode is None and not values else resolve_scenario(source, check_conditions=False)
+        base = scn if mode is None and not values and check_conditions else _fmu_base(source)
     if plant_fmu is not None and scn.data.get("plant") != base.data.get("plant"):
         from .system import settable_variables
 
@@ -462,6 +462,17 @@ def _build(
         record=record,
         check_conditions=check_conditions,
     )
+
+
+def _fmu_base(source: ScenarioSource) -> Scenario:
+    """The file's own values, which the FMUs are built from: resolved as ``ptac-cosim build``
+    resolves them (the conditions' flag on, so that an FMU's defaults — and its content hash —
+    do not depend on which command built it); a file whose own values break a rule that only
+    ``check_conditions = false`` lifts (γ_ρ = 0) is taken with the flag off."""
+    try:
+        return resolve_scenario(source, check_conditions=True)
+    except ParameterError:
+        return resolve_scenario(source, check_conditions=False)
 
 
 def check_before_run(scn: Scenario, *, check_conditions: bool = True) -> None:

@@ -161,3 +161,20 @@ def test_norm_is_euclidean_and_the_property_uses_max_1_x0():
     assert not ok and text == "‖x‖₂ at T(1 − δ) = 5.000e-04·max(1, ‖x(0)‖₂) > tol = 0.0001"
     _, ok, text = metrics.property_check(data["time"], metrics.norm(data), 2.0, "T(1 − δ)", 1e-3)
     assert not ok and text == "the run stopped at t = 1 s, before T(1 − δ) = 2"
+
+
+def test_a_run_builds_the_fmus_build_builds():
+    """The FMUs of a run are built from the scenario file's own values exactly as ``ptac-cosim
+    build`` builds them — with an override and with ``check_conditions=False`` too — so a run
+    never rebuilds (or changes the defaults of) an FMU that ``build`` made, and back."""
+    from ptac_cosim.fmu_build import scenario_targets
+    from ptac_cosim.system import fmu_targets
+
+    built = {t.model: t.content_hash() for t in scenario_targets(load_scenario("wing-rock"))}
+    for exp in (
+        experiment("wing-rock"),
+        experiment("wing-rock", overrides=["T=0.6", "gamma_rho=0.02"]),
+        experiment("wing-rock", check_conditions=False),
+    ):
+        got = {t.model: t.content_hash() for t in fmu_targets(exp.scenario, exp.fmu_base)}
+        assert got == built, exp.values
