@@ -31,3 +31,7 @@ def __getattr__(name: str):
 
     module, attr = _LAZY[name]
     return getattr(import_module(f"ptac_cosim.{module}"), attr)
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["add_fmu_dir_arg", "add_target_arg", "target_overrides"]
+__all__ = ["add_fmu_dir_arg", "add_target_arg"]
 
 
 def add_target_arg(p: argparse.ArgumentParser, *, building: bool = False) -> None:
@@ -16,16 +16,10 @@ def add_target_arg(p: argparse.ArgumentParser, *, building: bool = False) -> Non
         "which FMUs to build: pythonfmu (Python inside; needs Python with numpy/scipy where it runs) or native "
         "(C, needs nothing; into <out>/native)"
         if building
-        else "which build of the FMUs to run: pythonfmu or native (C); shorthand of --set cosim.target=...; "
+        else "which build of the FMUs to run: pythonfmu or native (C), as [cosim] target = ...; "
         "default: the scenario's [cosim] target, else pythonfmu"
     )
     p.add_argument("--target", choices=BACKENDS, default=None if not building else BACKENDS[0], help=what)
-
-
-def target_overrides(args: argparse.Namespace) -> list[str]:
-    """``--set`` overrides with ``--target`` appended as ``cosim.target=...`` (when given)."""
-    target = getattr(args, "target", None)
-    return [*args.overrides, *([f"cosim.target={target}"] if target else [])]
 
 
 def add_fmu_dir_arg(p: argparse.ArgumentParser) -> None:

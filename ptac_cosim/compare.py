@@ -142,6 +142,11 @@ def controller_variant(exp: Experiment, controller: str) -> Experiment:
         The variant's values are invalid (``compare.b_nominal = 0``), or no LQR can be designed.
     """
     parse_controllers([controller])
+    if exp.scenario.plant is None:
+        raise ScenarioError(
+            f"compare: scenario {exp.name} has a plant FMU of its own; the comparison designs its baselines on "
+            "one of the package's plant models (their nominal theta and b), use --plant with run instead"
+        )
     if not exp.is_prescribed:
         raise ScenarioError(
             f"compare: scenario {exp.name} runs in mode {exp.mode!r}; the comparison is of prescribed-time designs "
@@ -169,7 +174,7 @@ def controller_variant(exp: Experiment, controller: str) -> Experiment:
             delta_hat0=0.0,
         ).with_settings(**hinted)
     if controller == "asymptotic":
-        if "asymptotic" in exp.source.modes:
+        if exp.source is not None and "asymptotic" in exp.source.modes:
             return exp.variant(mode="asymptotic", values=[("simulation.stop_time", horizon)])
         decay = exp.params.eps_decay or 0.1
         return exp.with_controller(stop_time=horizon, mode="asymptotic", eps_decay=decay).with_settings(**hinted)

@@ -21,11 +21,11 @@ if TYPE_CHECKING:
 __all__ = ["Comparison", "compare_trajectories"]
 
 
-def _signal_note(name: str, out: int, total: int, deviation: float) -> str:
+def _signal_note(name: str, out: int, total: int, deviation: float, *, estimate: bool) -> str:
     dev = f"off by up to {deviation:.2%} of its peak"
     if out == 0:
         return f"within the band ({dev})"
-    if metrics.estimate_fields([name]):
+    if estimate:
         why = "the estimators integrate x held over each step, the reference a continuous x; not in the verdict"
     elif name == "u":
         why = "u is held over each step and computed from the sampled x"
@@ -49,6 +49,8 @@ class Comparison:
         (run, reference, relative difference).
     deviation : dict
         Signal → largest |run − reference| over the reference's peak |value|.
+    estimates : tuple of str
+        Which of the signals are estimates (the law's names).
     x_tol : float or None
         The experiment's tolerance of the prescribed-time property, with ``scale``
         (max(1, ‖x(0)‖₂)) for the note.
@@ -58,6 +60,7 @@ class Comparison:
     checkpoints: list
     max_u: tuple
     deviation: dict = field(default_factory=dict)
+    estimates: tuple = ()
     x_tol: float | None = None
     scale: float | None = None
 
@@ -69,7 +72,8 @@ class Comparison:
         """The comparison, one line per signal saying what being outside the band means here."""
         lines = ["comparison with the monolithic reference (fmpy validate_signal bands):"]
         for name, (out, total) in self.bands.items():
-            lines.append(f"  {name:<12} {_signal_note(name, out, total, self.deviation.get(name, math.nan))}")
+            note = _signal_note(name, out, total, self.deviation.get(name, math.nan), estimate=name in self.estimates)
+            lines.append(f"  {name:<12} {note}")
         lines.append(f"  {'checkpoint':<12} {'t (co-sim)':>16} {'‖x‖₂ co-sim':>13} {'‖x‖₂ reference':>14}")
         for label, t, xc, xr in self.checkpoints:
             if t is None:
@@ -143,6 +147,7 @@ def compare_trajectories(run: Trajectory, reference: Trajectory) -> Comparison:
         checkpoints=checkpoints,
         max_u=(cu, ru, abs(cu - ru) / ru if ru else math.inf),
         deviation=deviation,
+        estimates=tuple(reference.estimate_names()),
         x_tol=exp.validation.x_tol,
         scale=metrics.scale(norm[0]) if len(norm) else None,
     )

@@ -30,7 +30,15 @@ from .core.law import estimate_names
 from .core.params import ControllerParams
 from .core.sampled import DISCRETISATIONS
 from .metrics import CHECKPOINT_FRACTIONS, checkpoint_label
-from .scenario import DEFAULTS, Scenario, ScenarioSource, parse_override, read_scenario, resolve_scenario
+from .scenario import (
+    DEFAULTS,
+    Scenario,
+    ScenarioSource,
+    check_stop_time,
+    parse_override,
+    read_scenario,
+    resolve_scenario,
+)
 
 __all__ = ["Experiment", "CosimSettings", "ValidationSettings", "experiment", "COMPARISON_TIMES"]
 
@@ -64,11 +72,13 @@ class CosimSettings:
         from .fmu_build import BACKENDS
         from .schedules import SCHEDULES
 
-        if self.schedule not in SCHEDULES:
+        if not isinstance(self.schedule, str) or self.schedule not in SCHEDULES:
             raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULES)}")
-        if self.target not in BACKENDS:
+        if not isinstance(self.target, str) or self.target not in BACKENDS:
             raise ParameterError("target", self.target, f"must be one of {', '.join(BACKENDS)}")
-        if self.discretisation is not None and self.discretisation not in DISCRETISATIONS:
+        if self.discretisation is not None and (
+            not isinstance(self.discretisation, str) or self.discretisation not in DISCRETISATIONS
+        ):
             raise ParameterError("discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}")
         for name in ("dtau", "h_max"):
             v = check_finite(name, getattr(self, name))
@@ -140,7 +150,10 @@ class ValidationSettings:
             if name in table and not check_finite(f"validation.{name}", table[name]) > 0:
                 raise ParameterError(f"validation.{name}", table[name], "must be > 0")
         if "band_signals" in table:
-            table["band_signals"] = tuple(str(s) for s in table["band_signals"])
+            signals = table["band_signals"]
+            if not isinstance(signals, list | tuple) or not signals or not all(isinstance(v, str) for v in signals):
+                raise ParameterError("validation.band_signals", signals, "must be a non-empty list of signal names")
+            table["band_signals"] = tuple(signals)
         return cls(**table, cosim=cosim)
 
     @classmethod
@@ -180,6 +193,9 @@ class Experiment:
         Whether the theorem's conditions were enforced.
     max_u_rtol : float
         The verdict's largest relative excess of max|u| over the reference's.
+    edits : tuple
+        The :meth:`with_controller` / :meth:`with_settings` changes made since the resolution
+        (what :meth:`variant` applies again). ``scenario.data`` stays the tree as resolved.
     """
 
     scenario: Scenario
@@ -195,6 +211,7 @@ class Experiment:
     record: tuple[str, ...] | None = None
     check_conditions: bool = True
     max_u_rtol: float = DEFAULTS["verdict.max_u_rtol"]
+    edits: tuple = ()
 
     @classmethod
     def from_scenario(cls, scn: Scenario, *, base: Scenario | None = None, **schedule: Any) -> Experiment:
@@ -282,31 +299,42 @@ class Experiment:
         return dataclasses.replace(self, **changes)
 
     def with_params(self, **changes: Any) -> Experiment:
-        """The same experiment with some controller parameters changed (validated again)."""
-        scn = dataclasses.replace(self.scenario, params=self.params.replace(**changes))
-        return self.replace(scenario=scn)
+        """The same experiment with some controller parameters changed (:meth:`with_controller`)."""
+        return self.with_controller(**changes)
 
     def with_controller(self, *, form: str | None = None, stop_time: float | None = None, **params: Any) -> Experiment:
-        """A controller variant: another spec form (``hua``, ``linear``), parameters, stop time."""
+        """A controller variant: another spec form (``hua``, ``linear``), parameters, stop time.
+
+        The parameters are validated again (:meth:`ControllerParams.replace`) and the stop time
+        against them (:func:`~ptac_cosim.scenario.check_stop_time`: > 0, at least T in the
+        prescribed-time mode); the theorem's conditions are checked where the law is built, as
+        for any scenario. The change is kept, so a later :meth:`variant` applies it again.
+
+        Raises
+        ------
+        ParameterError
+            A parameter or the stop time breaks a rule (naming it).
+        """
         scn = self.scenario
         if form is not None:
             scn = dataclasses.replace(scn, controller={**scn.controller, "form": form})
         if params:
             new = scn.params.replace(**params)
             scn = dataclasses.replace(scn, params=new, mode=new.mode)
-        if stop_time is not None:
-            if not check_finite("simulation.stop_time", stop_time) >= (self.T if scn.is_prescribed else 0):
-                raise ParameterError("simulation.stop_time", stop_time, f"must be >= T = {self.T}")
-            scn = dataclasses.replace(scn, stop_time=float(stop_time))
-        return self.replace(scenario=scn)
+        stop = scn.stop_time if stop_time is None else stop_time
+        scn = dataclasses.replace(scn, stop_time=check_stop_time(stop, scn.params))
+        edit = {"form": form, "stop_time": stop_time, **params}
+        return self.replace(scenario=scn, edits=(*self.edits, ("controller", (), edit)))
 
     def with_settings(self, source: str = "given", **changes: Any) -> Experiment:
         """The same experiment with other schedule settings (validated again); ``source`` is
-        where they come from, for :meth:`CosimSettings.describe` (``given``, ``[validation]``)."""
+        where they come from, for :meth:`CosimSettings.describe` (``given``, ``[validation]``).
+        The change is kept, so a later :meth:`variant` applies it again."""
         if not changes:
             return self
         sources = {**self.settings.sources, **dict.fromkeys(changes, source)}
-        return self.replace(settings=dataclasses.replace(self.settings, **changes, sources=sources))
+        settings = dataclasses.replace(self.settings, **changes, sources=sources)
+        return self.replace(settings=settings, edits=(*self.edits, ("settings", (source,), changes)))
 
     def variant(self, *, mode: str | None = None, values: list | tuple = (), **options: Any) -> Experiment:
         """This experiment's scenario resolved again from the tree already read, with another
@@ -320,7 +348,7 @@ class Experiment:
         """
         if self.source is None:
             raise ValueError(f"experiment {self.name}: made from a resolved scenario, it has no file to vary")
-        return _build(
+        exp = _build(
             self.source,
             mode=mode if mode is not None else self.mode_table,
             values=[*self.values, *values],
@@ -332,6 +360,9 @@ class Experiment:
             record=self.record,
             **{**_schedule_options(self.settings), **options},
         )
+        for kind, args, changes in self.edits:  # the with_* changes, again
+            exp = exp.with_settings(*args, **changes) if kind == "settings" else exp.with_controller(**changes)
+        return exp
 
     # ------------------------------------------------------------------ what the FMUs and the schedule get
     def schedule(self):

@@ -283,8 +283,10 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
     law = law_from_module(load_law_module(spec), params)  # validates n, q and the parameters
     n, q = law.n, law.q
     outputs = [("u", "control input u = rho_hat * ubar")]
-    outputs += [(f"theta_hat_{j + 1}", f"estimate of the 'average' of theta_{j + 1}(t)") for j in range(q)]
-    outputs += [("delta_hat", "estimate of the radius delta_theta"), ("rho_hat", "estimate of 1/l_b")]
+    est_docs = {"delta_hat": "estimate of the radius delta_theta", "rho_hat": "estimate of 1/l_b"}
+    outputs += [
+        (e, est_docs.get(e, f"estimate of the 'average' of theta_{e.rsplit('_', 1)[1]}(t)")) for e in law.estimate_names
+    ]
     diag_docs = {"s": "filter variable s_n", "v": "K x (the baseline's ubar = -K x)"}
     outputs += [(d, diag_docs.get(d, f"error variable {d}")) for d in law.diagnostic_names]
     outputs += [

@@ -32,14 +32,20 @@ def _mark_T(ax, T: float | None) -> None:
 
 
 def plot_result(
-    data: np.ndarray, path: Path, *, title: str, T: float | None = None, labels: dict | None = None
+    data: np.ndarray,
+    path: Path,
+    *,
+    title: str,
+    T: float | None = None,
+    labels: dict | None = None,
+    estimates: Sequence[str] | None = None,
 ) -> Path:
     """One monolithic run, one quantity per axis: each state and u (row 1), ‖x‖₂ (log) and each
     estimate (row 2, log where it spans decades), T marked and labelled; returns the PNG path."""
     plt = _plt()
     t = data["time"]
     states = metrics.state_names(data)
-    estimates = metrics.estimate_fields(data.dtype.names)
+    estimates = metrics.estimate_fields(data.dtype.names, estimates)
     rows = [[*states, "u"], ["norm", *estimates]]
     fig = plt.figure(figsize=(3.8 * max(len(r) for r in rows), 6.6), constrained_layout=True)
     for sub, row in zip(fig.subfigures(2, 1), rows, strict=True):
@@ -70,6 +76,7 @@ def plot_modes(
     title: str,
     T: float | None = None,
     labels: dict | None = None,
+    estimates: Sequence[str] | None = None,
 ) -> Path:
     """The modes on shared axes (paper Figs. 6–9), one quantity per axis.
 
@@ -80,7 +87,7 @@ def plot_modes(
     plt = _plt()
     first = runs[0][1]
     states = metrics.state_names(first)
-    estimates = metrics.estimate_fields(first.dtype.names)
+    estimates = metrics.estimate_fields(first.dtype.names, estimates)
     horizon = max(float(d["time"][-1]) for _, d in runs if len(d))
     window = min(2 * T, horizon) if T is not None else horizon
     rows = [([*states, "u", "norm"], window), (estimates, window), (["norm"], horizon)]
@@ -224,8 +231,10 @@ def plot_cosim(
     T: float | None = None,
     reference: np.ndarray | None = None,
     labels: dict | None = None,
+    estimates: Sequence[str] | None = None,
 ) -> Path:
-    """A co-simulation, one quantity per axis.
+    """A co-simulation, one quantity per axis (``estimates``: their names, the law's; default:
+    the recorded fields named like estimates, :func:`ptac_cosim.metrics.estimate_fields`).
 
     Row 1: each state and u (drawn as held: steps-post), the monolithic ``reference`` (when
     given) in grey under them. Row 2: ‖x‖₂ (log, with the reference's), the step size h (log)
@@ -236,7 +245,7 @@ def plot_cosim(
     plt = _plt()
     t = data["time"]
     states = metrics.state_names(data)
-    estimates = metrics.estimate_fields(data.dtype.names)
+    estimates = metrics.estimate_fields(data.dtype.names, estimates)
     norm = metrics.norm(data)
     ref = reference if reference is not None and len(reference) else None
     ref_style = dict(color="0.6", lw=2.2, alpha=0.8, label="reference (monolithic)")

@@ -177,8 +177,6 @@ def simulate_reference(
     """
     import control as ct
 
-    from .metrics import CHECKPOINT_FRACTIONS
-
     if not isinstance(exp, Experiment):  # a scenario already resolved
         exp = Experiment.from_scenario(exp)
     scn = exp.scenario
@@ -194,7 +192,7 @@ def simulate_reference(
     if scn.is_prescribed:
         tau_last = tau_end(scn.delta)
         t_end = end_time(T, scn.delta)
-        exact += [T * f for f in CHECKPOINT_FRACTIONS] + [t_end, T]
+        exact += [t for _, t in exp.checkpoints] + [T]  # the checkpoints end with T(1 − δ) = t_end
         tau_uniform = np.linspace(0, tau_last, int(points_per_tau * tau_last) + 1)
         dense = np.concatenate([np.linspace(0.0, stop, points_t + 1), time_grid(tau_uniform, T)])
     else:

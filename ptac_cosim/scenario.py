@@ -55,6 +55,7 @@ __all__ = [
     "read_scenario",
     "resolve_scenario",
     "ScenarioSource",
+    "check_stop_time",
     "scenario_names",
     "available_modes",
     "parse_override",
@@ -352,6 +353,23 @@ class ScenarioSource:
         return ExternalPlant.from_table(table, self.origin, self.base_dir).path
 
 
+def check_stop_time(stop_time: float, params: ControllerParams) -> float:
+    """The stop time validated against the controller: finite, > 0, and at least T in the
+    prescribed-time mode (the run must reach T(1 − δ)).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``simulation.stop_time``, its value and the rule.
+    """
+    value = check_finite("simulation.stop_time", stop_time)
+    if value <= 0:
+        raise ParameterError("simulation.stop_time", stop_time, "must be > 0")
+    if params.mode == "prescribed" and value < params.T:
+        raise ParameterError("simulation.stop_time", stop_time, f"must be >= T = {params.T}")
+    return float(value)
+
+
 def read_scenario(name_or_path: str | Path) -> ScenarioSource:
     """Read a scenario file (or a shipped scenario by name): the one read of it.
 
@@ -408,9 +426,10 @@ def resolve_scenario(
     RESOLVED[0] += 1
     tree, origin = copy.deepcopy(source.tree), source.origin
     modes = tree.get("modes", {})
-    if mode is not None and mode != tree.get("controller", {}).get("params", {}).get("mode"):
+    own = tree.get("controller", {}).get("params", {}).get("mode", "prescribed")
+    if mode is not None and mode != own:
         if mode not in modes:
-            known = sorted({tree["controller"]["params"].get("mode", "prescribed"), *modes})
+            known = sorted({own, *modes})
             raise ScenarioError(f"scenario {origin}: unknown mode {mode!r} (known: {', '.join(known)})")
         tree = merge(tree, modes[mode])
     tree = {k: v for k, v in tree.items() if k != "modes"}
@@ -447,10 +466,7 @@ def resolve_scenario(
     stop_default = DEFAULTS["simulation.stop_time"]
     stop_time = check_finite("simulation.stop_time", sim.get("stop_time", stop_default or 2 * params.T))
     delta = check_delta("simulation.delta", sim.get("delta", DEFAULTS["simulation.delta"]))
-    if stop_time <= 0:
-        raise ParameterError("simulation.stop_time", stop_time, "must be > 0")
-    if params.mode == "prescribed" and stop_time < params.T:
-        raise ParameterError("simulation.stop_time", stop_time, f"must be >= T = {params.T}")
+    check_stop_time(stop_time, params)
     return Scenario(
         name=str(tree.get("name", source.stem)),
         mode=params.mode,

@@ -149,6 +149,10 @@ class StepSchedule:
     #: Whether :meth:`advance` estimates each step's error (see :class:`ErrorControlled`);
     #: the other schedules are open-loop.
     error_controlled = False
+    #: Whether the run tells the controller FMU this schedule's Δτ and h_max, so that its
+    #: ``h_next`` and the step-aware law's first prediction follow the schedule. The fixed
+    #: schedule plays a fixed-step importer, which tells the FMU nothing (it keeps its defaults).
+    tells_controller = True
 
 
 class _PrescribedPhases(StepSchedule):

@@ -42,6 +42,7 @@ class Fixed(StepSchedule):
     """``t_i = t0 + i·h`` (the last step shortened to land on the stop time)."""
 
     name = "fixed"
+    tells_controller = False
 
     def __init__(self, h: float) -> None:
         self.h = _positive("h", h)

@@ -49,7 +49,9 @@ def simulate(
         reference (the co-simulation's loop without FMUs,
         :func:`~ptac_cosim.sampled_reference.simulate_sampled`).
     fmu_dir : Path
-        Where the FMUs are built (on demand, only when out of date). ``cosim`` only.
+        Where the FMUs are built (on demand, only when out of date). This and ``system``,
+        ``progress``, ``csv``, ``notify``, ``hint_factor`` are the ``cosim`` engine's (given to
+        another engine, they are a TypeError).
     system : CoSimulation, optional
         An existing system of this experiment's FMUs (e.g. one that keeps its instances across
         runs, :meth:`~ptac_cosim.master.CoSimulation.keep_instances`): run on it, with the
@@ -77,7 +79,7 @@ def simulate(
     ValueError
         An unknown engine, or a reference asked for a plant from outside the package.
     TypeError
-        Options given to the ``cosim`` engine.
+        Options given to an engine that has no such option.
     """
     run = ENGINE_RUNNERS.get(engine)
     if run is None:
@@ -94,6 +96,10 @@ def simulate(
             notify=notify,
             hint_factor=hint_factor,
         )
+    cosim_only = {"system": system, "progress": progress, "csv": csv, "notify": notify}
+    given = sorted(k for k, v in cosim_only.items() if v not in (None, False))
+    if given:
+        raise TypeError(f"simulate(engine={engine!r}): {', '.join(given)} belong to the 'cosim' engine")
     if not experiment.own_plant:
         raise ValueError(f"engine {engine!r}: no model of a plant from outside the package (only 'cosim' runs it)")
     return run(experiment, **options)

@@ -3,8 +3,9 @@
 :func:`experiment_system` builds (only what changed) the controller FMU and the plant FMU of an
 :class:`~ptac_cosim.experiments.Experiment` — or takes the plant FMU of one's own — and connects
 them by name (x1..xn → controller inputs, u → plant input); :func:`start_values` gives every FMU
-the experiment's numbers: the controller's parameters, the plant's data and x(0), and the
-schedule's Δτ and h_max (so the controller's ``h_next`` follows the schedule the master runs).
+the experiment's numbers: the controller's parameters, the plant's data and x(0), and — for every
+schedule but the fixed one, which plays a fixed-step importer — the schedule's Δτ and h_max (so
+the controller's ``h_next`` follows the schedule the master runs).
 """
 
 from __future__ import annotations
@@ -265,9 +266,11 @@ def schedule_start_values(ctrl_vars, settings) -> dict:
     """The controller FMU's start values the schedule settings (a
     :class:`~ptac_cosim.experiments.CosimSettings`) imply, for the variables the FMU has.
 
-    * ``dtau`` and ``h_max`` for the τ, hinted and error-controlled schedules: the controller's
-      ``h_next`` and the step-aware law's first step prediction follow the schedule's settings,
-      not the FMU's defaults.
+    * ``dtau`` and ``h_max`` for the schedules that tell the controller
+      (:attr:`~ptac_cosim.schedule_base.StepSchedule.tells_controller`: τ, hinted,
+      error-controlled): the controller's ``h_next`` and the step-aware law's first step
+      prediction follow the schedule's settings. The fixed schedule plays a fixed-step importer
+      and leaves the FMU's own defaults.
     * ``discretisation``: as asked; for the error-controlled schedule ``emulation`` unless asked
       otherwise — step doubling compares one step with two half steps after a rollback, which a
       step-aware law, predicting the length of each step, cannot tell apart.
@@ -284,9 +287,10 @@ def schedule_start_values(ctrl_vars, settings) -> dict:
 
     s = settings
     names, discretisation = set(ctrl_vars), s.discretisation
-    error_controlled = SCHEDULES[s.schedule].error_controlled
+    kind = SCHEDULES[s.schedule]
+    error_controlled = kind.error_controlled
     extra: dict = {}
-    if s.schedule in ("tau", "hinted", "error") and {"dtau", "h_max"} <= names:
+    if kind.tells_controller and {"dtau", "h_max"} <= names:
         extra.update(dtau=s.dtau, h_max=s.h_max)
     if discretisation is None and error_controlled and "discretisation" in names:
         discretisation = "emulation"

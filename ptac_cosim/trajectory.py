@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import metrics
+from .scenario import DEFAULTS
 
 if TYPE_CHECKING:
     from .comparison import Comparison
@@ -153,7 +154,9 @@ class Trajectory:
             name = getattr(self.stats.get("ssp"), "name", "system")
         labels = SIGNAL_LABELS.get(plant.name) if plant is not None and self.own_plant else None
         if self.engine == "reference":
-            return plot_result(self.data, path, title=f"{name}: reference{mode}", T=T, labels=labels)
+            return plot_result(
+                self.data, path, title=f"{name}: reference{mode}", T=T, labels=labels, estimates=self.estimate_names()
+            )
         ref = reference if reference is not None else self._reference
         return plot_cosim(
             self.data,
@@ -163,6 +166,7 @@ class Trajectory:
             T=T,
             reference=ref.data if ref is not None else None,
             labels=labels,
+            estimates=self.estimate_names(),
         )
 
     # ------------------------------------------------------------------ reports
@@ -184,7 +188,12 @@ class Trajectory:
         return compare_trajectories(self, other)
 
     def verdict(
-        self, comparison: Comparison | None = None, *, tol: float | None = None, t_check: float | None = None
+        self,
+        comparison: Comparison | None = None,
+        *,
+        tol: float | None = None,
+        t_check: float | None = None,
+        where: str | None = None,
     ) -> metrics.Verdict:
         """Did the run do what the theory promises?
 
@@ -199,20 +208,25 @@ class Trajectory:
         ----------
         comparison : Comparison, optional
         tol, t_check : float, optional
-            Without an experiment (a bare system run): the tolerance and the time of the check.
+            The tolerance and the time of the check (default: the experiment's ``x_tol`` and
+            ``t_check``; a bare system run must give both).
+        where : str, optional
+            What ``t_check`` is called in the text (default: the experiment's label for its own
+            ``t_check``, ``T(1 − δ)`` for a bare system run, else ``t = ...``).
         """
         exp = self.experiment
         if exp is None and (tol is None or t_check is None):
             raise ValueError("verdict of a trajectory without an experiment: give tol and t_check")
         tol = tol if tol is not None else exp.validation.x_tol
-        where = exp.t_check_label if exp is not None and t_check is None else "T(1 − δ)"
+        if where is None:
+            where = exp.t_check_label if t_check is None else "T(1 − δ)" if exp is None else f"t = {t_check:.12g}"
         t_check = t_check if t_check is not None else exp.t_check
         norms = self.norm() if len(self.data) else self.time
         checks = [metrics.property_check(self.time, norms, t_check, where, tol)]
         if not self.ok:
             checks.append(("finished", False, f"the run {self.status} ({self.failure})"))
         if comparison is not None:
-            rtol = exp.max_u_rtol if exp is not None else 0.1
+            rtol = exp.max_u_rtol if exp is not None else DEFAULTS["verdict.max_u_rtol"]
             c, r, _ = comparison.max_u
             above = (c - r) / r if r else math.inf
             ok = bool(above <= rtol)

@@ -57,9 +57,16 @@ def _timed(fn):
 
 
 def validate_scenario(
-    name: str, *, overrides: list | None = None, references: Path | None = None, fmu_dir: Path | None = None
+    name: str,
+    *,
+    overrides: list | None = None,
+    references: Path | None = None,
+    fmu_dir: Path | None = None,
+    target: str | None = None,
 ) -> list[Check]:
-    """Run one scenario's validation; returns its checks (never raises on a failed check)."""
+    """Run one scenario's validation; returns its checks (never raises on a failed check).
+
+    ``target`` is the FMUs' build (default: the scenario's ``[cosim] target``)."""
     from fmpy.util import read_csv, validate_signal
     from fmpy.validation import validate_fmu
 
@@ -69,7 +76,7 @@ def validate_scenario(
     from .simulation import simulate
     from .system import experiment_system
 
-    exp = experiment(name, overrides=overrides)
+    exp = experiment(name, overrides=overrides, target=target)
     exp = exp.with_settings("[validation]", **exp.validation.cosim)  # the validation's schedule
     scn, settings = exp.scenario, exp.validation
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT
@@ -162,6 +169,8 @@ def property_checks(
     def settled():
         last = (d["time"] >= 0.99 * T) & (np.arange(len(d)) <= k)
         changes = {n: float(np.ptp(d[n][last])) for n in names}
+        if not changes:
+            return False, "no estimate (theta_hat_*, delta_hat, rho_hat) was recorded: nothing shows they settled"
         worst = max(changes, key=changes.get)
         ok = changes[worst] <= settings.settle_tol
         return (

@@ -467,9 +467,10 @@ def test_public_names_and_a_light_command_import():
 
 
 def test_more_set_values_give_their_own_base_experiment(spec_file):
-    """``campaign --target native`` adds a [set] value after the spec was read: the base
-    experiment follows it (a variant, no second read), and a spec whose values changed
-    otherwise never reuses a base resolved without them."""
+    """``campaign --target native`` and added [set] values come after the spec was read: the
+    base experiment follows them (variants of the one resolved, no second read), and a spec
+    whose values changed otherwise never reuses a base resolved without them; the target is
+    part of the spec's hash (a resumed table holds the runs of one build only)."""
     import dataclasses
 
     from ptac_cosim import scenario
@@ -478,7 +479,12 @@ def test_more_set_values_give_their_own_base_experiment(spec_file):
     spec = cp.load_campaign(spec_file)
     assert base_experiment(spec).settings.target == "pythonfmu"
     reads = scenario.READS[0]
-    native = spec.with_fixed(("cosim.target", "native"))
+    native = spec.with_target("native")
     assert base_experiment(native).settings.target == "native" and scenario.READS[0] == reads
-    changed = dataclasses.replace(spec, fixed=(*spec.fixed, ("cosim.target", "native")))
-    assert base_experiment(changed).settings.target == "native"
+    assert native.spec_hash() != spec.spec_hash() and spec.with_target(None).spec_hash() == spec.spec_hash()
+    finer = spec.with_fixed(("simulation.delta", 1e-6))
+    assert base_experiment(finer).delta == 1e-6 and scenario.READS[0] == reads
+    changed = dataclasses.replace(spec, fixed=(*spec.fixed, ("simulation.delta", 1e-6)))
+    assert base_experiment(changed).delta == 1e-6
+    other = dataclasses.replace(spec, scenario="benchmark", fixed=(), vary=(), grid=())
+    assert base_experiment(other).name == "benchmark"

@@ -178,3 +178,126 @@ def test_a_run_builds_the_fmus_build_builds():
     ):
         got = {t.model: t.content_hash() for t in fmu_targets(exp.scenario, exp.fmu_base)}
         assert got == built, exp.values
+
+
+# ---------------------------------------------------------------------------------------------- variants
+def test_with_params_keeps_the_scenario_consistent_and_checks_the_stop_time():
+    from ptac_cosim.core.errors import ParameterError
+
+    exp = experiment("wing-rock")
+    asym = exp.with_params(mode="asymptotic")
+    assert asym.mode == asym.scenario.mode == asym.params.mode == "asymptotic" and not asym.is_prescribed
+    with pytest.raises(ParameterError, match=r"simulation.stop_time = 1.0: must be >= T = 2.0"):
+        exp.with_params(T=2.0)
+    with pytest.raises(ParameterError, match=r"simulation.stop_time = 0: must be > 0"):
+        asym.with_controller(stop_time=0)
+
+
+def test_a_variant_keeps_the_changes_made_by_replace():
+    exp = experiment("wing-rock")
+    assert exp.with_params(T=0.6).variant(values=[("plant.x0", [0.1, 0.0])]).T == 0.6
+    val = exp.with_settings("[validation]", dtau=0.05).variant()
+    assert val.settings.dtau == 0.05 and val.settings.sources["dtau"] == "[validation]"
+    hua = exp.with_controller(form="hua", gamma_rho=0.0, rho_hat0=0.5).variant(values=[("simulation.delta", 1e-6)])
+    assert hua.scenario.form == "hua" and hua.params.gamma_rho == 0.0 and hua.delta == 1e-6
+
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [
+        ("cosim.schedule=[1]", "schedule = [1]: must be one of tau, fixed, hinted, error"),
+        ("cosim.target=3", "target = 3: must be one of pythonfmu, native"),
+        ("cosim.discretisation=true", "discretisation = True: must be one of implicit, emulation"),
+        ("validation.band_signals=x1", "validation.band_signals = 'x1': must be a non-empty list of signal names"),
+    ],
+)
+def test_bad_setting_types_are_one_clear_error(value, needle):
+    from ptac_cosim.core.errors import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        experiment("wing-rock", overrides=[value])
+    assert needle in str(info.value)
+
+
+def test_mode_prescribed_on_a_file_that_leaves_the_mode_at_its_default(tmp_path):
+    text = (scenario.read_source("wing-rock", package="ptac_cosim.scenarios", kind="s", file_label="f")[0]).replace(
+        'mode = "prescribed"', "# mode left at its default"
+    )
+    assert 'mode = "prescribed"' not in text
+    path = tmp_path / "default-mode.toml"
+    path.write_text(text)
+    assert experiment(path, mode="prescribed").mode == "prescribed"
+    assert experiment(path, mode="exponential").mode == "exponential"
+
+
+def test_a_scenario_without_a_cosim_table_takes_a_target(tmp_path):
+    """``--target native`` is the experiment's target setting, not a ``--set cosim.target``
+    (which needs a [cosim] table to set a value in); a campaign's too."""
+    from ptac_cosim.campaign import base_experiment, campaign_from_dict
+
+    text = scenario.read_source("benchmark", package="ptac_cosim.scenarios", kind="s", file_label="f")[0]
+    head, _, rest = text.partition("[cosim]")
+    path = tmp_path / "no-cosim.toml"
+    path.write_text(head + "[validation]" + rest.partition("[validation]")[2])
+    assert "[cosim]" not in path.read_text()
+    assert experiment(path, target="native").settings.target == "native"
+    spec = campaign_from_dict({"campaign": {"scenario": str(path), "samples": 1}})
+    assert base_experiment(spec.with_target("native")).settings.target == "native"
+
+
+def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
+    from ptac_cosim.fmu_build import build_fmu, plant_target
+    from ptac_cosim.scenario import ScenarioError
+
+    asym = compare.controller_variant(Experiment.from_scenario(load_scenario("wing-rock")), "asymptotic")
+    assert asym.mode == "asymptotic" and asym.settings.schedule == "hinted"  # no file: the fallback variant
+    plant = build_fmu(plant_target(load_scenario("wing-rock")), fmu_dir).path
+    path = tmp_path / "own-plant.toml"
+    path.write_text(
+        f'[plant]\nfmu = "{plant}"\n[controller]\nform = "normal"\nn = 2\nphi_n = ["x1", "x2"]\n'
+        "[controller.params]\nT = 0.5\nk = [3.0, 3.0]\ntheta_hat0 = [0.0, 0.0]\nb_lower = 1.0\nb_sign = 1\n"
+        "[simulation]\nstop_time = 1.0\n"
+    )
+    with pytest.raises(ScenarioError, match="has a plant FMU of its own"):
+        compare.controller_variant(experiment(path), "hua")
+    with pytest.raises(ScenarioError, match="has a plant FMU of its own"):
+        from ptac_cosim.campaign import campaign_from_dict
+
+        campaign_from_dict({"campaign": {"scenario": str(path), "samples": 1}})
+
+
+def test_engine_options_and_the_verdicts_label():
+    from ptac_cosim.simulation import simulate
+
+    exp = experiment("wing-rock", mode="asymptotic", overrides=["stop_time=1.0"])
+    with pytest.raises(TypeError, match="csv belong to the 'cosim' engine"):
+        simulate(exp, "reference", csv="never.csv")
+    with pytest.raises(ValueError, match="engine 'fast'"):
+        simulate(exp, "fast")
+    ref = simulate(exp, "reference")
+    assert "at the stop time 1 s" in ref.verdict().line()
+    assert "at t = 0.5 " in ref.verdict(t_check=0.5).line()
+
+
+def test_a_missing_controller_parameter_is_one_clear_error():
+    """A [controller.params] table without a value that has no default (theta_hat0, k) names it,
+    instead of the constructor's TypeError."""
+    from ptac_cosim.core.errors import ParameterError
+    from ptac_cosim.core.params import ControllerParams
+
+    with pytest.raises(ParameterError, match=r"theta_hat0 = None: is required \(it has no default\)"):
+        ControllerParams.from_mapping({"k": [3.0, 3.0], "T": 0.5})
+    with pytest.raises(ParameterError, match=r"k = None: is required"):
+        ControllerParams.from_mapping({"theta_hat0": [0.0]})
+
+
+def test_the_estimates_settled_check_needs_estimates():
+    from ptac_cosim.experiments import ValidationSettings
+    from ptac_cosim.validate import property_checks
+
+    t = np.linspace(0.0, 1.0, 11)
+    data = np.zeros(11, dtype=[("time", float), ("x1", float), ("u", float)])
+    data["time"] = t
+    checks = dict(property_checks(data, 1.0, 1.0, ValidationSettings()))
+    passed, text = checks["estimates settled"]()
+    assert not passed and "no estimate" in text

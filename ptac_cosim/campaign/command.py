@@ -51,8 +51,7 @@ def command(args: argparse.Namespace) -> int:
     from .spec import load_campaign
 
     spec = load_campaign(args.spec)
-    if args.target is not None:  # as a [set] value of the spec: cosim.target
-        spec = spec.with_fixed(("cosim.target", args.target))
+    spec = spec.with_target(args.target)
     result = run_campaign(
         spec,
         workers=args.workers,

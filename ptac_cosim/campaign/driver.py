@@ -38,10 +38,11 @@ def base_experiment(spec: CampaignSpec) -> Experiment:
     Its conditions are not checked (a grid point may be what makes them hold); each grid
     point's experiment checks them, as the spec's ``check_conditions`` says.
     """
-    base = spec.base  # resolved when the spec was validated: not read again, if it is still the spec's
-    if base is not None and base.mode_table == spec.mode and base.values == tuple(tuple(p) for p in spec.fixed):
-        return base
-    return experiment(spec.scenario, mode=spec.mode, overrides=list(spec.fixed), check_conditions=False)
+    if spec.base is not None and spec.base_key == spec.key():  # resolved with the spec: not read again
+        return spec.base
+    return experiment(
+        spec.scenario, mode=spec.mode, overrides=list(spec.fixed), target=spec.target, check_conditions=False
+    )
 
 
 def _extract(paths: tuple[Path, ...], copies: Path) -> list[str]:

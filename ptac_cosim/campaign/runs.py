@@ -143,7 +143,7 @@ def row_metrics(traj, task: RunTask) -> dict:
         row[name] = float(d[name][-1]) if len(d) and name in d.dtype.names else math.nan
     row["steps"] = traj.steps
     row["step_over_hint"] = metrics.step_over_hint(d, t_end)
-    row["met"] = row["status"] == "finished" and row["xnorm_end"] <= task.tol * scale
+    row["met"] = row["status"] == "finished" and metrics.property_check(t, norms, t_end, "T(1 − δ)", task.tol)[1]
     row["error"] = str(traj.failure) if traj.failure is not None else ""
     if row["status"] == "non-finite":
         row["error"] = "non-finite ‖x(T(1-δ))‖ or max|u| in the recorded trajectory"

@@ -112,9 +112,13 @@ class CampaignSpec:
     vary : tuple of Vary
     grid : tuple of (key, values)
     trajectories, check_conditions : bool
+    target : str or None
+        The FMUs' build (``--target``; None: the scenario's ``[cosim] target``).
     base : Experiment or None
         The scenario with the mode and the ``[set]`` values, resolved when the spec was
         validated (conditions not checked): the campaign's one read of the scenario file.
+    base_key : tuple
+        The :meth:`key` ``base`` was resolved from (it is used only while the spec still has it).
     data : dict
         The TOML tree, for records (its hash tells a resumed campaign it is the same).
     """
@@ -134,13 +138,31 @@ class CampaignSpec:
     trajectories: bool = False
     check_conditions: bool = True
     data: dict = field(default_factory=dict, repr=False)
+    target: str | None = None
     base: Experiment | None = field(default=None, repr=False, compare=False)
+    base_key: tuple = field(default=(), repr=False, compare=False)
+
+    def key(self) -> tuple:
+        """What the base experiment is resolved from: scenario, mode, ``[set]`` values, target."""
+        return (self.scenario, self.mode, tuple(tuple(p) for p in self.fixed), self.target)
+
+    def with_target(self, target: str | None) -> CampaignSpec:
+        """The spec run with another build of the FMUs (``--target``: ``pythonfmu``, ``native``);
+        its base experiment is the one already resolved with that setting (no file read)."""
+        if target is None:
+            return self
+        spec = dataclasses.replace(self, target=target)
+        if self.base is None:
+            return spec
+        return dataclasses.replace(spec, base=self.base.with_settings(target=target), base_key=spec.key())
 
     def with_fixed(self, *pairs: tuple) -> CampaignSpec:
-        """The spec with more ``[set]`` values (``("cosim.target", "native")``); its base
-        experiment is their variant of the one already resolved (no file read)."""
-        base = self.base.variant(values=list(pairs)) if self.base is not None else None
-        return dataclasses.replace(self, fixed=(*self.fixed, *pairs), base=base)
+        """The spec with more ``[set]`` values; its base experiment is their variant of the one
+        already resolved (no file read)."""
+        spec = dataclasses.replace(self, fixed=(*self.fixed, *pairs))
+        if self.base is None:
+            return spec
+        return dataclasses.replace(spec, base=self.base.variant(values=list(pairs)), base_key=spec.key())
 
     @property
     def grid_points(self) -> list[tuple]:
@@ -159,6 +181,8 @@ class CampaignSpec:
         tree.get("campaign", {}).pop("trajectories", None)
         tree.get("campaign", {}).pop("name", None)
         tree["campaign"] = {**tree.get("campaign", {}), "scenario": self.scenario}
+        if self.target is not None:  # --target: the same table of runs only from the same FMUs
+            tree["campaign"]["target"] = self.target
         return hashlib.sha256(json.dumps(tree, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -313,6 +337,11 @@ def campaign_from_dict(tree: dict, *, origin: Path | None = None, name: str | No
     fixed = tuple(_walk(tree.get("set", {}), "", stop=lambda _: False))
     base_exp = experiment(scenario, mode=mode, overrides=list(fixed), check_conditions=False)
     base = base_exp.scenario
+    if base.external is not None:
+        raise ScenarioError(
+            f"campaign {name or camp.get('name', 'campaign')}: scenario {base.name} has a plant FMU of its own; a "
+            "campaign runs the package's plant models (its workers reuse one FMU pair per grid point)"
+        )
     seen: dict[tuple[str, ...], str] = {}
     for key, _ in fixed:
         seen[_resolve(base.data, key, f"set.{key}")] = f"set.{key}"
@@ -343,6 +372,7 @@ def campaign_from_dict(tree: dict, *, origin: Path | None = None, name: str | No
         check_conditions=bool(camp.get("check_conditions", True)),
         data=tree,
         base=base_exp,
+        base_key=(scenario, mode, tuple(tuple(p) for p in fixed), None),
     )
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..cli_args import target_overrides
 from .common import UsageError, user_errors
 
 
@@ -15,7 +14,8 @@ def _cmd_compare(args) -> int:
     result = compare(
         args.scenario,
         names,
-        overrides=target_overrides(args),
+        overrides=args.overrides,
+        target=args.target,
         reference=args.reference,
         fmu_dir=args.fmu_dir,
         check_conditions=not args.no_check_conditions,
@@ -39,7 +39,7 @@ def _cmd_validate(args) -> int:
     checks = []
     for name in names:
         mine = validate_scenario(
-            name, overrides=target_overrides(args), references=args.references, fmu_dir=args.fmu_dir
+            name, overrides=args.overrides, target=args.target, references=args.references, fmu_dir=args.fmu_dir
         )
         _print_checks(mine)
         checks += mine

@@ -75,6 +75,7 @@ def _cmd_reference(args) -> int:
         title=f"{base.name}: the convergence modes (reference)",
         T=base.T,
         labels=SIGNAL_LABELS.get(base.scenario.plant.name) if base.scenario.plant is not None else None,
+        estimates=base.estimate_names,
     )
     print(f"wrote {png}\n")
     times = [t for t in COMPARISON_TIMES if t <= horizon]

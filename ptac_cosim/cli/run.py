@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..cli_args import target_overrides
 from ..core.clock import check_delta
 from ..core.errors import ParameterError
 from .common import UsageError
@@ -43,7 +42,7 @@ def _cmd_run(args) -> int:
         raise UsageError(f"--plant {args.plant}: no such FMU file")
     if args.connect and args.plant is None:
         raise UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
-    overrides = target_overrides(args) + ([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])
+    overrides = [*args.overrides, *([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])]
     try:
         exp = experiment(
             args.scenario,
@@ -56,6 +55,7 @@ def _cmd_run(args) -> int:
             plant=args.plant,
             connect=args.connect,
             record=args.record,
+            target=args.target,
             check_conditions=not args.no_check_conditions,
         )
     except ConfigurationError as exc:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -261,6 +261,10 @@ class ControllerParams:
             raise ParameterError(
                 unknown[0], values[unknown[0]], f"unknown controller parameter (known: {', '.join(sorted(names))})"
             )
+        required = [f.name for f in fields(cls) if f.init and f.default is MISSING and f.default_factory is MISSING]
+        missing = [name for name in required if name not in values]
+        if missing:
+            raise ParameterError(missing[0], None, "is required (it has no default): give it in [controller.params]")
         kwargs = dict(values)
         if check_conditions is not None:
             kwargs["check_conditions"] = check_conditions
