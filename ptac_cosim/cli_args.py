@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["add_fmu_dir_arg", "add_target_arg"]
+__all__ = ["add_fmu_dir_arg", "add_target_arg", "add_set_arg"]
 
 
 def add_target_arg(p: argparse.ArgumentParser, *, building: bool = False) -> None:
@@ -29,3 +29,8 @@ def add_fmu_dir_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--fmu-dir", type=Path, default=DEFAULT_OUT, help=f"where FMUs are built (default {DEFAULT_OUT.as_posix()})"
     )
+
+
+def add_set_arg(p: argparse.ArgumentParser, what: str) -> None:
+    """``--set NAME=VALUE`` (repeatable, into ``args.overrides``); ``what`` says what it overrides."""
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE", help=what)

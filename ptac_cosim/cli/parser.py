@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..campaign.command import add_parser as add_campaign_parser
-from ..cli_args import add_fmu_dir_arg, add_target_arg
+from ..cli_args import add_fmu_dir_arg, add_set_arg, add_target_arg
 
 
 def _add_scenario_args(
@@ -23,13 +23,9 @@ def _add_scenario_args(
     modes = "prescribed | exponential | super-exponential | asymptotic" + (" | all" if allow_all else "")
     if with_mode:
         p.add_argument("--mode", help=f"convergence mode ({modes}); default: the scenario's")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a scenario value by dotted path or unique suffix, e.g. T=1.0, "
+    add_set_arg(
+        p,
+        "override a scenario value by dotted path or unique suffix, e.g. T=1.0, "
         "plant.x0=[0.5,0], k=[4,4], gamma_rho=0.02 (repeatable)",
     )
     p.add_argument(
@@ -167,14 +163,7 @@ def _parser() -> argparse.ArgumentParser:
         help="scenarios to validate (default: all shipped), or one user's SYSTEM.ssp",
     )
     val.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report")
-    val.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a scenario value (applies to every scenario given)",
-    )
+    add_set_arg(val, "override a scenario value (applies to every scenario given)")
     val.add_argument(
         "--references",
         type=Path,
@@ -268,14 +257,7 @@ def _add_export_ssp_parser(sub) -> None:
         "scenario", help=f"a shipped scenario ({', '.join(scenario_names())}) or a path to a scenario .toml"
     )
     exp.add_argument("--mode", help="convergence mode; default: the scenario's")
-    exp.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a scenario value (as for run), e.g. T=0.6, plant.x0=[0.4,0] (repeatable)",
-    )
+    add_set_arg(exp, "override a scenario value (as for run), e.g. T=0.6, plant.x0=[0.4,0] (repeatable)")
     exp.add_argument(
         "--no-check-conditions", action="store_true", help="warn instead of failing on violated theorem conditions"
     )
