@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim
+from ptac_cosim import cosim, metrics
 from ptac_cosim.core.sampled import SamplingParams
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.sampled_reference import simulate_sampled
@@ -37,15 +37,6 @@ ROBUST = {  # as the robust-* campaign specs: b_lower lowered to hold over the +
 }
 
 
-def _norm(data, n):
-    return np.linalg.norm(np.stack([data[f"x{i + 1}"] for i in range(n)]), axis=0)
-
-
-def _tv(data, t_end):
-    u = data["u"][data["time"] <= t_end]
-    return float(np.sum(np.abs(np.diff(u))))
-
-
 def nominal(fmu_dir: Path) -> dict:
     out = {}
     print(
@@ -56,7 +47,7 @@ def nominal(fmu_dir: Path) -> dict:
     for name in EXAMPLES:
         scn = load_scenario(name)
         ref = simulate_reference(scn)
-        T, n = scn.params.T, scn.plant.n
+        T = scn.params.T
         runs = {}
         for disc in ("implicit", "emulation"):
             with warnings.catch_warnings():
@@ -64,9 +55,12 @@ def nominal(fmu_dir: Path) -> dict:
                 r = cosim.run(name, overrides=[("cosim.discretisation", disc)], fmu_dir=fmu_dir)
             d = r.data
             k = int(np.flatnonzero(d["time"] >= T * (1 - 1e-9) * (1 - 1e-15))[0])
-            norm = _norm(d, n)
+            norm = metrics.norm(d)
             umax, ref_umax = float(np.max(np.abs(d["u"]))), float(np.max(np.abs(ref.data["u"])))
-            tv, ref_tv = _tv(d, T / 2), _tv(ref.data, T / 2)
+            tv, ref_tv = (
+                metrics.total_variation(d["time"], d["u"], until=T / 2),
+                metrics.total_variation(ref.data["time"], ref.data["u"], until=T / 2),
+            )
             print(
                 f"| {name} | {disc} | {k} | {norm[k] / norm[0]:.2e} | {umax:.4g} ({ref_umax:.4g}, "
                 f"{100 * (umax / ref_umax - 1):+.1f} %) | {tv:.4g} ({ref_tv:.4g}, ×{tv / ref_tv:.2f}) |",
@@ -106,14 +100,20 @@ def prediction_cost(draws: int) -> None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     s = simulate_sampled(
-                        scn, law=law, sampling=SamplingParams(dtau=dtau, h_max=h_max), dtau=dtau, h_max=h_max,
-                        stop_time=scn.params.T, oracle_step=oracle, max_steps=20_000,
+                        scn,
+                        law=law,
+                        sampling=SamplingParams(dtau=dtau, h_max=h_max),
+                        dtau=dtau,
+                        h_max=h_max,
+                        stop_time=scn.params.T,
+                        oracle_step=oracle,
+                        max_steps=20_000,
                     )
                 res[oracle] = s
                 d = s.data
                 T = scn.params.T
                 k = np.flatnonzero(d["time"] >= T * (1 - 1e-9) * (1 - 1e-15))
-                norm = _norm(d, law.n)
+                norm = metrics.norm(d)
                 ok = s.status == "finished" and k.size and norm[k[0]] <= 1e-6 * max(1.0, norm[0])
                 met[oracle] += bool(ok)
             a, b = res[False].data, res[True].data
@@ -156,15 +156,15 @@ def figures(runs: dict, out: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, name in zip(axes, EXAMPLES, strict=True):
         scn, ref, by = runs[name]
-        T, n = scn.params.T, scn.plant.n
+        T = scn.params.T
         r = ref.data
         on = r["time"] < T * (1 - 1e-9) * (1 + 1e-12)
-        nr = _norm(r, n)
+        nr = metrics.norm(r)
         ax.loglog(T - r["time"][on], nr[on] / nr[0], "k-", lw=2.5, alpha=0.35, label="continuous reference")
         for disc, style in (("emulation", "C3.-"), ("implicit", "C0.-")):
             d = by[disc]
             sel = d["time"] < T * (1 - 1e-9) * (1 + 1e-12)
-            nd = _norm(d, n)
+            nd = metrics.norm(d)
             ax.loglog(T - d["time"][sel], nd[sel] / nd[0], style, ms=3, lw=0.8, label=disc)
         ax.invert_xaxis()
         ax.set_xlabel("T − t [s]")

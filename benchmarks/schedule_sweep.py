@@ -17,14 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim
+from ptac_cosim import cosim, metrics
 from ptac_cosim.reference import simulate_reference
 from ptac_cosim.scenario import load_scenario
-
-
-def total_variation(t, u, t_max):
-    keep = t <= t_max
-    return float(np.sum(np.abs(np.diff(u[keep]))))
 
 
 def main() -> None:
@@ -37,7 +32,7 @@ def main() -> None:
     ref = simulate_reference(scn)
     T, x0 = scn.params.T, float(np.linalg.norm(scn.x0))
     t9 = T * (1 - 1e-9)
-    ref_tv = total_variation(ref.data["time"], ref.data["u"], T / 2)
+    ref_tv = metrics.total_variation(ref.data["time"], ref.data["u"], until=T / 2)
     ref_umax = float(np.max(np.abs(ref.data["u"])))
     print(f"scenario {scn.name}: T = {T}, reference max|u| = {ref_umax:.6g}, TV(u) on [0, T/2] = {ref_tv:.4g}\n")
     print(
@@ -60,7 +55,7 @@ def main() -> None:
                 k = int(np.flatnonzero(d["time"] >= t9 * (1 - 1e-15))[0]) if r.ok else -1
                 rel = r.norm()[k] / x0 if k >= 0 else float("nan")
                 umax = float(np.max(np.abs(d["u"])))
-                tv = total_variation(d["time"], d["u"], T / 2) / ref_tv
+                tv = metrics.total_variation(d["time"], d["u"], until=T / 2) / ref_tv
                 c = r.compare(ref)
                 bx = sum(c.bands[n][0] for n in r.state_names())
                 bu = c.bands["u"][0]
