@@ -14,7 +14,6 @@ import time as _time
 from collections.abc import Callable
 from pathlib import Path
 
-from .core.clock import end_time
 from .experiments import Experiment
 from .fmu_build import DEFAULT_OUT
 from .trajectory import Trajectory
@@ -130,7 +129,7 @@ def _cosimulate(exp: Experiment, *, fmu_dir, system, progress, csv, notify, hint
     rec = record_names(system, exp.record)
     bar = RunProgress(0.0, exp.stop_time) if progress else None
     # the step onto T (u held for T·delta by design) and the non-stop phase (u = 0) are not checked
-    until = end_time(exp.T, exp.delta) if exp.is_prescribed else math.inf
+    until = exp.t_check if exp.is_prescribed else math.inf
     watch = _RowWatch(csv, notify=notify, factor=hint_factor, until=until)
     try:
         traj = system.run(
@@ -164,9 +163,9 @@ class _RowWatch:
         self._last_flush = 0.0
 
     def __call__(self, names, row) -> None:
-        from .system import field_name
-
         if self._cols is None:
+            from .system import field_name
+
             fields = [field_name(n) for n in names]
             self._cols = (fields.index("h"), fields.index("h_next")) if "h_next" in fields else (-1, -1)
             if self.path is not None:

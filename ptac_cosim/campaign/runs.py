@@ -100,21 +100,13 @@ def input_items(key: str, value: Any) -> list[tuple[str, Any]]:
     return [(key, value)]
 
 
-def _initial_norm(exp: Experiment) -> float:
-    """‖x(0)‖₂ of a run that recorded nothing: the experiment's x(0), as a one-point record."""
-    x0 = exp.scenario.x0
-    if not x0:
-        return 0.0
-    record = np.array([tuple(x0)], dtype=[(f"x{i + 1}", float) for i in range(len(x0))])
-    return float(metrics.norm(record)[0])
-
-
 def row_metrics(traj, task: RunTask) -> dict:
     """The row's metrics of one run's trajectory (see :mod:`ptac_cosim.campaign`)."""
     exp, d = traj.experiment, traj.data
     t = d["time"]
     norms = metrics.norm(d)
-    x0 = float(norms[0]) if len(d) else _initial_norm(exp)
+    # a run that recorded nothing: the experiment's own x(0)
+    x0 = float(norms[0]) if len(d) else (metrics.norm_of(exp.scenario.x0) if exp.scenario.x0 else 0.0)
     t_end = exp.t_check
     if exp.is_prescribed:
         t_end = float(traj.marks.get("end_of_prescribed_phase", t_end))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..core.errors import ExpressionError, ParameterError
 
-__all__ = ["UsageError", "user_errors", "MODE_ORDER"]
+__all__ = ["UsageError", "user_errors", "MODE_ORDER", "check_steps", "scenario_overrides"]
 
 MODE_ORDER = ("prescribed", "super-exponential", "exponential", "asymptotic")
 
@@ -20,3 +20,28 @@ def user_errors() -> tuple[type[Exception], ...]:
     from ..ssp import SspError
 
     return (ParameterError, ExpressionError, ScenarioError, DesignError, UsageError, SspError)
+
+
+def check_steps(args) -> None:
+    """``--dtau``, ``--h-max``, ``--h``: finite and > 0 when given.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option, its value and the rule.
+    """
+    for name in ("dtau", "h_max", "h"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+
+
+def scenario_overrides(args) -> list:
+    """The ``--set`` values, with ``--delta`` (checked: :func:`~ptac_cosim.core.clock.check_delta`)
+    as ``simulation.delta``."""
+    from ..core.clock import check_delta
+
+    delta = getattr(args, "delta", None)
+    if delta is None:
+        return list(args.overrides)
+    return [*args.overrides, ("simulation.delta", check_delta("--delta", delta))]

@@ -5,17 +5,15 @@ from __future__ import annotations
 import sys
 import time
 
-from ..core.clock import check_delta
-from .common import MODE_ORDER, UsageError
+from .common import MODE_ORDER, UsageError, scenario_overrides
 
 
 def _experiment(args, mode: str | None):
     from ..experiments import experiment
 
-    overrides = list(args.overrides)
-    if getattr(args, "delta", None) is not None:
-        overrides.append(("simulation.delta", args.delta))
-    return experiment(args.scenario, mode=mode, overrides=overrides, check_conditions=not args.no_check_conditions)
+    return experiment(
+        args.scenario, mode=mode, overrides=scenario_overrides(args), check_conditions=not args.no_check_conditions
+    )
 
 
 def _cmd_reference(args) -> int:
@@ -31,8 +29,7 @@ def _cmd_reference(args) -> int:
     for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not value > 0:
             raise UsageError(f"{name} = {value}: must be > 0")
-    if args.delta is not None:
-        check_delta("--delta", args.delta)
+    scenario_overrides(args)  # --delta checked before anything is written
     args.out.mkdir(parents=True, exist_ok=True)
     if args.mode != "all":
         exp = _experiment(args, args.mode)

@@ -5,9 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..core.clock import check_delta
-from ..core.errors import ParameterError
-from .common import UsageError
+from .common import UsageError, check_steps, scenario_overrides
 
 
 def _scenario_from_record(args) -> None:
@@ -32,17 +30,12 @@ def _cmd_run(args) -> int:
     _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
         return _cmd_run_ssp(args)
-    if args.delta is not None:
-        check_delta("--delta", args.delta)
-    for name in ("dtau", "h_max", "h"):
-        value = getattr(args, name)
-        if value is not None and not (value > 0 and value < float("inf")):
-            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    overrides = scenario_overrides(args)
+    check_steps(args)
     if args.plant is not None and not args.plant.is_file():
         raise UsageError(f"--plant {args.plant}: no such FMU file")
     if args.connect and args.plant is None:
         raise UsageError("--connect wires a --plant FMU of your own; give --plant PATH.fmu")
-    overrides = [*args.overrides, *([f"simulation.delta={args.delta!r}"] if args.delta is not None else [])]
     try:
         exp = experiment(
             args.scenario,
@@ -108,10 +101,7 @@ def _cmd_run_ssp(args) -> int:
                 f"{option}: an SSP file brings its own components and connections; "
                 "set parameters with --set component.variable=VALUE"
             )
-    for name in ("dtau", "h_max", "h"):
-        value = getattr(args, name)
-        if value is not None and not (value > 0 and value < float("inf")):
-            raise ParameterError(f"--{name.replace('_', '-')}", value, "must be finite and > 0")
+    check_steps(args)
     if not Path(args.scenario).is_file():
         raise UsageError(f"{args.scenario}: no such SSP file")
     result = run_ssp(
