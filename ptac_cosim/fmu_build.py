@@ -325,7 +325,7 @@ def controller_target(name: str, spec, params: ControllerParams, model: str | No
 
 def scenario_experiment(scn: Scenario) -> dict:
     """The DefaultExperiment of a scenario's FMUs: its stop time and its co-simulation's h_max."""
-    from .experiments import CosimSettings
+    from .settings import CosimSettings
 
     return {"stop_time": float(scn.stop_time), "step_size": float(CosimSettings.from_scenario(scn).h_max)}
 

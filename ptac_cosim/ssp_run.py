@@ -125,8 +125,8 @@ def run_ssp(
     SspError
         The file cannot be read, or overrides or the schedule do not fit it.
     """
-    from .experiments import CosimSettings
     from .progress import RunProgress
+    from .settings import CosimSettings
     from .system import schedule_start_values
 
     system = read_ssp(path)
@@ -217,7 +217,7 @@ def ssp_verdict(traj: Trajectory, x_tol: float | None = None) -> Verdict:
         Default: :class:`~ptac_cosim.experiments.ValidationSettings`'s (1e-6), as for a plant of
         one's own.
     """
-    from .experiments import ValidationSettings
+    from .settings import ValidationSettings
 
     T, delta = traj.stats.get("T"), traj.stats.get("delta")
     if T is None or delta is None or not traj.stats.get("states"):

@@ -29,7 +29,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from . import metrics
-from .experiments import ValidationSettings
+from .settings import ValidationSettings
 
 __all__ = ["Check", "ValidationSettings", "validate_scenario", "write_junit", "reference_dir", "property_checks"]
 

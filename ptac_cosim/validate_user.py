@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiments import ValidationSettings
+from .settings import ValidationSettings
 from .ssp import SspError
 from .validate import Check, property_checks
 
