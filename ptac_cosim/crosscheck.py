@@ -1,8 +1,9 @@
 """FMI cross-check files for the built FMUs, in the layout of the FMI cross-check rules (4.1).
 
-``ptac-cosim build --cross-check DIR`` writes, for each shipped scenario's FMUs::
+``ptac-cosim build --cross-check DIR`` writes, for each shipped scenario's FMUs (of the build's
+``--target``; with ``--fmi-version 3`` the FMI 3.0 ones, under ``fmus/3.0/cs/``)::
 
-    DIR/fmus/2.0/cs/<platform>/ptac-cosim/<version>/<Model>/
+    DIR/fmus/<2.0|3.0>/cs/<platform>/ptac-cosim/<version>/<Model>/
         <Model>.fmu       the FMU
         <Model>_in.csv    its inputs, from the monolithic reference run
                           (controller: x1..xn; plant: u), linearly interpolated by importers
@@ -16,7 +17,7 @@ The grid is StopTime/8192 (plants) or StopTime/4096 (controllers) — a power-of
 so ``start + k·StepSize`` lands exactly on StopTime (StopTime/10000 ended the Benchmark runs
 at 2.9999999999999996, which ``fmpy.cross_check.validate_result`` rejects). The CSV files follow the rules' Appendix B
 (quoted names, unquoted C literals, under 1 MB). <platform> is fmpy's name of this platform
-(``linux64`` ...), <version> this package's version.
+(FMI 2.0: ``linux64`` ...; FMI 3.0: ``x86_64-linux`` ...), <version> this package's version.
 
 :func:`write_references` writes the monolithic reference per FMU (``<Model>_ref.csv``, flat),
 which ``ptac-cosim validate`` compares co-simulations with (``ptac_cosim/references/``).
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .fmu_build import DEFAULT_OUT, build_fmu, scenario_targets
+from .fmu_build import DEFAULT_OUT, backend_dir, build_fmu, scenario_targets
 from .reference import simulate_reference
 from .scenario import Scenario, load_scenario, scenario_names
 from .trajectory import Trajectory
@@ -63,11 +64,15 @@ def controller_ref_fields(data: np.ndarray) -> list[str]:
     return [n for n in data.dtype.names if n not in skip]
 
 
-def tree_dir(out_dir: str | Path, *, platform: str | None = None, version: str = __version__) -> Path:
-    """``<out_dir>/fmus/2.0/cs/<platform>/ptac-cosim/<version>``: where the model folders go."""
+def tree_dir(
+    out_dir: str | Path, *, platform: str | None = None, version: str = __version__, fmi_version: int = 2
+) -> Path:
+    """``<out_dir>/fmus/<2.0|3.0>/cs/<platform>/ptac-cosim/<version>``: where the model folders go
+    (the platform by fmpy's name of this one: ``linux64`` for FMI 2.0, ``x86_64-linux`` for 3.0)."""
     import fmpy
 
-    return Path(out_dir) / "fmus" / "2.0" / "cs" / (platform or fmpy.platform) / TOOL / version
+    default = fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
+    return Path(out_dir) / "fmus" / f"{fmi_version}.0" / "cs" / (platform or default) / TOOL / version
 
 
 def write_csv(path: Path, data: np.ndarray, names: list[str], *, digits: int = 17) -> Path:
@@ -80,11 +85,25 @@ def write_csv(path: Path, data: np.ndarray, names: list[str], *, digits: int = 1
     return path
 
 
-def _readme(model: str, kind: str, scn: Scenario, ref: Trajectory, step: float, outputs: list[str]) -> str:
+def _readme(
+    model: str,
+    kind: str,
+    scn: Scenario,
+    ref: Trajectory,
+    step: float,
+    outputs: list[str],
+    backend: str = "pythonfmu",
+    fmi_version: int = 2,
+) -> str:
     inputs = "x1..xn (the reference states)" if kind == "controller" else "u (the reference control)"
+    runtime = (
+        "The FMU runs Python: the importing process needs Python 3 with numpy and scipy (pythonfmu FMU)."
+        if backend == "pythonfmu"
+        else "The FMU is native C (its sources/ are included): it needs only the C runtime."
+    )
     return f"""# {model} — FMI cross-check files
 
-FMI 2.0 co-simulation FMU exported by ptac-cosim {__version__} (pythonfmu) from scenario
+FMI {fmi_version}.0 co-simulation FMU exported by ptac-cosim {__version__} ({backend}) from scenario
 `{scn.name}` (mode {scn.mode}, T = {scn.params.T:g} s).
 
 * `{model}_in.csv`: the FMU's inputs, {inputs}, recorded from the monolithic reference
@@ -94,7 +113,7 @@ FMI 2.0 co-simulation FMU exported by ptac-cosim {__version__} (pythonfmu) from 
   `simulate_fmu`, fixed communication step StepSize, default start values): {", ".join(outputs)}.
 * `{model}_ref.opt`: StartTime 0, StopTime {scn.stop_time:g}, StepSize {step!r}, RelTol 1e-4.
 
-The FMU runs Python: the importing process needs Python 3 with numpy and scipy (pythonfmu FMU).
+{runtime}
 """
 
 
@@ -105,6 +124,8 @@ def write_cross_check(
     scenarios: list[str] | None = None,
     platform: str | None = None,
     progress=print,
+    backend: str = "pythonfmu",
+    fmi_version: int = 2,
 ) -> list[Path]:
     """Write the cross-check tree of the shipped scenarios' FMUs; returns the model folders.
 
@@ -120,6 +141,11 @@ def write_cross_check(
         The platform folder (default: fmpy's name of this platform).
     progress : callable or None
         Called with one line per written folder.
+    backend : {"pythonfmu", "native"}
+        Which build of the FMUs (``native`` ones land in ``fmu_dir/native``).
+    fmi_version : {2, 3}
+        FMI 2.0 (``fmus/2.0/cs``) or FMI 3.0 (``fmus/3.0/cs``, native only). The FMI 3.0 runs
+        step the FMUs without early return (fmpy's ``simulate_fmu``), on the same grid.
 
     Returns
     -------
@@ -127,7 +153,8 @@ def write_cross_check(
     """
     from fmpy import simulate_fmu
 
-    root = tree_dir(out_dir, platform=platform)
+    root = tree_dir(out_dir, platform=platform, fmi_version=fmi_version)
+    build_dir = backend_dir(Path(fmu_dir), backend, fmi_version)
     folders = []
     for name in scenarios or scenario_names():
         scn = load_scenario(name)
@@ -135,7 +162,7 @@ def write_cross_check(
         states = list(scn.plant.state_names)
         for target in scenario_targets(scn):
             step = cross_check_step(scn, target.kind)
-            rec = build_fmu(target, Path(fmu_dir))
+            rec = build_fmu(target, build_dir, backend=backend, fmi_version=fmi_version)
             model = target.model
             folder = root / model
             folder.mkdir(parents=True, exist_ok=True)
@@ -160,7 +187,9 @@ def write_cross_check(
             (folder / f"{model}_ref.opt").write_text(
                 f"StartTime, 0.0\nStopTime, {scn.stop_time!r}\nStepSize, {step!r}\nRelTol, 0.0001\n"
             )
-            (folder / "ReadMe.md").write_text(_readme(model, target.kind, scn, ref, step, outputs))
+            (folder / "ReadMe.md").write_text(
+                _readme(model, target.kind, scn, ref, step, outputs, backend, fmi_version)
+            )
             if progress:
                 progress(f"cross-check {model:<22} {folder}")
             folders.append(folder)

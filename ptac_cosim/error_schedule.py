@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from .core.clock import tau_step
 from .core.errors import ParameterError
-from .schedule_base import _positive, _PrescribedPhases
+from .schedule_base import _positive, _PrescribedPhases, reached_point
 from .stepper import RunStopped, Stepper
 
 __all__ = ["ErrorControlled"]
@@ -149,15 +149,19 @@ class ErrorControlled(_PrescribedPhases):
         try:
             while True:
                 t_next = self.propose(k, t, outputs)
-                mid = t + 0.5 * (t_next - t)
                 try:
-                    stepper.step(t, t_next)
+                    reached = reached_point(t_next, stepper.step(t, t_next))
+                    if reached < t_next:  # an FMU returned early (FMI 3.0): the trial step ends there
+                        self.early_returns += 1
+                        t_next = reached
                     full = stepper.exchange(t_next)
+                    mid = t + 0.5 * (t_next - t)
                     stepper.restore(saved)
-                    stepper.step(t, mid)
-                    stepper.exchange(mid)
-                    stepper.step(mid, t_next)
-                    half = stepper.exchange(t_next)
+                    short = reached_point(mid, stepper.step(t, mid)) < mid
+                    if not short:
+                        stepper.exchange(mid)
+                        short = reached_point(t_next, stepper.step(mid, t_next)) < t_next
+                    half = stepper.exchange(t_next) if not short else full
                 except RunStopped as stop:
                     if stop.failure.kind != "discard":
                         raise
@@ -165,6 +169,13 @@ class ErrorControlled(_PrescribedPhases):
                     if not self.reject(math.inf):
                         raise
                     continue
+                if short:  # a half step returned early: no error estimate; smaller steps, or the full one
+                    stepper.restore(saved)
+                    if self.reject(math.inf):
+                        continue
+                    stepper.step(t, t_next)
+                    self.accept(t_next, math.inf, stepper.exchange(t_next))
+                    return t_next
                 err = self.error(full, half)
                 if err <= 1.0 or not self.reject(err):
                     self.accept(t_next, err, half)

@@ -1,10 +1,14 @@
-"""A thin layer over fmpy's ``FMU2Slave``: name-based access and a captured log.
+"""A thin layer over fmpy's ``FMU2Slave`` and ``FMU3Slave``: name-based access and a captured log.
 
-FMI vocabulary stays at this boundary: an :class:`FmuInstance` wraps one FMI 2.0
-Co-Simulation instance, maps variable names to value references and types, and keeps every
-message the FMU logs (status, category, text), so a caller can report *why* a call failed.
-fmpy raises ``FMICallException`` (with the FMI status) when a call returns Discard, Error or
-Fatal; this class lets it through.
+FMI vocabulary stays at this boundary: an :class:`FmuInstance` wraps one FMI 2.0 or FMI 3.0
+Co-Simulation instance (the version read from its model description), maps variable names
+to value references and types, and keeps every message the FMU logs (status, category,
+text), so a caller can report *why* a call failed. fmpy raises ``FMICallException`` (with the
+FMI status) when a call returns Discard, Error or Fatal; this class lets it through.
+
+FMI 3.0: an Enumeration is written with ``fmi3SetInt64``, an Integer (``Int32``) with
+``fmi3SetInt32``; the instance is created with ``earlyReturnAllowed`` (``early_return``), and
+:meth:`FmuInstance.do_step` reports the point an early return ended at.
 """
 
 from __future__ import annotations
@@ -54,7 +58,7 @@ class LogRecord:
 
 
 class FmuInstance:
-    """One instance of an FMI 2.0 CS FMU.
+    """One instance of an FMI 2.0 or FMI 3.0 CS FMU.
 
     Parameters
     ----------
@@ -68,6 +72,14 @@ class FmuInstance:
         Also print each log message as it arrives.
     model_description : fmpy ModelDescription, optional
         The FMU's description, already read (read from ``path`` otherwise).
+    early_return : bool
+        FMI 3.0: instantiate with ``earlyReturnAllowed`` (the FMU may end a doStep before the
+        requested point, :meth:`do_step`); ignored for FMI 2.0.
+
+    Attributes
+    ----------
+    fmi_version : int
+        2 or 3, from the model description.
     """
 
     def __init__(
@@ -78,16 +90,9 @@ class FmuInstance:
         unzip_dir: str | Path | None = None,
         echo: bool = False,
         model_description=None,
+        early_return: bool = True,
     ) -> None:
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (  # the C allocator fmpy itself hands to FMUs
-            FMU2Slave,
-            calloc,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            free,
-        )
 
         self.path = Path(path)
         self.name = instance_name
@@ -95,6 +100,8 @@ class FmuInstance:
         self.model_description = md
         if md.coSimulation is None:
             raise ValueError(f"{self.path}: not a Co-Simulation FMU")
+        self.fmi_version = 3 if str(md.fmiVersion).startswith("3.") else 2
+        self.early_return = bool(early_return) and self.fmi_version == 3
         self._own_unzip = unzip_dir is None
         self.unzip_dir = Path(extract(str(self.path)) if unzip_dir is None else unzip_dir)
         self.variables = {v.name: v for v in md.modelVariables}
@@ -111,6 +118,24 @@ class FmuInstance:
             self.log.append(rec)
             if self._echo:
                 print(rec)
+
+        self._times = (0.0, None)  # FMI 3.0: setup_experiment's times, for enterInitializationMode
+        if self.fmi_version == 3:
+            self._instantiate3(md, instance_name, logger)
+        else:
+            self._instantiate2(md, instance_name, logger)
+        self.initialized = False
+        self._freed = False
+
+    def _instantiate2(self, md, instance_name: str, logger) -> None:
+        from fmpy.fmi2 import (  # the C allocator fmpy itself hands to FMUs
+            FMU2Slave,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            free,
+        )
 
         self._key = next(_KEYS)
         _HANDLERS[self._key] = logger
@@ -133,8 +158,22 @@ class FmuInstance:
             instanceName=instance_name,
         )
         self.slave.instantiate(callbacks=callbacks, loggingOn=True)
-        self.initialized = False
-        self._freed = False
+
+    def _instantiate3(self, md, instance_name: str, logger) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        self._key = next(_KEYS)  # unused by FMI 3.0 (its logger is per instance), kept for free()
+
+        def log_message(env, status, category, message):
+            logger(None, status, category, message)
+
+        self.slave = FMU3Slave(
+            guid=md.guid,
+            unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self.slave.instantiate(loggingOn=True, earlyReturnAllowed=self.early_return, logMessage=log_message)
 
     # ------------------------------------------------------------------ variables
     def vr(self, name: str) -> int:
@@ -155,18 +194,18 @@ class FmuInstance:
             var = self.variables.get(name)
             if var is None:
                 raise KeyError(f"{self.name}: no variable {name!r}")
-            kind = var.type
-            if kind == "Real":
-                self.slave.setReal([var.valueReference], [float(value)])
+            kind, vr, s = var.type, [var.valueReference], self.slave
+            if kind in ("Real", "Float64"):
+                (s.setReal if self.fmi_version == 2 else s.setFloat64)(vr, [float(value)])
             elif kind == "Enumeration":
-                self.slave.setInteger([var.valueReference], [self._enum_value(var, value)])
-            elif kind == "Integer":
-                self.slave.setInteger([var.valueReference], [int(value)])
+                (s.setInteger if self.fmi_version == 2 else s.setInt64)(vr, [self._enum_value(var, value)])
+            elif kind in ("Integer", "Int32"):
+                (s.setInteger if self.fmi_version == 2 else s.setInt32)(vr, [int(value)])
             elif kind == "Boolean":
-                self.slave.setBoolean([var.valueReference], [bool(value)])
+                s.setBoolean(vr, [bool(value)])
             elif kind == "String":
-                self.slave.setString([var.valueReference], [str(value)])
-            else:  # pragma: no cover - FMI 2.0 has no other types
+                s.setString(vr, [str(value)])
+            else:  # the native and pythonfmu FMUs have no other types
                 raise TypeError(f"{self.name}.{name}: unsupported type {kind}")
 
     def _enum_value(self, var, value) -> int:
@@ -190,8 +229,9 @@ class FmuInstance:
         raise ValueError(f"{self.name}.{var.name} = {value!r}: not an item of {type_name} ({listed})")
 
     def get_real(self, names: list[str]) -> list[float]:
-        """Real values by name (one FMI call)."""
-        return self.slave.getReal([self.vr(n) for n in names])
+        """Real (Float64) values by name (one FMI call)."""
+        vrs = [self.vr(n) for n in names]
+        return self.slave.getReal(vrs) if self.fmi_version == 2 else self.slave.getFloat64(vrs)
 
     # ------------------------------------------------------------------ FMU state
     def get_state(self) -> object:
@@ -202,7 +242,7 @@ class FmuInstance:
         object
             The FMU's opaque state handle. Raises fmpy's FMICallException on a non-OK status.
         """
-        return self.slave.getFMUstate()
+        return self.slave.getFMUstate() if self.fmi_version == 2 else self.slave.getFMUState()
 
     def set_state(self, state: object) -> None:
         """fmi2SetFMUstate: bring the instance back to a state from :meth:`get_state`.
@@ -213,7 +253,10 @@ class FmuInstance:
             A handle :meth:`get_state` returned (and not yet freed). Raises fmpy's
             FMICallException on a non-OK status.
         """
-        self.slave.setFMUstate(state)
+        if self.fmi_version == 2:
+            self.slave.setFMUstate(state)
+        else:
+            self.slave.setFMUState(state)
 
     def free_state(self, state: object) -> None:
         """fmi2FreeFMUstate: release a state from :meth:`get_state`.
@@ -223,32 +266,65 @@ class FmuInstance:
         state : object
             A handle :meth:`get_state` returned; it must not be used afterwards.
         """
-        self.slave.freeFMUstate(state)
+        if self.fmi_version == 2:
+            self.slave.freeFMUstate(state)
+        else:
+            self.slave.freeFMUState(state)
 
     # ------------------------------------------------------------------ lifecycle
+    def setup_experiment(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """fmi2SetupExperiment; for FMI 3.0 the times are kept for :meth:`enter_initialization_mode`
+        (fmi3EnterInitializationMode takes them)."""
+        if self.fmi_version == 2:
+            self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+        else:
+            self._times = (float(start_time), stop_time)
+
+    def enter_initialization_mode(self) -> None:
+        """fmi2EnterInitializationMode, or fmi3EnterInitializationMode with the experiment's times."""
+        if self.fmi_version == 2:
+            self.slave.enterInitializationMode()
+        else:
+            self.slave.enterInitializationMode(startTime=self._times[0], stopTime=self._times[1])
+
+    def exit_initialization_mode(self) -> None:
+        """fmi2/fmi3ExitInitializationMode."""
+        self.slave.exitInitializationMode()
+
     def initialize(
         self, start_time: float = 0.0, stop_time: float | None = None, start_values: dict | None = None
     ) -> None:
         """setupExperiment, start values, enter/exit initialization mode."""
-        self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.setup_experiment(start_time, stop_time)
         if start_values:
             self.set(start_values)
-        self.slave.enterInitializationMode()
-        self.slave.exitInitializationMode()
+        self.enter_initialization_mode()
+        self.exit_initialization_mode()
         self.initialized = True
 
-    def do_step(self, t: float, h: float) -> None:
-        """doStep; raises fmpy's FMICallException on Discard/Error/Fatal."""
-        self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    def do_step(self, t: float, h: float) -> float | None:
+        """doStep from t over h; raises fmpy's FMICallException on Discard/Error/Fatal.
+
+        Returns
+        -------
+        float or None
+            None when the whole step was taken; for an FMI 3.0 FMU that returned early
+            (``earlyReturn``), the point it reached (``lastSuccessfulTime``, < t + h).
+        """
+        if self.fmi_version == 2:
+            self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            return None
+        _, _, early, last = self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        return float(last) if early else None
 
     def terminate(self) -> None:
-        """fmi2Terminate, if initialised (the instance can then be reset or freed)."""
+        """fmi2/fmi3Terminate, if initialised (the instance can then be reset or freed)."""
         if self.initialized:
             self.initialized = False
             self.slave.terminate()
 
     def reset(self) -> None:
-        """fmi2Reset: back to the state after instantiation, the log cleared.
+        """fmi2/fmi3Reset: back to the state after instantiation, the log cleared.
 
         Start values must be set again: a pythonfmu FMU re-creates its Python object, with the
         defaults it was built with. Raises fmpy's FMICallException on a non-OK status.

@@ -54,6 +54,8 @@ __all__ = [
     "CONFIG_NAME",
     "BACKENDS",
     "backend_dir",
+    "FMI_VERSIONS",
+    "check_fmi_version",
 ]
 
 DEFAULT_OUT = Path("build") / "fmus"
@@ -94,12 +96,33 @@ PARAM_DOCS = {
 }
 
 
-def backend_dir(out_dir: Path, backend: str) -> Path:
+#: The FMI versions an FMU is built for: 2.0 by every backend, 3.0 by the native one.
+FMI_VERSIONS = (2, 3)
+
+
+def check_fmi_version(backend: str, fmi_version: int) -> int:
+    """The FMI version, checked for the backend: 2 or 3, and 3 only for ``native``.
+
+    Raises
+    ------
+    ValueError
+        An unknown version, or FMI 3.0 asked of the pythonfmu backend.
+    """
+    if fmi_version not in FMI_VERSIONS or isinstance(fmi_version, bool):
+        raise ValueError(f"fmi_version {fmi_version!r}: must be one of {', '.join(map(str, FMI_VERSIONS))}")
+    if fmi_version == 3 and backend != "native":
+        raise ValueError(f"fmi_version 3: the {backend} backend builds FMI 2.0 FMUs only (use --target native)")
+    return int(fmi_version)
+
+
+def backend_dir(out_dir: Path, backend: str, fmi_version: int = 2) -> Path:
     """Where the FMUs of a backend land under ``out_dir``: pythonfmu FMUs in it, native ones in
-    ``out_dir/native`` (both builds of a model have the same name, ``<Model>.fmu``)."""
+    ``out_dir/native``, native FMI 3.0 ones in ``out_dir/native/fmi3`` (every build of a model
+    has the same name, ``<Model>.fmu``)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r}: unknown FMU backend (available: {', '.join(BACKENDS)})")
-    return Path(out_dir) if backend == "pythonfmu" else Path(out_dir) / backend
+    base = Path(out_dir) if backend == "pythonfmu" else Path(out_dir) / backend
+    return base / "fmi3" if check_fmi_version(backend, fmi_version) == 3 else base
 
 
 def camel_name(name: str) -> str:
@@ -375,7 +398,12 @@ def existing_build(model: str, fmu: Path, record: Path, digest: str) -> BuildRec
 
 
 def build_fmu(
-    target: FmuTarget, out_dir: Path = DEFAULT_OUT, *, force: bool = False, backend: str = "pythonfmu"
+    target: FmuTarget,
+    out_dir: Path = DEFAULT_OUT,
+    *,
+    force: bool = False,
+    backend: str = "pythonfmu",
+    fmi_version: int = 2,
 ) -> BuildRecord:
     """Build one FMU into ``out_dir`` unless an up-to-date build is there already.
 
@@ -388,13 +416,16 @@ def build_fmu(
         Rebuild even when the record holds the same content hash.
     backend : {"pythonfmu", "native"}
         ``native`` builds a self-contained C FMU (:func:`ptac_cosim.native.build_native_fmu`).
+    fmi_version : {2, 3}
+        FMI 2.0 or FMI 3.0 Co-Simulation (3 with ``backend="native"`` only).
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r}: unknown FMU backend (available: {', '.join(BACKENDS)})")
+    fmi_version = check_fmi_version(backend, fmi_version)
     if backend == "native":
         from .native import build_native_fmu
 
-        return build_native_fmu(target, out_dir, force=force)
+        return build_native_fmu(target, out_dir, force=force, fmi_version=fmi_version)
     from pythonfmu.builder import FmuBuilder
 
     out_dir = Path(out_dir)
@@ -453,9 +484,10 @@ def build_all(
     targets: list[FmuTarget] | None = None,
     progress=print,
     backend: str = "pythonfmu",
+    fmi_version: int = 2,
 ) -> list[BuildRecord]:
-    """Build every FMU (or those named in ``only``) with ``backend`` (see :func:`build_fmu`),
-    printing what was built."""
+    """Build every FMU (or those named in ``only``) with ``backend`` for ``fmi_version`` (see
+    :func:`build_fmu`), printing what was built."""
     targets = targets if targets is not None else default_targets()
     if only:
         known = {t.model for t in targets}
@@ -465,7 +497,7 @@ def build_all(
         targets = [t for t in targets if t.model in only]
     records = []
     for target in targets:
-        rec = build_fmu(target, out_dir, force=force, backend=backend)
+        rec = build_fmu(target, out_dir, force=force, backend=backend, fmi_version=fmi_version)
         if progress:
             what = f"built in {rec.seconds:.2f} s" if rec.built else "up to date"
             progress(f"{rec.model:<22} {what:<18} {rec.size / 1024:8.1f} KiB  {rec.path}")

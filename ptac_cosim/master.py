@@ -1,8 +1,8 @@
 """The co-simulation master: FMU instances, connections, Gauss–Seidel exchange, a schedule.
 
-A :class:`CoSimulation` is a set of FMI 2.0 CS FMUs (by instance name) plus connections
-(output → input by variable name). :meth:`CoSimulation.run` drives them with fmpy's
-low-level API:
+A :class:`CoSimulation` is a set of FMI 2.0 and FMI 3.0 CS FMUs (by instance name, mixed
+freely) plus connections (output → input by variable name). :meth:`CoSimulation.run` drives
+them with fmpy's low-level API (``FMU2Slave``, ``FMU3Slave``):
 
 1. instantiate, setupExperiment, start values, enter/exit initialization mode;
 2. at each communication point t_k, Gauss–Seidel exchange in the instances' ``order``: each
@@ -60,6 +60,10 @@ class CoSimulation:
         order). For a controller with direct feedthrough and a plant: ``["controller", "plant"]``.
     start_values : mapping, optional
         Instance name → {variable: value}, set before initialization.
+    early_return : bool
+        Instantiate the FMI 3.0 FMUs with ``earlyReturnAllowed`` (default), so that a
+        controller FMU can end a step it cannot take at the step it recommends; False: every
+        step is taken whole, as with FMI 2.0.
 
     Raises
     ------
@@ -75,9 +79,11 @@ class CoSimulation:
         *,
         order: Sequence[str] | None = None,
         start_values: Mapping[str, Mapping] | None = None,
+        early_return: bool = True,
     ) -> None:
         from fmpy import read_model_description
 
+        self.early_return = bool(early_return)
         self.fmus = {name: Path(path) for name, path in fmus.items()}
         for name, path in self.fmus.items():
             if not path.is_file():
@@ -97,7 +103,7 @@ class CoSimulation:
         self._check()
         # fixed for the system's lifetime, used at every exchange
         self._real_outputs = {
-            name: [v for v, d in vs.items() if d.causality == "output" and d.type == "Real"]
+            name: [v for v, d in vs.items() if d.causality == "output" and d.type in ("Real", "Float64")]
             for name, vs in self.variables.items()
         }
 
@@ -308,8 +314,12 @@ class CoSimulation:
             schedule=schedule.describe(),
             marks=schedule.marks,
             logs=logs,
-            step_counts=dict(getattr(schedule, "counts", {})),
+            step_counts=_step_counts(schedule),
         )
+
+    def fmi_versions(self) -> dict[str, int]:
+        """Instance name → its FMU's FMI version (2 or 3)."""
+        return {name: 3 if str(md.fmiVersion).startswith("3.") else 2 for name, md in self.descriptions.items()}
 
     def _initialize(self, instances: dict, start_time: float, stop_time: float, start_values: Mapping) -> None:
         for name in self.order:
@@ -327,20 +337,16 @@ class CoSimulation:
                     name,
                     unzip_dir=self._unzip.get(name),
                     model_description=self.descriptions[name],
+                    early_return=self.early_return,
                 )
             except Exception as exc:  # noqa: BLE001 - any failure to load is reported
                 raise RunStopped(Failure("error", name, "instantiate", start_time, str(exc))) from None
         for name in self.order:
             inst = instances[name]
-            guarded_call(
-                inst,
-                "setupExperiment",
-                start_time,
-                lambda i: i.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
-            )
+            guarded_call(inst, "setupExperiment", start_time, lambda i: i.setup_experiment(start_time, stop_time))
             guarded_call(inst, "setStartValues", start_time, lambda i, n=name: i.set(start_values.get(n, {})))
-            guarded_call(inst, "enterInitializationMode", start_time, lambda i: i.slave.enterInitializationMode())
-            guarded_call(inst, "exitInitializationMode", start_time, lambda i: i.slave.exitInitializationMode())
+            guarded_call(inst, "enterInitializationMode", start_time, lambda i: i.enter_initialization_mode())
+            guarded_call(inst, "exitInitializationMode", start_time, lambda i: i.exit_initialization_mode())
             inst.initialized = True
 
     def _release(self, instances: dict, failure: Failure | None) -> None:
@@ -356,3 +362,12 @@ class CoSimulation:
                 self._kept[name] = inst
             else:
                 inst.free()
+
+
+def _step_counts(schedule: StepSchedule) -> dict:
+    """The schedule's step counts (an error-controlled one's accepted/rejected/forced) and, when
+    an FMU returned early, ``early_returns``."""
+    counts = dict(getattr(schedule, "counts", {}))
+    if getattr(schedule, "early_returns", 0):
+        counts["early_returns"] = schedule.early_returns
+    return counts

@@ -15,9 +15,13 @@ from .core.gains import check_finite
 from .master_types import Failure
 from .stepper import RunStopped, Stepper
 
-__all__ = ["StepSchedule"]
+__all__ = ["StepSchedule", "reached_point"]
 
 
+def reached_point(t_next: float, reached: float | None) -> float:
+    """The point a step aimed at ``t_next`` reached: ``reached`` (an early return's point), or
+    ``t_next`` when the stepping interface returned None."""
+    return t_next if reached is None else reached
 
 
 def _positive(name: str, value: float) -> float:
@@ -73,6 +77,8 @@ class StepSchedule:
         if not stop_time > t0:
             raise ParameterError("stop_time", stop_time, f"must be > the start time {t0}")
         self.t0, self.stop_time = float(t0), float(stop_time)
+        self._aim: float | None = None  # the point an early return fell short of
+        self.early_returns = 0
         self._reset()
 
     def _reset(self) -> None:
@@ -126,16 +132,31 @@ class StepSchedule:
         Returns
         -------
         float
-            The point stepped to.
+            The point stepped to: the proposed one, or the earlier point an FMU returned early
+            at (FMI 3.0); the next call then aims again at the proposed point (:meth:`_stepped`).
 
         Raises
         ------
         RunStopped
             A schedule failure (:meth:`propose`) or an FMU's Discard or Error.
         """
-        t_next = self.propose(k, t, outputs)
-        stepper.step(t, t_next)
-        return t_next
+        t_next = self._aim if self._aim is not None and self._aim > t else self.propose(k, t, outputs)
+        return self._stepped(t_next, stepper.step(t, t_next))
+
+    def _stepped(self, t_next: float, reached: float) -> float:
+        """After a step aimed at ``t_next`` reached ``reached``: an early return (an FMI 3.0 FMU
+        ended the step short, :meth:`~ptac_cosim.stepper.Stepper.step`) keeps ``t_next`` as the
+        next step's aim, so the grid continues from the early-return point to the point the
+        schedule had proposed — the schedule's own points (``T(1 − δ)``, T, the stop time) all
+        stay on the grid and its counters do not move; returns ``reached`` (None, from a
+        stepping interface that does not say: ``t_next``)."""
+        reached = reached_point(t_next, reached)
+        if reached < t_next:
+            self._aim = t_next
+            self.early_returns += 1
+        else:
+            self._aim = None
+        return reached
 
     @property
     def marks(self) -> dict[str, float]:

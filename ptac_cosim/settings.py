@@ -16,7 +16,7 @@ from .scenario import DEFAULTS, Scenario
 __all__ = ["CosimSettings", "ValidationSettings"]
 
 #: The ``[cosim]`` settings, in the order :meth:`CosimSettings.describe` lists them.
-_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target")
+_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target", "fmi_version")
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,9 @@ class CosimSettings:
     ``sources`` says, for each setting, where its value came from (``default``, ``[cosim]``
     or ``given``). ``discretisation`` is the controller's (None: the controller FMU's own
     default, see :data:`ptac_cosim.core.sampled.DISCRETISATIONS`); ``target`` the build of the
-    FMUs, ``pythonfmu`` or ``native`` (:data:`~ptac_cosim.fmu_build.BACKENDS`).
+    FMUs, ``pythonfmu`` or ``native`` (:data:`~ptac_cosim.fmu_build.BACKENDS`); ``fmi_version``
+    their FMI version, 2 (the default) or 3 (native only: FMI 3.0 Co-Simulation, whose
+    controller may return early from a step it cannot take, see ``docs/native.md``).
     """
 
     schedule: str = DEFAULTS["cosim.schedule"]
@@ -36,6 +38,7 @@ class CosimSettings:
     h: float | None = DEFAULTS["cosim.h"]
     discretisation: str | None = None
     target: str = DEFAULTS["cosim.target"]
+    fmi_version: int = 2
     sources: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -46,6 +49,10 @@ class CosimSettings:
             raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULES)}")
         if not isinstance(self.target, str) or self.target not in BACKENDS:
             raise ParameterError("target", self.target, f"must be one of {', '.join(BACKENDS)}")
+        if self.fmi_version not in (2, 3) or isinstance(self.fmi_version, bool):
+            raise ParameterError("fmi_version", self.fmi_version, "must be 2 or 3")
+        if self.fmi_version == 3 and self.target != "native":
+            raise ParameterError("fmi_version", self.fmi_version, "FMI 3.0 FMUs are native only: set target = native")
         if self.discretisation is not None and (
             not isinstance(self.discretisation, str) or self.discretisation not in DISCRETISATIONS
         ):
@@ -89,7 +96,7 @@ class CosimSettings:
                 continue
             if name == "discretisation" and value is None:
                 continue
-            if name == "target" and self.sources.get(name, "default") == "default":
+            if name in ("target", "fmi_version") and self.sources.get(name, "default") == "default":
                 continue
             text = "h_max" if value is None else (f"{value:g}" if isinstance(value, float) else str(value))
             parts.append(f"{name} {text} ({self.sources.get(name, 'default')})")

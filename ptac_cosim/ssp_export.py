@@ -1,5 +1,11 @@
 """Writing SSP 1.0 files: :func:`write_ssp` for any FMU components, :func:`export_scenario` for a
-scenario's closed loop (``ptac-cosim export-ssp``); see :mod:`ptac_cosim.ssp` for the layout."""
+scenario's closed loop (``ptac-cosim export-ssp``); see :mod:`ptac_cosim.ssp` for the layout.
+
+FMI 3.0 components: SSP 1.0 types parameters as FMI 2.0 does, so an FMI 3.0 FMU's Float64 is
+written as ``ssv:Real``, its Int32 as ``ssv:Integer`` (:data:`SSV_TYPES`); the component stays an
+``application/x-fmu-sharedlibrary``. This project's master runs such a file (``ptac-cosim run
+FILE.ssp``); an SSP 1.0 tool that imports FMI 2.0 only will not load the FMI 3.0 FMUs.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +16,26 @@ from xml.etree import ElementTree as ET
 
 from . import __version__
 from .master import Connection
-from .ssp import FMU_TYPE, PTAC_NS, SCHEDULE_ANNOTATION, SSD_NAME, TARGETS, VALUE_TYPES, SspError, qname
+from .ssp import FMU_TYPE, PTAC_NS, SCHEDULE_ANNOTATION, SSD_NAME, TARGETS, SspError, qname
 
-__all__ = ["write_ssp", "export_scenario"]
+__all__ = ["write_ssp", "export_scenario", "SSV_TYPES"]
+
+#: The SSP 1.0 parameter type of each FMI variable type (FMI 2.0 and 3.0 names).
+SSV_TYPES = {
+    "Real": "Real",
+    "Float64": "Real",
+    "Integer": "Integer",
+    "Int32": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
 
 
 def _xml_value(kind: str, value) -> str:
-    if kind == "Real":
+    if kind in ("Real", "Float64"):
         return repr(float(value))
-    if kind in ("Integer", "Enumeration"):
+    if kind in ("Integer", "Int32", "Enumeration"):
         return str(int(value))
     if kind == "Boolean":
         return "true" if value else "false"
@@ -30,8 +47,10 @@ def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
     params = ET.SubElement(root, qname("ssv", "Parameters"))
     for var, value in values.items():
         kind = variables[var].type
+        if kind not in SSV_TYPES:
+            raise SspError(f"parameter {var!r}: FMI type {kind} has no SSP 1.0 parameter type")
         p = ET.SubElement(params, qname("ssv", "Parameter"), name=var)
-        ET.SubElement(p, qname("ssv", kind if kind != "Enumeration" else "Integer"), value=_xml_value(kind, value))
+        ET.SubElement(p, qname("ssv", SSV_TYPES[kind]), value=_xml_value(kind, value))
     ET.indent(root)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
@@ -103,7 +122,7 @@ def write_ssp(
         for v in md.modelVariables:
             if v.causality in ("input", "output"):
                 k = ET.SubElement(conns, qname("ssd", "Connector"), name=v.name, kind=v.causality)
-                ET.SubElement(k, qname("ssc", v.type if v.type in VALUE_TYPES[:4] else "Integer"))
+                ET.SubElement(k, qname("ssc", SSV_TYPES.get(v.type, "Integer")))
         if values:
             ssv = f"resources/{comp_name}.ssv"
             files[ssv] = _write_ssv(f"{comp_name} parameters", values, variables)

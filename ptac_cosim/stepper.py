@@ -8,6 +8,14 @@ and reads them back, :meth:`Stepper.save`/:meth:`Stepper.restore`/:meth:`Stepper
 and roll back every FMU's state (fmi2Get/Set/FreeFMUstate, through
 :class:`~ptac_cosim.fmi.FmuInstance`).
 
+Early return (FMI 3.0): an instance that may end a doStep before the requested point (an FMI
+3.0 FMU instantiated with ``earlyReturnAllowed``) is stepped first; if it returns early at
+``lastSuccessfulTime`` < t_next, every other instance is stepped to that point instead, and
+:meth:`Stepper.step` returns it: the schedule's grid continues from there
+(:meth:`~ptac_cosim.schedule_base.StepSchedule.advance`). Two instances that return early at
+different points in one step end the run with a failure (their states could only be matched
+by a rollback).
+
 Every FMI call goes through :func:`guarded_call`: a Discard, an Error or Fatal status, or an
 Error the FMU logged during a call that returned OK, raises :class:`RunStopped` carrying the
 :class:`~ptac_cosim.master_types.Failure`; the master ends the run with it.
@@ -143,19 +151,51 @@ class Stepper:
         self.on_step = on_step
         self._live: set[int] = set()  # ids of the tokens saved and not yet freed
 
-    def step(self, t: float, t_next: float) -> None:
-        """doStep(t, t_next − t) of every instance, in order.
+    def step(self, t: float, t_next: float) -> float:
+        """doStep(t, t_next − t) of every instance, in order — the instances that may return
+        early first, and every instance to the point one of them returned early at.
+
+        Returns
+        -------
+        float
+            The point reached: ``t_next``, or the ``lastSuccessfulTime`` of an early return.
 
         Raises
         ------
         RunStopped
-            On a Discard or an Error of any instance (reported at t).
+            On a Discard or an Error of any instance (reported at t), or two early returns at
+            different points.
         """
-        if not self._live and self.on_step is not None:
-            self.on_step(t, t_next)
+        early = [n for n in self.order if getattr(self.instances[n], "early_return", False)]
+        report = not self._live and self.on_step is not None
+        reached = t_next
+        try:
+            for k, name in enumerate(early):
+                end = guarded_call(self.instances[name], "doStep", t, lambda i, h=reached - t: i.do_step(t, h))
+                if end is not None and end < reached:
+                    if k > 0:
+                        raise RunStopped(
+                            Failure(
+                                "error",
+                                name,
+                                "doStep",
+                                t,
+                                f"returned early at {end!r}, after {', '.join(early[:k])} stepped to {reached!r} "
+                                "(two early returns in one step)",
+                            )
+                        )
+                    reached = end
+        except RunStopped:
+            if report:
+                self.on_step(t, reached)
+            raise
+        if report:
+            self.on_step(t, reached)
         for name in self.order:
-            guarded_call(self.instances[name], "doStep", t, lambda inst, t=t, h=t_next - t: inst.do_step(t, h))
-        self.time = t_next
+            if name not in early:
+                guarded_call(self.instances[name], "doStep", t, lambda i, h=reached - t: i.do_step(t, h))
+        self.time = reached
+        return reached
 
     def exchange(self, t: float) -> dict[tuple[str, str], float]:
         """Gauss–Seidel exchange at t.

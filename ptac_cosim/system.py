@@ -75,7 +75,8 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
     """The controller FMU (built on demand) and a plant FMU — the experiment's, or its
     ``plant_fmu`` — connected by name, the experiment's ``connect`` pairs (``OUT=IN``) adding or
     replacing connections. The FMUs are of the experiment's ``settings.target`` build
-    (:data:`~ptac_cosim.fmu_build.BACKENDS`); native ones are built into ``fmu_dir/native``.
+    (:data:`~ptac_cosim.fmu_build.BACKENDS`) and ``settings.fmi_version``; native ones are built
+    into ``fmu_dir/native`` (FMI 3.0: ``fmu_dir/native/fmi3``).
 
     Raises
     ------
@@ -83,10 +84,10 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
         The FMUs cannot be wired (unknown variable, unconnected input, a plant with more outputs
         than the controller measures).
     """
-    scn, target = exp.scenario, exp.settings.target
+    scn, target, version = exp.scenario, exp.settings.target, exp.settings.fmi_version
 
     def build(fmu_target):
-        return build_fmu(fmu_target, backend_dir(fmu_dir, target), backend=target).path
+        return build_fmu(fmu_target, backend_dir(fmu_dir, target, version), backend=target, fmi_version=version).path
 
     start = {CONTROLLER: controller_start_values(scn.params)}
     connect = list(exp.connect)
@@ -160,7 +161,9 @@ def fmu_system(
             "wire them with --connect OUT=IN"
         )
     measured = {c.output for c in system.connections if c.source == PLANT and c.target == CONTROLLER}
-    real_outs = sorted(v for v, d in probe.variables[PLANT].items() if d.causality == "output" and d.type == "Real")
+    real_outs = sorted(
+        v for v, d in probe.variables[PLANT].items() if d.causality == "output" and d.type in ("Real", "Float64")
+    )
     extra = [v for v in real_outs if v not in measured]
     if extra:
         n = sum(1 for c in system.connections if c.target == CONTROLLER)

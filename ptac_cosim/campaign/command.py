@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli_args import add_fmu_dir_arg, add_target_arg
+from ..cli_args import add_fmu_dir_arg, add_target_arg, fmi_version_overrides
 
 __all__ = ["add_parser", "command"]
 
@@ -52,6 +52,8 @@ def command(args: argparse.Namespace) -> int:
 
     spec = load_campaign(args.spec)
     spec = spec.with_target(args.target)
+    if fmi_version_overrides(args):  # --fmi-version: as [set] cosim.fmi_version = ...
+        spec = spec.with_fixed(*fmi_version_overrides(args))
     result = run_campaign(
         spec,
         workers=args.workers,

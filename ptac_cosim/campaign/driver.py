@@ -86,8 +86,9 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
         except (ParameterError, ScenarioError) as exc:
             raise ScenarioError(f"campaign {spec.name}, grid point {g} ({dict(point)}): {exc}") from None
         target = exp.settings.target  # pythonfmu or native ([cosim] target)
+        version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
         paths = tuple(
-            build_fmu(t, backend_dir(fmu_dir, target), backend=target).path.resolve()
+            build_fmu(t, backend_dir(fmu_dir, target, version), backend=target, fmi_version=version).path.resolve()
             for t in fmu_targets(exp.scenario, exp.fmu_base)
         )
         unzip = tuple(_extract(paths, copies))

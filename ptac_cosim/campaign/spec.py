@@ -183,6 +183,9 @@ class CampaignSpec:
         tree["campaign"] = {**tree.get("campaign", {}), "scenario": self.scenario}
         if self.target is not None:  # --target: the same table of runs only from the same FMUs
             tree["campaign"]["target"] = self.target
+        for key, value in self.fixed:  # --fmi-version likewise (the [set] table's own are in data)
+            if key == "cosim.fmi_version" and value != 2:
+                tree["campaign"]["fmi_version"] = value
         return hashlib.sha256(json.dumps(tree, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..cli_args import fmi_version_overrides
 from .common import UsageError, user_errors
 
 
@@ -14,7 +15,7 @@ def _cmd_compare(args) -> int:
     result = compare(
         args.scenario,
         names,
-        overrides=args.overrides,
+        overrides=[*args.overrides, *fmi_version_overrides(args)],
         target=args.target,
         reference=args.reference,
         fmu_dir=args.fmu_dir,
@@ -39,7 +40,11 @@ def _cmd_validate(args) -> int:
     checks = []
     for name in names:
         mine = validate_scenario(
-            name, overrides=args.overrides, target=args.target, references=args.references, fmu_dir=args.fmu_dir
+            name,
+            overrides=[*args.overrides, *fmi_version_overrides(args)],
+            target=args.target,
+            references=args.references,
+            fmu_dir=args.fmu_dir,
         )
         _print_checks(mine)
         checks += mine
@@ -74,7 +79,12 @@ def _cmd_build(args) -> int:
         raise UsageError("--model names the FMU of --controller; give --controller SPEC.toml")
     try:
         build_all(
-            backend_dir(args.out, args.target), only=args.only, force=args.force, targets=targets, backend=args.target
+            backend_dir(args.out, args.target, args.fmi_version),
+            only=args.only,
+            force=args.force,
+            targets=targets,
+            backend=args.target,
+            fmi_version=args.fmi_version,
         )
     except ValueError as exc:
         if isinstance(exc, user_errors()):
@@ -83,7 +93,7 @@ def _cmd_build(args) -> int:
     if args.cross_check is not None:
         from ..crosscheck import write_cross_check
 
-        write_cross_check(args.cross_check, fmu_dir=args.out)
+        write_cross_check(args.cross_check, fmu_dir=args.out, backend=args.target, fmi_version=args.fmi_version)
     return 0
 
 
@@ -138,7 +148,7 @@ def _cmd_export_ssp(args) -> int:
         args.out,
         target=args.target,
         mode=args.mode,
-        overrides=args.overrides,
+        overrides=[*args.overrides, *fmi_version_overrides(args)],
         fmu_dir=args.fmu_dir,
         check_conditions=not args.no_check_conditions,
     )

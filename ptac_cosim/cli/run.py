@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..cli_args import fmi_version_overrides
 from .common import UsageError, check_steps, scenario_overrides
 
 
@@ -30,7 +31,7 @@ def _cmd_run(args) -> int:
     _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
         return _cmd_run_ssp(args)
-    overrides = scenario_overrides(args)
+    overrides = [*scenario_overrides(args), *fmi_version_overrides(args)]
     check_steps(args)
     if args.plant is not None and not args.plant.is_file():
         raise UsageError(f"--plant {args.plant}: no such FMU file")

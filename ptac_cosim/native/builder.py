@@ -2,7 +2,8 @@
 
 An FMU ``<Model>.fmu`` holds
 
-* ``modelDescription.xml`` (:mod:`.model_description`, from the variable table);
+* ``modelDescription.xml`` (:mod:`.model_description`, or :mod:`.model_description3` for
+  FMI 3.0, from the variable table);
 * ``sources/``: every C file compiled (the FMI layer ``ptac_fmi2.c``, the model glue, the
   numerics, ``ptac_util.c``, the generated variable table ``ptac_vars.c`` and, for a
   controller, the generated law unit ``ptac_law.c``), every header they include and the FMI
@@ -10,6 +11,12 @@ An FMU ``<Model>.fmu`` holds
   (``<SourceFiles>`` lists the ``.c`` files; compile them with ``-I sources``, C99);
 * ``binaries/<platform>/<Model>.<so|dll|dylib>`` (see :mod:`.compilers` for which binary each
   folder carries);
+
+An FMI 3.0 build (``fmi_version=3``) compiles ``ptac_fmi3.c`` in place of ``ptac_fmi2.c``, over
+the same glue and table, ships the FMI 3.0 headers and ``sources/buildDescription.xml`` (FMI 3.0
+lists the source files there), and names its binary folders as FMI 3.0 does
+(:func:`.compilers.fmi3_platform`: ``x86_64-linux``, ``x86_64-windows``, ``x86_64-darwin``,
+``aarch64-darwin``).
 * ``resources/ptac_fmu.json``: the configuration and the variable table (for the record; the
   binaries need no resources).
 
@@ -31,27 +38,33 @@ from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .compilers import Compiler, system_cc, universal_macho, zig_available, zig_targets
+from .compilers import Compiler, fmi3_platform, system_cc, universal_macho, zig_available, zig_targets
 from .ctable import config_h, vars_c
 from .model_description import model_description
+from .model_description3 import build_description, model_description3
 
 if TYPE_CHECKING:
     from ..fmu_build import BuildRecord, FmuTarget
     from ..fmu_vars import VariableTable
 
-__all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources"]
+__all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources", "FMI_VERSIONS"]
 
 #: The project's C sources of the native FMUs.
 C_DIR = Path(__file__).with_name("c")
 NATIVE_BUILDER_VERSION = "1"
-_COMMON = ("ptac_fmi2.c", "ptac_util.c")
+#: The FMI versions a native FMU is built for.
+FMI_VERSIONS = (2, 3)
+_LAYER = {2: "ptac_fmi2.c", 3: "ptac_fmi3.c"}
 _KIND_SOURCES = {"controller": ("ptac_ctrl_fmu.c", "ptac_ctrl.c"), "plant": ("ptac_plant_fmu.c", "ptac_plant.c")}
-_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_FMI_HEADERS = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
 
 
 def fmi_headers_dir() -> Path:
-    """fmpy's copy of the FMI 2.0 standard headers."""
+    """fmpy's copy of the FMI 2.0 and 3.0 standard headers."""
     import fmpy
 
     return Path(fmpy.__file__).parent / "c-code"
@@ -68,7 +81,13 @@ def _law_files(target: FmuTarget) -> dict[str, str]:
     return {header.name: header.read_text(), source.name: source.read_text()}
 
 
-def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[str, str]:
+def _check_version(fmi_version: int) -> int:
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version {fmi_version!r}: must be one of {', '.join(map(str, FMI_VERSIONS))}")
+    return int(fmi_version)
+
+
+def native_sources(target: FmuTarget, table: VariableTable, guid: str, fmi_version: int = 2) -> dict[str, str]:
     """Every file of the FMU's ``sources/`` (name → text): the C files and the headers they include.
 
     Parameters
@@ -78,7 +97,10 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[s
         The FMU's variable table (native view).
     guid : str
         The GUID ``ptac_vars.c`` carries.
+    fmi_version : {2, 3}
+        Which FMI layer (``ptac_fmi2.c`` or ``ptac_fmi3.c``) and headers.
     """
+    fmi_version = _check_version(fmi_version)
     files: dict[str, str] = {}
     generated = {
         "ptac_vars.c": vars_c(table, target.config, guid, _plant_fields(target)),
@@ -96,12 +118,13 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[s
         raise FileNotFoundError(f"C file {name} not found in {C_DIR} or {fmi}")
 
     todo = [
-        *_COMMON,
+        _LAYER[fmi_version],
+        "ptac_util.c",
         *_KIND_SOURCES[target.kind],
         "ptac_vars.c",
         *(["ptac_law.c"] if target.kind == "controller" else []),
     ]
-    todo += list(_FMI_HEADERS)
+    todo += list(_FMI_HEADERS[fmi_version])
     while todo:
         name = todo.pop(0)
         if name in files:
@@ -124,9 +147,12 @@ def _compilers(cross: bool | None) -> list[Compiler]:
     return [system_cc(), *(zig_targets() if use_zig else [])]
 
 
-def _content_hash(target: FmuTarget, table: VariableTable, files: dict[str, str], compilers: list[Compiler]) -> str:
+def _content_hash(
+    target: FmuTarget, table: VariableTable, files: dict[str, str], compilers: list[Compiler], fmi_version: int = 2
+) -> str:
     h = hashlib.sha256()
-    h.update(f"native|{NATIVE_BUILDER_VERSION}|{target.kind}|{target.model}".encode())
+    version = "" if fmi_version == 2 else f"|fmi{fmi_version}"  # the FMI 2.0 hashes stay what they were
+    h.update(f"native|{NATIVE_BUILDER_VERSION}|{target.kind}|{target.model}{version}".encode())
     h.update(json.dumps(target.config, sort_keys=True).encode())
     h.update(json.dumps(table.to_json(), sort_keys=True).encode())
     for name in sorted(files):
@@ -140,8 +166,13 @@ def _content_hash(target: FmuTarget, table: VariableTable, files: dict[str, str]
     return h.hexdigest()
 
 
-def _compile_all(model: str, src: Path, work: Path, compilers: list[Compiler]) -> tuple[dict, dict, dict]:
-    """Compile the FMU's binaries: (platform → file, platform → compiler names, compiler → warnings)."""
+def _compile_all(
+    model: str, src: Path, work: Path, compilers: list[Compiler], fmi_version: int = 2
+) -> tuple[dict, dict, dict]:
+    """Compile the FMU's binaries: (platform → file, platform → compiler names, compiler → warnings).
+
+    FMI 2.0 folders are ``linux64``, ``win64``, ``darwin64`` (one universal dylib); FMI 3.0
+    folders ``<arch>-<os>`` (:func:`.compilers.fmi3_platform`), one binary each."""
     c_files = sorted(src.glob("*.c"))
     built: dict[str, list[Path]] = {}
     who: dict[str, list[str]] = {}
@@ -150,11 +181,12 @@ def _compile_all(model: str, src: Path, work: Path, compilers: list[Compiler]) -
         out = work / c.name.replace(":", "_") / f"{model}{c.suffix}"
         out.parent.mkdir(parents=True)
         warnings[c.name] = c.compile(c_files, src, out)
+        folder = c.platform if fmi_version == 2 else fmi3_platform(c)
         if c.platform == "linux64" and c.name != "cc":  # the glibc-2.17 build replaces the cc build
-            built.pop("linux64", None)
-            who.pop("linux64", None)
-        built.setdefault(c.platform, []).append(out)
-        who.setdefault(c.platform, []).append(c.name)
+            built.pop(folder, None)
+            who.pop(folder, None)
+        built.setdefault(folder, []).append(out)
+        who.setdefault(folder, []).append(c.name)
     binaries = {}
     for platform, paths in built.items():
         if len(paths) == 1:
@@ -168,7 +200,7 @@ def _compile_all(model: str, src: Path, work: Path, compilers: list[Compiler]) -
 
 
 def build_native_fmu(
-    target: FmuTarget, out_dir: Path, *, force: bool = False, cross: bool | None = None
+    target: FmuTarget, out_dir: Path, *, force: bool = False, cross: bool | None = None, fmi_version: int = 2
 ) -> BuildRecord:
     """Build the native (C) FMU of a target into ``out_dir`` unless an up-to-date build is there.
 
@@ -182,6 +214,8 @@ def build_native_fmu(
     cross : bool, optional
         Also cross-compile win64, darwin64 and the glibc 2.17 linux64 binary with ziglang
         (default: when ``ziglang`` is importable).
+    fmi_version : {2, 3}
+        FMI 2.0 or FMI 3.0 Co-Simulation (the same variables and numerics).
 
     Returns
     -------
@@ -198,10 +232,11 @@ def build_native_fmu(
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{target.model}.fmu"
     record = out_dir / f"{target.model}.build.json"
+    fmi_version = _check_version(fmi_version)
     table = target.table()
     compilers = _compilers(cross)
-    files = native_sources(target, table, guid="")
-    digest = _content_hash(target, table, files, compilers)
+    files = native_sources(target, table, guid="", fmi_version=fmi_version)
+    digest = _content_hash(target, table, files, compilers, fmi_version)
     done = None if force else existing_build(target.model, fmu, record, digest)
     if done is not None:
         return done
@@ -214,15 +249,27 @@ def build_native_fmu(
         src.mkdir()
         for name, text in files.items():
             (src / name).write_text(text)
-        binaries, who, warnings = _compile_all(target.model, src, tmp / "build", compilers)
-        xml = model_description(
-            table,
-            model=target.model,
-            guid=guid,
-            description=target.config["description"],
-            sources=sorted(n for n in files if n.endswith(".c")),
-            experiment=target.experiment(),
-        )
+        binaries, who, warnings = _compile_all(target.model, src, tmp / "build", compilers, fmi_version)
+        c_files = sorted(n for n in files if n.endswith(".c"))
+        if fmi_version == 2:
+            xml = model_description(
+                table,
+                model=target.model,
+                guid=guid,
+                description=target.config["description"],
+                sources=c_files,
+                experiment=target.experiment(),
+            )
+        else:
+            xml = model_description3(
+                table,
+                model=target.model,
+                guid=guid,
+                description=target.config["description"],
+                experiment=target.experiment(),
+            )
+            files["buildDescription.xml"] = build_description(target.model, c_files)
+            (src / "buildDescription.xml").write_text(files["buildDescription.xml"])
         partial = out_dir / f".{target.model}.fmu.partial"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", xml)

@@ -16,12 +16,17 @@ Platforms (FMI 2.0 names the folders ``linux64``, ``win64``, ``darwin64``):
   (``x86_64-macos`` and ``aarch64-macos``, merged by :func:`universal_macho`, as ``lipo
   -create`` does): FMI 2.0 has only the one darwin folder, and macOS's loader picks the slice
   of the machine, Intel or Apple silicon.
+
+FMI 3.0 names the folders by architecture and OS (:func:`fmi3_platform`): ``x86_64-linux``,
+``x86_64-windows``, and one per architecture for macOS, ``x86_64-darwin`` and
+``aarch64-darwin`` (no universal binary).
 """
 
 from __future__ import annotations
 
 import functools
 import importlib.util
+import platform as _platform
 import shutil
 import struct
 import subprocess
@@ -38,6 +43,7 @@ __all__ = [
     "zig_available",
     "zig_targets",
     "universal_macho",
+    "fmi3_platform",
 ]
 
 #: The flags of every build (the compiler adds -shared, -fPIC where it applies, -o and the files).
@@ -108,6 +114,33 @@ def zig_targets() -> list[Compiler]:
         Compiler("zig:x86_64-macos", (*zig, "-target", "x86_64-macos"), "darwin64", ".dylib"),
         Compiler("zig:aarch64-macos", (*zig, "-target", "aarch64-macos"), "darwin64", ".dylib"),
     ]
+
+
+#: The FMI 3.0 folder of each cross target (the system cc's is the machine's, :func:`fmi3_platform`).
+_FMI3_ZIG = {
+    "zig:x86_64-linux-gnu.2.17": "x86_64-linux",
+    "zig:x86_64-windows-gnu": "x86_64-windows",
+    "zig:x86_64-macos": "x86_64-darwin",
+    "zig:aarch64-macos": "aarch64-darwin",
+}
+
+
+def fmi3_platform(compiler: Compiler) -> str:
+    """The FMI 3.0 ``binaries/`` folder (``<arch>-<os>``) of a compiler's binary.
+
+    Raises
+    ------
+    CompileError
+        For the system ``cc`` of a machine FMI 3.0 names no folder for here.
+    """
+    if compiler.name in _FMI3_ZIG:
+        return _FMI3_ZIG[compiler.name]
+    arch = {"x86_64": "x86_64", "amd64": "x86_64", "aarch64": "aarch64", "arm64": "aarch64"}.get(
+        _platform.machine().lower()
+    )
+    if arch is None or compiler.platform != "linux64":
+        raise CompileError(f"{compiler.name}: no FMI 3.0 platform folder for machine {_platform.machine()!r}")
+    return f"{arch}-linux"
 
 
 _FAT_MAGIC = 0xCAFEBABE

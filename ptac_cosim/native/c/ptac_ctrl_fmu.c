@@ -148,3 +148,36 @@ int ptac_model_check_state(const void *m, int running, char *msg, size_t len) {
     if (h->running != running) return ptac_msg(msg, len, "running = %d with this lifecycle", h->running), -1;
     return running ? ptac_ctrl_check_state(cctrl_of(m), msg, len) : 0;
 }
+
+/* Early return (ptac_model.h): the longest step the law can take from t is its own step hint,
+ * PTAC_EARLY_RETURN_FACTOR * h_next (stepping.recommended_step: h_max, the tau rule
+ * (T - t)(1 - e^-dtau) and the gain rule), and in the prescribed-time mode the grid lands
+ * exactly on T(1 - PTAC_EARLY_RETURN_DELTA) (a step that would reach it, or come within 1e-3 of
+ * the step before it, ends there) and then takes one step onto T, as the tau schedule does. Once
+ * the law is off (mu = 0: at or after T, after the fixed-step guard, an instance that is not
+ * running) or h_next cannot be computed (a non-finite input: the doStep refuses it) there is no
+ * limit. */
+int ptac_model_step_end(void *m, double t, double *end, PtacFmu *log) {
+    CtrlHead *h = (CtrlHead *)m;
+    PtacCtrl *c = ctrl_of(m);
+    PtacCtrlOut out;
+    char msg[PTAC_MSG_LEN];
+    int status;
+    *end = HUGE_VAL;
+    if (!h->running || ptac_ctrl_x_error(c, msg, sizeof msg) != 0) return PTAC_OK;
+    if (ptac_ctrl_output_exc(c, &out, msg, sizeof msg) != 0) return PTAC_OK;
+    status = flush_warnings(m, log);
+    if (!(out.mu != 0.0) || !(isfinite(out.h_next) && out.h_next > 0)) return status;
+    *end = t + PTAC_EARLY_RETURN_FACTOR * out.h_next;
+    if (h->p.mode == PTAC_MODE_PRESCRIBED) {
+        double T = h->p.T, t_end = T * (1.0 - PTAC_EARLY_RETURN_DELTA);
+        if (t >= T) {
+            *end = HUGE_VAL;
+        } else if (T - t <= (1.0 + 1e-9) * (T - t_end)) {
+            *end = T; /* from T(1 - delta): one step onto T, where the law switches off */
+        } else if (*end >= t_end || t_end - *end < 1e-3 * (*end - t)) {
+            *end = t_end;
+        }
+    }
+    return status;
+}

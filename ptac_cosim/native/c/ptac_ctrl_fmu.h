@@ -13,4 +13,10 @@
 #define PTAC_OUT_EST 100  /* + j: theta_hat_{j+1} (j < q), delta_hat (j = q), rho_hat (j = q + 1) */
 #define PTAC_OUT_DIAG 200 /* + d: the law's diagnostic d (s, v, or z_{d+1}) */
 
+/* Early return (FMI 3.0, ptac_model_step_end): the longest step the controller takes when the
+ * importer allowed early return is PTAC_EARLY_RETURN_FACTOR * h_next, and its grid lands on
+ * T(1 - PTAC_EARLY_RETURN_DELTA) and then on T (ptac_cosim.native.EARLY_RETURN_* in Python). */
+#define PTAC_EARLY_RETURN_FACTOR 1.0
+#define PTAC_EARLY_RETURN_DELTA 1e-6
+
 #endif

@@ -1,4 +1,4 @@
-/* ptac_model.h - the contract between the FMI 2.0 CS layer (ptac_fmi2.c), the model glue
+/* ptac_model.h - the contract between the FMI CS layers (ptac_fmi2.c, ptac_fmi3.c), the model glue
  * (ptac_ctrl_fmu.c or ptac_plant_fmu.c) and the generated variable table (ptac_vars.c).
  *
  * The layer owns the FMI state machine, the value references, the checks that need only the
@@ -8,8 +8,9 @@
  * complete model state) whose parameter block (ptac_model_params) the layer reads and writes
  * through the table's byte offsets; inputs and outputs go through the glue's functions.
  *
- * Status codes are fmi2Status values (PTAC_OK .. PTAC_ERROR); no file here needs the FMI
- * headers but ptac_fmi2.c.
+ * Status codes are fmi2Status values, which are the fmi3Status values too (PTAC_OK ..
+ * PTAC_ERROR); no file here needs the FMI headers but ptac_fmi2.c and ptac_fmi3.c (each FMU is
+ * built with one of them: its FMI version).
  */
 #ifndef PTAC_MODEL_H
 #define PTAC_MODEL_H
@@ -49,7 +50,7 @@ extern const PtacVar ptac_vars[];
 extern const unsigned ptac_nvars;
 extern const char ptac_guid[];
 
-/* Logging, for the glue: an instance of the layer (ptac_fmi2.c). */
+/* Logging, for the glue: an instance of the layer (ptac_fmi2.c or ptac_fmi3.c). */
 typedef struct PtacFmu PtacFmu;
 /* Log a message (status PTAC_OK .. PTAC_ERROR) to the importer, formatted as printf does. */
 void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...)
@@ -81,5 +82,10 @@ int ptac_model_step(void *m, double t, double h, PtacFmu *log);
 /* Whether a model block copied in from an FMU state is one this model could be in (running:
  * the layer's instance is initialized and not refused): 0, or -1 with why in msg. */
 int ptac_model_check_state(const void *m, int running, char *msg, size_t len);
+/* Early return (FMI 3.0 only, when the importer allowed it): the furthest communication point the
+ * model can step to from t now, into *end (HUGE_VAL: no limit); the layer then steps to
+ * min(t + h, *end) and reports an early return if that is short of t + h. Called before the doStep
+ * of a running instance with finite inputs or not; PTAC_OK, or PTAC_WARNING if it logged. */
+int ptac_model_step_end(void *m, double t, double *end, PtacFmu *log);
 
 #endif

@@ -91,3 +91,10 @@ int ptac_model_check_state(const void *m, int running, char *msg, size_t len) {
     if (ptac_plant_check(&pm->p.plant, why, sizeof why) != 0) return ptac_msg(msg, len, "%s", why), -1;
     return 0;
 }
+
+/* A plant takes any step (its integrator controls its own error): no early return. */
+int ptac_model_step_end(void *m, double t, double *end, PtacFmu *log) {
+    (void)m, (void)t, (void)log;
+    *end = HUGE_VAL;
+    return PTAC_OK;
+}
