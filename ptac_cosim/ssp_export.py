@@ -42,6 +42,16 @@ def _xml_value(kind: str, value) -> str:
     return str(value)
 
 
+def _enum_item_value(variable, item: str) -> int:
+    """The value of an Enumeration variable's item given by name (SSP 1.0 writes it as an Integer)."""
+    items = list(variable.declaredType.items) if variable.declaredType is not None else []
+    for it in items:
+        if it.name == item:
+            return int(it.value)
+    known = ", ".join(it.name for it in items)
+    raise SspError(f"parameter {variable.name!r} = {item!r}: not an item of its Enumeration ({known})")
+
+
 def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
     root = ET.Element(qname("ssv", "ParameterSet"), version="1.0", name=name)
     params = ET.SubElement(root, qname("ssv", "Parameters"))
@@ -49,6 +59,8 @@ def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
         kind = variables[var].type
         if kind not in SSV_TYPES:
             raise SspError(f"parameter {var!r}: FMI type {kind} has no SSP 1.0 parameter type")
+        if kind == "Enumeration" and isinstance(value, str):  # an item by name (the native FMUs' mode)
+            value = _enum_item_value(variables[var], value)
         p = ET.SubElement(params, qname("ssv", "Parameter"), name=var)
         ET.SubElement(p, qname("ssv", SSV_TYPES[kind]), value=_xml_value(kind, value))
     ET.indent(root)

@@ -12,7 +12,8 @@ violations.
 ``--backend native`` fuzzes the self-contained C FMUs of the native target instead of the
 pythonfmu ones, with the same sequences (the grammar follows each FMU's model description) and
 the same checks (where the back ends differ by design, see ``tests/fuzz_harness.py``); the
-counts then add the native calls that logged an Error yet returned fmi2OK.
+counts then add the native calls that logged an Error yet returned fmi2OK. ``--backend native3``
+fuzzes the native FMI 3.0 FMUs (instantiated with ``earlyReturnAllowed``) the same way.
 
 Exit status 1 if any crash or non-finite output occurred (with ``--strict``, also on any other
 violation or harness error).
@@ -22,6 +23,7 @@ Examples
 ``python scripts/fuzz_fmus.py``                       (10,000 sequences, seed 0, 2 workers)
 ``python scripts/fuzz_fmus.py -n 200 --seed 7 --models WingRock``
 ``python scripts/fuzz_fmus.py --backend native --sequences 10000``
+``python scripts/fuzz_fmus.py --backend native3 --sequences 10000``
 """
 
 from __future__ import annotations
@@ -165,7 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--top", type=int, default=25, help="lines of each table and list (default 25)")
     parser.add_argument("--strict", action="store_true", help="exit status 1 on any violation, not only crashes")
     parser.add_argument(
-        "--backend", choices=BACKENDS, default="pythonfmu", help="the FMUs to fuzz: pythonfmu (default) or native"
+        "--backend",
+        choices=BACKENDS,
+        default="pythonfmu",
+        help="the FMUs to fuzz: pythonfmu (default), native, or native3 (the native FMI 3.0 FMUs)",
     )
     args = parser.parse_args(argv)
 

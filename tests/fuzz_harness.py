@@ -18,6 +18,15 @@ Enumerations (set and read as Integers) and serializes its state as bytes, not J
 corrupted state is then a byte-level one: a double, an int or a few bytes overwritten, the
 blob truncated or extended).
 
+FMI 3.0 (``backend="native3"``: the native FMUs built with ``fmi_version=3``): the same grammar and
+oracle through :class:`_Fmi3Face`, which gives fmpy's ``FMU3Slave`` the FMI 2.0 names the player
+calls (getReal → fmi3GetFloat64, an Integer → fmi3Get/SetInt32 or, for an Enumeration,
+fmi3Get/SetInt64, getFMUstate → fmi3GetFMUState ...). What FMI 3.0 changes, the oracle follows:
+``setupExperiment`` is no call (its times go with fmi3EnterInitializationMode, which refuses bad
+ones), the instance may return early (it is created with ``earlyReturnAllowed``: the time goes
+on from ``lastSuccessfulTime``, which must lie inside the step), ``cancelStep`` becomes the
+unsupported fmi3EnterEventMode, the last-successful-time inquiry a read of ``time``.
+
 The *worker* (``python tests/fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR``) reads
 one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.fmi.FmuInstance`,
 whose log callback keeps each instance's messages) and writes one JSON report a line. It
@@ -88,8 +97,10 @@ T_ = TypeVar("T_")
 
 #: The fuzzed FMUs.
 MODELS = ("WingRockController", "BenchmarkController", "WingRock", "Benchmark")
-#: The FMU back ends (``ptac_cosim.fmu_build.BACKENDS``).
-BACKENDS = ("pythonfmu", "native")
+#: The FMU back ends (``ptac_cosim.fmu_build.BACKENDS``; ``native3``: the native FMI 3.0 FMUs).
+BACKENDS = ("pythonfmu", "native", "native3")
+#: The table's type of each FMI 3.0 type (an Enumeration is an Integer to the grammar).
+FMI3_KINDS = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
 #: The Enumeration parameters of the native FMUs (Strings in the pythonfmu ones) and their item counts.
 ENUM_ITEMS = {"mode": 4, "discretisation": 2}
 #: The prescribed time T of the loop each FMU belongs to (the plants have no T of their own).
@@ -128,6 +139,7 @@ class ModelInfo:
     variables: tuple[Var, ...]
     T: float
     backend: str = "pythonfmu"
+    enums: frozenset = frozenset()  # FMI 3.0: the value references of the Enumerations
 
     @classmethod
     def read(cls, fmu: str | Path, backend: str = "pythonfmu") -> ModelInfo:
@@ -138,13 +150,20 @@ class ModelInfo:
         model = md.coSimulation.modelIdentifier
         variables = []
         for v in md.modelVariables:
-            kind = "Integer" if v.type == "Enumeration" else v.type
+            if v.causality == "independent":
+                continue  # FMI 3.0's time: read by the lastTime call
+            kind = "Integer" if v.type == "Enumeration" else FMI3_KINDS.get(v.type, v.type)
             variables.append(Var(v.name, int(v.valueReference), kind, v.causality, _start(kind, v.start)))
-        return cls(model, tuple(variables), SCENARIO_T.get(model, 1.0), backend)
+        enums = frozenset(int(v.valueReference) for v in md.modelVariables if v.type == "Enumeration")
+        return cls(model, tuple(variables), SCENARIO_T.get(model, 1.0), backend, enums)
 
     @property
     def native(self) -> bool:
-        return self.backend == "native"
+        return self.backend in ("native", "native3")
+
+    @property
+    def fmi3(self) -> bool:
+        return self.backend == "native3"
 
     def of(self, causality: str) -> list[Var]:
         """The variables of one causality (parameter, input, output)."""
@@ -377,13 +396,13 @@ _PATTERNS = [
         ("invalid parameter", r"^(?:doStep refused: )?invalid parameter: " + _PARAM_ERR + "$"),
         (
             "non-finite input",
-            r"^(?:doStep refused|getReal\(\w+\)): (?P<var>\w+) = .+?: (?P<rule>input must be finite).*$",
+            r"^(?:doStep refused|get(?:Real|Float64)\(\w+\)): (?P<var>\w+) = .+?: (?P<rule>input must be finite).*$",
         ),
         (
             "non-finite result",
             r"^doStep refused: the (?P<var>state|estimates|step) (?P<rule>became non-finite) over .+$",
         ),
-        ("non-finite output", r"^getReal\(" + _VAR + r"\) = .+?: (?P<rule>non-finite value refused).*$"),
+        ("non-finite output", r"^get(?:Real|Float64)\(" + _VAR + r"\) = .+?: (?P<rule>non-finite value refused).*$"),
         ("integration", r"^doStep refused: (?P<var>plant) (?P<rule>integration failed.+|needs .+)$"),
         ("step domain", r"^doStep refused: " + _PARAM_ERR + "$"),
         (
@@ -399,7 +418,7 @@ _PATTERNS = [
         ),
         (
             "wrong type",
-            r"^(?:get|set)\w+: valueReference -?\d+: variable '(?P<var>[^']+)' (?P<rule>is not a \w+)"
+            r"^(?:get|set)\w+: valueReference -?\d+: variable '(?P<var>[^']+)' (?P<rule>is not an? \w+)"
             r"(?: \(ignored\))?$",
         ),
         ("wrong type", r"^(?:get|set)\w+\(" + _VAR + r"\): (?P<rule>value .+ is not an? \w+).*$"),
@@ -409,9 +428,13 @@ _PATTERNS = [
         ),
         (
             "bad FMU state",
-            r"^(?P<var>setFMUstate|deSerializeFMUstate): (?P<rule>not a state of this FMU|.+\(state unchanged\)).*$",
+            r"^(?P<var>setFMUstate|deSerializeFMUstate|setFMUState|deserializeFMUState): "
+            r"(?P<rule>not a state of this FMU|.+\(state unchanged\)).*$",
         ),
-        ("experiment", r"^(?P<var>setupExperiment): \w+ = .+?: (?P<rule>must be .+) \(ignored\)$"),
+        (
+            "experiment",
+            r"^(?P<var>setupExperiment|enterInitializationMode): \w+ = .+?: (?P<rule>must be .+) \(ignored\)$",
+        ),
         ("unsupported", r"^(?P<rule>FMI function not supported): (?P<var>\w+)$"),
         ("unsupported", r"^(?P<var>\w+): (?P<rule>not supported)\b.*$"),  # native: why, after the rule
         ("status inquiry", r"^(?P<rule>Invalid status inquire) for (?P<var>\w+).*$"),
@@ -458,11 +481,13 @@ class _Player:
         self.inputs = info.of("input")
         self.by_vr = {v.vr: v for v in info.variables}
         self.inst = FmuInstance(fmu, name, unzip_dir=unzip_dir)
-        self.slave = self.inst.slave
+        slave = self.inst.slave
         # fmpy raises on Discard, Error and Fatal but hands back nothing of a Warning: the
-        # statuses of the fmi2 calls are recorded on the way (the worst one of a call counts)
+        # statuses of the fmi2 (fmi3) calls are recorded on the way (the worst one of a call counts)
         self._seen: list[int] = []
-        self.slave._call = self._spy(self.slave._call)
+        slave._call = self._spy(slave, slave._call)
+        self.fmi3 = info.fmi3
+        self.slave = _Fmi3Face(slave, info) if self.fmi3 else slave
         # instantiated | init | stepping | terminated | unknown (native: after a corrupted state
         # was accepted, until the next reset; the checks that need the lifecycle then pause)
         self.lifecycle = "instantiated"
@@ -480,10 +505,10 @@ class _Player:
         self.violations: list[str] = []
         self.fatal = False
 
-    def _spy(self, call):
+    def _spy(self, slave, call):
         from ctypes import c_int
 
-        functions = self.slave._functions
+        functions = slave._functions
 
         def spied(fname: str, *args):
             res = call(fname, *args)
@@ -579,6 +604,9 @@ class _Player:
                 self.violations.append(f"{label}: {var.name} reads {got}, its start value is {want!r}")
 
     def op_setup(self, label: str, start: float, stop: float | None, tol: float | None) -> None:
+        if self.fmi3:  # no call: the times go with enterInitializationMode (op_enter checks them)
+            self.call(label, lambda: self.slave.setupExperiment(tolerance=tol, startTime=start, stopTime=stop))
+            return
         outs = self.outputs_now(label + " (before)")
         status, _, logs = self.call(
             label, lambda: self.slave.setupExperiment(tolerance=tol, startTime=start, stopTime=stop)
@@ -601,8 +629,22 @@ class _Player:
             self.time = self.start = start
 
     def op_enter(self, label: str) -> None:
-        _, _, logs = self.call(label, self.slave.enterInitializationMode)
-        if self.lifecycle == "instantiated":
+        status, _, logs = self.call(label, self.slave.enterInitializationMode)
+        if self.fmi3 and self.lifecycle == "instantiated":
+            start, stop, tol = self.slave.experiment
+            bad = (
+                not math.isfinite(start)
+                or (stop is not None and not stop >= start)
+                or (tol is not None and not (math.isfinite(tol) and tol > 0))
+            )
+            if bad:
+                self.expect_error(label, logs, "enterInitializationMode", "must be")
+            else:
+                self.lifecycle, self.time, self.start = "init", start, start
+        elif self.fmi3 and self.lifecycle == "unknown":
+            if status <= WARNING and not any(r.status >= ERROR for r in logs):
+                self.time = self.start = self.slave.experiment[0]
+        elif self.lifecycle == "instantiated":
             self.lifecycle = "init"
         elif self.lifecycle != "unknown":
             self.expect_error(label, logs, "enterInitializationMode", "not allowed")
@@ -631,8 +673,8 @@ class _Player:
             return
         after = self.read(var)
         refused = False
-        if var.type != kind:
-            self.expect_error(label, logs, f"variable {var.name!r} is not a {kind}")
+        if var.type != kind:  # FMI 3.0 names its own type: "is not a Float64", "is not an Int32" ...
+            self.expect_error(label, logs, f"variable {var.name!r} is not a" + ("" if self.fmi3 else f" {kind}"))
             refused = True
         elif self.lifecycle == "terminated":
             self.expect_error(label, logs, var.name, "not allowed after terminate")
@@ -682,8 +724,13 @@ class _Player:
         refused = (DISCARD, ERROR) if self.native else (DISCARD,)
         if must_refuse and status not in refused:
             self.violations.append(f"{label}: not refused in {self.lifecycle} state with inputs {inputs}")
+        end = t + h
+        if self.fmi3 and status <= WARNING and self.slave.early is not None:  # an early return
+            end = self.slave.early
+            if not t < end < t + h:
+                self.violations.append(f"{label}: returned early at {end!r}, outside ({t!r}, {t + h!r})")
         if status <= WARNING and t == self.time:
-            self.time = t + h
+            self.time = end
 
     def op_terminate(self, label: str) -> None:
         _, _, logs = self.call(label, self.slave.terminate)
@@ -790,6 +837,104 @@ class _Player:
         self.inst.free()
 
 
+class _Fmi3Face:
+    """fmpy's ``FMU3Slave`` under the FMI 2.0 names :class:`_Player` calls (see the module docstring).
+
+    ``experiment`` holds the times of the last ``setupExperiment`` (given to
+    fmi3EnterInitializationMode); ``early`` the ``lastSuccessfulTime`` of the last doStep if it
+    returned early, else None."""
+
+    def __init__(self, fmu, info: ModelInfo) -> None:
+        self.fmu = fmu
+        self.enums = info.enums
+        self.time_vr = max(v.vr for v in info.variables) + 1  # model_description3.time_vr
+        self.experiment: tuple = (0.0, None, None)
+        self.early: float | None = None
+
+    def getReal(self, vrs):
+        return self.fmu.getFloat64(list(vrs))
+
+    def setReal(self, vrs, values):
+        self.fmu.setFloat64(list(vrs), list(values))
+
+    def _each(self, vrs, call):
+        """An Integer call split by value reference (fmi3*Int64 for an Enumeration, fmi3*Int32
+        otherwise), every part made in order; the worst refusal raised after them."""
+        from fmpy.fmi1 import FMICallException
+
+        out, worst = [], None
+        for k, vr in enumerate(vrs):
+            try:
+                out += call(k, vr, vr in self.enums) or []
+            except FMICallException as exc:
+                worst = exc if worst is None or exc.status > worst.status else worst
+                out.append(0)
+        if worst is not None:
+            raise worst
+        return out
+
+    def getInteger(self, vrs):
+        return self._each(vrs, lambda k, vr, enum: (self.fmu.getInt64 if enum else self.fmu.getInt32)([vr]))
+
+    def setInteger(self, vrs, values):
+        self._each(vrs, lambda k, vr, enum: (self.fmu.setInt64 if enum else self.fmu.setInt32)([vr], [values[k]]))
+
+    def getBoolean(self, vrs):
+        return self.fmu.getBoolean(list(vrs))
+
+    def setBoolean(self, vrs, values):
+        self.fmu.setBoolean(list(vrs), list(values))
+
+    def getString(self, vrs):
+        return self.fmu.getString(list(vrs))
+
+    def setString(self, vrs, values):
+        self.fmu.setString(list(vrs), list(values))
+
+    def setupExperiment(self, tolerance=None, startTime=0.0, stopTime=None):
+        self.experiment = (startTime, stopTime, tolerance)
+
+    def enterInitializationMode(self):
+        start, stop, tol = self.experiment
+        self.fmu.enterInitializationMode(tolerance=tol, startTime=start, stopTime=stop)
+
+    def exitInitializationMode(self):
+        self.fmu.exitInitializationMode()
+
+    def doStep(self, t, h):
+        self.early = None
+        _, _, early, last = self.fmu.doStep(t, h)
+        self.early = float(last) if early else None
+
+    def terminate(self):
+        self.fmu.terminate()
+
+    def reset(self):
+        self.experiment = (0.0, None, None)
+        self.fmu.reset()
+
+    def getFMUstate(self):
+        return self.fmu.getFMUState()
+
+    def setFMUstate(self, state):
+        self.fmu.setFMUState(state)
+
+    def freeFMUstate(self, state):
+        self.fmu.freeFMUState(state)
+
+    def serializeFMUstate(self, state):
+        return self.fmu.serializeFMUState(state)
+
+    def deSerializeFMUstate(self, blob):
+        return self.fmu.deserializeFMUState(blob)
+
+    def cancelStep(self):  # FMI 3.0 has none: an unsupported call of its own
+        self.fmu.enterEventMode()
+
+    def getRealStatus(self, kind):  # fmi2LastSuccessfulTime: FMI 3.0 reads the independent variable
+        return self.fmu.getFloat64([self.time_vr])
+
+
 def _corrupt_bytes(blob: bytes, rng: random.Random) -> bytes:
     """A serialized native state with one corruption: an aligned double or int overwritten with
     an odd value, a few bytes flipped, the blob truncated or extended, or all of it random;
@@ -816,15 +961,16 @@ def _corrupt_bytes(blob: bytes, rng: random.Random) -> bytes:
     return bytes(data)
 
 
-#: The native FMU state's header (ptac_cosim/native/c/ptac_fmi2.c): magic, four uint32, the GUID
-#: (64 bytes), the FNV-1a checksum (uint64) of the bytes after the header, padded to 96 bytes.
+#: The native FMU state's header (ptac_cosim/native/c/ptac_fmi2.c, ptac_fmi3.c): magic, four uint32,
+#: the GUID (64 bytes), the FNV-1a checksum (uint64) of the bytes after the header, padded to 96 bytes.
 STATE_MAGIC, STATE_CHECKSUM_AT, STATE_HEADER = b"PTACFMU\0", 88, 96
+STATE_MAGIC3 = b"PTACFM3\0"
 
 
 def _reseal(data: bytearray) -> None:
     """Write the checksum of a native FMU state blob for its (corrupted) content, in place
     (a blob of another layout is left as it is)."""
-    if len(data) < STATE_HEADER or bytes(data[:8]) != STATE_MAGIC:
+    if len(data) < STATE_HEADER or bytes(data[:8]) not in (STATE_MAGIC, STATE_MAGIC3):
         return
     h = 14695981039346656037
     for b in data[STATE_HEADER:]:
@@ -924,6 +1070,8 @@ def prepare(
     fmu_dir, unzip_dir = base / "fmus", base / "unzipped"
     if backend == "pythonfmu":
         build_all(fmu_dir, only=list(models), progress=None)
+    elif backend == "native3":
+        build_all(fmu_dir, only=list(models), progress=None, backend="native", fmi_version=3)
     else:
         build_all(fmu_dir, only=list(models), progress=None, backend=backend)
     infos = {}

@@ -18,6 +18,7 @@ from pathlib import Path
 
 __all__ = [
     "HOST_SOURCE",
+    "HOST3_SOURCE",
     "WARNINGS",
     "fmi_include_dir",
     "compile_host",
@@ -30,12 +31,14 @@ __all__ = [
 ]
 
 HOST_SOURCE = Path(__file__).resolve().parent / "c" / "ptac_host.c"
+#: The FMI 3.0 host (the same config; fmi3 calls alone).
+HOST3_SOURCE = Path(__file__).resolve().parent / "c" / "ptac_host3.c"
 #: The warning flags the host compiles clean under (the test adds -Werror).
 WARNINGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic")
 
 
 def fmi_include_dir() -> Path:
-    """The FMI 2.0 headers fmpy ships (``fmpy/c-code``)."""
+    """The FMI 2.0 and 3.0 headers fmpy ships (``fmpy/c-code``)."""
     import fmpy
 
     path = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -51,8 +54,10 @@ def compile_host(
     flags: Sequence[str] = ("-O2",),
     windows: bool = False,
     werror: bool = True,
+    source: Path = HOST_SOURCE,
 ) -> Path:
-    """Compile the host into the file ``out`` (``.exe`` added for ``windows``); its path.
+    """Compile the host (``source``: :data:`HOST_SOURCE`, or :data:`HOST3_SOURCE` for FMI 3.0)
+    into the file ``out`` (``.exe`` added for ``windows``); its path.
 
     ``compiler`` is the command (``("cc",)``, or ``(python, "-m", "ziglang", "cc", "-target",
     "x86_64-windows-gnu")`` for win64). Raises ``subprocess.CalledProcessError`` with the
@@ -61,20 +66,21 @@ def compile_host(
     out = Path(out).with_suffix(".exe") if windows else Path(out)
     libs = [] if windows else ["-ldl", "-lm"]
     cmd = [*compiler, *WARNINGS, *(["-Werror"] if werror else []), *flags, f"-I{fmi_include_dir()}"]
-    cmd += [str(HOST_SOURCE), "-o", str(out), *libs]
+    cmd += [str(source), "-o", str(out), *libs]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return out
 
 
-def build_native(scenario: str, out_dir: Path) -> dict[str, Path]:
-    """Build a scenario's native controller and plant FMUs into ``out_dir``: {role: .fmu path}."""
+def build_native(scenario: str, out_dir: Path, fmi_version: int = 2) -> dict[str, Path]:
+    """Build a scenario's native controller and plant FMUs (FMI ``fmi_version``) into ``out_dir``:
+    {role: .fmu path}."""
     from ptac_cosim.fmu_build import build_fmu, scenario_targets
     from ptac_cosim.scenario import load_scenario
 
     ctrl, plant = scenario_targets(load_scenario(scenario))
     return {
-        "controller": build_fmu(ctrl, out_dir, backend="native").path,
-        "plant": build_fmu(plant, out_dir, backend="native").path,
+        "controller": build_fmu(ctrl, out_dir, backend="native", fmi_version=fmi_version).path,
+        "plant": build_fmu(plant, out_dir, backend="native", fmi_version=fmi_version).path,
     }
 
 
@@ -141,7 +147,7 @@ def host_config(
         by_name = {v.name: v for v in mds[role].modelVariables}
         for name, value in values.items():
             var = by_name[name]
-            kind = "start" if var.type == "Real" else "istart"
+            kind = "start" if var.type in ("Real", "Float64") else "istart"
             lines.append(f"{kind} {role} {var.valueReference} {float(value)!r}")
     for key, value in (settings or {}).items():
         lines.append(f"{key} {value!r}")
