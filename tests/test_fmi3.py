@@ -184,8 +184,10 @@ def test_fixed_step_importer_with_early_return_reaches_the_prescribed_time(fmus)
     controller's grid lands on T(1 − 1e-6) itself. Without early return the same importer gets
     the fixed-step guard (the prescribed-time phase ends early, ‖x‖ ≈ 1e-3‖x0‖ stays)."""
     ctrl, plant = (fmus[3] / f"{m}.fmu" for m in EXAMPLES["wing-rock"])
+    from ptac_cosim.native import EARLY_RETURN_DELTA
+
     T = load_scenario("wing-rock").params.T
-    t_end = T * (1 - 1e-6)
+    t_end = T * (1 - EARLY_RETURN_DELTA)
     runs = {er: run_fixed_step(ctrl, plant, h=T / 100, stop_time=2 * T, early_return=er) for er in (True, False)}
     early = runs[True]
     norms = np.linalg.norm(early["x"], axis=1)
@@ -273,6 +275,16 @@ def test_early_return_point_and_consistency(fmus):
                 assert end is None
         finally:
             inst.free()
+
+
+def test_early_return_constants_are_the_headers():
+    from ptac_cosim.native import EARLY_RETURN_DELTA, EARLY_RETURN_FACTOR
+    from ptac_cosim.native.builder import C_DIR
+
+    header = (C_DIR / "ptac_ctrl_fmu.h").read_text()
+    factor = re.search(r"#define PTAC_EARLY_RETURN_FACTOR (\S+)", header).group(1)
+    delta = re.search(r"#define PTAC_EARLY_RETURN_DELTA (\S+)", header).group(1)
+    assert (float(factor), float(delta)) == (EARLY_RETURN_FACTOR, EARLY_RETURN_DELTA)
 
 
 # ---------------------------------------------------------------------------- the FMU state
