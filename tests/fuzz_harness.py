@@ -500,6 +500,7 @@ class _Player:
         # in the state (a lifecycle name); None: unknown (a corrupted state)
         self.states: list[tuple[Any, bool | str | None]] = []
         self.calls = 0
+        self.early_returns = 0  # FMI 3.0: doSteps that ended early
         self.statuses = dict.fromkeys(STATUS[:5], 0)
         self.refusals: list[dict] = []
         self.violations: list[str] = []
@@ -727,6 +728,7 @@ class _Player:
         end = t + h
         if self.fmi3 and status <= WARNING and self.slave.early is not None:  # an early return
             end = self.slave.early
+            self.early_returns += 1
             if not t < end < t + h:
                 self.violations.append(f"{label}: returned early at {end!r}, outside ({t!r}, {t + h!r})")
         if status <= WARNING and t == self.time:
@@ -1022,6 +1024,7 @@ def play(job: dict, fmu_dir: Path, unzip_dir: Path, infos: dict[str, ModelInfo],
             violations=player.violations,
             fatal=player.fatal,
             ok_with_error=player.ok_with_error,
+            early_returns=player.early_returns,
         )
     report["seconds"] = time.perf_counter() - start
     return report

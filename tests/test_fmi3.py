@@ -256,6 +256,17 @@ def test_fixed_schedule_aims_again_at_its_grid_point_after_an_early_return(fmus)
     assert len(run.data) > len(points)
 
 
+def test_error_controlled_schedule_takes_an_early_return_as_a_shorter_trial(fmus):
+    """Step doubling with rollback over an FMI 3.0 controller that returns early: the trial step
+    ends where the controller did; the run lands on T(1 − δ) and meets ‖x‖ ≤ 1e-6‖x0‖ there."""
+    exp = experiment("wing-rock", schedule="error")
+    run = simulate(exp, system=_system(fmus, 3, 3, "wing-rock"))
+    assert run.ok and run.step_counts["early_returns"] > 0 and run.step_counts["accepted"] > 0
+    t, n = run.data["time"], np.hypot(run.data["x1"], run.data["x2"])
+    t_end = run.marks["end_of_prescribed_phase"]
+    assert t_end in t and n[list(t).index(t_end)] <= 1e-6 * n[0]
+
+
 def test_early_return_point_and_consistency(fmus):
     """One doStep longer than the hint ends at t + h_next with earlyReturn; the next step goes on
     from there; without permission the same step is taken whole."""

@@ -8,14 +8,15 @@ checks every call (see :mod:`fuzz_harness`): an FMI status the call may return h
 Fatal; a Discard where one is due; every refusal logged naming the variable and the rule; a
 refused call changes nothing; every output finite after every call.
 
-Every test runs on both back ends (issue 16): the pythonfmu FMUs and the native C FMUs
-(``[native]`` in the test ids; skipped where there is no C compiler), with the same grammar,
+Every test runs on the three back ends (issues 16, 24): the pythonfmu FMUs, the native C FMUs
+(``[native]`` in the test ids) and their FMI 3.0 build (``[native3]``; both skipped where there
+is no C compiler), with the same grammar,
 the same oracle (where the back ends differ by design, :mod:`fuzz_harness` says how) and the
 same pinned refusals.
 
 The examples are bounded and derandomized (CI is deterministic); ``PTAC_FUZZ_EXAMPLES``
 sets their number per FMU (default 40). ``scripts/fuzz_fmus.py`` is the long run
-(``--backend native`` for the native FMUs).
+(``--backend native`` / ``native3`` for the native FMUs).
 
 The fixed sequences below pin what the fuzzing found, each with the refusal it must log.
 """
@@ -64,7 +65,7 @@ class HypothesisChooser:
 @pytest.fixture(scope="module", params=BACKENDS)
 def env(request, tmp_path_factory) -> tuple[Path, Path, dict]:
     """The four FMUs of one back end built and extracted once: (fmu_dir, unzip_dir, infos)."""
-    if request.param == "native" and shutil.which("cc") is None:
+    if request.param in ("native", "native3") and shutil.which("cc") is None:
         pytest.skip("no C compiler (cc): the native FMUs cannot be built here")
     return prepare(tmp_path_factory.mktemp(f"fuzz-{request.param}"), backend=request.param)
 
@@ -77,7 +78,7 @@ def backend(env) -> str:
 def step_refusal(env) -> str:
     """The status of a doStep refused in the wrong state: pythonfmu has only Discard for it; a
     native FMU returns fmi2Error (a call in the wrong state, as the FMI 2.0 state machine has it)."""
-    return "Error" if backend(env) == "native" else "Discard"
+    return "Error" if backend(env) in ("native", "native3") else "Discard"
 
 
 def worker(env, timeout: float = 120) -> Worker:
@@ -169,22 +170,38 @@ def test_wrong_state_calls_are_refused_and_change_nothing(env, model):
     assert_clean(report)
     got = [(kind, rule, var, detail) for kind, rule, var, detail in refusals(report) if rule == "lifecycle"]
     step = step_refusal(env)
+    fmi3 = backend(env) == "native3"  # FMI 3.0 has no setupExperiment: its times go with enterInitializationMode
+    late_setup = (
+        [] if fmi3 else [("Error", "lifecycle", "setupExperiment", "not allowed after initialization (ignored)")]
+    )
     assert got == [
         (step, "lifecycle", "doStep", "(call exitInitializationMode first)"),
         ("Error", "lifecycle", "exitInitializationMode", "not allowed before initialization (ignored)"),
         ("Error", "lifecycle", "enterInitializationMode", "not allowed in initialization mode (ignored)"),
         ("Error", "lifecycle", "exitInitializationMode", "not allowed after initialization (ignored)"),
-        ("Error", "lifecycle", "setupExperiment", "not allowed after initialization (ignored)"),
+        *late_setup,
         ("Error", "lifecycle", "enterInitializationMode", "not allowed after initialization (ignored)"),
         (step, "lifecycle", "doStep", "not allowed after terminate"),
         ("Error", "lifecycle", x.name, "not allowed after terminate (ignored)"),
         ("Error", "lifecycle", "terminate", "not allowed after terminate (ignored)"),
     ]
-    assert report["statuses"][step] == (2 if step == "Discard" else 9)  # native: every refusal an Error
+    # native: every refusal an Error (FMI 3.0: one fewer, the late setupExperiment is no call)
+    assert report["statuses"][step] == (2 if step == "Discard" else 8 if fmi3 else 9)
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_bad_experiment_is_refused(env, model):
+    if backend(env) == "native3":  # FMI 3.0: fmi3EnterInitializationMode takes the times and refuses bad ones
+        bad = [["setup", NAN, None, None], ["setup", 0.0, -1.0, None], ["setup", 0.0, None, 0.0]]
+        ops = [op for setup in bad for op in (setup, ["enter"])] + INIT
+        report = play(env, model, ops)
+        assert_clean(report)
+        assert refusals(report, "enter") == [
+            ("Error", "experiment", "enterInitializationMode", "must be finite"),
+            ("Error", "experiment", "enterInitializationMode", "must be >= startTime"),
+            ("Error", "experiment", "enterInitializationMode", "must be > #"),
+        ]
+        return
     ops = [["setup", NAN, None, None], ["setup", 0.0, -1.0, None], ["setup", 0.0, None, 0.0], *INIT]
     report = play(env, model, ops)
     assert_clean(report)
@@ -279,7 +296,7 @@ def test_controller_step_work_is_bounded(env):
     with the rule (``stepping.MAX_ESTIMATOR_SUBSTEPS``)."""
     info = env[2]["WingRockController"]
     mode = info.var("mode")
-    exponential = 1 if backend(env) == "native" else "exponential"
+    exponential = 1 if backend(env) in ("native", "native3") else "exponential"
     ops = [["set", mode.type, mode.vr, exponential], *INIT, ["set", "Real", info.var("x1").vr, 0.2]]
     ops += [["step", None, 1e9], ["get", "Real", [info.var("u").vr]]]
     with worker(env, timeout=20) as w:
@@ -287,6 +304,9 @@ def test_controller_step_work_is_bounded(env):
         w.close()
     assert_clean(report)  # a hang is a crash record
     steps = refusals(report, "doStep")
+    if backend(env) == "native3":  # FMI 3.0 with early return: the controller takes only its own step
+        assert steps == [] and report["early_returns"] == 1
+        return
     assert [k for k, *_ in steps] == ["Discard"], steps
 
 

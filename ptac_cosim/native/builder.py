@@ -4,7 +4,8 @@ An FMU ``<Model>.fmu`` holds
 
 * ``modelDescription.xml`` (:mod:`.model_description`, or :mod:`.model_description3` for
   FMI 3.0, from the variable table);
-* ``sources/``: every C file compiled (the FMI layer ``ptac_fmi2.c``, the model glue, the
+* ``sources/``: every C file compiled (the FMI layer ``ptac_fmi2.c`` and what it shares with
+  ``ptac_fmi3.c``, ``ptac_layer.c``, the model glue, the
   numerics, ``ptac_util.c``, the generated variable table ``ptac_vars.c`` and, for a
   controller, the generated law unit ``ptac_law.c``), every header they include and the FMI
   2.0 headers (from fmpy's ``c-code``), so an importer can build it for its own platform
@@ -119,6 +120,7 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str, fmi_versi
 
     todo = [
         _LAYER[fmi_version],
+        "ptac_layer.c",
         "ptac_util.c",
         *_KIND_SOURCES[target.kind],
         "ptac_vars.c",

@@ -2,7 +2,8 @@
  *
  * Generic: what a variable means is the glue's (ptac_ctrl_fmu.c, ptac_plant_fmu.c); the
  * value references, types and causalities are the generated table's (ptac_vars.c). This file
- * owns the state machine, the status codes, the logger and the FMU state.
+ * owns the state machine, the status codes, the logger and the FMU state, with ptac_layer.c
+ * (what it shares with the FMI 3.0 layer, ptac_fmi3.c).
  *
  * Status codes (the pythonfmu FMUs log the same messages but cannot return them):
  *   fmi2Error    a call in the wrong state (ignored, nothing changes), an unknown value
@@ -36,46 +37,20 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "ptac_layer.h"
 #include "ptac_model.h"
 
-#define PTAC_STATE_VERSION 1u
-#define LC_INSTANTIATED 0
-#define LC_INIT 1
-#define LC_STEPPING 2
-#define LC_TERMINATED 3
-
-static const char *const WHERE[] = {"before initialization", "in initialization mode", "after initialization",
-                                    "after terminate"};
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal",
-                                         "logAll"};
-#define N_CATEGORIES 5
-#define CAT_ALL (1u << 4)
 static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "Integer"};
-
-/* The layer's part of an instance's state (plain data). */
-typedef struct {
-    int lifecycle;             /* LC_* */
-    int refused;               /* 1: every doStep is refused with reason */
-    double start_time;         /* setupExperiment's startTime */
-    double time;               /* the end of the last successful doStep */
-    char reason[PTAC_MSG_LEN]; /* why doStep is refused */
-} PtacCore;
 
 struct PtacFmu {
     fmi2CallbackFunctions cb;
     char *name;
     int logging_on;
-    unsigned categories; /* bit i: CATEGORIES[i] enabled */
-    PtacCore core;
-    void *model;
+    unsigned categories; /* bit i: PTAC_CATEGORIES[i] enabled */
+    PtacInstance in; /* the version-neutral part (ptac_layer.h) */
 };
 
-typedef struct {
-    char magic[8];
-    uint32_t version, core_size, model_size, reserved;
-    char guid[64];
-    uint64_t checksum; /* FNV-1a of the bytes after the header */
-} PtacStateHeader;
+static const PtacStateKind STATE_KIND = {"PTACFMU", "ptac-cosim FMU state", "GUID"};
 
 /* ------------------------------------------------------------------------ memory, logging */
 static void *mem_alloc(const fmi2CallbackFunctions *cb, size_t size) {
@@ -97,17 +72,13 @@ static void emit(const fmi2CallbackFunctions *cb, const char *name, int logging_
     char out[2 * PTAC_MSG_LEN];
     size_t j = 0;
     if (cb == NULL || cb->logger == NULL) return;
-    if (status < PTAC_ERROR) {
-        unsigned bit = status == PTAC_OK ? CAT_ALL : 1u << (status - 1);
-        if (!logging_on || !(categories & (bit | CAT_ALL))) return;
-    }
+    if (!ptac_layer_logs(logging_on, categories, status)) return;
     for (; *text && j + 2 < sizeof out; ++text) { /* the logger takes a printf format: '%' -> '%%' */
         if (*text == '%') out[j++] = '%';
         out[j++] = *text;
     }
     out[j] = '\0';
-    cb->logger(cb->componentEnvironment, name, (fmi2Status)status,
-               status == PTAC_OK ? CATEGORIES[4] : CATEGORIES[status - 1], out);
+    cb->logger(cb->componentEnvironment, name, (fmi2Status)status, ptac_layer_category(status), out);
 }
 
 void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...) {
@@ -122,26 +93,7 @@ void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...) {
 static fmi2Status worst(fmi2Status a, int b) { return (int)a >= b ? a : (fmi2Status)b; }
 
 /* ------------------------------------------------------------------------ the table */
-static void *param_ptr(PtacFmu *f, const PtacVar *v) { return (char *)ptac_model_params(f->model) + v->offset; }
-
-static void apply_starts(PtacFmu *f) {
-    unsigned i;
-    for (i = 0; i < ptac_nvars; ++i) {
-        const PtacVar *v = &ptac_vars[i];
-        if (v->causality != PTAC_C_PARAMETER) continue;
-        if (v->type == PTAC_T_REAL)
-            *(double *)param_ptr(f, v) = v->start;
-        else
-            *(int *)param_ptr(f, v) = (int)v->start;
-    }
-}
-
-static void reset_instance(PtacFmu *f) {
-    memset(&f->core, 0, sizeof f->core);
-    memset(f->model, 0, ptac_model_size());
-    apply_starts(f);
-    ptac_model_reset(f->model);
-}
+PtacInstance *ptac_instance(PtacFmu *f) { return &f->in; }
 
 /* The variable of a value reference if it has one of the types (else NULL, logged). */
 static const PtacVar *lookup(PtacFmu *f, const char *call, fmi2ValueReference vr, int type, int type2,
@@ -160,31 +112,6 @@ static const PtacVar *lookup(PtacFmu *f, const char *call, fmi2ValueReference vr
     return v;
 }
 
-/* Whether a variable may be set now (logged if not). */
-static int settable(PtacFmu *f, const char *call, const PtacVar *v) {
-    if (f->core.lifecycle == LC_TERMINATED) {
-        ptac_log(f, PTAC_ERROR, "%s(%s): not allowed after terminate (ignored)", call, v->name);
-        return 0;
-    }
-    if (v->causality == PTAC_C_OUTPUT) {
-        ptac_log(f, PTAC_ERROR, "%s: %s is not settable (causality output) (ignored)", call, v->name);
-        return 0;
-    }
-    if (v->causality == PTAC_C_PARAMETER && f->core.lifecycle >= LC_STEPPING) {
-        ptac_log(f, PTAC_ERROR, "%s: parameter (variability fixed) cannot be set after initialization (ignored)",
-                 v->name);
-        return 0;
-    }
-    return 1;
-}
-
-/* Whether a call may run in the current state (logged if not). */
-static int allowed(PtacFmu *f, const char *call, int state) {
-    if (f->core.lifecycle == state) return 1;
-    ptac_log(f, PTAC_ERROR, "%s: not allowed %s (ignored)", call, WHERE[f->core.lifecycle]);
-    return 0;
-}
-
 /* ------------------------------------------------------------------------ common functions */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
@@ -193,24 +120,11 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     PtacFmu *f = (PtacFmu *)c;
-    unsigned mask = 0;
-    size_t i;
-    int k;
-    if (f == NULL) return fmi2Error;
-    for (i = 0; i < nCategories; ++i) {
-        for (k = 0; k < N_CATEGORIES; ++k)
-            if (categories[i] != NULL && strcmp(categories[i], CATEGORIES[k]) == 0) break;
-        if (k == N_CATEGORIES) {
-            ptac_log(f, PTAC_ERROR,
-                     "setDebugLogging: unknown log category '%s' (known: logStatusWarning, logStatusDiscard, "
-                     "logStatusError, logStatusFatal, logAll) (ignored)",
-                     categories[i] != NULL ? categories[i] : "");
-            return fmi2Error;
-        }
-        mask |= 1u << k;
-    }
+    unsigned mask;
+    if (f == NULL || (nCategories > 0 && categories == NULL)) return fmi2Error;
+    if (ptac_layer_categories(f, nCategories, categories, &mask) != 0) return fmi2Error;
     f->logging_on = loggingOn != fmi2False;
-    f->categories = nCategories == 0 ? (1u << N_CATEGORIES) - 1 : mask;
+    f->categories = mask;
     return fmi2OK;
 }
 
@@ -241,18 +155,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (f == NULL) return NULL;
     f->cb = *functions;
     f->name = (char *)mem_alloc(functions, strlen(name) + 1);
-    f->model = mem_alloc(functions, ptac_model_size());
-    if (f->name == NULL || f->model == NULL) {
+    f->in.model = mem_alloc(functions, ptac_model_size());
+    if (f->name == NULL || f->in.model == NULL) {
         emit(functions, name, 1, ~0u, PTAC_ERROR, "fmi2Instantiate: out of memory");
         mem_free(functions, f->name);
-        mem_free(functions, f->model);
+        mem_free(functions, f->in.model);
         mem_free(functions, f);
         return NULL;
     }
     strcpy(f->name, name);
     f->logging_on = loggingOn != fmi2False;
-    f->categories = (1u << N_CATEGORIES) - 1;
-    reset_instance(f);
+    f->categories = (1u << PTAC_N_CATEGORIES) - 1;
+    ptac_layer_reset(f);
     return f;
 }
 
@@ -261,7 +175,7 @@ void fmi2FreeInstance(fmi2Component c) {
     fmi2CallbackFunctions cb;
     if (f == NULL) return;
     cb = f->cb;
-    mem_free(&cb, f->model);
+    mem_free(&cb, f->in.model);
     mem_free(&cb, f->name);
     mem_free(&cb, f);
 }
@@ -271,7 +185,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     PtacFmu *f = (PtacFmu *)c;
     char r[32];
     if (f == NULL) return fmi2Error;
-    if (!allowed(f, "setupExperiment", LC_INSTANTIATED)) return fmi2Error;
+    if (!ptac_layer_allowed(f, "setupExperiment", LC_INSTANTIATED)) return fmi2Error;
     if (!isfinite(startTime)) {
         ptac_log(f, PTAC_ERROR, "setupExperiment: startTime = %s: must be finite (ignored)", ptac_repr(startTime, r));
         return fmi2Error;
@@ -286,15 +200,15 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
         return fmi2Error;
     }
     /* stopTime is only checked: it never overrides the controller's T */
-    f->core.start_time = f->core.time = startTime;
+    f->in.core.start_time = f->in.core.time = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL) return fmi2Error;
-    if (!allowed(f, "enterInitializationMode", LC_INSTANTIATED)) return fmi2Error;
-    f->core.lifecycle = LC_INIT;
+    if (!ptac_layer_allowed(f, "enterInitializationMode", LC_INSTANTIATED)) return fmi2Error;
+    f->in.core.lifecycle = LC_INIT;
     return fmi2OK;
 }
 
@@ -303,13 +217,13 @@ static fmi2Status exitInitializationMode_work(fmi2Component c) {
     char msg[PTAC_MSG_LEN];
     int status;
     if (f == NULL) return fmi2Error;
-    if (!allowed(f, "exitInitializationMode", LC_INIT)) return fmi2Error;
-    f->core.lifecycle = LC_STEPPING;
+    if (!ptac_layer_allowed(f, "exitInitializationMode", LC_INIT)) return fmi2Error;
+    f->in.core.lifecycle = LC_STEPPING;
     msg[0] = '\0';
-    status = ptac_model_exit_init(f->model, f->core.start_time, f, msg, sizeof msg);
+    status = ptac_model_exit_init(f->in.model, f->in.core.start_time, f, msg, sizeof msg);
     if (status >= PTAC_ERROR) {
-        f->core.refused = 1;
-        ptac_msg(f->core.reason, sizeof f->core.reason, "%s", msg);
+        f->in.core.refused = 1;
+        ptac_msg(f->in.core.reason, sizeof f->in.core.reason, "%s", msg);
         ptac_log(f, PTAC_ERROR, "%s", msg);
         return fmi2Error;
     }
@@ -319,15 +233,15 @@ static fmi2Status exitInitializationMode_work(fmi2Component c) {
 fmi2Status fmi2Terminate(fmi2Component c) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL) return fmi2Error;
-    if (!allowed(f, "terminate", LC_STEPPING)) return fmi2Error;
-    f->core.lifecycle = LC_TERMINATED;
+    if (!ptac_layer_allowed(f, "terminate", LC_STEPPING)) return fmi2Error;
+    f->in.core.lifecycle = LC_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL) return fmi2Error;
-    reset_instance(f);
+    ptac_layer_reset(f);
     return fmi2OK;
 }
 
@@ -344,11 +258,11 @@ static fmi2Status getReal_work(fmi2Component c, const fmi2ValueReference vr[], s
         if (v == NULL) {
             status = worst(status, PTAC_ERROR);
         } else if (v->causality == PTAC_C_PARAMETER) {
-            x = *(const double *)param_ptr(f, v);
+            x = *(const double *)ptac_layer_param(f, v);
         } else if (v->causality == PTAC_C_INPUT) {
-            x = ptac_model_get_input(f->model, v->index);
+            x = ptac_model_get_input(f->in.model, v->index);
         } else {
-            status = worst(status, ptac_model_get_output(f->model, v->index, v->name, &x, f));
+            status = worst(status, ptac_model_get_output(f->in.model, v->index, v->name, &x, f));
             if (!isfinite(x)) {
                 ptac_log(f, PTAC_ERROR, "getReal(%s) = %s: non-finite value refused (reads 0)", v->name,
                          ptac_repr(x, r));
@@ -372,7 +286,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
         if (v == NULL)
             status = worst(status, PTAC_ERROR);
         else
-            value[i] = *(const int *)param_ptr(f, v); /* only parameters are Integers or Enumerations */
+            value[i] = *(const int *)ptac_layer_param(f, v); /* only parameters are Integers or Enumerations */
     }
     return status;
 }
@@ -388,7 +302,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         if (v == NULL)
             status = worst(status, PTAC_ERROR);
         else
-            value[i] = *(const int *)param_ptr(f, v) ? fmi2True : fmi2False;
+            value[i] = *(const int *)ptac_layer_param(f, v) ? fmi2True : fmi2False;
     }
     return status;
 }
@@ -422,12 +336,12 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (f == NULL || (nvr > 0 && (vr == NULL || value == NULL))) return fmi2Error;
     for (i = 0; i < nvr; ++i) {
         const PtacVar *v = lookup(f, "setReal", vr[i], PTAC_T_REAL, PTAC_T_REAL, " (ignored)");
-        if (v == NULL || !settable(f, "setReal", v)) {
+        if (v == NULL || !ptac_layer_settable(f, "setReal", v)) {
             status = worst(status, PTAC_ERROR);
         } else if (v->causality == PTAC_C_PARAMETER) {
-            *(double *)param_ptr(f, v) = value[i];
+            *(double *)ptac_layer_param(f, v) = value[i];
         } else {
-            ptac_model_set_input(f->model, v->index, value[i]);
+            ptac_model_set_input(f->in.model, v->index, value[i]);
         }
     }
     return status;
@@ -440,14 +354,14 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (f == NULL || (nvr > 0 && (vr == NULL || value == NULL))) return fmi2Error;
     for (i = 0; i < nvr; ++i) {
         const PtacVar *v = lookup(f, "setInteger", vr[i], PTAC_T_INTEGER, PTAC_T_ENUM, " (ignored)");
-        if (v == NULL || !settable(f, "setInteger", v)) {
+        if (v == NULL || !ptac_layer_settable(f, "setInteger", v)) {
             status = worst(status, PTAC_ERROR);
         } else if (v->type == PTAC_T_ENUM && (value[i] < 0 || value[i] >= v->nitems)) {
             ptac_log(f, PTAC_ERROR, "setInteger(%s = %d): not an item of its Enumeration (0 .. %d) (ignored)", v->name,
                      (int)value[i], v->nitems - 1);
             status = worst(status, PTAC_ERROR);
         } else {
-            *(int *)param_ptr(f, v) = (int)value[i];
+            *(int *)ptac_layer_param(f, v) = (int)value[i];
         }
     }
     return status;
@@ -460,10 +374,10 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (f == NULL || (nvr > 0 && (vr == NULL || value == NULL))) return fmi2Error;
     for (i = 0; i < nvr; ++i) {
         const PtacVar *v = lookup(f, "setBoolean", vr[i], PTAC_T_BOOLEAN, PTAC_T_BOOLEAN, " (ignored)");
-        if (v == NULL || !settable(f, "setBoolean", v))
+        if (v == NULL || !ptac_layer_settable(f, "setBoolean", v))
             status = worst(status, PTAC_ERROR);
         else
-            *(int *)param_ptr(f, v) = value[i] != fmi2False;
+            *(int *)ptac_layer_param(f, v) = value[i] != fmi2False;
     }
     return status;
 }
@@ -474,117 +388,39 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return no_string(f, "setString", vr, nvr, " (ignored)");
 }
 
-/* ------------------------------------------------------------------------ FMU state */
-#define ALIGN16(n) (((n) + 15u) & ~(size_t)15u)
-#define CORE_AT ALIGN16(sizeof(PtacStateHeader))
-#define MODEL_AT (CORE_AT + ALIGN16(sizeof(PtacCore)))
-
-static size_t state_size(void) { return MODEL_AT + ptac_model_size(); }
-
-static uint64_t fnv1a(const unsigned char *p, size_t n) {
-    uint64_t h = 14695981039346656037ull;
-    size_t i;
-    for (i = 0; i < n; ++i) {
-        h ^= p[i];
-        h *= 1099511628211ull;
-    }
-    return h;
-}
-
-static void fill_state(PtacFmu *f, unsigned char *blob) {
-    PtacStateHeader h;
-    memset(blob, 0, state_size());
-    memcpy(blob + CORE_AT, &f->core, sizeof f->core);
-    memcpy(blob + MODEL_AT, f->model, ptac_model_size());
-    memset(&h, 0, sizeof h);
-    memcpy(h.magic, "PTACFMU", 8);
-    h.version = PTAC_STATE_VERSION;
-    h.core_size = (uint32_t)sizeof(PtacCore);
-    h.model_size = (uint32_t)ptac_model_size();
-    ptac_msg(h.guid, sizeof h.guid, "%s", ptac_guid);
-    h.checksum = fnv1a(blob + CORE_AT, state_size() - CORE_AT);
-    memcpy(blob, &h, sizeof h);
-}
-
-/* Whether bytes[0..size) are a state of this FMU: 0, or -1 with why in msg. */
-static int check_state(PtacFmu *f, const unsigned char *bytes, size_t size, char *msg, size_t len) {
-    PtacStateHeader h;
-    PtacCore core;
-    const unsigned char *params;
-    unsigned i;
-    if (bytes == NULL || size < sizeof h) return ptac_msg(msg, len, "too short"), -1;
-    memcpy(&h, bytes, sizeof h);
-    if (memcmp(h.magic, "PTACFMU", 8) != 0) return ptac_msg(msg, len, "no ptac-cosim FMU state"), -1;
-    if (h.version != PTAC_STATE_VERSION)
-        return ptac_msg(msg, len, "version %u, this FMU's is %u", (unsigned)h.version, PTAC_STATE_VERSION), -1;
-    h.guid[sizeof h.guid - 1] = '\0';
-    if (strcmp(h.guid, ptac_guid) != 0) {
-        /* the GUID as printable ASCII only: a garbled state's bytes must not reach the log */
-        for (i = 0; h.guid[i] != '\0'; ++i)
-            if (h.guid[i] < 0x20 || h.guid[i] > 0x7e) h.guid[i] = '?';
-        return ptac_msg(msg, len, "the state of another FMU (GUID %s)", h.guid), -1;
-    }
-    if (h.core_size != sizeof(PtacCore) || h.model_size != ptac_model_size() || size != state_size())
-        return ptac_msg(msg, len, "size %lu, expected %lu", (unsigned long)size, (unsigned long)state_size()), -1;
-    if (fnv1a(bytes + CORE_AT, size - CORE_AT) != h.checksum) return ptac_msg(msg, len, "checksum mismatch"), -1;
-    memcpy(&core, bytes + CORE_AT, sizeof core);
-    if (core.lifecycle < LC_INSTANTIATED || core.lifecycle > LC_TERMINATED || (core.refused != 0 && core.refused != 1)
-        || memchr(core.reason, '\0', sizeof core.reason) == NULL || !isfinite(core.start_time) || !isfinite(core.time))
-        return ptac_msg(msg, len, "an invalid lifecycle state"), -1;
-    /* the parameter block sits at the same place in any model block of this FMU */
-    params = bytes + MODEL_AT + ((const char *)ptac_model_params(f->model) - (const char *)f->model);
-    for (i = 0; i < ptac_nvars; ++i) {
-        const PtacVar *v = &ptac_vars[i];
-        int k;
-        if (v->causality != PTAC_C_PARAMETER || v->type == PTAC_T_REAL || v->type == PTAC_T_INTEGER) continue;
-        memcpy(&k, params + v->offset, sizeof k);
-        if ((v->type == PTAC_T_BOOLEAN && k != 0 && k != 1) || (v->type == PTAC_T_ENUM && (k < 0 || k >= v->nitems)))
-            return ptac_msg(msg, len, "%s = %d: not a value of its type", v->name, k), -1;
-    }
-    return ptac_model_check_state(bytes + MODEL_AT, core.lifecycle >= LC_STEPPING && !core.refused, msg, len);
-}
-
-/* Whether a state object is one of this FMU's (not merely of a ptac-cosim FMU: its size is this FMU's). */
-static int is_state(const void *state) {
-    const PtacStateHeader *h = (const PtacStateHeader *)state;
-    return h != NULL && memcmp(h->magic, "PTACFMU", 8) == 0 && h->version == PTAC_STATE_VERSION
-           && h->core_size == sizeof(PtacCore) && h->model_size == ptac_model_size()
-           && strncmp(h->guid, ptac_guid, sizeof h->guid) == 0;
-}
-
+/* ------------------------------------------------------------------------ FMU state (ptac_layer.c) */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     PtacFmu *f = (PtacFmu *)c;
     unsigned char *blob;
     if (f == NULL || FMUstate == NULL) return fmi2Error;
-    blob = is_state(*FMUstate) ? (unsigned char *)*FMUstate : (unsigned char *)mem_alloc(&f->cb, state_size());
+    blob = ptac_state_is(&STATE_KIND, *FMUstate) ? (unsigned char *)*FMUstate : (unsigned char *)mem_alloc(&f->cb, ptac_state_size());
     if (blob == NULL) {
         ptac_log(f, PTAC_ERROR, "getFMUstate: out of memory");
         return fmi2Error;
     }
-    fill_state(f, blob);
+    ptac_state_fill(f, &STATE_KIND, blob);
     *FMUstate = blob;
     return fmi2OK;
 }
 
 static fmi2Status restore(PtacFmu *f, const char *call, const unsigned char *bytes, size_t size) {
     char why[PTAC_MSG_LEN];
-    if (check_state(f, bytes, size, why, sizeof why) != 0) {
+    if (ptac_state_check(f, &STATE_KIND, bytes, size, why, sizeof why) != 0) {
         ptac_log(f, PTAC_ERROR, "%s: not a state of this FMU (%s) (state unchanged)", call, why);
         return fmi2Error;
     }
-    memcpy(&f->core, bytes + CORE_AT, sizeof f->core);
-    memcpy(f->model, bytes + MODEL_AT, ptac_model_size());
+    ptac_state_restore(f, bytes);
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL) return fmi2Error;
-    if (!is_state(FMUstate)) {
+    if (!ptac_state_is(&STATE_KIND, FMUstate)) {
         ptac_log(f, PTAC_ERROR, "setFMUstate: not a state of this FMU (ignored)");
         return fmi2Error;
     }
-    return restore(f, "setFMUstate", (const unsigned char *)FMUstate, state_size());
+    return restore(f, "setFMUstate", (const unsigned char *)FMUstate, ptac_state_size());
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -598,27 +434,27 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL || size == NULL) return fmi2Error;
-    if (!is_state(FMUstate)) {
+    if (!ptac_state_is(&STATE_KIND, FMUstate)) {
         ptac_log(f, PTAC_ERROR, "serializedFMUstateSize: not a state of this FMU (ignored)");
         return fmi2Error;
     }
-    *size = state_size();
+    *size = ptac_state_size();
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL || serializedState == NULL) return fmi2Error;
-    if (!is_state(FMUstate)) {
+    if (!ptac_state_is(&STATE_KIND, FMUstate)) {
         ptac_log(f, PTAC_ERROR, "serializeFMUstate: not a state of this FMU (ignored)");
         return fmi2Error;
     }
-    if (size < state_size()) {
+    if (size < ptac_state_size()) {
         ptac_log(f, PTAC_ERROR, "serializeFMUstate: size %lu: must be >= %lu (ignored)", (unsigned long)size,
-                 (unsigned long)state_size());
+                 (unsigned long)ptac_state_size());
         return fmi2Error;
     }
-    memcpy(serializedState, FMUstate, state_size());
+    memcpy(serializedState, FMUstate, ptac_state_size());
     return fmi2OK;
 }
 
@@ -628,17 +464,17 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     char why[PTAC_MSG_LEN];
     unsigned char *copy;
     if (f == NULL || FMUstate == NULL) return fmi2Error;
-    if (serializedState == NULL || size != state_size()) {
-        ptac_msg(why, sizeof why, "size %lu, expected %lu", (unsigned long)size, (unsigned long)state_size());
+    if (serializedState == NULL || size != ptac_state_size()) {
+        ptac_msg(why, sizeof why, "size %lu, expected %lu", (unsigned long)size, (unsigned long)ptac_state_size());
     } else {
-        copy = (unsigned char *)mem_alloc(&f->cb, state_size()); /* aligned, for the model's check */
+        copy = (unsigned char *)mem_alloc(&f->cb, ptac_state_size()); /* aligned, for the model's check */
         if (copy == NULL) {
             ptac_log(f, PTAC_ERROR, "deSerializeFMUstate: out of memory");
             return fmi2Error;
         }
         memcpy(copy, serializedState, size);
-        if (check_state(f, copy, size, why, sizeof why) == 0) {
-            if (is_state(*FMUstate)) { /* reuse the importer's state object */
+        if (ptac_state_check(f, &STATE_KIND, copy, size, why, sizeof why) == 0) {
+            if (ptac_state_is(&STATE_KIND, *FMUstate)) { /* reuse the importer's state object */
                 memcpy(*FMUstate, copy, size);
                 mem_free(&f->cb, copy);
             } else {
@@ -691,16 +527,16 @@ static fmi2Status doStep_work(fmi2Component c, fmi2Real currentCommunicationPoin
     int status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (f == NULL) return fmi2Error;
-    if (f->core.lifecycle == LC_TERMINATED) {
+    if (f->in.core.lifecycle == LC_TERMINATED) {
         ptac_log(f, PTAC_ERROR, "doStep: not allowed after terminate");
         return fmi2Error;
     }
-    if (f->core.lifecycle != LC_STEPPING) {
+    if (f->in.core.lifecycle != LC_STEPPING) {
         ptac_log(f, PTAC_ERROR, "doStep before initialization (call exitInitializationMode first)");
         return fmi2Error;
     }
-    if (f->core.refused) {
-        ptac_log(f, PTAC_ERROR, "doStep refused: %s", f->core.reason);
+    if (f->in.core.refused) {
+        ptac_log(f, PTAC_ERROR, "doStep refused: %s", f->in.core.reason);
         return fmi2Discard;
     }
     if (!(isfinite(t) && isfinite(h) && h >= 0)) {
@@ -708,8 +544,8 @@ static fmi2Status doStep_work(fmi2Component c, fmi2Real currentCommunicationPoin
                  ptac_repr(h, rh));
         return fmi2Error;
     }
-    status = ptac_model_step(f->model, t, h, f);
-    if (status <= PTAC_WARNING) f->core.time = t + h;
+    status = ptac_model_step(f->in.model, t, h, f);
+    if (status <= PTAC_WARNING) f->in.core.time = t + h;
     return (fmi2Status)status;
 }
 
@@ -736,7 +572,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     PtacFmu *f = (PtacFmu *)c;
     if (f == NULL || value == NULL) return fmi2Error;
     if (s == fmi2LastSuccessfulTime) {
-        *value = f->core.time;
+        *value = f->in.core.time;
         return fmi2OK;
     }
     return no_status(f, "getRealStatus", (int)s);

@@ -1,6 +1,7 @@
 /* ptac_fmi3.c - the FMI 3.0 Co-Simulation interface of the native FMUs, over ptac_model.h.
  *
- * The FMI 3.0 twin of ptac_fmi2.c, over the same glue and the same generated table: the same
+ * The FMI 3.0 twin of ptac_fmi2.c, over the same glue, the same generated table and the same
+ * shared part (ptac_layer.c: lifecycle, parameters, set checks, log categories, FMU state): the same
  * variables (a Real is a Float64, an Integer an Int32, an Enumeration is read and written with
  * fmi3GetInt64/fmi3SetInt64, a Boolean a Boolean), the same checks, messages, statuses, log
  * categories and FMU state (magic "PTACFM3": a state of the FMI 2.0 build is refused). What
@@ -40,30 +41,10 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "ptac_layer.h"
 #include "ptac_model.h"
 
-#define PTAC_STATE_VERSION 1u
-#define LC_INSTANTIATED 0
-#define LC_INIT 1
-#define LC_STEPPING 2
-#define LC_TERMINATED 3
-
-static const char *const WHERE[] = {"before initialization", "in initialization mode", "after initialization",
-                                    "after terminate"};
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal",
-                                         "logAll"};
-#define N_CATEGORIES 5
-#define CAT_ALL (1u << 4)
 static const char *const TYPE_NAMES[] = {"Float64", "Int32", "Boolean", "Enumeration"};
-
-/* The layer's part of an instance's state (plain data). */
-typedef struct {
-    int lifecycle;             /* LC_* */
-    int refused;               /* 1: every doStep is refused with reason */
-    double start_time;         /* enterInitializationMode's startTime */
-    double time;               /* the end of the last successful doStep */
-    char reason[PTAC_MSG_LEN]; /* why doStep is refused */
-} PtacCore;
 
 struct PtacFmu {
     fmi3InstanceEnvironment env;
@@ -71,31 +52,19 @@ struct PtacFmu {
     char *name;
     int logging_on;
     int early_return; /* the importer allowed early return */
-    unsigned categories; /* bit i: CATEGORIES[i] enabled */
-    PtacCore core;
-    void *model;
+    unsigned categories; /* bit i: PTAC_CATEGORIES[i] enabled */
+    PtacInstance in; /* the version-neutral part (ptac_layer.h) */
 };
 
-typedef struct {
-    char magic[8];
-    uint32_t version, core_size, model_size, reserved;
-    char guid[64];
-    uint64_t checksum; /* FNV-1a of the bytes after the header */
-} PtacStateHeader;
-
-static const char STATE_MAGIC[8] = "PTACFM3";
+static const PtacStateKind STATE_KIND = {"PTACFM3", "ptac-cosim FMI 3.0 FMU state", "instantiation token"};
 
 /* ------------------------------------------------------------------------ memory, logging */
 static void *mem_alloc(size_t size) { return calloc(1, size); }
 
 static void emit(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, int logging_on, unsigned categories,
                  int status, const char *text) {
-    if (logger == NULL) return;
-    if (status < PTAC_ERROR) {
-        unsigned bit = status == PTAC_OK ? CAT_ALL : 1u << (status - 1);
-        if (!logging_on || !(categories & (bit | CAT_ALL))) return;
-    }
-    logger(env, (fmi3Status)status, status == PTAC_OK ? CATEGORIES[4] : CATEGORIES[status - 1], text);
+    if (logger == NULL || !ptac_layer_logs(logging_on, categories, status)) return;
+    logger(env, (fmi3Status)status, ptac_layer_category(status), text);
 }
 
 void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...) {
@@ -110,26 +79,7 @@ void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...) {
 static fmi3Status worst(fmi3Status a, int b) { return (int)a >= b ? a : (fmi3Status)b; }
 
 /* ------------------------------------------------------------------------ the table */
-static void *param_ptr(PtacFmu *f, const PtacVar *v) { return (char *)ptac_model_params(f->model) + v->offset; }
-
-static void apply_starts(PtacFmu *f) {
-    unsigned i;
-    for (i = 0; i < ptac_nvars; ++i) {
-        const PtacVar *v = &ptac_vars[i];
-        if (v->causality != PTAC_C_PARAMETER) continue;
-        if (v->type == PTAC_T_REAL)
-            *(double *)param_ptr(f, v) = v->start;
-        else
-            *(int *)param_ptr(f, v) = (int)v->start;
-    }
-}
-
-static void reset_instance(PtacFmu *f) {
-    memset(&f->core, 0, sizeof f->core);
-    memset(f->model, 0, ptac_model_size());
-    apply_starts(f);
-    ptac_model_reset(f->model);
-}
+PtacInstance *ptac_instance(PtacFmu *f) { return &f->in; }
 
 /* The variable of a value reference if it has the type (else NULL, logged). */
 static const PtacVar *lookup(PtacFmu *f, const char *call, fmi3ValueReference vr, int type, const char *suffix) {
@@ -152,31 +102,6 @@ static const PtacVar *lookup(PtacFmu *f, const char *call, fmi3ValueReference vr
     return v;
 }
 
-/* Whether a variable may be set now (logged if not). */
-static int settable(PtacFmu *f, const char *call, const PtacVar *v) {
-    if (f->core.lifecycle == LC_TERMINATED) {
-        ptac_log(f, PTAC_ERROR, "%s(%s): not allowed after terminate (ignored)", call, v->name);
-        return 0;
-    }
-    if (v->causality == PTAC_C_OUTPUT) {
-        ptac_log(f, PTAC_ERROR, "%s: %s is not settable (causality output) (ignored)", call, v->name);
-        return 0;
-    }
-    if (v->causality == PTAC_C_PARAMETER && f->core.lifecycle >= LC_STEPPING) {
-        ptac_log(f, PTAC_ERROR, "%s: parameter (variability fixed) cannot be set after initialization (ignored)",
-                 v->name);
-        return 0;
-    }
-    return 1;
-}
-
-/* Whether a call may run in the current state (logged if not). */
-static int allowed(PtacFmu *f, const char *call, int state) {
-    if (f->core.lifecycle == state) return 1;
-    ptac_log(f, PTAC_ERROR, "%s: not allowed %s (ignored)", call, WHERE[f->core.lifecycle]);
-    return 0;
-}
-
 /* The common argument check of the get/set functions: no NULL arrays, scalars only. */
 static int args_ok(PtacFmu *f, const char *call, const void *vr, size_t nvr, const void *value, size_t nvalues) {
     if (nvr > 0 && (vr == NULL || value == NULL)) return 0;
@@ -194,24 +119,11 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
     PtacFmu *f = (PtacFmu *)instance;
-    unsigned mask = 0;
-    size_t i;
-    int k;
+    unsigned mask;
     if (f == NULL || (nCategories > 0 && categories == NULL)) return fmi3Error;
-    for (i = 0; i < nCategories; ++i) {
-        for (k = 0; k < N_CATEGORIES; ++k)
-            if (categories[i] != NULL && strcmp(categories[i], CATEGORIES[k]) == 0) break;
-        if (k == N_CATEGORIES) {
-            ptac_log(f, PTAC_ERROR,
-                     "setDebugLogging: unknown log category '%s' (known: logStatusWarning, logStatusDiscard, "
-                     "logStatusError, logStatusFatal, logAll) (ignored)",
-                     categories[i] != NULL ? categories[i] : "");
-            return fmi3Error;
-        }
-        mask |= 1u << k;
-    }
+    if (ptac_layer_categories(f, nCategories, categories, &mask) != 0) return fmi3Error;
     f->logging_on = loggingOn != fmi3False;
-    f->categories = nCategories == 0 ? (1u << N_CATEGORIES) - 1 : mask;
+    f->categories = mask;
     return fmi3OK;
 }
 
@@ -249,19 +161,19 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     f->env = instanceEnvironment;
     f->logger = logMessage;
     f->name = (char *)mem_alloc(strlen(name) + 1);
-    f->model = mem_alloc(ptac_model_size());
-    if (f->name == NULL || f->model == NULL) {
+    f->in.model = mem_alloc(ptac_model_size());
+    if (f->name == NULL || f->in.model == NULL) {
         emit(logMessage, instanceEnvironment, 1, ~0u, PTAC_ERROR, "fmi3InstantiateCoSimulation: out of memory");
         free(f->name);
-        free(f->model);
+        free(f->in.model);
         free(f);
         return NULL;
     }
     strcpy(f->name, name);
     f->logging_on = loggingOn != fmi3False;
     f->early_return = earlyReturnAllowed != fmi3False;
-    f->categories = (1u << N_CATEGORIES) - 1;
-    reset_instance(f);
+    f->categories = (1u << PTAC_N_CATEGORIES) - 1;
+    ptac_layer_reset(f);
     return f;
 }
 
@@ -291,7 +203,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 void fmi3FreeInstance(fmi3Instance instance) {
     PtacFmu *f = (PtacFmu *)instance;
     if (f == NULL) return;
-    free(f->model);
+    free(f->in.model);
     free(f->name);
     free(f);
 }
@@ -301,7 +213,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     PtacFmu *f = (PtacFmu *)instance;
     char r[32];
     if (f == NULL) return fmi3Error;
-    if (!allowed(f, "enterInitializationMode", LC_INSTANTIATED)) return fmi3Error;
+    if (!ptac_layer_allowed(f, "enterInitializationMode", LC_INSTANTIATED)) return fmi3Error;
     if (!isfinite(startTime)) {
         ptac_log(f, PTAC_ERROR, "enterInitializationMode: startTime = %s: must be finite (ignored)",
                  ptac_repr(startTime, r));
@@ -318,8 +230,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
         return fmi3Error;
     }
     /* stopTime is only checked: it never overrides the controller's T */
-    f->core.start_time = f->core.time = startTime;
-    f->core.lifecycle = LC_INIT;
+    f->in.core.start_time = f->in.core.time = startTime;
+    f->in.core.lifecycle = LC_INIT;
     return fmi3OK;
 }
 
@@ -328,13 +240,13 @@ static fmi3Status exitInitializationMode_work(fmi3Instance instance) {
     char msg[PTAC_MSG_LEN];
     int status;
     if (f == NULL) return fmi3Error;
-    if (!allowed(f, "exitInitializationMode", LC_INIT)) return fmi3Error;
-    f->core.lifecycle = LC_STEPPING; /* no event mode: straight into step mode */
+    if (!ptac_layer_allowed(f, "exitInitializationMode", LC_INIT)) return fmi3Error;
+    f->in.core.lifecycle = LC_STEPPING; /* no event mode: straight into step mode */
     msg[0] = '\0';
-    status = ptac_model_exit_init(f->model, f->core.start_time, f, msg, sizeof msg);
+    status = ptac_model_exit_init(f->in.model, f->in.core.start_time, f, msg, sizeof msg);
     if (status >= PTAC_ERROR) {
-        f->core.refused = 1;
-        ptac_msg(f->core.reason, sizeof f->core.reason, "%s", msg);
+        f->in.core.refused = 1;
+        ptac_msg(f->in.core.reason, sizeof f->in.core.reason, "%s", msg);
         ptac_log(f, PTAC_ERROR, "%s", msg);
         return fmi3Error;
     }
@@ -357,15 +269,15 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) { return unsupported(instan
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     PtacFmu *f = (PtacFmu *)instance;
     if (f == NULL) return fmi3Error;
-    if (!allowed(f, "terminate", LC_STEPPING)) return fmi3Error;
-    f->core.lifecycle = LC_TERMINATED;
+    if (!ptac_layer_allowed(f, "terminate", LC_STEPPING)) return fmi3Error;
+    f->in.core.lifecycle = LC_TERMINATED;
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     PtacFmu *f = (PtacFmu *)instance;
     if (f == NULL) return fmi3Error;
-    reset_instance(f);
+    ptac_layer_reset(f);
     return fmi3OK;
 }
 
@@ -381,15 +293,15 @@ static fmi3Status getFloat64_work(fmi3Instance instance, const fmi3ValueReferenc
         const PtacVar *v = vr[i] == ptac_nvars ? NULL : lookup(f, "getFloat64", vr[i], PTAC_T_REAL, "");
         double x = 0.0;
         if (vr[i] == ptac_nvars) {
-            x = f->core.time; /* the independent variable: valueReference ptac_nvars */
+            x = f->in.core.time; /* the independent variable: valueReference ptac_nvars */
         } else if (v == NULL) {
             status = worst(status, PTAC_ERROR);
         } else if (v->causality == PTAC_C_PARAMETER) {
-            x = *(const double *)param_ptr(f, v);
+            x = *(const double *)ptac_layer_param(f, v);
         } else if (v->causality == PTAC_C_INPUT) {
-            x = ptac_model_get_input(f->model, v->index);
+            x = ptac_model_get_input(f->in.model, v->index);
         } else {
-            status = worst(status, ptac_model_get_output(f->model, v->index, v->name, &x, f));
+            status = worst(status, ptac_model_get_output(f->in.model, v->index, v->name, &x, f));
             if (!isfinite(x)) {
                 ptac_log(f, PTAC_ERROR, "getFloat64(%s) = %s: non-finite value refused (reads 0)", v->name,
                          ptac_repr(x, r));
@@ -414,7 +326,7 @@ static fmi3Status get_int(PtacFmu *f, const char *call, int type, const fmi3Valu
         if (v == NULL)
             status = worst(status, PTAC_ERROR);
         else
-            k = *(const int *)param_ptr(f, v);
+            k = *(const int *)ptac_layer_param(f, v);
         if (out64 != NULL) out64[i] = k;
         if (out32 != NULL) out32[i] = k;
     }
@@ -447,7 +359,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
         if (v == NULL)
             status = worst(status, PTAC_ERROR);
         else
-            value[i] = *(const int *)param_ptr(f, v) ? fmi3True : fmi3False;
+            value[i] = *(const int *)ptac_layer_param(f, v) ? fmi3True : fmi3False;
     }
     return status;
 }
@@ -548,12 +460,12 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         if (vr[i] == ptac_nvars) {
             ptac_log(f, PTAC_ERROR, "setFloat64: time is the independent variable: it cannot be set (ignored)");
             status = worst(status, PTAC_ERROR);
-        } else if (v == NULL || !settable(f, "setFloat64", v)) {
+        } else if (v == NULL || !ptac_layer_settable(f, "setFloat64", v)) {
             status = worst(status, PTAC_ERROR);
         } else if (v->causality == PTAC_C_PARAMETER) {
-            *(double *)param_ptr(f, v) = value[i];
+            *(double *)ptac_layer_param(f, v) = value[i];
         } else {
-            ptac_model_set_input(f->model, v->index, value[i]);
+            ptac_model_set_input(f->in.model, v->index, value[i]);
         }
     }
     return status;
@@ -566,14 +478,14 @@ static fmi3Status set_int(PtacFmu *f, const char *call, int type, const fmi3Valu
     for (i = 0; i < nvr; ++i) {
         const PtacVar *v = lookup(f, call, vr[i], type, " (ignored)");
         int64_t k = in64 != NULL ? in64[i] : in32[i];
-        if (v == NULL || !settable(f, call, v)) {
+        if (v == NULL || !ptac_layer_settable(f, call, v)) {
             status = worst(status, PTAC_ERROR);
         } else if (type == PTAC_T_ENUM && (k < 0 || k >= v->nitems)) {
             ptac_log(f, PTAC_ERROR, "%s(%s = %lld): not an item of its Enumeration (0 .. %d) (ignored)", call,
                      v->name, (long long)k, v->nitems - 1);
             status = worst(status, PTAC_ERROR);
         } else {
-            *(int *)param_ptr(f, v) = (int)k;
+            *(int *)ptac_layer_param(f, v) = (int)k;
         }
     }
     return status;
@@ -601,10 +513,10 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (f == NULL || !args_ok(f, "setBoolean", vr, nvr, value, nValues)) return fmi3Error;
     for (i = 0; i < nvr; ++i) {
         const PtacVar *v = lookup(f, "setBoolean", vr[i], PTAC_T_BOOLEAN, " (ignored)");
-        if (v == NULL || !settable(f, "setBoolean", v))
+        if (v == NULL || !ptac_layer_settable(f, "setBoolean", v))
             status = worst(status, PTAC_ERROR);
         else
-            *(int *)param_ptr(f, v) = value[i] != fmi3False;
+            *(int *)ptac_layer_param(f, v) = value[i] != fmi3False;
     }
     return status;
 }
@@ -627,94 +539,17 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                        "providesPerElementDependencies = false: the dependencies are in the model description");
 }
 
-/* ------------------------------------------------------------------------ FMU state */
-#define ALIGN16(n) (((n) + 15u) & ~(size_t)15u)
-#define CORE_AT ALIGN16(sizeof(PtacStateHeader))
-#define MODEL_AT (CORE_AT + ALIGN16(sizeof(PtacCore)))
-
-static size_t state_size(void) { return MODEL_AT + ptac_model_size(); }
-
-static uint64_t fnv1a(const unsigned char *p, size_t n) {
-    uint64_t h = 14695981039346656037ull;
-    size_t i;
-    for (i = 0; i < n; ++i) {
-        h ^= p[i];
-        h *= 1099511628211ull;
-    }
-    return h;
-}
-
-static void fill_state(PtacFmu *f, unsigned char *blob) {
-    PtacStateHeader h;
-    memset(blob, 0, state_size());
-    memcpy(blob + CORE_AT, &f->core, sizeof f->core);
-    memcpy(blob + MODEL_AT, f->model, ptac_model_size());
-    memset(&h, 0, sizeof h);
-    memcpy(h.magic, STATE_MAGIC, 8);
-    h.version = PTAC_STATE_VERSION;
-    h.core_size = (uint32_t)sizeof(PtacCore);
-    h.model_size = (uint32_t)ptac_model_size();
-    ptac_msg(h.guid, sizeof h.guid, "%s", ptac_guid);
-    h.checksum = fnv1a(blob + CORE_AT, state_size() - CORE_AT);
-    memcpy(blob, &h, sizeof h);
-}
-
-/* Whether bytes[0..size) are a state of this FMU: 0, or -1 with why in msg. */
-static int check_state(PtacFmu *f, const unsigned char *bytes, size_t size, char *msg, size_t len) {
-    PtacStateHeader h;
-    PtacCore core;
-    const unsigned char *params;
-    unsigned i;
-    if (bytes == NULL || size < sizeof h) return ptac_msg(msg, len, "too short"), -1;
-    memcpy(&h, bytes, sizeof h);
-    if (memcmp(h.magic, STATE_MAGIC, 8) != 0) return ptac_msg(msg, len, "no ptac-cosim FMI 3.0 FMU state"), -1;
-    if (h.version != PTAC_STATE_VERSION)
-        return ptac_msg(msg, len, "version %u, this FMU's is %u", (unsigned)h.version, PTAC_STATE_VERSION), -1;
-    h.guid[sizeof h.guid - 1] = '\0';
-    if (strcmp(h.guid, ptac_guid) != 0) {
-        /* the GUID as printable ASCII only: a garbled state's bytes must not reach the log */
-        for (i = 0; h.guid[i] != '\0'; ++i)
-            if (h.guid[i] < 0x20 || h.guid[i] > 0x7e) h.guid[i] = '?';
-        return ptac_msg(msg, len, "the state of another FMU (instantiation token %s)", h.guid), -1;
-    }
-    if (h.core_size != sizeof(PtacCore) || h.model_size != ptac_model_size() || size != state_size())
-        return ptac_msg(msg, len, "size %lu, expected %lu", (unsigned long)size, (unsigned long)state_size()), -1;
-    if (fnv1a(bytes + CORE_AT, size - CORE_AT) != h.checksum) return ptac_msg(msg, len, "checksum mismatch"), -1;
-    memcpy(&core, bytes + CORE_AT, sizeof core);
-    if (core.lifecycle < LC_INSTANTIATED || core.lifecycle > LC_TERMINATED || (core.refused != 0 && core.refused != 1)
-        || memchr(core.reason, '\0', sizeof core.reason) == NULL || !isfinite(core.start_time) || !isfinite(core.time))
-        return ptac_msg(msg, len, "an invalid lifecycle state"), -1;
-    /* the parameter block sits at the same place in any model block of this FMU */
-    params = bytes + MODEL_AT + ((const char *)ptac_model_params(f->model) - (const char *)f->model);
-    for (i = 0; i < ptac_nvars; ++i) {
-        const PtacVar *v = &ptac_vars[i];
-        int k;
-        if (v->causality != PTAC_C_PARAMETER || v->type == PTAC_T_REAL || v->type == PTAC_T_INTEGER) continue;
-        memcpy(&k, params + v->offset, sizeof k);
-        if ((v->type == PTAC_T_BOOLEAN && k != 0 && k != 1) || (v->type == PTAC_T_ENUM && (k < 0 || k >= v->nitems)))
-            return ptac_msg(msg, len, "%s = %d: not a value of its type", v->name, k), -1;
-    }
-    return ptac_model_check_state(bytes + MODEL_AT, core.lifecycle >= LC_STEPPING && !core.refused, msg, len);
-}
-
-/* Whether a state object is one of this FMU's (not merely of a ptac-cosim FMU: its size is this FMU's). */
-static int is_state(const void *state) {
-    const PtacStateHeader *h = (const PtacStateHeader *)state;
-    return h != NULL && memcmp(h->magic, STATE_MAGIC, 8) == 0 && h->version == PTAC_STATE_VERSION
-           && h->core_size == sizeof(PtacCore) && h->model_size == ptac_model_size()
-           && strncmp(h->guid, ptac_guid, sizeof h->guid) == 0;
-}
-
+/* ------------------------------------------------------------------------ FMU state (ptac_layer.c) */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     PtacFmu *f = (PtacFmu *)instance;
     unsigned char *blob;
     if (f == NULL || FMUState == NULL) return fmi3Error;
-    blob = is_state(*FMUState) ? (unsigned char *)*FMUState : (unsigned char *)mem_alloc(state_size());
+    blob = ptac_state_is(&STATE_KIND, *FMUState) ? (unsigned char *)*FMUState : (unsigned char *)mem_alloc(ptac_state_size());
     if (blob == NULL) {
         ptac_log(f, PTAC_ERROR, "getFMUState: out of memory");
         return fmi3Error;
     }
-    fill_state(f, blob);
+    ptac_state_fill(f, &STATE_KIND, blob);
     *FMUState = blob;
     return fmi3OK;
 }
@@ -724,16 +559,15 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     char why[PTAC_MSG_LEN];
     const unsigned char *bytes = (const unsigned char *)FMUState;
     if (f == NULL) return fmi3Error;
-    if (!is_state(FMUState)) {
+    if (!ptac_state_is(&STATE_KIND, FMUState)) {
         ptac_log(f, PTAC_ERROR, "setFMUState: not a state of this FMU (ignored)");
         return fmi3Error;
     }
-    if (check_state(f, bytes, state_size(), why, sizeof why) != 0) {
+    if (ptac_state_check(f, &STATE_KIND, bytes, ptac_state_size(), why, sizeof why) != 0) {
         ptac_log(f, PTAC_ERROR, "setFMUState: not a state of this FMU (%s) (state unchanged)", why);
         return fmi3Error;
     }
-    memcpy(&f->core, bytes + CORE_AT, sizeof f->core);
-    memcpy(f->model, bytes + MODEL_AT, ptac_model_size());
+    ptac_state_restore(f, bytes);
     return fmi3OK;
 }
 
@@ -748,11 +582,11 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     PtacFmu *f = (PtacFmu *)instance;
     if (f == NULL || size == NULL) return fmi3Error;
-    if (!is_state(FMUState)) {
+    if (!ptac_state_is(&STATE_KIND, FMUState)) {
         ptac_log(f, PTAC_ERROR, "serializedFMUStateSize: not a state of this FMU (ignored)");
         return fmi3Error;
     }
-    *size = state_size();
+    *size = ptac_state_size();
     return fmi3OK;
 }
 
@@ -760,16 +594,16 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
                                  size_t size) {
     PtacFmu *f = (PtacFmu *)instance;
     if (f == NULL || serializedState == NULL) return fmi3Error;
-    if (!is_state(FMUState)) {
+    if (!ptac_state_is(&STATE_KIND, FMUState)) {
         ptac_log(f, PTAC_ERROR, "serializeFMUState: not a state of this FMU (ignored)");
         return fmi3Error;
     }
-    if (size < state_size()) {
+    if (size < ptac_state_size()) {
         ptac_log(f, PTAC_ERROR, "serializeFMUState: size %lu: must be >= %lu (ignored)", (unsigned long)size,
-                 (unsigned long)state_size());
+                 (unsigned long)ptac_state_size());
         return fmi3Error;
     }
-    memcpy(serializedState, FMUState, state_size());
+    memcpy(serializedState, FMUState, ptac_state_size());
     return fmi3OK;
 }
 
@@ -779,17 +613,17 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
     char why[PTAC_MSG_LEN];
     unsigned char *copy;
     if (f == NULL || FMUState == NULL) return fmi3Error;
-    if (serializedState == NULL || size != state_size()) {
-        ptac_msg(why, sizeof why, "size %lu, expected %lu", (unsigned long)size, (unsigned long)state_size());
+    if (serializedState == NULL || size != ptac_state_size()) {
+        ptac_msg(why, sizeof why, "size %lu, expected %lu", (unsigned long)size, (unsigned long)ptac_state_size());
     } else {
-        copy = (unsigned char *)mem_alloc(state_size()); /* aligned, for the model's check */
+        copy = (unsigned char *)mem_alloc(ptac_state_size()); /* aligned, for the model's check */
         if (copy == NULL) {
             ptac_log(f, PTAC_ERROR, "deserializeFMUState: out of memory");
             return fmi3Error;
         }
         memcpy(copy, serializedState, size);
-        if (check_state(f, copy, size, why, sizeof why) == 0) {
-            if (is_state(*FMUState)) { /* reuse the importer's state object */
+        if (ptac_state_check(f, &STATE_KIND, copy, size, why, sizeof why) == 0) {
+            if (ptac_state_is(&STATE_KIND, *FMUState)) { /* reuse the importer's state object */
                 memcpy(*FMUState, copy, size);
                 free(copy);
             } else {
@@ -970,16 +804,16 @@ static fmi3Status doStep_work(fmi3Instance instance, fmi3Float64 t, fmi3Float64 
     double end = HUGE_VAL, t_reached = t + h;
     char rt[32], rh[32];
     int status = PTAC_OK, early = 0;
-    if (f->core.lifecycle == LC_TERMINATED) {
+    if (f->in.core.lifecycle == LC_TERMINATED) {
         ptac_log(f, PTAC_ERROR, "doStep: not allowed after terminate");
         return fmi3Error;
     }
-    if (f->core.lifecycle != LC_STEPPING) {
+    if (f->in.core.lifecycle != LC_STEPPING) {
         ptac_log(f, PTAC_ERROR, "doStep before initialization (call exitInitializationMode first)");
         return fmi3Error;
     }
-    if (f->core.refused) {
-        ptac_log(f, PTAC_ERROR, "doStep refused: %s", f->core.reason);
+    if (f->in.core.refused) {
+        ptac_log(f, PTAC_ERROR, "doStep refused: %s", f->in.core.reason);
         return fmi3Discard;
     }
     if (!(isfinite(t) && isfinite(h) && h >= 0)) {
@@ -988,7 +822,7 @@ static fmi3Status doStep_work(fmi3Instance instance, fmi3Float64 t, fmi3Float64 
         return fmi3Error;
     }
     if (f->early_return) {
-        status = ptac_model_step_end(f->model, t, &end, f);
+        status = ptac_model_step_end(f->in.model, t, &end, f);
         /* short of t + h by more than 1e-9 of the step: a step the importer computed as t_next - t
          * from the model's own hint is taken whole */
         if (end > t && h - (end - t) > 1e-9 * h) {
@@ -999,11 +833,11 @@ static fmi3Status doStep_work(fmi3Instance instance, fmi3Float64 t, fmi3Float64 
     }
     status = status > PTAC_OK ? status : PTAC_OK;
     {
-        int s = ptac_model_step(f->model, t, h, f);
+        int s = ptac_model_step(f->in.model, t, h, f);
         status = s > status ? s : status;
     }
     if (status >= PTAC_DISCARD) return (fmi3Status)status; /* nothing changed: still at t */
-    f->core.time = t_reached;
+    f->in.core.time = t_reached;
     *earlyReturn = early ? fmi3True : fmi3False;
     *lastSuccessfulTime = t_reached;
     return (fmi3Status)status;
