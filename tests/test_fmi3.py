@@ -444,3 +444,28 @@ def test_ssp_export_of_fmi3_fmus(tmp_path, monkeypatch):
     assert "Float64" not in ssv and "ssv:Real" in ssv and "Float64" not in ssd
     run = run_ssp(out, schedule="fixed", h=0.005)  # the native controller is no "controller of this project" to it
     assert run.ok and run.step_counts.get("early_returns", 0) > 0
+
+
+def test_cross_check_tree_of_the_fmi3_fmus(tmp_path, monkeypatch):
+    """``fmus/3.0/cs/<platform>/ptac-cosim/<version>/<Model>/`` for the native FMI 3.0 FMUs: fmpy's
+    vendor-repository check finds them, with no problem; their _ref.csv is their own run."""
+    import fmpy
+    from fmpy.cross_check.validate_vendor_repo import validate_repo
+
+    import ptac_cosim.native.builder as builder
+    from ptac_cosim.crosscheck import tree_dir, write_cross_check
+
+    monkeypatch.setattr(builder, "zig_available", lambda: False)
+    folders = write_cross_check(
+        tmp_path / "xc", fmu_dir=tmp_path / "fmus", scenarios=["wing-rock"], backend="native", fmi_version=3,
+        progress=None,
+    )  # fmt: skip
+    root = tree_dir(tmp_path / "xc", fmi_version=3)
+    assert root.parts[-5:-2] == ("3.0", "cs", fmpy.platform_tuple) and sorted(f.name for f in folders) == [
+        "WingRock",
+        "WingRockController",
+    ]
+    assert validate_repo(str(tmp_path / "xc")) == (2, 0, [])
+    for f in folders:
+        assert read_model_description(str(f / f"{f.name}.fmu")).fmiVersion == "3.0"
+        assert "FMI 3.0 co-simulation FMU" in (f / "ReadMe.md").read_text()
