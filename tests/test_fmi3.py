@@ -442,8 +442,10 @@ def test_ssp_export_of_fmi3_fmus(tmp_path, monkeypatch):
         ssv = z.read("resources/controller.ssv").decode()
         ssd = z.read("SystemStructure.ssd").decode()
     assert "Float64" not in ssv and "ssv:Real" in ssv and "Float64" not in ssd
-    run = run_ssp(out, schedule="fixed", h=0.005)  # the native controller is no "controller of this project" to it
-    assert run.ok and run.step_counts.get("early_returns", 0) > 0
+    run = run_ssp(out)  # the native FMI 3.0 controller is this project's: the τ schedule, T from its parameters
+    assert run.ok and run.stats["controller"] == "controller" and run.stats["mode"] == "prescribed"
+    assert run.schedule.startswith("tau(") and run.step_counts.get("early_returns", 0) > 0
+    assert run.marks["end_of_prescribed_phase"] in run.data["time"]
 
 
 def test_cross_check_tree_of_the_fmi3_fmus(tmp_path, monkeypatch):
@@ -469,3 +471,29 @@ def test_cross_check_tree_of_the_fmi3_fmus(tmp_path, monkeypatch):
     for f in folders:
         assert read_model_description(str(f / f"{f.name}.fmu")).fmiVersion == "3.0"
         assert "FMI 3.0 co-simulation FMU" in (f / "ReadMe.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "wing-rock"],
+        ["compare", "wing-rock"],
+        ["validate", "wing-rock"],
+        ["campaign", "spec.toml"],
+        ["export-ssp", "wing-rock"],
+        ["build"],
+    ],
+)
+def test_every_command_with_target_takes_fmi_version(argv):
+    """``--fmi-version`` wherever ``--target`` is; a run's command gets it as the
+    ``cosim.fmi_version`` override (``build`` as its own argument, default 2)."""
+    from ptac_cosim.cli.parser import _parser
+    from ptac_cosim.cli_args import fmi_version_overrides
+
+    args = _parser().parse_args([*argv, "--target", "native", "--fmi-version", "3"])
+    assert args.fmi_version == 3 and args.target == "native"
+    assert fmi_version_overrides(args) == [("cosim.fmi_version", 3)]
+    plain = _parser().parse_args(argv)
+    assert plain.fmi_version == (2 if argv == ["build"] else None)
+    with pytest.raises(SystemExit):
+        _parser().parse_args([*argv, "--fmi-version", "4"])
