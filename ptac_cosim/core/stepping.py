@@ -79,8 +79,17 @@ def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *
     DOP853 without its per-step Python overhead (ten times faster for these small systems).
     The absolute tolerance is rtol·max(‖x‖∞, 1e-300) of the state at the start of each
     piece, so the accuracy is relative to the state's size even as it goes to 0.
+
+    A plant from equations (:class:`~ptac_cosim.core.equations.EquationPlant`, whose switches
+    are not known in advance) is integrated with its switches located as events instead
+    (:func:`~ptac_cosim.core.equations.step_with_events`).
     """
     from scipy.integrate import ode
+
+    if getattr(plant, "switch_count", None) is not None:
+        from .equations import step_with_events
+
+        return step_with_events(plant, t, h, x, u, rtol=rtol)
 
     x = np.asarray(x, dtype=float)
     u = float(u)

@@ -46,8 +46,9 @@ def state_symbol(i: int) -> sympy.Symbol:
 class _Builder:
     """Builds sympy from a tree that :func:`check_expression` admitted."""
 
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, symbols: dict[str, sympy.Symbol] | None = None) -> None:
         self.text = text
+        self.symbols = symbols
 
     def fail(self, node: ast.AST, reason: str) -> ExpressionError:
         token = ast.get_source_segment(self.text, node) or type(node).__name__
@@ -74,6 +75,8 @@ class _Builder:
             value = node.value
             return sympy.Integer(value) if type(value) is int else sympy.Float(value)
         if isinstance(node, ast.Name):
+            if self.symbols is not None:
+                return self.symbols[node.id]
             return state_symbol(int(node.id[1:]))
         if isinstance(node, ast.UnaryOp):
             (operand,) = operands
@@ -121,7 +124,7 @@ class _Builder:
                 raise self.fail(node, "constant out of the finite float range")
 
 
-def parse_expression(text: str, n: int) -> sympy.Expr:
+def parse_expression(text: str, n: int, symbols: dict[str, sympy.Symbol] | None = None) -> sympy.Expr:
     """Parse one regressor component into a sympy expression, safely.
 
     Parameters
@@ -133,6 +136,9 @@ def parse_expression(text: str, n: int) -> sympy.Expr:
         builds ``sympy.sign``). At most 2000 characters.
     n : int
         System order; ``x0`` and ``x{n+1}`` and beyond are rejected.
+    symbols : dict, optional
+        The admitted names and the sympy symbols they stand for, instead of ``x1 .. xn`` (a
+        plant's equations: states, input, parameters and ``t``).
 
     Returns
     -------
@@ -159,5 +165,5 @@ def parse_expression(text: str, n: int) -> sympy.Expr:
     >>> parse_expression("sin(x1)*x2**2", 2)
     x2**2*sin(x1)
     """
-    tree = check_expression(text, n)
-    return _Builder(text).build(tree.body)
+    tree = check_expression(text, n, None if symbols is None else symbols.keys())
+    return _Builder(text, symbols).build(tree.body)

@@ -20,6 +20,7 @@ import io
 import math
 import re
 import tokenize
+from collections.abc import Collection
 
 from ptac_cosim.core.errors import ExpressionError, ParameterError
 
@@ -102,9 +103,10 @@ class _Checker:
     """One walk over an expression tree (an explicit stack, no recursion); raises on the first
     construct outside the whitelist, in left-to-right source order."""
 
-    def __init__(self, text: str, n: int) -> None:
+    def __init__(self, text: str, n: int, names: frozenset[str] | None = None) -> None:
         self.text = text
         self.n = n
+        self.names = names
 
     def fail(self, node: ast.AST, reason: str, token: str | None = None) -> ExpressionError:
         if token is None:
@@ -152,6 +154,12 @@ class _Checker:
             raise self.fail(node, "numeric constant is not a finite float")
 
     def _name(self, node: ast.Name) -> None:
+        if self.names is not None:  # an explicit set of names (a plant's equations)
+            if node.id in FUNCTIONS:
+                raise self.fail(node, "function name used without a call")
+            if node.id not in self.names:
+                raise self.fail(node, f"unknown name (allowed names: {', '.join(sorted(self.names))})")
+            return
         match = _STATE.fullmatch(node.id)
         if match is None:
             if node.id in FUNCTIONS:
@@ -188,7 +196,7 @@ def _syntax_token(text: str, err: SyntaxError) -> str:
     return "end of input"
 
 
-def check_expression(text: str, n: int) -> ast.Expression:
+def check_expression(text: str, n: int, names: Collection[str] | None = None) -> ast.Expression:
     """Parse a regressor expression and check it against the whitelist.
 
     Parameters
@@ -197,6 +205,9 @@ def check_expression(text: str, n: int) -> ast.Expression:
         The expression, in Python syntax, in the states ``x1 .. xn``.
     n : int
         System order: the admitted names are ``x1 .. xn``.
+    names : collection of str, optional
+        The admitted names instead of ``x1 .. xn`` (a plant's equations: its states, input,
+        parameters and the time ``t``, :mod:`ptac_cosim.synthesis.plant_spec`).
 
     Returns
     -------
@@ -230,7 +241,7 @@ def check_expression(text: str, n: int) -> ast.Expression:
         raise ExpressionError(
             expression=text, token=type(err).__name__, reason=f"unparsable expression ({err})"
         ) from None
-    _Checker(text, n).check(tree.body)
+    _Checker(text, n, None if names is None else frozenset(names)).check(tree.body)
     return tree
 
 
