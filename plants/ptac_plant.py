@@ -1,4 +1,10 @@
-"""pythonfmu adapter: one of the paper's plants as an FMI 2.0 CS FMU.
+"""pythonfmu adapter: one of the paper's plants, or a plant from equations, as an FMI 2.0 CS FMU.
+
+A plant from equations (configuration key ``module``) bundles its generated module
+(:mod:`ptac_cosim.synthesis.plant_codegen`) and runs it as
+``ptac_cosim.core.equations.EquationPlant``; its input and outputs carry the equations' names
+and its switches are located as events inside each step (at most
+``core.equations.MAX_EVENTS`` per step).
 
 A thin map from FMI variables to the plant model of ``ptac_cosim.core.plants`` (bundled in
 the FMU's resources under a versioned package name, with the safe FMU base class and a JSON
@@ -105,7 +111,8 @@ class PtacPlant(_base.SafeSlave):
         self.modelName = cfg["model"]
         self.description = cfg["description"]
         self._plant_name = cfg["plant"]
-        self._model = _core.plants.get_plant(self._plant_name, cfg["params"])
+        self._module = importlib.import_module(cfg["module"]) if cfg.get("module") else None
+        self._model = self._make_model(cfg["params"])
         self._n = self._model.n
         self._data = {k: float(v) for k, v in cfg["params"].items()}
         self._x0 = [float(v) for v in cfg["x0"]]
@@ -114,6 +121,12 @@ class PtacPlant(_base.SafeSlave):
         # The variables, in value-reference order, from the FMU's variable table (ptac_cosim.fmu_vars).
         for v in cfg["variables"]["variables"]:
             self.register_variable(self._variable(v["name"], v["causality"], v["description"] or None))
+
+    def _make_model(self, data: dict):
+        """The plant model of these data (a shipped plant, or the equations' EquationPlant)."""
+        if self._module is not None:
+            return _core.equations.EquationPlant(self._module, data, _CFG["x0"], self._plant_name)
+        return _core.plants.get_plant(self._plant_name, data)
 
     def _variable(self, name: str, causality: str, doc: str | None) -> Real:
         """The pythonfmu variable of a table entry: x0[i], plant data, u or x_i."""
@@ -140,7 +153,8 @@ class PtacPlant(_base.SafeSlave):
                 getter=lambda: self._u,
                 setter=self._set_u,
             )
-        i = int(name[1:]) - 1
+        outputs = _CFG.get("outputs")
+        i = _CFG["output_states"][outputs.index(name)] if outputs else int(name[1:]) - 1
         return Real(
             name,
             causality=Fmi2Causality.output,
@@ -166,7 +180,7 @@ class PtacPlant(_base.SafeSlave):
             for i, v in enumerate(self._x0):
                 if not math.isfinite(v):
                     raise _core.errors.ParameterError(f"x0[{i + 1}]", v, "must be finite")
-            self._model = _core.plants.get_plant(self._plant_name, self._data)
+            self._model = self._make_model(self._data)
         except (_core.errors.ParameterError, ValueError) as exc:
             self.refuse(f"invalid parameter: {exc}")
             return
@@ -174,6 +188,8 @@ class PtacPlant(_base.SafeSlave):
 
     def _too_much(self, t: float, h: float) -> str:
         """Why the step [t, t + h] is beyond the bounds of the module docstring ("" if it is not)."""
+        if self._module is not None:  # its switches are events, bounded inside the step
+            return ""
         omega = abs(float(self._model.switch_omega))
         name = SWITCH_PARAM.get(self._plant_name, "omega")
         if omega * max(abs(t), abs(t + h)) >= 2.0**53:
@@ -239,6 +255,6 @@ class PtacPlant(_base.SafeSlave):
         if initialized and not refused:  # a running instance: its state and data were valid
             if not all(math.isfinite(v) for v in x):
                 raise ValueError(f"x = {x!r}: must be finite")
-            model = _core.plants.get_plant(self._plant_name, data)
+            model = self._make_model(data)
         self._x, self._x0, self._u, self._data, self._model = x, x0, float(state["u"]), data, model
         self._initialized, self._refused = initialized, refused

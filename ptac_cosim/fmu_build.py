@@ -247,10 +247,14 @@ def controller_start_values(p: ControllerParams) -> dict:
 
 
 def plant_start_values(scn: Scenario) -> dict:
-    """The plant FMU's parameter values (FMI names): its θ/b data and x0[i]."""
+    """The plant FMU's parameter values (FMI names): its θ/b data (a plant from equations: its
+    parameters) and x0[i]."""
     from dataclasses import fields
 
-    out = {f.name: getattr(scn.plant, f.name) for f in fields(scn.plant)}
+    if scn.equations is not None:
+        out = dict(scn.plant.data)
+    else:
+        out = {f.name: getattr(scn.plant, f.name) for f in fields(scn.plant)}
     out.update({f"x0[{i + 1}]": v for i, v in enumerate(scn.x0)})
     return out
 
@@ -340,6 +344,8 @@ def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
     DefaultExperiment the scenario's (:func:`scenario_experiment`)."""
     from dataclasses import fields
 
+    if scn.equations is not None:
+        return equations_plant_target(scn, model)
     plant = scn.plant
     data = {f.name: getattr(plant, f.name) for f in fields(plant)}
     model = model or camel_name(plant.name)
@@ -355,6 +361,41 @@ def plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
     }
     script = _source("ptac_cosim._plants", "ptac_plant.py")
     return FmuTarget(model=model, kind="plant", script=script, config=config)
+
+
+def equations_plant_model(equations) -> str:
+    """The model name of a plant-from-equations FMU: ``<Name>Plant_<spec hash[:8]>`` (its
+    equations in the name, so that two plants never share an FMU file)."""
+    return f"{camel_name(equations.name)}Plant_{equations.spec_hash()[:8]}"
+
+
+def equations_plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
+    """The plant FMU of a plant from equations (:mod:`ptac_cosim.synthesis.plant_spec`): the
+    generated numpy module bundled beside the adapter (pythonfmu), or the generated C unit
+    (native, :mod:`ptac_cosim.native`); its parameters the plant's and x0[i], its input and
+    outputs named as the equations name them."""
+    from .synthesis.plant_cache import plant_module_name, plant_module_path
+
+    eq = scn.equations
+    path = plant_module_path(eq)
+    model = model or equations_plant_model(eq)
+    config = {
+        "model": model,
+        "kind": "plant",
+        "plant": "equations",
+        "params": dict(scn.plant.data),
+        "x0": list(scn.x0),
+        "description": f"plant {eq.name} from its equations ({', '.join(eq.states)}; input {eq.input})",
+        "docs": {name: f"plant parameter {name}" for name in eq.parameter_names},
+        "experiment": scenario_experiment(scn),
+        "equations": eq.to_dict(),
+        "module": plant_module_name(eq),
+        "input": eq.input,
+        "outputs": list(eq.outputs),
+        "output_states": [eq.states.index(o) for o in eq.outputs],
+    }
+    script = _source("ptac_cosim._plants", "ptac_plant.py")
+    return FmuTarget(model=model, kind="plant", script=script, config=config, files={path.name: path.read_text()})
 
 
 def default_targets() -> list[FmuTarget]:

@@ -356,22 +356,27 @@ def plant_table(config: dict) -> VariableTable:
                 description=config["docs"].get(name, ""),
             )
         )
+    # a plant from equations names its input and outputs (outputs[j] is state output_states[j])
+    inp = config.get("input", "u")
     variables.append(
         Variable(
-            "u",
+            inp,
             "Real",
             "input",
             "continuous",
             len(variables),
             start=0.0,
             unit=units.get("u"),
-            description="control input u (held over the step)",
+            description=f"control input {inp} (held over the step)",
         )
     )
-    for i, v in enumerate(x0):
+    outputs = config.get("outputs") or [f"x{i + 1}" for i in range(len(x0))]
+    order = config.get("output_states") or list(range(len(x0)))
+    for name, i in zip(outputs, order, strict=True):
+        v = x0[i]
         variables.append(
             Variable(
-                f"x{i + 1}",
+                name,
                 "Real",
                 "output",
                 "continuous",
@@ -379,7 +384,7 @@ def plant_table(config: dict) -> VariableTable:
                 start=v,
                 initial="calculated",
                 unit=states[i] if states else None,
-                description=f"state x{i + 1}",
+                description=f"state {name}",
             )
         )
     return VariableTable("plant", tuple(variables))

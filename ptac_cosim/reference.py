@@ -16,7 +16,10 @@ dX/dτ = (T − t) F(t, X), built from the very same plant and law functions. Th
 integrated in t.
 
 **Switching.** The plants' sgn(·) terms switch at known instants; the integration is split
-there and each piece runs with the sign frozen (``branch``), so no step straddles a jump.
+there and each piece runs with the sign frozen (``branch``), so no step straddles a jump. A
+plant from equations (:class:`~ptac_cosim.core.equations.EquationPlant`) switches where its
+switching arguments change sign: each piece ends on the first such event (a terminal
+``solve_ivp`` event), the sign flips and the next piece starts there (:func:`_event_phase`).
 
 The result is a structured numpy array with ``time`` first and the FMU variable names:
 ``x1..xn``, ``u``, ``theta_hat_1..q``, ``delta_hat``, ``rho_hat``, ``s`` (normal form) or
@@ -209,6 +212,23 @@ def simulate_reference(
     rows_t, rows_x, rows_on = [], [], []
     n_pieces = 0
     for clock_name, t_grid, on in phases:
+        if getattr(plant, "switch_count", 0):  # a plant from equations: its switches are events
+            X, pieces = _event_phase(
+                loop,
+                law,
+                plant,
+                clock_name,
+                t_grid,
+                X,
+                on,
+                T=T,
+                rtol=rtol,
+                atol=atol_tau if clock_name == "tau" else atol,
+                method=stiff_method if (on and clock_name == "t") else method,
+                rows=(rows_t, rows_x, rows_on),
+            )
+            n_pieces += pieces
+            continue
         for k, piece in enumerate(_pieces(t_grid, plant.switching_times(t_grid[0], t_grid[-1]))):
             params = {"clock": clock_name, "branch": plant.branch(piece[0], piece[-1]), "on": on}
             piece_method = stiff_method if (on and clock_name == "t") else method
@@ -257,6 +277,78 @@ def simulate_reference(
         experiment=exp,
         stats=stats,
     )
+
+
+def _event_phase(loop, law, plant, clock_name, t_grid, X, on, *, T, rtol, atol, method, rows):
+    """One phase of a plant from equations: pieces with the signs frozen, each ended by the first
+    sign change of a switching argument (a terminal solve_ivp event on s_k·g_k), located by a
+    second integration from the last output point with the solver's own steps (it ends on the
+    event); the sign flips there and the next piece starts. Appends the output rows; returns the
+    state at the phase's end and the number of pieces."""
+    import control as ct
+
+    from .core.equations import initial_signs
+
+    n = plant.n
+    rows_t, rows_x, rows_on = rows
+    clock = _Clock(T)
+    cparams = {"clock": clock_name}
+
+    def control(t, X):
+        return float(law.evaluate(t, X[:n], X[n:]).u) if on else 0.0
+
+    t0 = float(t_grid[0])
+    signs = initial_signs(plant, t0, list(X[:n]), control(t0, X), float(t_grid[-1]))
+    grid, first, pieces = t_grid, True, 0
+    while True:
+        params = {"clock": clock_name, "branch": tuple(signs), "on": on}
+
+        def event(k, signs=tuple(signs)):
+            def g(sv, Xv):
+                t, _ = clock(sv, cparams)
+                return signs[k] * plant.switches_point(t, list(Xv[:n]), control(t, Xv), signs)[k]
+
+            g.terminal, g.direction = True, -1
+            return g
+
+        events = [event(k) for k in range(plant.switch_count) if signs[k] != 0]
+        kwargs = {"rtol": rtol, "atol": atol, "events": events}
+        s_grid = tau_grid(grid, T) if clock_name == "tau" else grid
+        resp = ct.input_output_response(
+            loop, T=s_grid, X0=X, params=params, solve_ivp_method=method, solve_ivp_kwargs=kwargs
+        )
+        pieces += 1
+        states, m = np.asarray(resp.states), len(resp.time)
+        keep = slice(0 if first else 1, m)
+        rows_t.append(grid[keep])
+        rows_x.append(states[:, keep])
+        rows_on.append(np.full(grid[keep].shape, on))
+        first = False
+        X = states[:, m - 1].copy()
+        if m == len(grid):
+            return X, pieces
+        # the event lies in (grid[m - 1], grid[m]): integrate there with the solver's own steps
+        resp = ct.input_output_response(
+            loop,
+            T=[s_grid[m - 1], s_grid[m]],
+            X0=X,
+            params=params,
+            evaluation_times=None,
+            solve_ivp_method=method,
+            solve_ivp_kwargs=kwargs,
+        )
+        states = np.asarray(resp.states)
+        X = states[:, -1].copy()
+        s_e = float(resp.time[-1])
+        t_e = clock(s_e, cparams)[0]
+        if s_e >= s_grid[m]:  # no event after all (it sat on the grid point): go on from there
+            grid, first = grid[m:], True
+            continue
+        g = plant.switches_point(t_e, list(X[:n]), control(t_e, X), signs)
+        k = min((j for j in range(len(signs)) if signs[j] != 0), key=lambda j: abs(g[j]))
+        signs = [*signs[:k], -signs[k], *signs[k + 1 :]]
+        grid = np.concatenate([[t_e], grid[m:]])
+        first = False
 
 
 def _tabulate(law: AdaptiveLaw, n: int, t: np.ndarray, X: np.ndarray, on: np.ndarray) -> np.ndarray:

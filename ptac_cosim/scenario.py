@@ -17,6 +17,11 @@ A scenario can instead describe a plant FMU of its own (no shipped model)::
 Its ``[controller.params]`` must then give ``b_lower`` and ``b_sign`` (they describe the plant's
 b(t), which the theorems rely on: there is no shipped model to take them from).
 
+A scenario can also give its plant by equations (``[plant] states``, ``inputs``, ``outputs``,
+``x0``, ``[plant.parameters]``, ``[plant.equations]``: :mod:`ptac_cosim.synthesis.plant_spec`);
+the plant FMUs of both targets and the references are generated from them
+(:class:`~ptac_cosim.core.equations.EquationPlant`). ``b_lower`` and ``b_sign`` are required then too.
+
 Values a scenario may leave out take the built-in defaults of :data:`DEFAULTS` (the only
 place they are written).
 
@@ -239,6 +244,9 @@ class Scenario:
     external : ExternalPlant or None
         The plant FMU the scenario names instead of a shipped model (``plant`` is then None
         and ``x0`` empty: the FMU's start values hold the initial state).
+    equations : PlantEquations or None
+        The plant's equations when the scenario gives them (``plant`` is then their
+        :class:`~ptac_cosim.core.equations.EquationPlant`).
     """
 
     name: str
@@ -251,6 +259,7 @@ class Scenario:
     stop_time: float
     delta: float
     external: ExternalPlant | None = None
+    equations: Any = None
 
     @property
     def form(self) -> str:
@@ -297,7 +306,7 @@ def load_controller_file(path: str | Path, *, check_conditions: bool = True):
         raise ScenarioError(f"controller file {origin}: missing table [controller]")
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
-    if isinstance(tree.get("plant"), dict) and "fmu" not in tree["plant"]:
+    if isinstance(tree.get("plant"), dict) and "fmu" not in tree["plant"] and "equations" not in tree["plant"]:
         plant = get_plant(str(tree["plant"].get("model")), tree["plant"].get("params", {}))
         cparams.setdefault("b_lower", plant.b_lower)
         cparams.setdefault("b_sign", plant.b_sign)
@@ -441,7 +450,7 @@ def resolve_scenario(
     plant_tab = tree["plant"]
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
-    external = None
+    external = equations = None
     if "fmu" in plant_tab:
         if "model" in plant_tab:
             raise ScenarioError(f"scenario {origin}: [plant] names both a model and an fmu; give one")
@@ -452,6 +461,17 @@ def resolve_scenario(
                 raise ScenarioError(
                     f"scenario {origin}: [controller.params] needs {key} ({what} of the plant FMU, which the "
                     "theorem relies on; there is no shipped model to take it from)"
+                )
+    elif "equations" in plant_tab:
+        if "model" in plant_tab:
+            raise ScenarioError(f"scenario {origin}: [plant] names both a model and equations; give one")
+        equations = plant_equations(plant_tab, str(tree.get("name", source.stem)))
+        plant, x0 = equation_plant(equations), equations.x0
+        for key, what in (("b_lower", "a lower bound of |b(t)|"), ("b_sign", "the sign of b(t), 1 or -1")):
+            if key not in cparams:
+                raise ScenarioError(
+                    f"scenario {origin}: [controller.params] needs {key} ({what} of the plant from equations, which "
+                    "the theorem relies on)"
                 )
     else:
         plant = get_plant(str(plant_tab.get("model")), plant_tab.get("params", {}))
@@ -478,4 +498,21 @@ def resolve_scenario(
         stop_time=stop_time,
         delta=delta,
         external=external,
+        equations=equations,
     )
+
+
+def plant_equations(table: dict, name: str):
+    """The :class:`~ptac_cosim.synthesis.plant_spec.PlantEquations` of a ``[plant]`` table."""
+    from .synthesis.plant_spec import PlantEquations
+
+    return PlantEquations.from_table(table, name=name)
+
+
+def equation_plant(equations):
+    """The :class:`~ptac_cosim.core.equations.EquationPlant` of a plant's equations (its module
+    generated and cached on first use)."""
+    from .core.equations import EquationPlant
+    from .synthesis.plant_cache import load_plant_module
+
+    return EquationPlant(load_plant_module(equations), equations.values, equations.x0, equations.name)

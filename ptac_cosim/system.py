@@ -67,8 +67,20 @@ def fmu_targets(scn: Scenario, base: Scenario):
             else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
         )
     ctrl = controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
-    plant_src = base if base.plant.name == scn.plant.name else scn
-    return ctrl, plant_target(plant_src)
+    same = base.plant.name == scn.plant.name and (
+        scn.equations is None or (base.equations is not None and base.equations.spec_hash() == scn.equations.spec_hash())
+    )
+    return ctrl, plant_target(base if same else scn)
+
+
+def equations_connect(scn: Scenario) -> list[str]:
+    """The ``OUT=IN`` pairs that wire a plant from equations whose names are not the controller's
+    (state i → the controller's x_{i+1}, the controller's u → the plant's input)."""
+    eq = scn.equations
+    if eq is None:
+        return []
+    pairs = [f"{name}=x{i + 1}" for i, name in enumerate(eq.states) if name != f"x{i + 1}"]
+    return pairs + ([f"u={eq.input}"] if eq.input != "u" else [])
 
 
 def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
@@ -102,6 +114,7 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
     plant_path = exp.plant_fmu if exp.plant_fmu is not None else build(plant_t)
     if exp.plant_fmu is None:
         start[PLANT] = plant_start_values(scn)
+        connect = [*equations_connect(scn), *connect]
     return fmu_system(ctrl_path, plant_path, start_values=start, connect=connect)
 
 
