@@ -304,12 +304,12 @@ def _event_phase(loop, law, plant, clock_name, t_grid, X, on, *, T, rtol, atol, 
         params = {"clock": clock_name, "branch": tuple(signs), "on": on}
 
         def event(k, signs=tuple(signs)):
-            def g(sv, Xv):
+            def crossing(sv, Xv):
                 t, _ = clock(sv, cparams)
                 return signs[k] * plant.switches_point(t, list(Xv[:n]), control(t, Xv), signs)[k]
 
-            g.terminal, g.direction = True, -1
-            return g
+            crossing.terminal, crossing.direction = True, -1
+            return crossing
 
         events = [event(k) for k in range(plant.switch_count) if signs[k] != 0]
         kwargs = {"rtol": rtol, "atol": atol, "events": events}

@@ -67,8 +67,9 @@ def fmu_targets(scn: Scenario, base: Scenario):
             else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
         )
     ctrl = controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
+    eq, base_eq = scn.equations, base.equations
     same = base.plant.name == scn.plant.name and (
-        scn.equations is None or (base.equations is not None and base.equations.spec_hash() == scn.equations.spec_hash())
+        eq is None or (base_eq is not None and base_eq.spec_hash() == eq.spec_hash())
     )
     return ctrl, plant_target(base if same else scn)
 
