@@ -4,7 +4,8 @@ Gain functions (:mod:`.gains`), parameters (:mod:`.params`), the laws (:mod:`.la
 :mod:`.normal_form`, :mod:`.strict_feedback`, and the linear baseline :mod:`.linear`), the
 plants (:mod:`.plants`; a plant from equations :mod:`.equations`), the prescribed-time
 clock t ↔ τ (:mod:`.clock`) and what an FMU does inside a communication step
-(:mod:`.stepping`; the sampled controller :mod:`.sampled`, its parameters :mod:`.sampling` and its step-aware law :mod:`.implicit`).
+(:mod:`.stepping`; the sampled controller :mod:`.sampled`, its parameters :mod:`.sampling`
+and its step-aware law :mod:`.implicit`).
 Only relative imports inside, so the package can be bundled into an FMU under another name;
 importing it imports every module at once, so that a bundled copy never needs its directory
 again after the first import.
