@@ -52,10 +52,40 @@ def parse_override(text: str) -> tuple[str, Any]:
     return name, value
 
 
-def apply_override(tree: dict, name: str, value: Any) -> None:
+def apply_override(tree: dict, name: str, value: Any, defaults: dict[str, str] | None = None) -> None:
+    """Set the value ``name`` (a dotted path or a unique suffix of one) of a scenario tree.
+
+    Parameters
+    ----------
+    tree : dict
+        The scenario tree (changed in place).
+    name, value
+        As ``--set name=value``.
+    defaults : dict, optional
+        Values a scenario may set without the file listing them: their name → dotted path
+        (``b_upper`` → ``controller.params.b_upper``). A name the file does not hold but this
+        knows — by its name or any suffix of its path — is created at that path (with the
+        tables it needs).
+
+    Raises
+    ------
+    ScenarioError
+        A name matching no value (the message lists the file's values and ``defaults``'s
+        names) or several.
+    """
     parts = tuple(name.split("."))
     leaves = leaf_paths(tree)
     matches = [p for p in leaves if p[-len(parts) :] == parts]
+    known = {n: tuple(path.split(".")) for n, path in (defaults or {}).items()}
+    hits = [path for path in known.values() if path[-len(parts) :] == parts]
+    if not matches and len(hits) == 1:
+        node = tree
+        for key in hits[0][:-1]:
+            if not isinstance(node.get(key), dict):
+                node[key] = {}
+            node = node[key]
+        node[hits[0][-1]] = value
+        return
     if not matches:
         # a new key inside an existing table, given by its full path (e.g. controller.params.rate)
         parent = tree
@@ -66,7 +96,11 @@ def apply_override(tree: dict, name: str, value: Any) -> None:
         if isinstance(parent, dict) and len(parts) > 1:
             parent[parts[-1]] = value
             return
-        raise ScenarioError(f"--set {name}: no such scenario value (known: {', '.join('.'.join(p) for p in leaves)})")
+        extra = sorted(set(known) - {p[-1] for p in leaves})
+        also = f"; and, not in the file: {', '.join(extra)}" if extra else ""
+        raise ScenarioError(
+            f"--set {name}: no such scenario value (the file's: {', '.join('.'.join(p) for p in leaves)}{also})"
+        )
     if len(matches) > 1:
         raise ScenarioError(
             f"--set {name}: ambiguous, matches {', '.join('.'.join(p) for p in matches)}; use a longer path"

@@ -74,7 +74,7 @@ def simulate_sampled(
     h = settings.h if h is None else h
     law = law or scn.build_law()
     if sampling is None:
-        sampling = SamplingParams(dtau=dtau, h_max=h_max)
+        sampling = SamplingParams(dtau=dtau, h_max=h_max, **scn.sampling)
     p = scn.params
     sched = make_schedule(
         schedule, T=p.T, delta=scn.delta, dtau=dtau, h_max=h_max, h=h, prescribed=p.mode == "prescribed"

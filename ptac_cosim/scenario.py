@@ -247,6 +247,9 @@ class Scenario:
     equations : PlantEquations or None
         The plant's equations when the scenario gives them (``plant`` is then their
         :class:`~ptac_cosim.core.equations.EquationPlant`).
+    sampling : dict
+        The controller FMU's sampling parameters of ``[controller.sampling]`` (``rho_max``,
+        ``gain_factor``, ...; the rest are the FMU's defaults).
     """
 
     name: str
@@ -260,6 +263,7 @@ class Scenario:
     delta: float
     external: ExternalPlant | None = None
     equations: Any = None
+    sampling: dict = field(default_factory=dict)
 
     @property
     def form(self) -> str:
@@ -306,6 +310,7 @@ def load_controller_file(path: str | Path, *, check_conditions: bool = True):
         raise ScenarioError(f"controller file {origin}: missing table [controller]")
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
+    ctrl.pop("sampling", None)  # the sampling parameters are the FMU's start values, not its spec
     if isinstance(tree.get("plant"), dict) and "fmu" not in tree["plant"] and "equations" not in tree["plant"]:
         plant = get_plant(str(tree["plant"].get("model")), tree["plant"].get("params", {}))
         cparams.setdefault("b_lower", plant.b_lower)
@@ -443,13 +448,14 @@ def resolve_scenario(
         tree = merge(tree, modes[mode])
     tree = {k: v for k, v in tree.items() if k != "modes"}
     for name, value in overrides or []:
-        apply_override(tree, name, value)
+        apply_override(tree, name, value, settable_defaults())
     for key in ("plant", "controller", "simulation"):
         if not isinstance(tree.get(key), dict):
             raise ScenarioError(f"scenario {origin}: missing table [{key}]")
     plant_tab = tree["plant"]
     ctrl = dict(tree["controller"])
     cparams = dict(ctrl.pop("params", {}))
+    sampling = check_sampling(ctrl.pop("sampling", {}))
     external = equations = None
     if "fmu" in plant_tab:
         if "model" in plant_tab:
@@ -499,7 +505,55 @@ def resolve_scenario(
         delta=delta,
         external=external,
         equations=equations,
+        sampling=sampling,
     )
+
+
+#: The controller FMU's sampling parameters a scenario sets in ``[controller.sampling]`` (those
+#: of :class:`~ptac_cosim.core.sampling.SamplingParams` that are not ``[cosim]`` settings).
+COSIM_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target")
+
+
+def sampling_names() -> tuple[str, ...]:
+    """The names of ``[controller.sampling]`` (the sampling parameters outside ``[cosim]``)."""
+    from .core.sampling import SamplingParams
+
+    return tuple(n for n in SamplingParams.names() if n not in COSIM_SETTINGS)
+
+
+def check_sampling(table: dict) -> dict:
+    """A ``[controller.sampling]`` table, checked by :class:`~ptac_cosim.core.sampling.SamplingParams`.
+
+    Raises
+    ------
+    ParameterError
+        An unknown name (the known ones listed) or a value that breaks its rule.
+    """
+    from .core.sampling import SamplingParams
+
+    if not isinstance(table, dict):
+        raise ParameterError("controller.sampling", table, "must be a table of sampling parameters")
+    names = sampling_names()
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        raise ParameterError(
+            f"controller.sampling.{unknown[0]}", table[unknown[0]], f"unknown sampling parameter (known: "
+            f"{', '.join(names)})"
+        )
+    SamplingParams(**table)
+    return dict(table)
+
+
+def settable_defaults() -> dict[str, str]:
+    """Every controller and sampling parameter by name → the dotted path ``--set`` creates it at
+    when the file does not list it: ``controller.params.*`` (:class:`ControllerParams`),
+    ``cosim.*`` (the schedule's settings), ``controller.sampling.*`` (the rest of the sampling)."""
+    from dataclasses import fields
+
+    out = {f.name: f"controller.params.{f.name}" for f in fields(ControllerParams) if f.init}
+    out.update({n: f"cosim.{n}" for n in COSIM_SETTINGS})
+    out.update({n: f"controller.sampling.{n}" for n in sampling_names()})
+    return out
 
 
 def plant_equations(table: dict, name: str):

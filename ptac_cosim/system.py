@@ -101,7 +101,7 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
     def build(fmu_target):
         return build_fmu(fmu_target, backend_dir(fmu_dir, target), backend=target).path
 
-    start = {CONTROLLER: controller_start_values(scn.params)}
+    start = {CONTROLLER: {**controller_start_values(scn.params), **scn.sampling}}
     connect = list(exp.connect)
     if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
         ctrl_t = controller_target(scn.name, scn.controller_spec(), exp.fmu_base.params)
@@ -125,7 +125,7 @@ def start_values(exp, system: CoSimulation) -> dict:
     (:func:`schedule_start_values`), the plant's data and x(0) — or the start values of a plant
     FMU of one's own, with the experiment's ``plant_starts`` over them."""
     scn = exp.scenario
-    ctrl = {**system.start_values.get(CONTROLLER, {}), **controller_start_values(scn.params)}
+    ctrl = {**system.start_values.get(CONTROLLER, {}), **controller_start_values(scn.params), **scn.sampling}
     if exp.own_plant:
         plant = {**system.start_values.get(PLANT, {}), **plant_start_values(scn)}
     else:
