@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -97,12 +97,47 @@ def _nominal(exp: Experiment) -> tuple[tuple[float, ...], float, dict]:
     unknown = sorted(set(lqr) - _LQR_KEYS)
     if unknown:
         raise ScenarioError(f"[compare.lqr]: unknown key {unknown[0]!r} (known: {', '.join(sorted(_LQR_KEYS))})")
-    theta = table.get("theta_nominal", list(base.plant.nominal_theta))
+    missing = [k for k in ("theta_nominal", "b_nominal") if k not in table]
+    if missing and not _has_nominal(base.plant):
+        raise ScenarioError(
+            f"compare: scenario {exp.name} has no [compare] {' and '.join(missing)} and its plant "
+            f"({_plant_kind(exp)}) has no nominal values to take them from"
+        )
+    theta = table.get("theta_nominal") if "theta_nominal" in table else list(base.plant.nominal_theta)
     if not isinstance(theta, list):
         theta = [theta]
     theta = tuple(check_finite(f"compare.theta_nominal[{i}]", v) for i, v in enumerate(theta, start=1))
-    b = check_finite("compare.b_nominal", table.get("b_nominal", base.plant.nominal_b))
+    b = check_finite("compare.b_nominal", table["b_nominal"] if "b_nominal" in table else base.plant.nominal_b)
     return theta, b, lqr
+
+
+def _has_nominal(plant) -> bool:
+    """Whether a plant model knows its nominal θ and b (the shipped plants: their time-averages)."""
+    try:
+        plant.nominal_theta, plant.nominal_b  # noqa: B018 - the check is whether they exist
+    except (AttributeError, NotImplementedError):
+        return False
+    return True
+
+
+def _plant_kind(exp: Experiment) -> str:
+    scn = exp.scenario
+    if scn.plant is None or exp.plant_fmu is not None:
+        return "a plant FMU"
+    return "a plant from equations" if scn.equations is not None else f"the {scn.plant.name} model"
+
+
+def needs_nominal(exp: Experiment) -> str:
+    """Why Hua et al.'s reduction and the LQR baseline cannot be designed for ``exp`` ('' if they
+    can): they need the nominal θ and b, from the shipped plant's time-averages or the
+    scenario's ``[compare]`` table."""
+    table = exp.scenario.data.get("compare", {})
+    if {"theta_nominal", "b_nominal"} <= set(table) or _has_nominal(exp.scenario.plant):
+        return ""
+    return (
+        f"{_plant_kind(exp)} has no nominal theta and b: give [compare] theta_nominal and b_nominal to "
+        "compare Hua et al.'s reduction and the LQR baseline"
+    )
 
 
 def lqr_design(exp: Experiment) -> LinearDesign:
@@ -142,11 +177,6 @@ def controller_variant(exp: Experiment, controller: str) -> Experiment:
         The variant's values are invalid (``compare.b_nominal = 0``), or no LQR can be designed.
     """
     parse_controllers([controller])
-    if exp.scenario.plant is None:
-        raise ScenarioError(
-            f"compare: scenario {exp.name} has a plant FMU of its own; the comparison designs its baselines on "
-            "one of the package's plant models (their nominal theta and b), use --plant with run instead"
-        )
     if not exp.is_prescribed:
         raise ScenarioError(
             f"compare: scenario {exp.name} runs in mode {exp.mode!r}; the comparison is of prescribed-time designs "
@@ -287,6 +317,7 @@ class ComparisonResult:
     runs: list[ControllerRun]
     reference: bool
     design: LinearDesign | None = None
+    notes: list[str] = field(default_factory=list)
 
     @property
     def scenario(self) -> str:
@@ -324,6 +355,7 @@ class ComparisonResult:
             d = self.design
             poles = ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" if p.imag else f"{p.real:.3g}" for p in d.poles)
             lines.append(f"  lqr: {d.method} gain K = {np.array2string(d.K, precision=4)}, poles of A - BK: {poles}")
+        lines += [f"  note: {note}" for note in self.notes]
         return "\n".join(lines)
 
     def to_csv(self, path: str | Path) -> Path:
@@ -374,7 +406,7 @@ def _run_one(
         try:
             traj = simulate(exp, engine="reference")
         except (RuntimeError, ValueError, FloatingPointError, OverflowError) as exc:
-            names = [f"x{i + 1}" for i in range(exp.scenario.plant.n)]
+            names = [f"x{i + 1}" for i in range(exp.params.n)]
             empty = np.zeros(0, dtype=[("time", float), *((n, float) for n in names), ("u", float)])
             traj = Trajectory(empty, status="failed", engine="reference", experiment=exp)
             m = table_metrics(np.zeros(0), np.zeros(0), np.zeros(0), marks, held=False, finished=False)
@@ -432,6 +464,19 @@ def compare(
         exp = scenario
     else:
         exp = experiment(scenario, overrides=overrides, check_conditions=check_conditions, target=target)
+    notes = []
+    if reference and not exp.own_plant:
+        raise ScenarioError(
+            f"compare --reference: {exp.name} runs {_plant_kind(exp)}, which has no monolithic model (only the "
+            "co-simulation runs it); compare it without --reference"
+        )
+    if not exp.own_plant:
+        notes.append(f"{_plant_kind(exp)}: co-simulation only, no monolithic reference")
+    why = needs_nominal(exp)
+    if why and {"hua", "lqr"} & set(names):
+        left = [n for n in names if n in ("hua", "lqr")]
+        notes.append(f"left out {', '.join(left)}: {why}")
+        names = [n for n in names if n not in ("hua", "lqr")]
     design = lqr_design(exp) if "lqr" in names else None
     variants = {name: controller_variant(exp, name) for name in names}  # bad input fails before any run
     runs = []
@@ -441,7 +486,7 @@ def compare(
         runs.append(
             _run_one(variant, name, marks=exp.checkpoints, reference=reference, fmu_dir=fmu_dir, progress=progress)
         )
-    return ComparisonResult(experiment=exp, runs=runs, reference=reference, design=design)
+    return ComparisonResult(experiment=exp, runs=runs, reference=reference, design=design, notes=notes)
 
 
 __all__ += ["DesignError"]

@@ -14,6 +14,11 @@ from typing import Any
 __all__ = ["ScenarioError", "parse_override", "apply_override", "merge", "leaf_paths"]
 
 
+#: Tables a scenario may leave out that an override by full path creates (a plant FMU's start
+#: values, the controller's sampling parameters).
+CREATABLE = frozenset({"plant.start", "controller.sampling"})
+
+
 class ScenarioError(ValueError):
     """A scenario cannot be found, read or overridden as asked."""
 
@@ -87,9 +92,12 @@ def apply_override(tree: dict, name: str, value: Any, defaults: dict[str, str] |
         node[hits[0][-1]] = value
         return
     if not matches:
-        # a new key inside an existing table, given by its full path (e.g. controller.params.rate)
+        # a new key inside an existing table, given by its full path (e.g. controller.params.rate),
+        # or inside one of the tables a scenario may leave out (CREATABLE: plant.start.theta0)
         parent = tree
-        for key in parts[:-1]:
+        for depth, key in enumerate(parts[:-1], start=1):
+            if not isinstance(parent.get(key), dict) and key not in parent and ".".join(parts[:depth]) in CREATABLE:
+                parent[key] = {}
             parent = parent.get(key) if isinstance(parent, dict) else None
             if parent is None:
                 break

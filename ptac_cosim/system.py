@@ -55,6 +55,17 @@ def fmu_targets(scn: Scenario, base: Scenario):
     changed to a comparison controller's (``hua``, ``linear``), else
     ``<Name>Controller_<spec hash>``.
     """
+    ctrl = controller_fmu_target(scn, base)
+    eq, base_eq = scn.equations, base.equations
+    same = base.plant.name == scn.plant.name and (
+        eq is None or (base_eq is not None and base_eq.spec_hash() == eq.spec_hash())
+    )
+    return ctrl, plant_target(base if same else scn)
+
+
+def controller_fmu_target(scn: Scenario, base: Scenario):
+    """The controller FMU target of a scenario (see :func:`fmu_targets`): built from the file's
+    own values unless the spec changed."""
     spec, base_spec = scn.controller_spec(), base.controller_spec()
     spec_same = spec.spec_hash() == base_spec.spec_hash()
     ctrl_src = base if spec_same else scn
@@ -66,12 +77,7 @@ def fmu_targets(scn: Scenario, base: Scenario):
             if tag
             else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
         )
-    ctrl = controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
-    eq, base_eq = scn.equations, base.equations
-    same = base.plant.name == scn.plant.name and (
-        eq is None or (base_eq is not None and base_eq.spec_hash() == eq.spec_hash())
-    )
-    return ctrl, plant_target(base if same else scn)
+    return controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
 
 
 def equations_connect(scn: Scenario) -> list[str]:
@@ -104,7 +110,7 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
     start = {CONTROLLER: {**controller_start_values(scn.params), **scn.sampling}}
     connect = list(exp.connect)
     if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
-        ctrl_t = controller_target(scn.name, scn.controller_spec(), exp.fmu_base.params)
+        ctrl_t = controller_fmu_target(scn, exp.fmu_base)
         plant_path = exp.plant_fmu if exp.plant_fmu is not None else scn.external.path
         connect = [*scn.external.connect, *connect]
         if exp.plant_fmu is None:
@@ -129,7 +135,8 @@ def start_values(exp, system: CoSimulation) -> dict:
     if exp.own_plant:
         plant = {**system.start_values.get(PLANT, {}), **plant_start_values(scn)}
     else:
-        plant = {**system.start_values.get(PLANT, {}), **exp.plant_starts}
+        own = dict(scn.external.start) if scn.external is not None and exp.plant_fmu is None else {}
+        plant = {**system.start_values.get(PLANT, {}), **own, **exp.plant_starts}
     ctrl.update(schedule_start_values(system.variables[CONTROLLER], exp.settings))
     return {CONTROLLER: ctrl, PLANT: plant}
 

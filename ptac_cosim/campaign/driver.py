@@ -73,7 +73,7 @@ def _kills() -> dict[int, str]:
 def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
     """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
     from ..fmu_build import backend_dir, build_fmu
-    from ..system import fmu_targets
+    from ..system import controller_fmu_target, equations_connect, fmu_targets
 
     base = base_experiment(spec)
     points = spec.grid_points
@@ -86,13 +86,21 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
         except (ParameterError, ScenarioError) as exc:
             raise ScenarioError(f"campaign {spec.name}, grid point {g} ({dict(point)}): {exc}") from None
         target = exp.settings.target  # pythonfmu or native ([cosim] target)
-        paths = tuple(
-            build_fmu(t, backend_dir(fmu_dir, target), backend=target).path.resolve()
-            for t in fmu_targets(exp.scenario, exp.fmu_base)
-        )
+        scn = exp.scenario
+        if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
+            ctrl_t = controller_fmu_target(scn, exp.fmu_base)
+            ctrl = build_fmu(ctrl_t, backend_dir(fmu_dir, target), backend=target).path.resolve()
+            paths = (ctrl, scn.external.path.resolve())
+            connect = (*scn.external.connect, *exp.connect)
+        else:
+            paths = tuple(
+                build_fmu(t, backend_dir(fmu_dir, target), backend=target).path.resolve()
+                for t in fmu_targets(scn, exp.fmu_base)
+            )
+            connect = (*equations_connect(scn), *exp.connect)
         unzip = tuple(_extract(paths, copies))
-        key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), unzip)
-        fmus.append((tuple(str(p) for p in paths), unzip, key))
+        key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
+        fmus.append((tuple(str(p) for p in paths), unzip, key, connect))
         grid_exps.append(exp)
         estimates += [name for name in exp.estimate_names if name not in estimates]
     bases = {v.key: _base_value(base.scenario, v.path, f"vary.{v.key}") for v in spec.vary}
@@ -109,7 +117,7 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
             exp, error = grid_exps[g].variant(values=drawn), ""
         except Exception as exc:  # noqa: BLE001 - a draw that makes the run invalid is an error row
             exp, error = None, f"{type(exc).__name__}: {exc}"
-        paths, unzip, key = fmus[g]
+        paths, unzip, key, connect = fmus[g]
         return RunTask(
             run=i,
             grid=g,
@@ -119,6 +127,7 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
             inputs=tuple(items),
             fmus=paths,
             unzip=unzip,
+            connect=connect,
             fmu_key=key,
             tol=spec.tol,
             settle_tol=spec.settle_tol,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
+from pathlib import Path
 
 from ..core.errors import ParameterError
 from .runs import RunTask, base_row, execute, worker_init
@@ -96,13 +97,19 @@ class DaskBackend:
                 raise ParameterError("--scheduler", scheduler, f"no dask scheduler reachable there ({exc})") from None
         self.address = scheduler
         self.workers = sum(self.client.nthreads().values()) or 1
+        self._blobs: dict = {}
 
     def describe(self) -> str:
         where = "a dask LocalCluster" if self.cluster is not None else f"the dask scheduler {self.address}"
         return f"{where} of {self.workers} worker thread{'s' * (self.workers != 1)}"
 
     def submit(self, task: RunTask):
-        return self.client.submit(execute, task, pure=False, retries=1)
+        """Submit a run; its FMU pair travels to the workers (scattered once per pair)."""
+        blobs = self._blobs.get(task.fmu_key)
+        if blobs is None:
+            data = {p: Path(p).read_bytes() for p in task.fmus}
+            blobs = self._blobs[task.fmu_key] = self.client.scatter(data, broadcast=True)
+        return self.client.submit(execute, task, blobs, pure=False, retries=1)
 
     def wait(self, futures) -> set:
         from dask.distributed import wait

@@ -60,6 +60,8 @@ class RunTask:
         The run's attempt counter (a file that grows a byte per attempt).
     kill : str
         Fault injection (tests): ``first`` or ``always`` — this run's worker kills itself.
+    connect : tuple of str
+        ``OUT=IN`` pairs that wire the FMU pair beyond equal names (a plant FMU's own names).
     """
 
     run: int
@@ -78,6 +80,7 @@ class RunTask:
     trajectory: str | None = None
     attempts_file: str | None = None
     kill: str = ""
+    connect: tuple[str, ...] = ()
 
 
 def columns(spec: CampaignSpec, inputs: list[str], estimates: list[str]) -> list[str]:
@@ -147,7 +150,7 @@ _SYSTEMS: dict[tuple, Any] = {}
 _MAX_SYSTEMS = 4
 
 
-def _system(task: RunTask):
+def _system(task: RunTask, blobs: dict | None = None):
     from ..system import CONTROLLER, PLANT, fmu_system
 
     system = _SYSTEMS.get(task.fmu_key)
@@ -156,11 +159,42 @@ def _system(task: RunTask):
             _SYSTEMS.pop(key).close()  # a finished campaign's copies are gone
         while len(_SYSTEMS) >= _MAX_SYSTEMS:
             _SYSTEMS.pop(next(iter(_SYSTEMS))).close()
-        system = fmu_system(*task.fmus).keep_instances(
-            "reset", unzip_dirs=dict(zip((CONTROLLER, PLANT), task.unzip, strict=True))
+        fmus, unzip = (task.fmus, task.unzip) if blobs is None else _materialize(task, blobs)
+        system = fmu_system(*fmus, connect=list(task.connect)).keep_instances(
+            "reset", unzip_dirs=dict(zip((CONTROLLER, PLANT), unzip, strict=True))
         )
         _SYSTEMS[task.fmu_key] = system
     return system
+
+
+def _materialize(task: RunTask, blobs: dict) -> tuple[tuple[str, str], tuple[str, str]]:
+    """The FMU pair of a task from the bytes that travelled with it (dask): written and extracted
+    once into this worker's temporary folder, under the content's hash. Returns (fmus, unzip)."""
+    import hashlib
+    import tempfile
+
+    from fmpy import extract
+
+    fmus, unzip = [], []
+    for path in task.fmus:
+        data = blobs[path]
+        folder = Path(tempfile.gettempdir()) / "ptac_campaign_fmus" / hashlib.sha256(data).hexdigest()[:16]
+        fmu, dest = folder / Path(path).name, folder / "unzip"
+        if not dest.is_dir():
+            folder.mkdir(parents=True, exist_ok=True)
+            partial = folder / f".partial-{os.getpid()}"
+            partial.with_suffix(".fmu").write_bytes(data)
+            extract(str(partial.with_suffix(".fmu")), unzipdir=str(partial))
+            partial.with_suffix(".fmu").replace(fmu)
+            try:
+                partial.rename(dest)
+            except OSError:  # another worker of this machine was first
+                import shutil
+
+                shutil.rmtree(partial, ignore_errors=True)
+        fmus.append(str(fmu))
+        unzip.append(str(dest))
+    return (fmus[0], fmus[1]), (unzip[0], unzip[1])
 
 
 def _count_attempt(task: RunTask) -> int:
@@ -180,8 +214,11 @@ def base_row(task: RunTask) -> dict:
     return {"run": task.run, "grid": task.grid, "sample": task.sample, **dict(task.inputs)}
 
 
-def execute(task: RunTask) -> dict:
-    """Run one campaign run in this process and return its row (never raises for a failed run)."""
+def execute(task: RunTask, blobs: dict | None = None) -> dict:
+    """Run one campaign run in this process and return its row (never raises for a failed run).
+
+    ``blobs`` (a dask run) maps each of the task's FMU paths to the file's bytes: the worker runs
+    its own copy of them, so the FMUs need not be on the worker's file system."""
     from ..simulation import simulate
 
     start = time.perf_counter()
@@ -195,7 +232,7 @@ def execute(task: RunTask) -> dict:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # overflow in a diverging run: its status says it
-                traj = simulate(task.experiment, system=_system(task))
+                traj = simulate(task.experiment, system=_system(task, blobs))
             row.update(row_metrics(traj, task))
             if task.trajectory is not None:
                 traj.to_csv(task.trajectory)

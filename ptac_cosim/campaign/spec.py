@@ -215,7 +215,43 @@ def _resolve(tree: dict, key: str, where: str) -> tuple[str, ...]:
         node = node.get(part) if isinstance(node, dict) else None
     if len(parts) > 1 and isinstance(node, dict):  # a value the file leaves at its default
         return parts
+    if parts[:2] == ("plant", "start") and len(parts) == 3:  # a plant FMU's variable the file does not list
+        return parts
+    from ..scenario import settable_defaults
+
+    hits = [tuple(p.split(".")) for p in settable_defaults().values() if tuple(p.split("."))[-len(parts) :] == parts]
+    if len(hits) == 1:  # a controller or sampling parameter the file leaves at its default
+        return hits[0]
     raise ScenarioError(f"{where}: {key!r}: no such scenario value (known: {', '.join('.'.join(p) for p in leaves)})")
+
+
+def fmu_key(scn, key: str) -> str:
+    """A campaign key of a scenario with a plant FMU: a name that is one of the FMU's parameters
+    or inputs (optionally ``plant.`` / ``plant.start.`` first) becomes ``plant.start.<name>``
+    (a list value's base name too: ``q0`` for ``q0[1]..q0[3]``); any other key is the scenario's."""
+    from ..system import settable_variables
+
+    names = set(settable_variables(scn.external.path))
+    bare = key
+    for prefix in ("plant.start.", "plant."):
+        if bare.startswith(prefix):
+            bare = bare[len(prefix) :]
+            break
+    if bare in names or f"{bare}[1]" in names:
+        return f"plant.start.{bare}"
+    return key
+
+
+def _fmu_start(scn, name: str) -> Any:
+    """The start value of a plant FMU's variable (a list for ``NAME[1]..NAME[m]``), None if none."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(scn.external.path))
+    starts = {v.name: v.start for v in md.modelVariables}
+    if name in starts:
+        return float(starts[name]) if starts[name] is not None else None
+    items = [starts.get(f"{name}[{i}]") for i in range(1, sum(1 for k in starts if k.startswith(f"{name}[")) + 1)]
+    return [float(v) for v in items] if items and all(v is not None for v in items) else None
 
 
 def _base_value(scn, path: tuple[str, ...], where: str) -> Any:
@@ -224,6 +260,8 @@ def _base_value(scn, path: tuple[str, ...], where: str) -> Any:
         node = node.get(part) if isinstance(node, dict) else None
     if node is None and path[:2] == ("plant", "params") and len(path) == 3:
         node = getattr(scn.plant, path[2], None)
+    if node is None and path[:2] == ("plant", "start") and len(path) == 3 and scn.external is not None:
+        node = _fmu_start(scn, path[2])
     if node is None:
         raise ScenarioError(f"{where}: {'.'.join(path)} has no value in the base scenario to vary")
     if isinstance(node, bool) or not (
@@ -337,11 +375,15 @@ def campaign_from_dict(tree: dict, *, origin: Path | None = None, name: str | No
     fixed = tuple(_walk(tree.get("set", {}), "", stop=lambda _: False))
     base_exp = experiment(scenario, mode=mode, overrides=list(fixed), check_conditions=False)
     base = base_exp.scenario
-    if base.external is not None:
-        raise ScenarioError(
-            f"campaign {name or camp.get('name', 'campaign')}: scenario {base.name} has a plant FMU of its own; a "
-            "campaign runs the package's plant models (its workers reuse one FMU pair per grid point)"
-        )
+    if base.external is not None:  # a plant FMU: its own parameters and start values by their names
+        fixed = tuple((fmu_key(base, k), v) for k, v in fixed)
+        base_exp = experiment(scenario, mode=mode, overrides=list(fixed), check_conditions=False)
+        base = base_exp.scenario
+        tree = {
+            **tree,
+            "vary": {fmu_key(base, k): t for k, t in _walk(tree.get("vary", {}), "", stop=lambda t: "kind" in t)},
+            "grid": {fmu_key(base, k): v for k, v in _walk(tree.get("grid", {}), "", stop=lambda _: False)},
+        }
     seen: dict[tuple[str, ...], str] = {}
     for key, _ in fixed:
         seen[_resolve(base.data, key, f"set.{key}")] = f"set.{key}"

@@ -23,6 +23,11 @@ def _cmd_reference(args) -> int:
     from ..simulation import simulate
 
     def reference(exp):
+        if not exp.own_plant:  # a plant FMU: nothing to simulate monolithically
+            raise UsageError(
+                f"reference: scenario {exp.name} runs a plant FMU, which has no monolithic model (its equations are "
+                "not known); give the plant by [plant] equations for a reference, or use run/compare/validate"
+            )
         law = exp.scenario.build_law(verbose=True)
         return simulate(exp, "reference", law=law, rtol=args.rtol, atol=args.atol)
 
