@@ -7,7 +7,8 @@ checks, with the tolerances of the scenario's ``[validation]`` table:
 * the run finishes (no Discard, no Error);
 * every signal in ``band_signals`` lies within fmpy's ``validate_signal`` bands of the
   committed cross-check reference (``ptac_cosim/references/<Model>_ref.csv``, written by
-  ``ptac-cosim build --cross-check`` and committed);
+  ``ptac-cosim build --cross-check`` and committed) — for a plant from equations without one, of
+  the monolithic reference computed then; a scenario's plant FMU has no reference and skips this;
 * the prescribed-time property at T(1 − δ): ‖x‖₂ ≤ x_tol·max(1, ‖x(0)‖₂) (:mod:`ptac_cosim.metrics`),
   u finite everywhere and
   |u| ≤ u_tol·max|u| there, the estimates settled (their change over the last 1 % of [0, T]
@@ -104,12 +105,18 @@ def validate_scenario(
     d = result.data
 
     def bands():
-        ref = {}
-        for model in system_fmus:
-            path = references / f"{model}_ref.csv"
-            if not path.is_file():
-                return False, f"reference file {path} missing (write it with ptac-cosim build --cross-check)"
-            data = read_csv(str(path))
+        ref, against = {}, "the reference bands"
+        missing = [m for m in system_fmus if not (references / f"{m}_ref.csv").is_file()]
+        if missing and exp.own_plant and scn.equations is not None:
+            # a plant from equations has no committed cross-check reference: the monolithic one, now
+            mono = simulate(exp, engine="reference")
+            ref = {n: (mono.data["time"], mono.data[n]) for n in mono.data.dtype.names if n != "time"}
+            against = "the bands of the monolithic reference"
+        elif missing:
+            path = references / f"{missing[0]}_ref.csv"
+            return False, f"reference file {path} missing (write it with ptac-cosim build --cross-check)"
+        for model in system_fmus if not ref else ():
+            data = read_csv(str(references / f"{model}_ref.csv"))
             ref.update({n: (data["time"], data[n]) for n in data.dtype.names if n != "time"})
         bad = []
         for sig in settings.band_signals:
@@ -121,9 +128,10 @@ def validate_scenario(
             if np.any(out):
                 first = float(d["time"][keep][out][0])
                 bad.append(f"{sig}: {int(np.count_nonzero(out))} samples outside the band (first at t = {first:.6g})")
-        return (not bad), "; ".join(bad) or f"{', '.join(settings.band_signals)} within the reference bands"
+        return (not bad), "; ".join(bad) or f"{', '.join(settings.band_signals)} within {against}"
 
-    add("reference bands", bands)
+    if exp.own_plant:  # a plant FMU has no reference: only the prescribed-time property is checked
+        add("reference bands", bands)
     if scn.is_prescribed:
         t_end = result.marks.get("end_of_prescribed_phase")
         for check_name, fn in property_checks(d, t_end, exp.T, settings, list(exp.estimate_names)):
