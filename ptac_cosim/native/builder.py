@@ -45,7 +45,7 @@ __all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources"]
 C_DIR = Path(__file__).with_name("c")
 NATIVE_BUILDER_VERSION = "1"
 _COMMON = ("ptac_fmi2.c", "ptac_util.c")
-_KIND_SOURCES = {"controller": ("ptac_ctrl_fmu.c", "ptac_ctrl.c"), "plant": ("ptac_plant_fmu.c", "ptac_plant.c")}
+_KIND_SOURCES = {"controller": ("ptac_ctrl_fmu.c", "ptac_ctrl.c"), "plant": ("ptac_plant_fmu.c", "ptac_plant.c", "ptac_dop853.c")}
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
 
