@@ -372,8 +372,8 @@ def equations_plant_model(equations) -> str:
 def equations_plant_target(scn: Scenario, model: str | None = None) -> FmuTarget:
     """The plant FMU of a plant from equations (:mod:`ptac_cosim.synthesis.plant_spec`): the
     generated numpy module bundled beside the adapter (pythonfmu), or the generated C unit
-    (native, :mod:`ptac_cosim.native`); its parameters the plant's and x0[i], its input and
-    outputs named as the equations name them."""
+    (native, :mod:`ptac_cosim.native`); its parameters the plant's and x0[i], its input named as
+    the equations name it, its outputs x1..xn (state i of the equations is x_{i+1})."""
     from .synthesis.plant_cache import plant_module_name, plant_module_path
 
     eq = scn.equations
@@ -391,8 +391,8 @@ def equations_plant_target(scn: Scenario, model: str | None = None) -> FmuTarget
         "equations": eq.to_dict(),
         "module": plant_module_name(eq),
         "input": eq.input,
-        "outputs": list(eq.outputs),
-        "output_states": [eq.states.index(o) for o in eq.outputs],
+        "outputs": [f"x{i + 1}" for i in range(eq.n)],  # the controller's names: state i is x_{i+1}
+        "output_states": list(range(eq.n)),
     }
     script = _source("ptac_cosim._plants", "ptac_plant.py")
     return FmuTarget(model=model, kind="plant", script=script, config=config, files={path.name: path.read_text()})

@@ -356,7 +356,7 @@ def plant_table(config: dict) -> VariableTable:
                 description=config["docs"].get(name, ""),
             )
         )
-    # a plant from equations names its input and outputs (outputs[j] is state output_states[j])
+    # a plant from equations names its input (and may name its outputs: outputs[j] is state output_states[j])
     inp = config.get("input", "u")
     variables.append(
         Variable(

@@ -81,13 +81,10 @@ def controller_fmu_target(scn: Scenario, base: Scenario):
 
 
 def equations_connect(scn: Scenario) -> list[str]:
-    """The ``OUT=IN`` pairs that wire a plant from equations whose names are not the controller's
-    (state i → the controller's x_{i+1}, the controller's u → the plant's input)."""
+    """The ``OUT=IN`` pair that wires a plant from equations whose input is not named ``u`` (the
+    controller's u → the plant's input; its outputs are x1..xn, the controller's names)."""
     eq = scn.equations
-    if eq is None:
-        return []
-    pairs = [f"{name}=x{i + 1}" for i, name in enumerate(eq.states) if name != f"x{i + 1}"]
-    return pairs + ([f"u={eq.input}"] if eq.input != "u" else [])
+    return [f"u={eq.input}"] if eq is not None and eq.input != "u" else []
 
 
 def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:

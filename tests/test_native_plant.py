@@ -38,7 +38,9 @@ from ptac_cosim.core.stepping import plant_step
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "ptac_cosim" / "native" / "c"
-SOURCES = [C_DIR / "ptac_plant.c", C_DIR / "ptac_dop853.c", C_DIR / "ptac_util.c", ROOT / "tests" / "c" / "plant_shim.c"]
+SOURCES = [
+    C_DIR / "ptac_plant.c", C_DIR / "ptac_dop853.c", C_DIR / "ptac_util.c", ROOT / "tests" / "c" / "plant_shim.c"
+]
 KIND = {Benchmark: 0, WingRock: 1}
 MAX_EVALS = 200_000
 MAX_SWITCHES = 10_000

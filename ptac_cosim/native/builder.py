@@ -45,7 +45,12 @@ __all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources"]
 C_DIR = Path(__file__).with_name("c")
 NATIVE_BUILDER_VERSION = "1"
 _COMMON = ("ptac_fmi2.c", "ptac_util.c")
-_KIND_SOURCES = {"controller": ("ptac_ctrl_fmu.c", "ptac_ctrl.c"), "plant": ("ptac_plant_fmu.c", "ptac_plant.c", "ptac_dop853.c")}
+_KIND_SOURCES = {
+    "controller": ("ptac_ctrl_fmu.c", "ptac_ctrl.c"),
+    "plant": ("ptac_plant_fmu.c", "ptac_plant.c", "ptac_dop853.c"),
+    # a plant from equations: the event stepper and its glue, the generated unit (ptac_eqplant_model.c)
+    "equations": ("ptac_eqplant_fmu.c", "ptac_eqplant.c", "ptac_dop853.c", "ptac_eqplant_model.c"),
+}
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
 
@@ -57,7 +62,17 @@ def fmi_headers_dir() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
+def _is_equations(target: FmuTarget) -> bool:
+    return target.kind == "plant" and target.config.get("plant") == "equations"
+
+
 def _law_files(target: FmuTarget) -> dict[str, str]:
+    if _is_equations(target):  # the C unit generated from the plant's equations
+        from ..synthesis.plant_cache import plant_c_sources
+        from ..synthesis.plant_spec import PlantEquations
+
+        eq = PlantEquations.from_table(target.config["equations"])
+        return {path.name: path.read_text() for path in plant_c_sources(eq)}
     if target.kind != "controller":
         return {}
     if target.spec is None:
@@ -97,7 +112,7 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[s
 
     todo = [
         *_COMMON,
-        *_KIND_SOURCES[target.kind],
+        *_KIND_SOURCES["equations" if _is_equations(target) else target.kind],
         "ptac_vars.c",
         *(["ptac_law.c"] if target.kind == "controller" else []),
     ]
@@ -114,6 +129,8 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str) -> dict[s
 def _plant_fields(target: FmuTarget) -> list[str] | None:
     if target.kind != "plant":
         return None
+    if _is_equations(target):
+        return list(target.config["equations"]["parameters"])
     from ..core.plants import PLANTS
 
     return [f.name for f in fields(PLANTS[target.config["plant"]])]

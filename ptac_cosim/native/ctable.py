@@ -89,7 +89,9 @@ def vars_c(table: VariableTable, config: dict, guid: str, data_fields: list[str]
         "",
         '#include "ptac_fmu_config.h"',
         '#include "ptac_model.h"',
-        '#include "ptac_ctrl_fmu.h"' if controller else '#include "ptac_plant_fmu.h"',
+        '#include "ptac_ctrl_fmu.h"' if controller else (
+            '#include "ptac_eqplant.h"' if config.get("plant") == "equations" else '#include "ptac_plant_fmu.h"'
+        ),
         "",
         "/* the table agrees with the headers it was printed for (else: a negative array size) */",
     ]
@@ -106,6 +108,11 @@ def vars_c(table: VariableTable, config: dict, guid: str, data_fields: list[str]
                 code = prefix + item.upper().replace("-", "_")
                 checks.append((code.lower(), f"{code} == {value}"))
         block = "PtacCtrlParams"
+    elif config.get("plant") == "equations":  # a plant from equations (ptac_eqplant.h)
+        n = len(table.names("output"))
+        data_fields = list(data_fields or [])
+        checks += [("n", f"PTAC_EQ_N == {n}"), ("ndata", f"PTAC_EQ_NP == {len(data_fields)}")]
+        block = "PtacEqPlantParams"
     else:
         n = len(table.names("output"))
         data_fields = list(data_fields or [])
@@ -129,6 +136,8 @@ def vars_c(table: VariableTable, config: dict, guid: str, data_fields: list[str]
                 offset = _offset(block, var.name)
             elif m and m.group(1) == "x0":
                 offset = _offset(block, var.name)
+            elif block == "PtacEqPlantParams":
+                offset = f"offsetof({block}, data) + {data_fields.index(var.name)} * sizeof(double)"
             else:
                 slot = data_fields.index(var.name)
                 offset = f"offsetof({block}, plant) + offsetof(PtacPlant, data) + {slot} * sizeof(double)"
@@ -137,6 +146,9 @@ def vars_c(table: VariableTable, config: dict, guid: str, data_fields: list[str]
                 nitems = str(len(table.enum_type(var.declared_type).items))
         elif controller:
             index = _controller_index(var, int(config["q"]), diagnostics)
+        elif config.get("outputs"):  # a plant from equations: an output's index is its state's
+            outputs = list(config["outputs"])
+            index = "0" if var.causality == "input" else str(config["output_states"][outputs.index(var.name)])
         else:
             index = "0" if var.causality == "input" else str(int(var.name[1:]) - 1)
         lines.append(
@@ -155,7 +167,9 @@ def config_h(table: VariableTable, config: dict) -> str:
         "#define PTAC_FMU_CONFIG_H",
         "",
     ]
-    if table.kind == "plant":
+    if table.kind == "plant" and config.get("plant") == "equations":
+        lines += ['#include "ptac_eqplant.h"', "", "#define PTAC_EQPLANT 1", ""]
+    elif table.kind == "plant":
         try:
             kind = PLANT_KINDS[config["plant"]]
         except KeyError:

@@ -5,7 +5,7 @@ A scenario may write its plant as equations instead of naming a shipped model::
     [plant]
     states = ["phi", "p"]            # the state names, in the controller's order x1..xn
     inputs = ["delta"]               # the one control input (default ["u"])
-    outputs = ["phi", "p"]           # what the FMU outputs: every state (default: states)
+    outputs = ["phi", "p"]           # what the plant outputs: every state, in order (default: states)
     x0 = [0.2, 0.0]
     [plant.parameters]               # names and values (the FMU's parameters)
     a = -26.6667
@@ -85,7 +85,8 @@ class PlantEquations:
     input : str
         The control input's name.
     outputs : tuple of str
-        The FMU's outputs: every state, in the controller's order.
+        The plant's outputs: every state, in order (full-state feedback); the FMU names them
+        x1..xn after the controller's inputs (its input keeps the equations' name).
     parameters : tuple of (str, float)
         Parameter names and values, in the file's order.
     equations : tuple of str
@@ -148,9 +149,10 @@ class PlantEquations:
         if len(inputs) != 1:
             raise ParameterError("plant.inputs", list(inputs), "must name exactly one input (the controller's u)")
         outputs = _names("outputs", table.get("outputs", list(states)))
-        if sorted(outputs) != sorted(states):
+        if outputs != states:
             raise ParameterError(
-                "plant.outputs", list(outputs), f"must list every state once (the controller measures {list(states)})"
+                "plant.outputs", list(outputs), f"must be the states in their order (the controller measures them all: "
+                f"{list(states)})"
             )
         params = table.get("parameters", {})
         if not isinstance(params, dict):
