@@ -294,8 +294,8 @@ def _event_phase(loop, law, plant, clock_name, t_grid, X, on, *, T, rtol, atol, 
     clock = _Clock(T)
     cparams = {"clock": clock_name}
 
-    def control(t, X):
-        return float(law.evaluate(t, X[:n], X[n:]).u) if on else 0.0
+    def control(t, X):  # the input, where a switching argument reads it
+        return float(law.evaluate(t, X[:n], X[n:]).u) if on and plant.switches_use_u else 0.0
 
     t0 = float(t_grid[0])
     signs = initial_signs(plant, t0, list(X[:n]), control(t0, X), float(t_grid[-1]))

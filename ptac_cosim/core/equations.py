@@ -61,6 +61,8 @@ class EquationPlant:
         self.name = name
         self.n = int(module.N)
         self.switch_count = int(module.NS)
+        #: Whether a switching argument reads the input (else its events need no u).
+        self.switches_use_u = bool(getattr(module, "SWITCHES_USE_U", True))
         names = tuple(module.PARAMETERS)
         unknown = sorted(set(values) - set(names))
         if unknown:
@@ -130,6 +132,12 @@ def initial_signs(plant, t: float, x, u: float, t_end: float) -> list[float]:
     return [v if v != 0.0 else float((gv > 0) - (gv < 0)) for v, gv in zip(s, g, strict=True)]
 
 
+def _norm(values) -> float:
+    """‖v‖∞ of the finite entries (0 if none)."""
+    finite = [abs(float(v)) for v in values if math.isfinite(v)]
+    return max(finite, default=0.0)
+
+
 def _crossed(plant, t: float, y, u: float, s: list[float]) -> list[int]:
     g = plant.switches_point(t, y, u, s)
     return [k for k, (gk, sk) in enumerate(zip(g, s, strict=True)) if sk * gk < 0 or (sk == 0 and gk != 0)]
@@ -137,6 +145,10 @@ def _crossed(plant, t: float, y, u: float, s: list[float]) -> list[int]:
 
 def _integrate(plant, a: float, b: float, x, u: float, s, rtol: float, atol: float, solout=None):
     """DOP853 (scipy.integrate.ode) from (a, x) to b with the signs frozen: (t reached, y).
+
+    The first trial step is the whole interval (DOP853 shrinks it as its error test asks): its own
+    initial step guess, 1 % of ‖x‖/‖ẋ‖, falls below its step floor where a state near 0 moves fast
+    (the last step before T, a held u driving a state through 0).
 
     An interval within 1e3 rounding units of t (too short for DOP853's step-size floor) takes
     one explicit Euler step: its error, O((b − a)²), is below the rounding of t itself."""
@@ -150,7 +162,7 @@ def _integrate(plant, a: float, b: float, x, u: float, s, rtol: float, atol: flo
         return b, y
 
     solver = ode(lambda tt, y: plant.dynamics_point(tt, y, u, s))
-    solver.set_integrator("dop853", rtol=rtol, atol=atol, nsteps=1_000_000)
+    solver.set_integrator("dop853", rtol=rtol, atol=atol, nsteps=1_000_000, first_step=b - a)
     if solout is not None:
         solver.set_solout(solout)
     solver.set_initial_value(np.asarray(x, dtype=float), a)
@@ -178,7 +190,7 @@ def _locate(plant, k: int, left, right, u: float, s, rtol: float, atol: float):
         width = tr - tl
         if width <= 4.0 * np.finfo(float).eps * max(abs(tl), abs(tr), 1e-300):
             break
-        tm = tr - gr * width / (gr - gl) if gl != gr else 0.5 * (tl + tr)
+        tm = float(tr - gr * width / (gr - gl)) if gl != gr else 0.5 * (tl + tr)
         if not (tl < tm < tr):
             tm = 0.5 * (tl + tr)
         _, ym = _integrate(plant, tl, tm, yl, u, s, rtol, atol)
@@ -202,8 +214,11 @@ def step_with_events(plant, t: float, h: float, x, u: float, *, rtol: float = 1e
     """Integrate a plant from equations over [t, t + h] with u held; returns x(t + h).
 
     The signs of the switching arguments are frozen on each smooth piece and flipped at each
-    located crossing (module docstring). atol = rtol·max(‖x‖∞, 1e-300) of the state at the
-    start of each piece, as :func:`~ptac_cosim.core.stepping.plant_step`.
+    located crossing (module docstring). atol = rtol·max(‖x‖∞, (t_end − a)·‖ẋ‖∞, 1e-300) at the
+    start a of each piece: relative to the state's size, as
+    :func:`~ptac_cosim.core.stepping.plant_step`, and to how far it moves in the step (a state
+    near 0 that a held u drives through 0 — the last step before T — would otherwise give DOP853
+    an initial step below its floor).
 
     Raises
     ------
@@ -218,7 +233,7 @@ def step_with_events(plant, t: float, h: float, x, u: float, *, rtol: float = 1e
     s = initial_signs(plant, t, list(x), u, t_end)
     a, events = t, 0
     while a < t_end:
-        atol = rtol * max(float(np.max(np.abs(x))), 1e-300)
+        atol = rtol * max(float(np.max(np.abs(x))), (t_end - a) * _norm(plant.dynamics_point(a, list(x), u, s)), 1e-300)
         if plant.switch_count == 0:
             _, x = _integrate(plant, a, t_end, x, u, s, rtol, atol)
             return x

@@ -12,7 +12,7 @@ operations in the same order.
 
 The generated numpy module (``ptac_plantmod_<hash[:16]>``) defines ``N``, ``NP``, ``NS``,
 ``STATES``, ``INPUT``, ``OUTPUTS``, ``PARAMETERS``, ``SWITCHES`` (each argument as text),
-``SPEC_HASH`` and
+``SWITCHES_USE_U`` (whether one reads the input), ``SPEC_HASH`` and
 
 * ``rhs(t, x, u, p, s)`` — ẋ with the signs ``s`` frozen (numpy, trailing axes broadcast) and
   ``rhs_point`` (Python floats);
@@ -114,6 +114,12 @@ def plant_graph(eq: PlantEquations) -> PlantGraph:
     return PlantGraph(eq, graph, x, p, signs, t, u, rhs, switches, text)
 
 
+def _switches_use_u(pg: PlantGraph) -> bool:
+    """Whether any switching argument reads the input u (else its events need no control law)."""
+    assignments = pg.graph.assignments(pg.switches)
+    return pg.u in pg.graph.leaves_used(assignments, pg.switches)
+
+
 def _bind(pg: PlantGraph, used: set, lib: str) -> list[str]:
     lines = [f"    {s.name} = x[{i}]" for i, s in enumerate(pg.x) if s in used]
     lines += [f"    {s.name} = p[{j}]" for j, s in enumerate(pg.p) if s in used]
@@ -162,7 +168,7 @@ def _py_signs(pg: PlantGraph, lib: str) -> list[str]:
 _HELPERS = """
 
 def _sign(v):
-    return float((v > 0) - (v < 0))
+    return float(v > 0) - float(v < 0)
 
 
 def _stack(values, t, x, u):
@@ -202,6 +208,7 @@ Switching arguments (sign and abs frozen as s_k = sgn g_k, abs(g_k) = s_k g_k):
         f"OUTPUTS = {eq.outputs!r}",
         f"PARAMETERS = {eq.parameter_names!r}",
         f"SWITCHES = {tuple(pg.switch_text)!r}",
+        f"SWITCHES_USE_U = {_switches_use_u(pg)!r}",
         f"SPEC_HASH = {eq.spec_hash()!r}",
     ]
     functions = [

@@ -41,7 +41,7 @@ from ptac_cosim.synthesis.syntax import FUNCTIONS, canonical_text, check_express
 
 __all__ = ["PlantEquations", "PLANT_EQUATIONS_VERSION", "EQUATION_KEYS", "is_equations_table"]
 
-PLANT_EQUATIONS_VERSION = "1"
+PLANT_EQUATIONS_VERSION = "2"
 """Version of the generated plant code (part of the hash: a change regenerates every plant)."""
 
 #: The keys of a ``[plant]`` table given by equations.

@@ -75,7 +75,7 @@ static int integrate(EqRhs *r, double a, double b, double *y, double atol, PtacD
             if (!isfinite(y[i])) return 1;
         return 0;
     }
-    idid = ptac_dop853(eq_rhs, r, PTAC_EQ_N, &x, y, b, EQ_RTOL, atol, EQ_NSTEPS, solout, sctx);
+    idid = ptac_dop853_h0(eq_rhs, r, PTAC_EQ_N, &x, y, b, EQ_RTOL, atol, EQ_NSTEPS, solout, sctx, b - a);
     *reached = x;
     if (idid < 0) return idid;
     for (i = 0; i < PTAC_EQ_N; ++i)
@@ -179,8 +179,8 @@ int ptac_eqplant_check(const double *p, char *msg, size_t len) {
 /* step_with_events of core/equations.py, with the refusals of PtacPlant.step. */
 int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, long max_evals, char *msg,
                       size_t len) {
-    double xs[PTAC_EQ_N], y[PTAC_EQ_N], a = t, t_end = t + h, m, atol, reached;
-    double tk[PTAC_EQ_NS_ARRAY], yk[PTAC_EQ_NS_ARRAY][PTAC_EQ_N], g[PTAC_EQ_NS_ARRAY];
+    double xs[PTAC_EQ_N], y[PTAC_EQ_N], f0[PTAC_EQ_N], a = t, t_end = t + h, m, atol, reached;
+    double tk[PTAC_EQ_NS_ARRAY] = {0.0}, yk[PTAC_EQ_NS_ARRAY][PTAC_EQ_N] = {{0.0}}, g[PTAC_EQ_NS_ARRAY] = {0.0};
     char r1[32], r2[32], r3[32], why[PTAC_MSG_LEN];
     EqRhs r;
     Watch w;
@@ -203,9 +203,12 @@ int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, 
     initial_signs(&r, t, xs, t_end);
     why[0] = '\0';
     while (a < t_end) {
-        m = 0.0;
+        m = 0.0; /* max(||x||_inf, (t_end - a) ||x'||_inf) (the finite entries), as step_with_events */
         for (i = 0; i < PTAC_EQ_N; ++i)
             if (fabs(xs[i]) > m) m = fabs(xs[i]);
+        ptac_eq_rhs(a, xs, u, p, r.s, f0);
+        for (i = 0; i < PTAC_EQ_N; ++i)
+            if (isfinite(f0[i]) && (t_end - a) * fabs(f0[i]) > m) m = (t_end - a) * fabs(f0[i]);
         atol = EQ_RTOL * (m > 1e-300 ? m : 1e-300);
         memcpy(y, xs, sizeof y);
         if (PTAC_EQ_NS == 0) {
