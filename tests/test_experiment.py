@@ -258,12 +258,17 @@ def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
         "[controller.params]\nT = 0.5\nk = [3.0, 3.0]\ntheta_hat0 = [0.0, 0.0]\nb_lower = 1.0\nb_sign = 1\n"
         "[simulation]\nstop_time = 1.0\n"
     )
-    with pytest.raises(ScenarioError, match="has a plant FMU of its own"):
+    # a plant FMU has no nominal theta and b: Hua's reduction needs the [compare] table's (issue 22)
+    with pytest.raises(ScenarioError, match=r"theta_nominal and b_nominal and its plant \(a plant FMU\)"):
         compare.controller_variant(experiment(path), "hua")
-    with pytest.raises(ScenarioError, match="has a plant FMU of its own"):
-        from ptac_cosim.campaign import campaign_from_dict
+    assert "a plant FMU has no nominal theta and b" in compare.needs_nominal(experiment(path))
+    # a campaign varies the FMU's own start values by name (issue 22: no longer refused)
+    from ptac_cosim.campaign import campaign_from_dict
 
-        campaign_from_dict({"campaign": {"scenario": str(path), "samples": 1}})
+    spec = campaign_from_dict(
+        {"campaign": {"scenario": str(path), "samples": 2}, "vary": {"x0": {"kind": "uniform", "low": -1, "high": 1}}}
+    )
+    assert [v.path for v in spec.vary] == [("plant", "start", "x0")]
 
 
 def test_engine_options_and_the_verdicts_label():

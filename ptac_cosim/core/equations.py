@@ -14,9 +14,11 @@ sign of every g_k after each accepted integrator step, and where one changed loc
 crossing by bracketing (the Illinois variant of regula falsi on g_k along the frozen
 solution, each trial point integrated from the bracket's left end) to a bracket of
 4·eps·|t|; it restarts on the crossed side with that sign flipped. So no integrator step
-straddles a switch. A sign change that reverses within one integrator step is not seen (as
-with any event location on step ends); a chattering argument — a sliding mode, a Zeno
-sequence — is refused after :data:`MAX_EVENTS` events in one step.
+straddles a switch. The integrator's steps are at most 1/:data:`CHECKS_PER_STEP` of the
+communication step; a sign change that reverses within one of them is not seen (as with any
+event location on step ends: take smaller communication steps where an argument oscillates
+faster); a chattering argument — a sliding mode, a Zeno sequence — is refused after
+:data:`MAX_EVENTS` events in one step.
 
 This module is numpy-only at import (the plant FMUs bundle it); the integration imports scipy.
 """
@@ -29,10 +31,17 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["EquationPlant", "step_with_events", "MAX_EVENTS", "initial_signs"]
+__all__ = ["EquationPlant", "step_with_events", "MAX_EVENTS", "CHECKS_PER_STEP", "initial_signs"]
 
 #: Sign changes one integration (one communication step) may locate.
 MAX_EVENTS = 10_000
+#: Events in a row, each within 1e3 rounding units of t of the last, that make a sliding mode.
+MAX_STUCK = 20
+#: Fewest points of one communication step at which the switching arguments are checked: the
+#: integrator's steps are at most h / CHECKS_PER_STEP (a frozen right-hand side may be so smooth —
+#: ẋ = sign(sin(ω t)) is constant between switches — that DOP853 would cross several switches of
+#: a time-dependent argument in one step and see none, or one, of them).
+CHECKS_PER_STEP = 8
 #: Largest number of trial points of one crossing's location.
 _MAX_BISECT = 200
 
@@ -143,7 +152,7 @@ def _crossed(plant, t: float, y, u: float, s: list[float]) -> list[int]:
     return [k for k, (gk, sk) in enumerate(zip(g, s, strict=True)) if sk * gk < 0 or (sk == 0 and gk != 0)]
 
 
-def _integrate(plant, a: float, b: float, x, u: float, s, rtol: float, atol: float, solout=None):
+def _integrate(plant, a: float, b: float, x, u: float, s, rtol: float, atol: float, solout=None, max_step=0.0):
     """DOP853 (scipy.integrate.ode) from (a, x) to b with the signs frozen: (t reached, y).
 
     The first trial step is the whole interval (DOP853 shrinks it as its error test asks): its own
@@ -162,7 +171,8 @@ def _integrate(plant, a: float, b: float, x, u: float, s, rtol: float, atol: flo
         return b, y
 
     solver = ode(lambda tt, y: plant.dynamics_point(tt, y, u, s))
-    solver.set_integrator("dop853", rtol=rtol, atol=atol, nsteps=1_000_000, first_step=b - a)
+    first = min(b - a, max_step) if max_step > 0 else b - a
+    solver.set_integrator("dop853", rtol=rtol, atol=atol, nsteps=1_000_000, first_step=first, max_step=max_step)
     if solout is not None:
         solver.set_solout(solout)
     solver.set_initial_value(np.asarray(x, dtype=float), a)
@@ -231,7 +241,7 @@ def step_with_events(plant, t: float, h: float, x, u: float, *, rtol: float = 1e
     if h <= 0:
         return x
     s = initial_signs(plant, t, list(x), u, t_end)
-    a, events = t, 0
+    a, events, stuck, last_event = t, 0, 0, -math.inf
     while a < t_end:
         atol = rtol * max(float(np.max(np.abs(x))), (t_end - a) * _norm(plant.dynamics_point(a, list(x), u, s)), 1e-300)
         if plant.switch_count == 0:
@@ -249,7 +259,7 @@ def step_with_events(plant, t: float, h: float, x, u: float, *, rtol: float = 1e
             last["t"], last["y"] = tt, np.array(y, dtype=float)
             return 0
 
-        reached, y = _integrate(plant, a, t_end, x, u, s, rtol, atol, solout)
+        reached, y = _integrate(plant, a, t_end, x, u, s, rtol, atol, solout, h / CHECKS_PER_STEP)
         if last["hit"] is None:
             return y
         hit, tr, yr = last["hit"]
@@ -261,6 +271,15 @@ def step_with_events(plant, t: float, h: float, x, u: float, *, rtol: float = 1e
         for _, _, k in first:
             s[k] = -s[k] if s[k] != 0 else float(np.sign(plant.switches_point(a, list(x), u, s)[k]))
         events += 1
+        stuck = stuck + 1 if a - last_event <= 1e3 * np.finfo(float).eps * max(abs(a), 1e-300) else 0
+        last_event = a
+        if stuck > MAX_STUCK:
+            names = ", ".join(repr(plant.module.SWITCHES[k]) for k in hit)
+            raise RuntimeError(
+                f"plant integration at t = {a!r}: the switching arguments {names} "
+                f"change sign again at once, {MAX_STUCK} times (a sliding mode: the plant has no solution with a "
+                "sign frozen there)"
+            )
         if events > MAX_EVENTS:
             raise RuntimeError(
                 f"plant integration on [{t!r}, {t_end!r}]: more than {MAX_EVENTS} sign changes of its switching "

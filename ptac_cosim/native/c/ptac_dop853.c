@@ -150,11 +150,11 @@ static double dop_hinit(PtacDopRhs f, void *ctx, int n, double x, const double *
  * (see ptac_dop853.h): integrates y' = f(x, y) from *x to xend in place. */
 int ptac_dop853(PtacDopRhs f, void *ctx, int n, double *x, double *y, double xend, double rtoli, double atoli,
                 long nmax, PtacDopSolout solout, void *sctx) {
-    return ptac_dop853_h0(f, ctx, n, x, y, xend, rtoli, atoli, nmax, solout, sctx, 0.0);
+    return ptac_dop853_h0(f, ctx, n, x, y, xend, rtoli, atoli, nmax, solout, sctx, 0.0, 0.0);
 }
 
 int ptac_dop853_h0(PtacDopRhs f, void *ctx, int n, double *x, double *y, double xend, double rtoli, double atoli,
-                   long nmax, PtacDopSolout solout, void *sctx, double h0) {
+                   long nmax, PtacDopSolout solout, void *sctx, double h0, double hmax0) {
     /* the stages (dop.c's work array); zeroed for the compiler, every used entry is written first */
     double k1[PTAC_DOP_MAX_N] = {0.0}, k2[PTAC_DOP_MAX_N] = {0.0}, k3[PTAC_DOP_MAX_N] = {0.0};
     double k4[PTAC_DOP_MAX_N] = {0.0}, k5[PTAC_DOP_MAX_N] = {0.0}, k6[PTAC_DOP_MAX_N] = {0.0};
@@ -163,7 +163,7 @@ int ptac_dop853_h0(PtacDopRhs f, void *ctx, int n, double *x, double *y, double 
     const double uround = DOP_UROUND, safe = 0.9, fac1 = 0.3, fac2 = 6.0, beta = 0.0;
     const long nstiff = 1000;
     const int iord = 8;
-    double hmax = xend - *x, h = h0; /* work(6) = max_step = 0, work(7) = first_step = h0 */
+    double hmax = hmax0 != 0.0 ? hmax0 : xend - *x, h = h0; /* work(6) = max_step, work(7) = first_step */
     double facold, expo1, facc1, facc2, posneg, hlamb, hnew, fac, fac11, err, err2, deno, xph, sk, erri;
     double stnum, stden;
     long nstep = 0, naccept = 0;

@@ -19,8 +19,9 @@ typedef int (*PtacDopSolout)(void *ctx, double t, const double *y);
  * -4 (the problem seems to be stiff). */
 int ptac_dop853(PtacDopRhs f, void *ctx, int n, double *x, double *y, double xend, double rtoli, double atoli,
                 long nmax, PtacDopSolout solout, void *sctx);
-/* The same with the first trial step h0 (SciPy's first_step; 0: HINIT's guess, as ptac_dop853). */
+/* The same with the first trial step h0 (SciPy's first_step; 0: HINIT's guess, as ptac_dop853) and
+ * the largest step hmax (SciPy's max_step; 0: xend - x). */
 int ptac_dop853_h0(PtacDopRhs f, void *ctx, int n, double *x, double *y, double xend, double rtoli, double atoli,
-                   long nmax, PtacDopSolout solout, void *sctx, double h0);
+                   long nmax, PtacDopSolout solout, void *sctx, double h0, double hmax);
 
 #endif

@@ -21,6 +21,8 @@
 #define EQ_RTOL 1e-12
 #define EQ_NSTEPS 1000000L
 #define EQ_MAX_BISECT 200
+#define EQ_MAX_STUCK 20 /* core.equations.MAX_STUCK */
+#define EQ_CHECKS_PER_STEP 8.0 /* core.equations.CHECKS_PER_STEP: steps at most h / 8 */
 
 typedef struct {
     const double *p;
@@ -64,7 +66,7 @@ static void initial_signs(EqRhs *r, double t, const double *x, double t_end) {
 
 /* _integrate: DOP853 from (a, y) to b, y in place; *reached the end. 0, or the DOP853 status. */
 static int integrate(EqRhs *r, double a, double b, double *y, double atol, PtacDopSolout solout, void *sctx,
-                     double *reached) {
+                     double hmax, double *reached) {
     double x = a, f[PTAC_EQ_N];
     int i, idid;
     if (b - a <= 1e3 * DBL_EPSILON * (fabs(a) > fabs(b) ? fabs(a) : fabs(b))) { /* one Euler step */
@@ -75,7 +77,8 @@ static int integrate(EqRhs *r, double a, double b, double *y, double atol, PtacD
             if (!isfinite(y[i])) return 1;
         return 0;
     }
-    idid = ptac_dop853_h0(eq_rhs, r, PTAC_EQ_N, &x, y, b, EQ_RTOL, atol, EQ_NSTEPS, solout, sctx, b - a);
+    idid = ptac_dop853_h0(eq_rhs, r, PTAC_EQ_N, &x, y, b, EQ_RTOL, atol, EQ_NSTEPS, solout, sctx,
+                          hmax > 0.0 && hmax < b - a ? hmax : b - a, hmax);
     *reached = x;
     if (idid < 0) return idid;
     for (i = 0; i < PTAC_EQ_N; ++i)
@@ -141,7 +144,7 @@ static int locate(EqRhs *r, int k, const Watch *w, double atol, double *t_out, d
         tm = gl != gr ? tr - gr * width / (gr - gl) : 0.5 * (tl + tr);
         if (!(tl < tm && tm < tr)) tm = 0.5 * (tl + tr);
         memcpy(ym, yl, sizeof ym);
-        status = integrate(r, tl, tm, ym, atol, NULL, NULL, &reached);
+        status = integrate(r, tl, tm, ym, atol, NULL, NULL, 0.0, &reached);
         if (status) return status;
         ptac_eq_switches(tm, ym, r->u, r->p, r->s, g);
         gm = sk * g[k];
@@ -184,7 +187,8 @@ int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, 
     char r1[32], r2[32], r3[32], why[PTAC_MSG_LEN];
     EqRhs r;
     Watch w;
-    int i, k, status = 0, events = 0, first;
+    int i, k, status = 0, events = 0, stuck = 0, first;
+    double last_event = -HUGE_VAL;
     if (len > 0) msg[0] = '\0';
     if (!isfinite(u)) {
         ptac_msg(msg, len, "u = %s: input must be finite", ptac_repr(u, r1));
@@ -212,7 +216,7 @@ int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, 
         atol = EQ_RTOL * (m > 1e-300 ? m : 1e-300);
         memcpy(y, xs, sizeof y);
         if (PTAC_EQ_NS == 0) {
-            status = integrate(&r, a, t_end, y, atol, NULL, NULL, &reached);
+            status = integrate(&r, a, t_end, y, atol, NULL, NULL, 0.0, &reached);
             if (!status) memcpy(xs, y, sizeof xs);
             break;
         }
@@ -221,7 +225,7 @@ int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, 
         w.a = a;
         w.tl = a;
         memcpy(w.yl, xs, sizeof w.yl);
-        status = integrate(&r, a, t_end, y, atol, watch, &w, &reached);
+        status = integrate(&r, a, t_end, y, atol, watch, &w, h / EQ_CHECKS_PER_STEP, &reached);
         if (status == 2) status = 0; /* interrupted by the watch: a sign changed */
         if (status) break;
         if (!w.any) {
@@ -245,6 +249,16 @@ int ptac_eqplant_step(const double *p, double t, double h, double u, double *x, 
                 ptac_eq_switches(a, xs, u, p, r.s, g);
                 r.s[k] = sgn(g[k]);
             }
+        }
+        stuck = a - last_event <= 1e3 * DBL_EPSILON * (fabs(a) > 1e-300 ? fabs(a) : 1e-300) ? stuck + 1 : 0;
+        last_event = a;
+        if (stuck > EQ_MAX_STUCK) {
+            ptac_msg(why, sizeof why,
+                     "integration at t = %s: the switching arguments change sign again at once, %d times (a sliding "
+                     "mode: the plant has no solution with a sign frozen there)",
+                     ptac_repr(a, r1), EQ_MAX_STUCK);
+            status = -1;
+            break;
         }
         if (++events > PTAC_EQPLANT_MAX_EVENTS) {
             ptac_msg(why, sizeof why,
