@@ -299,7 +299,7 @@ def _event_phase(loop, law, plant, clock_name, t_grid, X, on, *, T, rtol, atol, 
 
     t0 = float(t_grid[0])
     signs = initial_signs(plant, t0, list(X[:n]), control(t0, X), float(t_grid[-1]))
-    grid, first, pieces = t_grid, True, 0
+    grid, first, pieces = t_grid, not rows_t, 0  # a phase after the first starts on its last row
     while True:
         params = {"clock": clock_name, "branch": tuple(signs), "on": on}
 

@@ -167,7 +167,11 @@ def test_the_equation_forms_fmus_give_the_shipped_plants_trajectories(name, fmu_
 def test_the_equation_forms_reference_is_the_shipped_plants():
     from ptac_cosim.simulation import simulate
 
-    short = [("simulation.delta", 1e-4), ("simulation.stop_time", 0.6)]
-    ours = simulate(experiment(EXAMPLES / "wing-rock-equations.toml", overrides=short), engine="reference")
-    shipped = simulate(experiment("wing-rock", overrides=short), engine="reference")
-    _agree(ours.data, shipped.data, ["x1", "x2", "u", "theta_hat_1", "rho_hat"])
+    short = [("simulation.delta", 1e-4), ("simulation.stop_time", 1.2)]
+    tight = {"rtol": 1e-12, "atol": 1e-24}  # the non-stop phase's states are 1e-9 of x(0): resolve them
+    ours = simulate(experiment(EXAMPLES / "wing-rock-equations.toml", overrides=short), "reference", **tight).data
+    shipped = simulate(experiment("wing-rock", overrides=short), "reference", **tight).data
+    # the shipped reference also has a row at each switching instant m pi / omega, where its pieces end
+    common = np.isin(shipped["time"], ours["time"])
+    assert np.count_nonzero(~common) == 1  # sin(3 t) switches once in [0, 1.2]: at pi/3
+    _agree(ours, shipped[common], ["x1", "x2", "u", "theta_hat_1", "rho_hat"])
