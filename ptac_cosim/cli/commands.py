@@ -70,6 +70,7 @@ def _cmd_build(args) -> int:
     if args.controller is not None:
         name, spec, params = load_controller_file(args.controller, check_conditions=not args.no_check_conditions)
         targets = [controller_target(name, spec, params, model=args.model)]
+        targets += _equations_plant_targets(args.controller)
     elif args.model:
         raise UsageError("--model names the FMU of --controller; give --controller SPEC.toml")
     try:
@@ -85,6 +86,18 @@ def _cmd_build(args) -> int:
 
         write_cross_check(args.cross_check, fmu_dir=args.out)
     return 0
+
+
+def _equations_plant_targets(path) -> list:
+    """The plant FMU of a scenario file whose ``[plant]`` is given by equations (else none):
+    ``build --controller SCENARIO.toml`` builds it beside the controller."""
+    from ..fmu_build import plant_target
+    from ..scenario import load_scenario, read_scenario
+
+    source = read_scenario(path)
+    if "equations" not in source.tree.get("plant", {}):
+        return []
+    return [plant_target(load_scenario(source, check_conditions=False))]
 
 
 def _user_systems(args) -> bool:

@@ -189,7 +189,8 @@ def _parser() -> argparse.ArgumentParser:
         "--controller",
         type=Path,
         metavar="SPEC.toml",
-        help="a controller spec: a TOML with [controller] (form, n, phi or phi_n) and [controller.params]",
+        help="a controller spec: a TOML with [controller] (form, n, phi or phi_n) and [controller.params]; a "
+        "scenario whose [plant] is given by equations builds that plant's FMU too",
     )
     build.add_argument("--model", help="model name of the --controller FMU (default: <Name>Controller)")
     build.add_argument(
