@@ -25,7 +25,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 #: Below, near T, the two plants' integrations (switches at known instants against located events, each
 #: DOP853 at rtol 1e-12) differ in the last bits of states that are 1e-13 of their peak, and the loop's
 #: gain k mu -> inf amplifies that in u: measured, |x_eq - x| <= 1.5e-14 and |u_eq - u| <= 9.4e-14 of
-#: the peak everywhere (docs/equations-plants.md).
+#: the peak everywhere (docs/own-system.md).
 RTOL, FLOOR, FLOOR_U = 1e-9, 1e-10, 1e-6
 
 
