@@ -262,6 +262,13 @@ def _base_value(scn, path: tuple[str, ...], where: str) -> Any:
         node = getattr(scn.plant, path[2], None)
     if node is None and path[:2] == ("plant", "start") and len(path) == 3 and scn.external is not None:
         node = _fmu_start(scn, path[2])
+    if node is None and path[:2] == ("controller", "params") and len(path) == 3:  # a default the file leaves out
+        value = getattr(scn.params, path[2], None)
+        node = list(value) if isinstance(value, tuple) else value
+    if node is None and path[:2] == ("controller", "sampling") and len(path) == 3:
+        from ..core.sampling import SamplingParams
+
+        node = scn.sampling.get(path[2], getattr(SamplingParams(), path[2], None))
     if node is None:
         raise ScenarioError(f"{where}: {'.'.join(path)} has no value in the base scenario to vary")
     if isinstance(node, bool) or not (
