@@ -167,9 +167,9 @@ def test_every_command_on_every_kind_of_scenario(kind, kinds, capsys, tmp_path, 
         assert len(built) == (2 if kind == "equations" else 1), built
 
 
-def test_an_own_plant_from_equations_runs_on_the_native_target(kinds, capsys, tmp_path, fmu_dir):
-    for scenario in (kinds["equations"][0], ROOT / "docs" / "examples" / "cart-motor.toml"):
-        code, out, err = _cli(
-            capsys, "run", scenario, "--target", "native", "--no-reference", "--fmu-dir", fmu_dir, "--out", tmp_path
-        )
-        assert code == 0 and "verdict: met" in out, out + err
+def test_an_own_n3_plant_from_equations_runs_on_the_native_target(capsys, tmp_path, fmu_dir):
+    scenario = ROOT / "docs" / "examples" / "cart-motor.toml"  # (wing rock's equation form: test_equations_plant)
+    code, out, err = _cli(
+        capsys, "run", scenario, "--target", "native", "--no-reference", "--fmu-dir", fmu_dir, "--out", tmp_path
+    )
+    assert code == 0 and "verdict: met" in out, out + err
