@@ -89,6 +89,18 @@ class EquationPlant:
         self.p = [data[k] for k in names]
         self.x0_default = tuple(float(v) for v in x0) if x0 else (0.0,) * self.n
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, EquationPlant):
+            return NotImplemented
+        same = (self.module.__name__, self.data, self.x0_default, self.name)
+        return same == (other.module.__name__, other.data, other.x0_default, other.name)
+
+    def __hash__(self) -> int:
+        return hash((self.module.__name__, tuple(self.data.items()), self.x0_default, self.name))
+
+    def __repr__(self) -> str:
+        return f"EquationPlant({self.name!r}, {self.module.__name__}, {self.data!r})"
+
     def __reduce__(self):
         """Pickled with its generated module's source (a campaign's workers, local or remote, need
         neither the cache nor sympy to rebuild it)."""
