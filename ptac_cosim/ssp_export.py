@@ -25,11 +25,26 @@ def _xml_value(kind: str, value) -> str:
     return str(value)
 
 
+def _enum_value(variable, value):
+    """An Enumeration's value as its integer: an item name (``"prescribed"``, as the scenario gives
+    the native controller's ``mode``) is looked up in the variable's declared type."""
+    if not isinstance(value, str):
+        return value
+    items = getattr(getattr(variable, "declaredType", None), "items", None) or []
+    for item in items:
+        if item.name == value:
+            return int(item.value)
+    names = ", ".join(item.name for item in items) or "none"
+    raise SspError(f"parameter {variable.name} = {value!r}: not an item of its enumeration ({names})")
+
+
 def _write_ssv(name: str, values: Mapping, variables: Mapping) -> bytes:
     root = ET.Element(qname("ssv", "ParameterSet"), version="1.0", name=name)
     params = ET.SubElement(root, qname("ssv", "Parameters"))
     for var, value in values.items():
         kind = variables[var].type
+        if kind == "Enumeration":
+            value = _enum_value(variables[var], value)
         p = ET.SubElement(params, qname("ssv", "Parameter"), name=var)
         ET.SubElement(p, qname("ssv", kind if kind != "Enumeration" else "Integer"), value=_xml_value(kind, value))
     ET.indent(root)

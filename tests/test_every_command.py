@@ -173,3 +173,9 @@ def test_an_own_n3_plant_from_equations_runs_on_the_native_target(capsys, tmp_pa
         capsys, "run", scenario, "--target", "native", "--no-reference", "--fmu-dir", fmu_dir, "--out", tmp_path
     )
     assert code == 0 and "verdict: met" in out, out + err
+    # its SSP (the native controller's mode is an Enumeration: written as its value, read back by name)
+    ssp = tmp_path / "cart.ssp"
+    code, out, err = _cli(capsys, "export-ssp", scenario, "--target", "native", "--fmu-dir", fmu_dir, "--out", ssp)
+    assert code == 0, out + err
+    code, out, err = _cli(capsys, "run", ssp, "--out", tmp_path)
+    assert code == 0 and "verdict: met" in out and "schedule tau" in out, out + err
