@@ -9,12 +9,23 @@ FMI status) when a call returns Discard, Error or Fatal; this class lets it thro
 FMI 3.0: an Enumeration is written with ``fmi3SetInt64``, an Integer (``Int32``) with
 ``fmi3SetInt32``; the instance is created with ``earlyReturnAllowed`` (``early_return``), and
 :meth:`FmuInstance.do_step` reports the point an early return ended at.
+
+The master's hot path: :meth:`FmuInstance.reader` and :meth:`FmuInstance.writer` bind a fixed
+list of variables and a value buffer (a ctypes ``double`` array, e.g. a view of the master's
+value vector) to one FMI call that needs no argument — ``fmi2GetReal``/``fmi3GetFloat64`` into
+the buffer, ``fmi2SetReal``/``fmi3SetFloat64`` from it — so a communication step makes no
+value-reference lists, no ctypes arrays and no result lists; :meth:`FmuInstance.do_step`
+reuses its arguments the same way. The calls are fmpy's own (``FMU2Slave.fmi2GetReal`` ...),
+which raise ``FMICallException`` on a Discard, an Error or a Fatal status.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import itertools
 import shutil
+from collections.abc import Callable, Sequence
 from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
@@ -126,6 +137,7 @@ class FmuInstance:
             self._instantiate2(md, instance_name, logger)
         self.initialized = False
         self._freed = False
+        self._bind_do_step()
 
     def _instantiate2(self, md, instance_name: str, logger) -> None:
         from fmpy.fmi2 import (  # the C allocator fmpy itself hands to FMUs
@@ -189,24 +201,43 @@ class FmuInstance:
 
     def set(self, values: dict) -> None:
         """Set variables by name, each with the setter of its type (an Enumeration by its
-        item's name, see :meth:`_enum_value`)."""
+        item's name, see :meth:`_enum_value`): one FMI call per setter, the values checked and
+        converted before any call is made.
+
+        Raises
+        ------
+        KeyError
+            An unknown variable (naming the FMU).
+        TypeError, ValueError
+            A type the FMU wrappers do not have, a value that is no item of an Enumeration.
+        """
+        calls: dict[Callable, tuple[list, list]] = {}
         for name, value in values.items():
             var = self.variables.get(name)
             if var is None:
                 raise KeyError(f"{self.name}: no variable {name!r}")
-            kind, vr, s = var.type, [var.valueReference], self.slave
-            if kind in ("Real", "Float64"):
-                (s.setReal if self.fmi_version == 2 else s.setFloat64)(vr, [float(value)])
-            elif kind == "Enumeration":
-                (s.setInteger if self.fmi_version == 2 else s.setInt64)(vr, [self._enum_value(var, value)])
-            elif kind in ("Integer", "Int32"):
-                (s.setInteger if self.fmi_version == 2 else s.setInt32)(vr, [int(value)])
-            elif kind == "Boolean":
-                s.setBoolean(vr, [bool(value)])
-            elif kind == "String":
-                s.setString(vr, [str(value)])
-            else:  # the native and pythonfmu FMUs have no other types
-                raise TypeError(f"{self.name}.{name}: unsupported type {kind}")
+            setter, converted = self._setter(var, value)
+            vrs, vals = calls.setdefault(setter, ([], []))
+            vrs.append(var.valueReference)
+            vals.append(converted)
+        for setter, (vrs, vals) in calls.items():
+            setter(vrs, vals)
+
+    def _setter(self, var, value) -> tuple[Callable, object]:
+        """The slave's setter of a variable's type and the value converted for it."""
+        kind, s, v2 = var.type, self.slave, self.fmi_version == 2
+        if kind in ("Real", "Float64"):
+            return (s.setReal if v2 else s.setFloat64), float(value)
+        if kind == "Enumeration":
+            return (s.setInteger if v2 else s.setInt64), self._enum_value(var, value)
+        if kind in ("Integer", "Int32"):
+            return (s.setInteger if v2 else s.setInt32), int(value)
+        if kind == "Boolean":
+            return s.setBoolean, bool(value)
+        if kind == "String":
+            return s.setString, str(value)
+        # the native and pythonfmu FMUs have no other types
+        raise TypeError(f"{self.name}.{var.name}: unsupported type {kind}")
 
     def _enum_value(self, var, value) -> int:
         """The value of an Enumeration variable's item: ``value`` is the item's name (as the
@@ -232,6 +263,87 @@ class FmuInstance:
         """Real (Float64) values by name (one FMI call)."""
         vrs = [self.vr(n) for n in names]
         return self.slave.getReal(vrs) if self.fmi_version == 2 else self.slave.getFloat64(vrs)
+
+    # ------------------------------------------------------------------ bound calls (the master's hot path)
+    def _vr_array(self, names: Sequence[str]):
+        return (ctypes.c_uint32 * len(names))(*(self.vr(n) for n in names))
+
+    def reader(self, names: Sequence[str], buffer) -> Callable[[], object]:
+        """One FMI call, bound: read the Real (Float64) variables ``names`` into ``buffer``.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Real (FMI 3.0: Float64) variables.
+        buffer : ctypes array of c_double
+            At least ``len(names)`` values long; the call writes ``names[i]``'s value at ``i``.
+
+        Returns
+        -------
+        callable
+            ``read()``: fmi2GetReal / fmi3GetFloat64 of all of them (fmpy's
+            ``FMICallException`` on a non-OK status).
+
+        Raises
+        ------
+        KeyError
+            An unknown variable (naming the FMU).
+        TypeError
+            A variable that is not Real, or a buffer shorter than ``names``.
+        """
+        names = list(names)
+        self._check_real(names, buffer, "read")
+        vrs, n, s = self._vr_array(names), len(names), self.slave
+        if self.fmi_version == 2:
+            return functools.partial(s.fmi2GetReal, s.component, vrs, n, buffer)
+        return functools.partial(s.fmi3GetFloat64, s.component, vrs, n, buffer, n)
+
+    def writer(self, names: Sequence[str], buffer) -> Callable[[], None]:
+        """One FMI call, bound: set the variables ``names`` from ``buffer``.
+
+        The Real (Float64) ones are set with one fmi2SetReal / fmi3SetFloat64; a variable of
+        another type (an Integer, Boolean or Enumeration input fed by a Real output) with its
+        own setter, as :meth:`set` does.
+
+        Parameters
+        ----------
+        names : sequence of str
+        buffer : ctypes array of c_double
+            ``names[i]``'s value at ``i``, read when the returned function is called.
+
+        Returns
+        -------
+        callable
+            ``write()`` (fmpy's ``FMICallException`` on a non-OK status).
+
+        Raises
+        ------
+        KeyError
+            An unknown variable (naming the FMU).
+        TypeError
+            A buffer shorter than ``names``.
+        """
+        names = list(names)
+        for name in names:
+            self.vr(name)
+        if len(buffer) < len(names):
+            raise TypeError(f"{self.name}: a buffer of {len(buffer)} values for {len(names)} variables")
+        if all(self.variables[n].type in ("Real", "Float64") for n in names):
+            vrs, n, s = self._vr_array(names), len(names), self.slave
+            if self.fmi_version == 2:
+                return functools.partial(s.fmi2SetReal, s.component, vrs, n, buffer)
+            return functools.partial(s.fmi3SetFloat64, s.component, vrs, n, buffer, n)
+        indexed = list(enumerate(names))
+        return lambda: self.set({name: buffer[i] for i, name in indexed})
+
+    def _check_real(self, names: list[str], buffer, what: str) -> None:
+        for name in names:
+            if self.variables.get(name) is None:
+                raise KeyError(f"{self.name}: no variable {name!r}")
+            if self.variables[name].type not in ("Real", "Float64"):
+                raise TypeError(f"{self.name}.{name}: cannot {what} a {self.variables[name].type} as Real")
+        if len(buffer) < len(names):
+            raise TypeError(f"{self.name}: a buffer of {len(buffer)} values for {len(names)} variables")
 
     # ------------------------------------------------------------------ FMU state
     def get_state(self) -> object:
@@ -302,6 +414,23 @@ class FmuInstance:
         self.exit_initialization_mode()
         self.initialized = True
 
+    def _bind_do_step(self) -> None:
+        """Bind fmi2DoStep / fmi3DoStep to this instance, with fmi3DoStep's outputs allocated once."""
+        s = self.slave
+        if self.fmi_version == 2:
+            self._do_step = functools.partial(s.fmi2DoStep, s.component)
+            return
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        self._early_flag, self._last_time = fmi3Boolean(), fmi3Float64()
+        self._do_step = functools.partial(s.fmi3DoStep, s.component)
+        self._step_outputs = (
+            ctypes.pointer(fmi3Boolean()),  # eventHandlingNeeded
+            ctypes.pointer(fmi3Boolean()),  # terminateSimulation
+            ctypes.pointer(self._early_flag),  # earlyReturn
+            ctypes.pointer(self._last_time),  # lastSuccessfulTime
+        )
+
     def do_step(self, t: float, h: float) -> float | None:
         """doStep from t over h; raises fmpy's FMICallException on Discard/Error/Fatal.
 
@@ -312,10 +441,11 @@ class FmuInstance:
             (``earlyReturn``), the point it reached (``lastSuccessfulTime``, < t + h).
         """
         if self.fmi_version == 2:
-            self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            self._do_step(t, h, 1)  # noSetFMUStatePriorToCurrentPoint = fmi2True, as fmpy's doStep
             return None
-        _, _, early, last = self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-        return float(last) if early else None
+        self._early_flag.value = False  # as fmpy's doStep, which passes fresh (zero) outputs
+        self._do_step(t, h, True, *self._step_outputs)
+        return float(self._last_time.value) if self._early_flag.value else None
 
     def terminate(self) -> None:
         """fmi2/fmi3Terminate, if initialised (the instance can then be reset or freed)."""

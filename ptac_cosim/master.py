@@ -8,7 +8,8 @@ them with fmpy's low-level API (``FMU2Slave``, ``FMU3Slave``):
 2. at each communication point t_k, Gauss–Seidel exchange in the instances' ``order``: each
    instance's inputs are set from the current outputs of their sources — for the
    controller–plant loop, plant x(t_k) → controller inputs, then the controller's u(x(t_k))
-   (direct feedthrough) → plant input; then the point is recorded;
+   (direct feedthrough) → plant input; then the point is recorded (one row of a preallocated
+   array, :class:`~ptac_cosim.recorder.Recorder`);
 3. the schedule takes the step (:meth:`~ptac_cosim.schedules.StepSchedule.advance`, through a
    :class:`~ptac_cosim.stepper.Stepper`): it proposes t_{k+1} and every instance steps
    doStep(t_k, t_{k+1} − t_k) — an error-controlled schedule may first try the step and roll
@@ -16,6 +17,11 @@ them with fmpy's low-level API (``FMU2Slave``, ``FMU3Slave``):
 4. terminate and free every instance, also when a step failed — or, for a system that
    keeps its instances (:meth:`CoSimulation.keep_instances`, a campaign's workers), terminate
    them and reset (``fmi2Reset``) or re-instantiate them at the next run.
+
+The exchange is resolved once per system (:class:`~ptac_cosim.stepper.ExchangePlan`: value
+references, the order of the calls, where each value goes) and bound to each run's instances
+once; a step then calls the FMUs and copies floats, nothing more (``benchmarks/master_overhead.py``
+times it against a hand-written fmpy loop).
 
 Failures are reported, never raised through: a Discard (fmpy raises ``FMICallException`` with
 status 2) is a clean stop at the last successful time; an Error or Fatal status — or an
@@ -33,12 +39,11 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from .fmi import FmuInstance
-from .master_types import ConfigurationError, Connection, Failure, Rows
+from .master_types import ConfigurationError, Connection, Failure
+from .recorder import PointOutputs, Recorder
 from .schedules import StepSchedule
-from .stepper import RunStopped, Stepper, guarded_call
+from .stepper import ExchangePlan, RunStopped, Stepper, guarded_call
 from .trajectory import Trajectory
 
 __all__ = ["Connection", "CoSimulation", "ConfigurationError", "Failure"]
@@ -106,6 +111,21 @@ class CoSimulation:
             name: [v for v, d in vs.items() if d.causality == "output" and d.type in ("Real", "Float64")]
             for name, vs in self.variables.items()
         }
+        self._plan = ExchangePlan(self.order, self.connections, self._real_outputs, self._feedthrough())
+        self._slots = {key: i for i, key in enumerate(self._plan.keys)}
+
+    def _feedthrough(self) -> dict[str, bool]:
+        """Instance → whether any of its Real outputs may depend on an input a connection sets:
+        from its model description's ``ModelStructure`` (an output listed there without
+        ``dependencies``, or not listed, may depend on every input)."""
+        out = {}
+        for name, md in self.descriptions.items():
+            fed = {c.input for c in self.connections if c.target == name}
+            listed = {u.variable.name: u.dependencies for u in md.outputs}
+            out[name] = any(
+                listed.get(v) is None or any(d.name in fed for d in listed[v]) for v in self._real_outputs[name]
+            )
+        return out
 
     def _var(self, instance: str, name: str, causality: tuple[str, ...], role: str):
         if instance not in self.variables:
@@ -261,33 +281,30 @@ class CoSimulation:
         field_names = ["time", *(name for name, _, _ in recorded), "h"]
         if len(set(field_names)) != len(field_names):
             raise ConfigurationError(f"duplicate recorded names: {field_names}")
-        rows: list[tuple] = []
-        if on_row is not None:
-            rows = Rows(rows, field_names, on_row)
-        pending: list[list] = []  # the point t until its step is known: recorded with h then
-
-        def commit(t: float, t_next: float) -> None:
-            if pending:
-                rows.append((*pending.pop(), t_next - t))
-
+        unknown = [name for name, inst, var in recorded if (inst, var) not in self._slots]
+        if unknown:
+            raise ConfigurationError(f"{', '.join(unknown)}: only Real outputs and connected inputs can be recorded")
+        plan = self._plan
+        rec = Recorder(field_names, [self._slots[(i, v)] for _, i, v in recorded], plan.size, on_row=on_row)
+        outputs = PointOutputs(rec, plan.flat)  # what the schedule reads: the values at the point t
         instances: dict[str, FmuInstance] = {}
-        stepper = Stepper(instances, self.order, self.connections, self._real_outputs, time=start_time, on_step=commit)
+        stepper = Stepper(
+            instances, self.order, self.connections, self._real_outputs, time=start_time, on_step=rec.on_step, plan=plan
+        )
         failure: Failure | None = None
         steps = 0
         wall = _time.perf_counter()
         t = float(start_time)
         try:
             self._initialize(instances, start_time, stop_time, start_values)
+            refresh, point, commit, advance = stepper.refresh, rec.point, rec.commit, schedule.advance
             while True:
-                outputs = stepper.exchange(t)
-                row = [t, *(outputs[(inst, var)] for _, inst, var in recorded)]
+                point(t, refresh(t))  # pending until its step is known: recorded with h then
                 if t >= stop_time:
-                    rows.append((*row, 0.0))
+                    commit(0.0)
                     break
-                flat = {var: value for (inst, var), value in outputs.items()}
-                pending[:] = [row]
-                t_next = schedule.advance(stepper, steps, t, flat)
-                commit(t, t_next)  # a step the schedule tried first: recorded once accepted
+                t_next = advance(stepper, steps, t, outputs)
+                commit(t_next - t)  # a step the schedule tried first: recorded once accepted
                 steps += 1
                 t = t_next
                 if progress is not None:
@@ -302,11 +319,8 @@ class CoSimulation:
         status = (
             "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
         )
-        dtype = np.dtype([(name, np.float64) for name in field_names])
-        rows = list(rows)
-        data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
         return Trajectory(
-            data=data,
+            data=rec.data(),
             status=status,
             failure=failure,
             steps=steps,

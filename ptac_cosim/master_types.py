@@ -8,7 +8,6 @@ outcome is a :class:`~ptac_cosim.trajectory.Trajectory`). All of them are re-exp
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 __all__ = ["Connection", "ConfigurationError", "Failure"]
@@ -58,15 +57,3 @@ class Failure:
     def __str__(self) -> str:
         what = "discarded" if self.kind == "discard" else "failed"
         return f"{self.instance}: {self.call} {what} at t = {self.time!r}: {self.message}"
-
-
-class Rows(list):
-    """The recorded rows, handing each one to a callback as it is appended."""
-
-    def __init__(self, rows: list, names: Sequence[str], callback: Callable[[Sequence[str], tuple], None]) -> None:
-        super().__init__(rows)
-        self._names, self._callback = tuple(names), callback
-
-    def append(self, row: tuple) -> None:
-        super().append(row)
-        self._callback(self._names, row)
