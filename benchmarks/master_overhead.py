@@ -17,12 +17,13 @@ communication steps; the ratios are to the minimal loop's. A check line gives th
 difference between the master's and the minimal loop's recorded x and u (the same calls on
 the same FMUs: 0).
 
-``--only WAY`` times one way alone (for a profiler: ``python -m cProfile -s tottime
-benchmarks/master_overhead.py --only master --repeat 500``, or ``perf record -e cpu-clock``);
-``--profile`` prints cProfile's top functions of ``--repeat`` master runs.
+Every timed run starts with the floating-point exception flags cleared (``--fp-flags``, see
+:func:`fp_flag_setter`). ``--only WAY`` times one way alone (for a profiler: ``perf record -e
+cpu-clock python benchmarks/master_overhead.py --only master --repeat 3000``); ``--profile``
+prints cProfile's top functions of ``--repeat`` master runs.
 
 Usage: ``python benchmarks/master_overhead.py [--repeat 300] [--scenario wing-rock] [--fmu-dir build/fmus]
-[--only simulate|master|minimal] [--profile]``
+[--only simulate|master|minimal] [--profile] [--fp-flags clear|keep|set]``
 """
 
 from __future__ import annotations
@@ -98,15 +99,16 @@ def check(ways: Ways) -> float:
 _LAW_FLAGS = {"x86_64": 0x01 | 0x04 | 0x08, "AMD64": 0x01 | 0x04 | 0x08, "aarch64": 0x01 | 0x02 | 0x04}
 
 
-def fp_flag_clearer():
-    """A function that clears the sticky floating-point exception flags the native controller
-    watches, or None where their values are not known (then they are left alone).
+def fp_flag_setter(how: str = "clear"):
+    """A function run before each timed run that clears (``clear``) or raises (``set``: FE_INVALID)
+    the sticky floating-point exception flags the native controller watches; None where their
+    values on this machine are not known (then they are left alone).
 
     A flag left set in the process (building the native controller FMU leaves FE_INVALID set,
     and so does any Python comparison with a NaN) makes the native controller save and restore
     the flags around every law evaluation (``native/c/ptac_ctrl.c``): a few µs more per step,
-    whoever calls it. Each timed run starts with them cleared, so that no way pays for what
-    another left behind.
+    whoever calls it. With ``clear`` each timed run starts with them cleared, so that no way
+    pays for what another left behind; ``set`` shows what that costs.
     """
     import ctypes
     import ctypes.util
@@ -115,8 +117,11 @@ def fp_flag_clearer():
     name = ctypes.util.find_library("m")
     if mask is None or name is None:
         return None
-    clear = ctypes.CDLL(name).feclearexcept
-    return lambda: clear(mask)
+    libm = ctypes.CDLL(name)
+    if how == "set":
+        invalid = 0x01  # FE_INVALID on x86_64 and aarch64
+        return lambda: libm.feraiseexcept(invalid)
+    return lambda: libm.feclearexcept(mask)
 
 
 def time_ways(ways: Ways, only: list[str], repeat: int, clear) -> dict[str, list[float]]:
@@ -155,16 +160,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fmu-dir", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--only", choices=WAYS, action="append", help="time only this way (repeatable)")
     ap.add_argument("--profile", action="store_true", help="print cProfile's top functions of the master's runs")
-    ap.add_argument("--keep-fp-flags", action="store_true", help="do not clear the sticky FE flags before each run")
+    ap.add_argument(
+        "--fp-flags",
+        choices=("clear", "keep", "set"),
+        default="clear",
+        help="the sticky FE flags before each run: cleared (default), kept as they are, or FE_INVALID set",
+    )
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat {args.repeat}: must be >= 1")
     exp = experiment(args.scenario, target="native")
     ways = Ways(exp, args.fmu_dir)
     try:
-        clear = None if args.keep_fp_flags else fp_flag_clearer()
-        why = "--keep-fp-flags" if args.keep_fp_flags else "their values on this machine are not known"
-        flags = "cleared before each run" if clear is not None else f"left as they are ({why})"
+        clear = None if args.fp_flags == "keep" else fp_flag_setter(args.fp_flags)
+        why = "--fp-flags keep" if args.fp_flags == "keep" else "their values on this machine are not known"
+        done = {"clear": "cleared before each run", "set": "FE_INVALID set before each run"}
+        flags = done[args.fp_flags] if clear is not None else f"left as they are ({why})"
         clear = clear or (lambda: None)
         if args.profile:
             clear()
