@@ -379,9 +379,16 @@ class Stepper:
 
     def _step_early(self, t: float, t_next: float) -> float:
         """Step the instances that may return early; the point they reached."""
-        reached = t_next
+        reached, guard = t_next, self._guard
         for k, inst in enumerate(self._early):
-            end = guarded_call(inst, "doStep", t, lambda i, h=reached - t: i.do_step(t, h))
+            log = inst.log
+            before = len(log)
+            try:
+                end = inst.do_step(t, reached - t)
+            except guard as exc:
+                raise _stopped(inst, "doStep", t, exc, before) from None
+            if len(log) != before:
+                _check_log(inst, "doStep", t, before)
             if end is not None and end < reached:
                 if k > 0:
                     names = ", ".join(i.name for i in self._early[:k])
