@@ -20,23 +20,25 @@ compares them with the record, column by column:
   1e-7 of itself for one ulp (5.6e-17) of t, 1/mu by that ulp alone.
 
 The tolerances, from measurements on one machine (``--check`` against this record): the
-co-simulation files are reproduced within 5e-16 of each column's scale by numpy 1.26.0 / scipy
-1.11.0 / control 0.10.1 (the old floors) and exactly by the current floors (numpy 2.1.3, scipy
-1.14.0); the reference integrates adaptively (``solve_ivp(rtol=1e-10)``), so another BLAS kernel
-(``OPENBLAS_CORETYPE=Prescott``) moved its worst column by 1.7e-8 of its scale and numpy's
-dispatch without AVX-512 (``NPY_DISABLE_CPU_FEATURES``) by 5.6e-9: 1e-7 is six times that, and a
-relative change of 1e-6 of one column is ten times over it (``tests/test_golden_outputs.py``
-plants 1e-6, which fails, and 1e-13, which passes). A behaviour change -- a gain, a grid point,
-a step -- moves the co-simulation far more than 1e-9.
+``run-*`` co-simulation files are reproduced within 5e-16 of each column's scale by numpy 1.26.0 /
+scipy 1.11.0 / control 0.10.1 (the old floors), and every file exactly by the current floors
+(numpy 2.1.3, scipy 1.14.0, control 0.10.1). The reference integrates adaptively
+(``solve_ivp(rtol=1e-10)``): another BLAS kernel (``OPENBLAS_CORETYPE=Prescott``) moved its
+worst column by 1.7e-8 of its scale, numpy's dispatch without AVX-512
+(``NPY_DISABLE_CPU_FEATURES``) by 5.6e-9; 1e-7 is six times that, and a relative change of 1e-6
+of one column is ten times over it (``tests/test_golden_outputs.py``
+plants 1e-6, which fails, and 1e-13, which passes).
 
 The record is two files: ``NAME.json`` (per file its rows, its columns, each column's kind and
 scale, the text columns' cells; the versions it was recorded with) and ``NAME.npz`` beside it (the
 numbers). A floating column is stored as integer multiples of a quantum, ``2**(e - 40)`` for
-``2**e <= scale < 2**(e + 1)``, so within 4.6e-13 of its scale (1/2000 of the tolerance),
-delta-coded down the rows and deflated: 0.35 MB for the 17 files (their CSVs are 3.4 MB, 1.05 MB
-gzipped, 0.86 MB as compressed float64).
+``2**e <= scale < 2**(e + 1)``, so within 4.6e-13 of its scale (1/2000 of the tightest
+tolerance), delta-coded down the rows and deflated; ``mu`` is stored exactly (quantised on mu's
+scale, 1/mu would lose its small values). The 17 files take 0.41 MB so (their CSVs are 3.4 MB,
+1.05 MB gzipped, 0.86 MB as compressed float64): small enough to commit, and a re-record of the
+same numbers writes the same bytes.
 
-    python scripts/golden_outputs.py --check tests/data/golden.json               # all cases, ~1.5 min
+    python scripts/golden_outputs.py --check tests/data/golden.json               # all cases, 1.5-3 min
     python scripts/golden_outputs.py --check tests/data/golden.json --keep DIR    # ... keeping the CSVs
     python scripts/golden_outputs.py --check tests/data/golden.json --from DIR    # CSVs already in DIR
     python scripts/golden_outputs.py --record tests/data/golden.json              # an intended change
