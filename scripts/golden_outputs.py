@@ -21,9 +21,9 @@ compares them with the record, column by column:
 
 The tolerances, from measurements on one machine (``--check`` against this record): the
 ``run-*`` co-simulation files are reproduced within 5e-16 of each column's scale by numpy 1.26.0 /
-scipy 1.11.0 / control 0.10.1 (the old floors), and every file exactly by the current floors
-(numpy 2.1.3, scipy 1.14.0, control 0.10.1). The reference integrates adaptively
-(``solve_ivp(rtol=1e-10)``): another BLAS kernel (``OPENBLAS_CORETYPE=Prescott``) moved its
+scipy 1.11.0 / control 0.10.1 (the old floors), and every file exactly by numpy 2.1.3 / scipy
+1.14.0 / control 0.10.1 (the current floors but scipy's, 1.17). The reference integrates
+adaptively (``solve_ivp(rtol=1e-10)``): another BLAS kernel (``OPENBLAS_CORETYPE=Prescott``) moved its
 worst column by 1.7e-8 of its scale, numpy's dispatch without AVX-512
 (``NPY_DISABLE_CPU_FEATURES``) by 5.6e-9; 1e-7 is six times that, and a relative change of 1e-6
 of one column is ten times over it (``tests/test_golden_outputs.py``
