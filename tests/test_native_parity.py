@@ -146,7 +146,9 @@ def test_cli_target_native_on_validate_and_campaign(fmu_dir, tmp_path, capsys):
         args = ["campaign", str(spec), "--workers", "1", "--out", str(out), "--fmu-dir", str(tmp_path / "fmus")]
         assert main([*args, "--target", target, "--no-progress"]) == 0
         with (out / "runs.csv").open() as f:
-            rows[target] = [{k: v for k, v in r.items() if k not in ("wall_time", "worker")} for r in csv.DictReader(f)]
+            table = [{k: v for k, v in r.items() if k not in ("wall_time", "worker")} for r in csv.DictReader(f)]
+        # rows are appended in completion order (docs/campaigns.md): the table is compared run by run
+        rows[target] = sorted(table, key=lambda r: int(r["run"]))
     assert (tmp_path / "fmus" / "native" / "WingRockController.fmu").is_file()
     assert len(rows["native"]) == 6 and all(r["met"] == "True" for r in rows["native"])
     assert rows["native"] == rows["pythonfmu"]
