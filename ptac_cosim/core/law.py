@@ -69,7 +69,10 @@ class PointOutput(NamedTuple):
     ψ (Ψ for Theorem 1) and φᵀφ (w_nᵀw_n), so that K = k_n μ + δ̂ ff/√(e²ff + ε²) +
     ψ²/√(e²ψ² + ε²) with e = ``diag[-1]``. NaN where the law has no such terms or the float
     path fell back to the vector one; the step-aware discretisation
-    (:mod:`~ptac_cosim.core.sampled`) reads them.
+    (:mod:`~ptac_cosim.core.sampled`) reads them. ``wsum`` is the regressor energy
+    W = Σ_i w_iᵀw_i of the stages whose coordinates the estimates move (the staged Theorem 1
+    law, :meth:`AdaptiveLaw.staged`); 0 where the estimates move none (Theorem 2: s does not
+    depend on them). The step-aware estimators are normalised with it.
     """
 
     u: float
@@ -81,6 +84,7 @@ class PointOutput(NamedTuple):
     active: bool
     psi: float = math.nan
     ff: float = math.nan
+    wsum: float = 0.0
 
 
 def estimate_names(q: int) -> tuple[str, ...]:
@@ -192,6 +196,20 @@ class AdaptiveLaw:
             est_dot=np.where(active, est_dot, zero),
             active=active,
         )
+
+    def staged(self, stage_c: float) -> AdaptiveLaw:
+        """The law the step-aware sampled controller evaluates, with stage coefficient ``stage_c``.
+
+        A law with intermediate backstepping stages (Theorem 1) returns its staged variant
+        (each stage's damping gain implicit over a τ-step, :mod:`ptac_cosim.synthesis.backstepping`);
+        a law without them (Theorem 2, the comparison laws) is its own staged law.
+
+        Parameters
+        ----------
+        stage_c : float
+            c = 1 − e^{−Δτ_s} ≥ 0 of the stages' τ-step Δτ_s (0 keeps the paper's stages).
+        """
+        return self
 
     def drift_point(self, x: list[float], theta_hat: list[float]) -> list[float]:
         """ẋ of the design model with u = 0 and θ = θ̂: [φ_iᵀθ̂ + x_{i+1}]_{i<n}, φ_nᵀθ̂.

@@ -18,7 +18,14 @@ from dataclasses import dataclass, fields
 from .errors import ParameterError
 from .stepping import GUARD_DTAU
 
-__all__ = ["DEFAULT_H_MAX", "DISCRETISATIONS", "SamplingParams"]
+__all__ = [
+    "DEFAULT_ADAPT_NORM",
+    "DEFAULT_H_MAX",
+    "DEFAULT_HINT_LEVELS",
+    "DEFAULT_STAGE_DTAU",
+    "DISCRETISATIONS",
+    "SamplingParams",
+]
 
 #: The discretisations of the law (:mod:`~ptac_cosim.core.sampled`); the first is the default.
 DISCRETISATIONS = ("implicit", "emulation")
@@ -31,6 +38,15 @@ DISCRETISATIONS = ("implicit", "emulation")
 #: τ-uniform schedule steps h = min(h_max, (T − t)(1 − e^{−Δτ})), so h_max bounds its steps
 #: until T − t ≤ h_max/(1 − e^{−Δτ}).
 DEFAULT_H_MAX = 0.02
+
+#: Default Δτ_s of the intermediate stages' implicit damping (:attr:`SamplingParams.stage_dtau`),
+#: chosen by measurement (docs/discretisation.md): c = 1 − e^{−0.5} ≈ 0.39, the stages' damping
+#: gains at most μ/c ≈ 2.5 μ.
+DEFAULT_STAGE_DTAU = 0.5
+#: Default ν of the step-aware estimators' normalisation (:attr:`SamplingParams.adapt_norm`).
+DEFAULT_ADAPT_NORM = 0.1
+#: Default number of halvings the contraction hint may take (:attr:`SamplingParams.hint_levels`).
+DEFAULT_HINT_LEVELS = 12
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,17 @@ class SamplingParams:
         Projection bound of |ρ̂| in the implicit discretisation (> |ρ̂(0)|).
     chain_substeps : int
         RK4 sub-steps of the nominal-chain prediction.
+    stage_dtau : float
+        Δτ_s of the implicit discretisation's intermediate backstepping stages (Theorem 1): each
+        stage's damping gain κ is taken implicitly over a τ-step of Δτ_s, κ → κ/(1 + h_s κ),
+        h_s = (1 − e^{−Δτ_s})/μ (:meth:`stage_c`; :class:`~ptac_cosim.core.strict_feedback.StagedStrictFeedbackLaw`).
+    adapt_norm : float
+        ν ≥ 0 of the implicit discretisation's estimator normalisation: the increments of θ̂ and δ̂
+        over a step h are divided by 1 + ν h ‖Γ‖∞ W (resp. 1 + ν h γ_δ W), W = Σ_i w_iᵀw_i
+        (:func:`~ptac_cosim.core.stepping.estimator_increment`); 0 is the paper's update laws.
+    hint_levels : int
+        How many halvings of the τ step the implicit law's ``h_next`` may take to find a step whose
+        predicted one-step contraction holds (:func:`~ptac_cosim.core.implicit.contraction_hint`).
     """
 
     discretisation: str = DISCRETISATIONS[0]
@@ -66,20 +93,35 @@ class SamplingParams:
     guard_dtau: float = GUARD_DTAU
     rho_max: float = 1e3
     chain_substeps: int = 4
+    stage_dtau: float = DEFAULT_STAGE_DTAU
+    adapt_norm: float = DEFAULT_ADAPT_NORM
+    hint_levels: int = DEFAULT_HINT_LEVELS
 
     def __post_init__(self) -> None:
         if self.discretisation not in DISCRETISATIONS:
             raise ParameterError("discretisation", self.discretisation, f"must be one of {', '.join(DISCRETISATIONS)}")
-        for name in ("dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"):
+        for name in ("dtau", "h_max", "gain_factor", "guard_dtau", "rho_max", "stage_dtau"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(name, v, "must be finite and > 0")
+        v = self.adapt_norm
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
+            raise ParameterError("adapt_norm", v, "must be finite and >= 0")
         for name, top in (("substeps", 10000), ("chain_substeps", 1000)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 1 <= v <= top:
                 raise ParameterError(name, v, f"must be an integer in [1, {top}]")
             object.__setattr__(self, name, int(v))
+        v = self.hint_levels
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 0 <= v <= 60:
+            raise ParameterError("hint_levels", v, "must be an integer in [0, 60]")
+        object.__setattr__(self, "hint_levels", int(v))
         object.__setattr__(self, "fixed_step_guard", bool(self.fixed_step_guard))
+
+    @property
+    def stage_c(self) -> float:
+        """c = 1 − e^{−Δτ_s} of :attr:`stage_dtau`: the staged law's coefficient (h_s μ)."""
+        return -math.expm1(-self.stage_dtau)
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

@@ -19,7 +19,7 @@ import numpy as np
 from .law import AdaptiveLaw
 from .params import ControllerParams
 
-__all__ = ["StrictFeedbackLaw", "HuaLaw"]
+__all__ = ["StrictFeedbackLaw", "StagedStrictFeedbackLaw", "HuaLaw"]
 
 
 class StrictFeedbackLaw(AdaptiveLaw):
@@ -73,6 +73,11 @@ class StrictFeedbackLaw(AdaptiveLaw):
         )
         return (ubar, gain, z, theta_dot, delta_dot, *extra)
 
+    def staged(self, stage_c: float) -> AdaptiveLaw:  # noqa: D102 (see base class)
+        if not getattr(self.module, "HAS_STAGED", False):
+            raise ValueError(f"law module {self.module.__name__} has no staged law (synthesised before it existed)")
+        return StagedStrictFeedbackLaw(self.module, self.params, stage_c)
+
     def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
         if self._regressors_point is None:
             phi = np.asarray(self.module.regressors(np.asarray(x, dtype=float)), dtype=float).tolist()
@@ -83,6 +88,60 @@ class StrictFeedbackLaw(AdaptiveLaw):
             sum(float(v) * th for v, th in zip(phi[i], theta_hat, strict=True)) + (x[i + 1] if i < n - 1 else 0.0)
             for i in range(n)
         ]
+
+
+class StagedStrictFeedbackLaw(StrictFeedbackLaw):
+    """The Theorem 1 law as the step-aware sampled controller evaluates it (the staged law).
+
+    Each intermediate stage's nonlinear damping δ̂ z_i w_iᵀw_i/N_i is evaluated implicitly
+    over the stage's τ-step: its gain κ_i = δ̂ w_iᵀw_i/N_i becomes κ_i/(1 + c κ_i/μ), i.e. at
+    most μ/c, so that the next stage's Ψ (which differentiates α_i) does not grow beyond what a
+    held step resolves (docs/discretisation.md, "Every stage step-aware"). The last stage is
+    the step-aware law's own (:mod:`~ptac_cosim.core.implicit`). The point evaluation also
+    returns the regressor energy W = Σ_i w_iᵀw_i (:attr:`PointOutput.wsum`).
+
+    Parameters
+    ----------
+    module : module
+        A strict-feedback law module with ``HAS_STAGED`` (``evaluate_staged``,
+        ``evaluate_point_staged``).
+    params : ControllerParams
+    stage_c : float
+        c = 1 − e^{−Δτ_s} ∈ [0, 1): c = 0 is the paper's law (to rounding).
+
+    Notes
+    -----
+    Paper: [alpha1], [alpha-i] with the damping term v_i's gain made implicit; the δ̂-free parts
+    and the estimators' tuning functions are the paper's.
+    """
+
+    def __init__(self, module: ModuleType, params: ControllerParams, stage_c: float) -> None:
+        super().__init__(module, params)
+        c = float(stage_c)
+        if not 0.0 <= c < 1.0:
+            raise ValueError(f"stage_c = {stage_c!r}: must be in [0, 1) (1 - exp(-stage_dtau))")
+        self.stage_c = c
+
+    def staged(self, stage_c: float) -> AdaptiveLaw:  # noqa: D102 (see base class)
+        return self if float(stage_c) == self.stage_c else StagedStrictFeedbackLaw(self.module, self.params, stage_c)
+
+    def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        out = self.module.evaluate_staged(
+            x, theta_hat, delta_hat, mu, eps, self._k, self._gamma, self.params.gamma_delta, self.stage_c
+        )
+        return (
+            np.asarray(out["ubar"], dtype=float),
+            np.asarray(out["gain"], dtype=float),
+            np.asarray(out["z"], dtype=float),
+            np.asarray(out["theta_hat_dot"], dtype=float),
+            np.asarray(out["delta_hat_dot"], dtype=float),
+        )
+
+    def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
+        z, ubar, gain, theta_dot, delta_dot, psi, wnwn, wsum = self.module.evaluate_point_staged(
+            x, theta_hat, delta_hat, mu, eps, self._k_list, self._gamma_list, self.params.gamma_delta, self.stage_c
+        )
+        return (ubar, gain, z, theta_dot, delta_dot, psi, wnwn, wsum)
 
 
 class HuaLaw(StrictFeedbackLaw):
@@ -105,3 +164,6 @@ class HuaLaw(StrictFeedbackLaw):
     form = "hua"
     adapts_rho = False
     step_aware = False  # ū = −k_n μ z_n − Ψ: no damping terms to take at the step's end
+
+    def staged(self, stage_c: float) -> AdaptiveLaw:  # noqa: D102 (see base class)
+        return self  # emulated only: no staged variant

@@ -18,10 +18,13 @@ import sympy
 from ptac_cosim.synthesis.backstepping import LawGraph, regressor_graph, strict_feedback_graph
 from ptac_cosim.synthesis.spec import ControllerSpec
 
-__all__ = ["POINT_OUTPUTS", "LawAssembly", "Section", "assemble", "flatten", "section"]
+__all__ = ["POINT_OUTPUTS", "STAGED_POINT_OUTPUTS", "LawAssembly", "Section", "assemble", "flatten", "section"]
 
 POINT_OUTPUTS = ("z", "ubar", "gain", "theta_hat_dot", "delta_hat_dot", "Psi", "wnwn")
 """Outputs of the point evaluation (``evaluate_point`` in Python, ``ptac_law_evaluate`` in C)."""
+STAGED_POINT_OUTPUTS = (*POINT_OUTPUTS, "wsum")
+"""Outputs of the staged law's point evaluation (``evaluate_point_staged``,
+``ptac_law_evaluate_staged``): the same, and the regressor energy W = Σ_i w_iᵀw_i."""
 
 
 def flatten(value: Any) -> list[sympy.Expr]:
@@ -98,6 +101,11 @@ class LawAssembly:
         Body of the regressor functions.
     law : LawGraph or None
         The Theorem 1 graph (strict-feedback and hua forms), else None.
+    staged : LawGraph or None
+        The staged strict-feedback graph (``strict_feedback_graph(spec, staged=True)``, the
+        step-aware sampled controller's law), else None.
+    evaluate_staged, point_staged : Section or None
+        Its full and point evaluations (:data:`STAGED_POINT_OUTPUTS`).
     evaluate : Section or None
         Body of the full evaluation (every output of ``law``).
     point : Section or None
@@ -116,6 +124,9 @@ class LawAssembly:
     point: Section | None
     mu_order: int
     graph_nodes: int
+    staged: LawGraph | None = None
+    evaluate_staged: Section | None = None
+    point_staged: Section | None = None
 
     @property
     def has_evaluate(self) -> bool:
@@ -130,7 +141,8 @@ def assemble(spec: ControllerSpec) -> LawAssembly:
     ----------
     spec : ControllerSpec
         Any form; ``"strict-feedback"`` and ``"hua"`` also get the Theorem 1 graph
-        (:func:`~ptac_cosim.synthesis.backstepping.strict_feedback_graph`).
+        (:func:`~ptac_cosim.synthesis.backstepping.strict_feedback_graph`), and
+        ``"strict-feedback"`` its staged variant too.
 
     Returns
     -------
@@ -139,7 +151,7 @@ def assemble(spec: ControllerSpec) -> LawAssembly:
     phi_law = regressor_graph(spec)
     regressors = section(phi_law)
     nodes = len(phi_law.graph)
-    law = evaluate = point = None
+    law = evaluate = point = staged = evaluate_staged = point_staged = None
     mu_order = 0
     if spec.form in ("strict-feedback", "hua"):
         law = strict_feedback_graph(spec)
@@ -147,6 +159,12 @@ def assemble(spec: ControllerSpec) -> LawAssembly:
         point = section(law, POINT_OUTPUTS)
         mu_order = _mu_order(law, evaluate.used)
         nodes += len(law.graph)
+    if spec.form == "strict-feedback":
+        staged = strict_feedback_graph(spec, staged=True)
+        evaluate_staged = section(staged)
+        point_staged = section(staged, STAGED_POINT_OUTPUTS)
+        mu_order = max(mu_order, _mu_order(staged, evaluate_staged.used))
+        nodes += len(staged.graph)
     return LawAssembly(
         spec=spec,
         regressor_law=phi_law,
@@ -156,4 +174,7 @@ def assemble(spec: ControllerSpec) -> LawAssembly:
         point=point,
         mu_order=mu_order,
         graph_nodes=nodes,
+        staged=staged,
+        evaluate_staged=evaluate_staged,
+        point_staged=point_staged,
     )

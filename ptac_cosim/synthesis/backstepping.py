@@ -18,7 +18,19 @@ where Ψ_i is the step-i analogue of [Psi], Ψ_1 = w_1ᵀθ̂ and, for i >= 2,
     Ψ_δ,i = γ_δ ∂α_{i−1}/∂δ̂ τ_δ,i + γ_δ (z_i w_iᵀw_i / N_i) Σ_{j=2}^{i−1} ∂α_{j−1}/∂δ̂ z_j
                                                                           [Psi_delta_theta]
 
-Expanding −Ψ_i in α_i gives SPEC's α_i term by term. Time enters only through μ^(j) and
+Expanding −Ψ_i in α_i gives SPEC's α_i term by term.
+
+The *staged* variant (``strict_feedback_graph(spec, staged=True)``, the law of the step-aware
+sampled controller, docs/discretisation.md "Every stage step-aware") evaluates each
+intermediate stage's nonlinear damping implicitly over a τ-step: its gain κ_i = δ̂ w_iᵀw_i/N_i
+becomes κ_i/(1 + c κ_i/μ) (c = 1 − e^{−Δτ_s}, a leaf ``stage_c``; h_s = c/μ is the step a τ-step
+of Δτ_s covers, (T − t)(1 − e^{−Δτ_s}) in the prescribed-time mode), i.e.
+
+    α_i = −k_i μ z_i − δ̂ z_i w_iᵀw_i/N_i · F_i − Ψ_i,   F_i = 1/(1 + c δ̂ w_iᵀw_i/(N_i μ)),
+
+and outputs the regressor energy W = Σ_i w_iᵀw_i (``"wsum"``) the sampled estimators are
+normalised with. c = 0 is the paper's law (F_i = 1), though not bit for bit: the paper's law
+stays the graph without F_i. Time enters only through μ^(j) and
 ε^(j) (leaves ``mu<j>``, ``eps<j>``); D_t is the graph's time derivation.
 
 Hua et al.'s reduction (spec form ``"hua"``; the paper's remark after [dVntau_mid]) is the
@@ -90,7 +102,7 @@ def _time_leaves(graph: Graph, prefix: str, count: int) -> list[sympy.Symbol]:
     return leaves[::-1]
 
 
-def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
+def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawGraph:
     """Build the Theorem 1 law of ``spec`` on an SSA graph.
 
     Parameters
@@ -98,6 +110,10 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     spec : ControllerSpec
         A spec of form ``"strict-feedback"`` (Theorem 1) or ``"hua"`` (its reduction to Hua
         et al.'s controller).
+    staged : bool
+        The staged variant of the strict-feedback law (module docstring): the intermediate
+        stages' damping gains implicit over a τ-step (leaf ``stage_c``), and the output
+        ``"wsum"``.
 
     Returns
     -------
@@ -108,7 +124,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     Raises
     ------
     ParameterError
-        If ``spec.form`` is neither.
+        If ``spec.form`` is neither, or ``staged`` for the hua form (it has no damping).
 
     Notes
     -----
@@ -121,6 +137,8 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     if spec.form not in ("strict-feedback", "hua"):
         raise ParameterError("form", spec.form, "Theorem 1 synthesis needs 'strict-feedback' or 'hua'")
     robust = spec.form == "strict-feedback"  # False: v_i ≡ 0 (Hua et al.)
+    if staged and not robust:
+        raise ParameterError("form", spec.form, "has no damping terms: the staged law is the strict-feedback form's")
     n, q = spec.n, spec.q
     g = Graph()
     x = _state_leaves(g, n)
@@ -131,6 +149,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     k = [g.parameter(f"k{i}") for i in range(1, n + 1)]
     gamma = [[g.parameter(f"G_{a}_{b}") for b in range(1, q + 1)] for a in range(1, q + 1)]
     gd = g.parameter("gamma_delta")
+    stage_c = g.parameter("stage_c") if staged else None
     if not robust:  # v_i ≡ 0: δ̂ and γ_δ enter nowhere (the leaves stay, unread, for one signature)
         dh_law, gd_law = sympy.Integer(0), sympy.Integer(0)
     else:
@@ -146,6 +165,7 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
     tau_theta: list[sympy.Expr] = [sympy.Integer(0)] * q
     tau_delta: sympy.Expr = sympy.Integer(0)
     psi = ratio = s_i = n_i = sympy.Integer(0)
+    wsum: sympy.Expr = sympy.Integer(0)  # W = Σ_i w_iᵀw_i (staged)
 
     for i in range(1, n + 1):
         prev = alpha[-1] if alpha else sympy.Integer(0)
@@ -153,6 +173,8 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
         d_x = [g.diff(prev, f"x{j}") for j in range(1, i)]
         w_i = [g.intern(phi[i - 1][a] - sympy.Add(*(d_x[j] * phi[j][a] for j in range(i - 1)))) for a in range(q)]
         s_i = g.dot(w_i, w_i)  # w_iᵀw_i
+        if staged:
+            wsum = g.intern(wsum + s_i)
         n_i = g.intern(sympy.sqrt(z_i**2 * s_i + eps0**2))  # N_i
         ratio = g.intern(z_i * s_i / n_i)  # z_i w_iᵀw_i / N_i
         tau_theta = [g.intern(tau_theta[a] + w_i[a] * z_i) for a in range(q)]
@@ -176,7 +198,10 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
             )
             psi = g.intern(z[i - 2] + psi + f_o - psi_theta - psi_delta)
         if i < n:
-            alpha.append(g.intern(-k[i - 1] * mu0 * z_i - dh_law * ratio - psi))
+            damping = dh_law * ratio  # δ̂ z_i w_iᵀw_i / N_i
+            if stage_c is not None:  # its gain δ̂ w_iᵀw_i/N_i implicit over the stage's τ-step
+                damping = damping * g.intern(1 / (1 + stage_c * dh * s_i / (n_i * mu0)))
+            alpha.append(g.intern(-k[i - 1] * mu0 * z_i - damping - psi))
 
     z_n = z[-1]
     if robust:
@@ -196,6 +221,8 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
         "w": w,
         "wnwn": s_i,  # w_nᵀw_n, the δ̂ damping factor of [K]
     }
+    if staged:
+        outputs["wsum"] = wsum
     leaves: dict[str, Any] = {
         "x": x,
         "theta_hat": th,
@@ -206,4 +233,6 @@ def strict_feedback_graph(spec: ControllerSpec) -> LawGraph:
         "Gamma": gamma,
         "gamma_delta": gd,
     }
+    if stage_c is not None:
+        leaves["stage_c"] = stage_c
     return LawGraph(graph=g, outputs=outputs, leaves=leaves)

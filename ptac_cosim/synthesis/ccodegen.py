@@ -2,9 +2,11 @@
 
 The unit follows the contract of ``ptac_cosim/native/c/ptac_law_api.h``: the header defines
 ``PTAC_N``, ``PTAC_Q``, ``PTAC_FORM``, ``PTAC_MU_ORDER``, ``PTAC_SPEC_HASH`` and
-``PTAC_HAS_EVALUATE`` and declares ``ptac_law_regressors`` (every form) and, for the
-strict-feedback and hua forms, ``ptac_law_evaluate`` (``evaluate_point`` of the Python module:
-z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi, wnwn). The bodies are the same assignments
+``PTAC_HAS_EVALUATE`` and ``PTAC_HAS_STAGED`` and declares ``ptac_law_regressors`` (every form),
+for the strict-feedback and hua forms ``ptac_law_evaluate`` (``evaluate_point`` of the Python
+module: z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi, wnwn) and, for the strict-feedback
+form, ``ptac_law_evaluate_staged`` (``evaluate_point_staged``: one input more, ``stage_c``, and
+one output more, ``wsum``). The bodies are the same assignments
 as the Python module's (:func:`~ptac_cosim.synthesis.assembly.assemble`), printed by
 :mod:`.cprinter`.
 
@@ -61,6 +63,13 @@ _EVALUATE_PARAMS = (
     "    double *delta_hat_dot, double *Psi, double *wnwn"
 )
 _EVALUATE_INPUT_NAMES = ("x", "theta_hat", "delta_hat", "mu", "eps", "k", "Gamma", "gamma_delta")
+_STAGED_INPUTS = _EVALUATE_INPUTS + ", double stage_c"
+_STAGED_PARAMS = (
+    _STAGED_INPUTS + ",\n"
+    "    double z[PTAC_N], double *ubar, double *gain, double theta_hat_dot[PTAC_Q],\n"
+    "    double *delta_hat_dot, double *Psi, double *wnwn, double *wsum"
+)
+_STAGED_INPUT_NAMES = (*_EVALUATE_INPUT_NAMES, "stage_c")
 
 
 def _comment(text: str) -> str:
@@ -88,9 +97,10 @@ def _regressor_binding(parts: LawAssembly) -> _Function:
     )
 
 
-def _evaluate_binding(parts: LawAssembly) -> _Function:
-    assert parts.law is not None
-    leaves = parts.law.leaves
+def _evaluate_binding(parts: LawAssembly, *, staged: bool = False) -> _Function:
+    law = parts.staged if staged else parts.law
+    assert law is not None
+    leaves = law.leaves
     bindings: list[tuple[sympy.Symbol, str]] = []
     param: dict[sympy.Symbol, str] = {}
 
@@ -108,10 +118,12 @@ def _evaluate_binding(parts: LawAssembly) -> _Function:
         for b, s in enumerate(row):
             bindings.append((s, f"Gamma[{a}][{b}]"))
             param[s] = "Gamma"
-    for name in ("delta_hat", "gamma_delta"):
+    for name in ("delta_hat", "gamma_delta", *(("stage_c",) if staged else ())):
         s = leaves[name]
         bindings.append((s, name))
         param[s] = name
+    if staged:
+        return _Function(bindings=bindings, leaf_param=param, params=_STAGED_INPUTS, inputs=_STAGED_INPUT_NAMES)
     return _Function(bindings=bindings, leaf_param=param, params=_EVALUATE_INPUTS, inputs=_EVALUATE_INPUT_NAMES)
 
 
@@ -253,13 +265,16 @@ def _regressor_targets(parts: LawAssembly) -> list[tuple[str, sympy.Expr]]:
     return [(f"phi[{i}][{a}]", atom) for i, row in enumerate(phi) for a, atom in enumerate(row)]
 
 
-def _evaluate_targets(parts: LawAssembly) -> list[tuple[str, sympy.Expr]]:
-    assert parts.law is not None
-    o = parts.law.outputs
+def _evaluate_targets(parts: LawAssembly, *, staged: bool = False) -> list[tuple[str, sympy.Expr]]:
+    law = parts.staged if staged else parts.law
+    assert law is not None
+    o = law.outputs
     targets = [(f"z[{i}]", atom) for i, atom in enumerate(flatten(o["z"]))]
     targets += [("*ubar", o["ubar"]), ("*gain", o["gain"])]
     targets += [(f"theta_hat_dot[{a}]", atom) for a, atom in enumerate(flatten(o["theta_hat_dot"]))]
     targets += [("*delta_hat_dot", o["delta_hat_dot"]), ("*Psi", o["Psi"]), ("*wnwn", o["wnwn"])]
+    if staged:
+        targets.append(("*wsum", o["wsum"]))
     return targets
 
 
@@ -289,6 +304,7 @@ def _preamble(spec: ControllerSpec, file: str) -> list[str]:
 
 def _header(spec: ControllerSpec, parts: LawAssembly) -> str:
     has = 1 if parts.has_evaluate else 0
+    has_staged = 1 if parts.point_staged is not None else 0
     lines = [
         *_preamble(spec, HEADER_NAME),
         "#ifndef PTAC_LAW_H",
@@ -302,11 +318,15 @@ def _header(spec: ControllerSpec, parts: LawAssembly) -> str:
         f"#define PTAC_MU_ORDER {parts.mu_order}",
         f'#define PTAC_SPEC_HASH "{spec.spec_hash()}"',
         f"#define PTAC_HAS_EVALUATE {has}",
+        f"#define PTAC_HAS_STAGED {has_staged}",
         "",
         f"void ptac_law_regressors({_REGRESSORS_PARAMS});",
         "",
         "#if PTAC_HAS_EVALUATE",
         f"void ptac_law_evaluate({_EVALUATE_PARAMS});",
+        "#endif",
+        "#if PTAC_HAS_STAGED",
+        f"void ptac_law_evaluate_staged({_STAGED_PARAMS});",
         "#endif",
         "",
         "#endif",
@@ -368,6 +388,16 @@ def emit_c(spec: ControllerSpec, *, max_function: int = DEFAULT_MAX_FUNCTION) ->
             parts.point,
             _evaluate_targets(parts),
             _EVALUATE_PARAMS,
+            max_function,
+        )
+    if parts.point_staged is not None:
+        sections.append(parts.point_staged)
+        functions += [""] + _function(
+            "ptac_law_evaluate_staged",
+            _evaluate_binding(parts, staged=True),
+            parts.point_staged,
+            _evaluate_targets(parts, staged=True),
+            _STAGED_PARAMS,
             max_function,
         )
     sign = any(uses_sign(e) for sec in sections for _, e in sec.assignments)

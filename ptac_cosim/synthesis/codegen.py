@@ -1,9 +1,11 @@
 """Emit a plain numpy module from a synthesised law graph.
 
 The emitted module imports only numpy and defines ``N``, ``Q``, ``FORM``, ``SPEC_HASH``,
-``SYNTHESIS_VERSION``, ``MU_ORDER``, ``N_ASSIGNMENTS``, ``PHI``, ``regressors(x)`` and, for
-the strict-feedback form, ``evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma,
-gamma_delta)``. Every operation is elementwise numpy, so trailing axes broadcast.
+``SYNTHESIS_VERSION``, ``MU_ORDER``, ``N_ASSIGNMENTS``, ``PHI``, ``HAS_STAGED``, ``regressors(x)``
+and, for the strict-feedback and hua forms, ``evaluate(x, theta_hat, delta_hat, mu, eps, k, Gamma,
+gamma_delta)`` and ``evaluate_point``; the strict-feedback form also the staged law
+``evaluate_staged``/``evaluate_point_staged`` (one argument more, ``stage_c``). Every operation is
+elementwise numpy, so trailing axes broadcast.
 """
 
 from __future__ import annotations
@@ -81,6 +83,15 @@ evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta)
     faster than evaluate on 0-d arrays): (z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi,
     wnwn), wnwn = w_N'w_N.
     Raises ArithmeticError or ValueError where evaluate would give inf or nan.
+"""
+
+_STAGED_DOC = """
+evaluate_staged(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta, stage_c)
+evaluate_point_staged(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta, stage_c)
+    The staged law of the step-aware sampled controller: each intermediate stage's damping
+    gain delta_hat w_i'w_i/N_i implicit over a tau-step, divided by
+    1 + stage_c delta_hat w_i'w_i/(N_i mu). The dict gets wsum = sum_i w_i'w_i too, and the
+    point tuple ends with it.
 """
 
 _HUA_DOC = """
@@ -193,8 +204,8 @@ def _leaf_lines(law: LawGraph, used: set[sympy.Symbol], mu_order: int, gamma: st
     ]
     scalars = [
         f"    {leaves[name].name} = {name}"
-        for name in ("delta_hat", "gamma_delta")
-        if leaves[name] in used and leaves[name].name != name
+        for name in ("delta_hat", "gamma_delta", "stage_c")
+        if name in leaves and leaves[name] in used and leaves[name].name != name
     ]
     return [
         *_unpack(leaves["x"], "x", used),
@@ -207,10 +218,22 @@ def _leaf_lines(law: LawGraph, used: set[sympy.Symbol], mu_order: int, gamma: st
     ]
 
 
-def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
+def _signature(name: str, staged: bool) -> str:
+    extra = ", stage_c" if staged else ""
+    return f"def {name}(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta{extra}):"
+
+
+def _evaluate_function(law: LawGraph, body: _Body, mu_order: int, *, staged: bool = False) -> list[str]:
     o = law.outputs
+    prologue = list(_EVALUATE_PROLOGUE)
+    if staged:
+        prologue[0] = _signature("evaluate_staged", True)
+        prologue[1] = '    """The staged Theorem 1 law (step-aware sampled controller); see the module docstring."""'
+        at = prologue.index("    gamma_delta = np.asarray(gamma_delta, dtype=float)") + 1
+        prologue.insert(at, "    stage_c = float(stage_c)")
+    extra = [f'        "wsum": _full({_source(o["wsum"])}, shape),'] if staged else []
     return [
-        *_EVALUATE_PROLOGUE,
+        *prologue,
         *_leaf_lines(law, body.used, mu_order, "[{a}, {b}]"),
         *body.lines,
         "    return {",
@@ -222,6 +245,7 @@ def _evaluate_function(law: LawGraph, body: _Body, mu_order: int) -> list[str]:
         f'        "theta_hat_dot": _stack({_source(o["theta_hat_dot"])}, shape),',
         f'        "delta_hat_dot": _full({_source(o["delta_hat_dot"])}, shape),',
         f'        "w": _stack2({_source(o["w"])}, shape),',
+        *extra,
         "    }",
     ]
 
@@ -233,23 +257,26 @@ def _point_source(value: Any) -> str:
     return atom_source(value) if value.is_Symbol else repr(float(value))
 
 
-def _evaluate_point_function(law: LawGraph, point: Section, mu_order: int) -> list[str]:
-    """``evaluate_point``: the same law at one point, in Python floats (``math``)."""
+def _evaluate_point_function(law: LawGraph, point: Section, mu_order: int, *, staged: bool = False) -> list[str]:
+    """``evaluate_point`` (or ``evaluate_point_staged``): the law at one point, in Python floats (``math``)."""
     body = _body(point)
     o = law.outputs
+    tail = f", {_point_source(o['wsum'])}" if staged else ""
+    returns = "(z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi, wnwn" + (", wsum)" if staged else ")")
     return [
-        "def evaluate_point(x, theta_hat, delta_hat, mu, eps, k, Gamma, gamma_delta):",
+        _signature("evaluate_point_staged" if staged else "evaluate_point", staged),
         '    """The law at one point, in Python floats: ``evaluate`` for sequences of floats.',
         "",
-        "    Returns (z, ubar, gain, theta_hat_dot, delta_hat_dot, Psi, wnwn) with z and theta_hat_dot",
-        "    lists (wnwn = w_n'w_n, the delta_hat damping factor of K).",
+        f"    Returns {returns} with z and theta_hat_dot",
+        "    lists (wnwn = w_n'w_n, the delta_hat damping factor of K"
+        + ("; wsum = sum_i w_i'w_i)." if staged else ")."),
         "    Raises ArithmeticError or ValueError where ``evaluate`` would return inf or nan.",
         '    """',
         *_leaf_lines(law, body.used, mu_order, "[{a}][{b}]"),
         *body.math_lines,
         f"    return ({_point_source(o['z'])}, {_point_source(o['ubar'])}, {_point_source(o['gain'])}, "
         f"{_point_source(o['theta_hat_dot'])}, {_point_source(o['delta_hat_dot'])}, "
-        f"{_point_source(o['Psi'])}, {_point_source(o['wnwn'])})",
+        f"{_point_source(o['Psi'])}, {_point_source(o['wnwn'])}{tail})",
     ]
 
 
@@ -291,6 +318,12 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
         functions += ["", "", *_evaluate_function(parts.law, body, mu_order)]
         functions += ["", "", *_evaluate_point_function(parts.law, parts.point, mu_order)]
         assignments += len(body.lines)
+    staged = parts.staged is not None and parts.evaluate_staged is not None and parts.point_staged is not None
+    if staged:
+        body = _body(parts.evaluate_staged)
+        functions += ["", "", *_evaluate_function(parts.staged, body, mu_order, staged=True)]
+        functions += ["", "", *_evaluate_point_function(parts.staged, parts.point_staged, mu_order, staged=True)]
+        assignments += len(body.lines)
     title, section = {
         "strict-feedback": ("Theorem 1 strict-feedback law", "Theorem 1 — strict feedback"),
         "hua": ("Hua et al.'s reduction of the Theorem 1 law", "Reduction"),
@@ -305,7 +338,9 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
         n=spec.n,
         q=spec.q,
         phi="\n".join(f"    phi_{i + 1} = ({', '.join(row)},)" for i, row in enumerate(spec.canonical_phi)),
-        api=(_EVALUATE_DOC + _HUA_DOC if spec.form == "hua" else _EVALUATE_DOC) if strict else "",
+        api=(_EVALUATE_DOC + (_HUA_DOC if spec.form == "hua" else "") + (_STAGED_DOC if staged else ""))
+        if strict
+        else "",
     )
     header = [
         doc,
@@ -322,6 +357,7 @@ def emit_module(spec: ControllerSpec) -> tuple[str, SynthesisStats]:
         f"MU_ORDER = {mu_order}",
         f"N_ASSIGNMENTS = {assignments}",
         f"PHI = {spec.canonical_phi!r}",
+        f"HAS_STAGED = {staged!r}",
     ]
     source = "\n".join([*header, _HELPERS, "", *functions]) + "\n"
     stats = SynthesisStats(

@@ -9,6 +9,7 @@
  *   #define PTAC_MU_ORDER   m                (MU_ORDER of the Python module; 0 for normal/linear)
  *   #define PTAC_SPEC_HASH  "..."            (SPEC_HASH of the Python module)
  *   #define PTAC_HAS_EVALUATE 0|1            (1 for strict-feedback and hua)
+ *   #define PTAC_HAS_STAGED   0|1            (1 for strict-feedback)
  *
  * and declares (defined in ptac_law.c, which includes only <math.h> and ptac_law.h):
  *
@@ -22,6 +23,14 @@
  *                          double z[PTAC_N], double *ubar, double *gain, double theta_hat_dot[PTAC_Q],
  *                          double *delta_hat_dot, double *Psi, double *wnwn);
  *       evaluate_point of the Python module: the same outputs, in the same order.
+ *   #endif
+ *
+ *   #if PTAC_HAS_STAGED
+ *   void ptac_law_evaluate_staged(<the inputs of ptac_law_evaluate>, double stage_c,
+ *                                 <its outputs>, double *wsum);
+ *       evaluate_point_staged of the Python module: the staged law of the step-aware sampled
+ *       controller (the intermediate stages' damping gains implicit over a tau-step), and the
+ *       regressor energy wsum = sum_i w_i'w_i.
  *   #endif
  *
  * IEEE arithmetic throughout: where the Python point function raises (OverflowError,
