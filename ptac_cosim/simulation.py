@@ -49,14 +49,14 @@ def simulate(
         :func:`~ptac_cosim.sampled_reference.simulate_sampled`).
     fmu_dir : Path
         Where the FMUs are built (on demand, only when out of date). This and ``system``,
-        ``progress``, ``csv``, ``notify``, ``hint_factor`` are the ``cosim`` engine's (given to
-        another engine, they are a TypeError).
+        ``csv``, ``notify``, ``hint_factor`` are the ``cosim`` engine's (given to another engine,
+        they are a TypeError).
     system : CoSimulation, optional
         An existing system of this experiment's FMUs (e.g. one that keeps its instances across
         runs, :meth:`~ptac_cosim.master.CoSimulation.keep_instances`): run on it, with the
         experiment's start values, instead of building and loading the FMUs anew.
     progress : bool
-        A progress bar on stderr for runs longer than a second.
+        A progress bar on stderr for runs longer than a second (``cosim`` and ``reference``).
     csv : path, optional
         Write the trajectory to this CSV file as the run goes (flushed twice a second), so that
         a stopped run keeps what it computed.
@@ -95,7 +95,11 @@ def simulate(
             notify=notify,
             hint_factor=hint_factor,
         )
-    cosim_only = {"system": system, "progress": progress, "csv": csv, "notify": notify}
+    if engine == "reference" and progress:  # the reference has a progress bar too
+        options["progress"] = True
+    cosim_only = {"system": system, "csv": csv, "notify": notify}
+    if engine != "reference":
+        cosim_only["progress"] = progress
     given = sorted(k for k, v in cosim_only.items() if v not in (None, False))
     if given:
         raise TypeError(f"simulate(engine={engine!r}): {', '.join(given)} belong to the 'cosim' engine")

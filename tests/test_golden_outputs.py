@@ -17,9 +17,11 @@ spec = importlib.util.spec_from_file_location("golden_outputs", ROOT / "scripts"
 golden = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(golden)
 
-#: The cases checked here (the script's --check runs them all; the four-mode reference and the
-#: comparison take two minutes between them).
-FAST = [name for name, _ in golden.CASES if name not in ("reference-wing-rock-all", "compare-wing-rock")]
+#: The cases checked here (the script's --check runs them all; the comparison takes a minute). The
+#: reference cases are checked within tolerances by tests/test_golden_reference.py: the reference's
+#: right-hand side is compiled since issue 23, and its bits were never the same on every machine
+#: (the old code's own reference CSVs do not match this record on the 2026-12-24 machine).
+FAST = [name for name, _ in golden.CASES if name != "compare-wing-rock" and not name.startswith("reference-")]
 
 
 @pytest.mark.parametrize("case", FAST)

@@ -19,8 +19,10 @@ def _experiment(args, mode: str | None):
 def _cmd_reference(args) -> int:
     from ..experiments import COMPARISON_TIMES
     from ..plotting import plot_modes
+    from ..reference import ReferenceBudgetError
     from ..scenario import ScenarioError
     from ..simulation import simulate
+    from .run import reference_origin
 
     def reference(exp):
         if not exp.own_plant:  # a plant FMU: nothing to simulate monolithically
@@ -28,8 +30,12 @@ def _cmd_reference(args) -> int:
                 f"reference: scenario {exp.name} runs a plant FMU, which has no monolithic model (its equations are "
                 "not known); give the plant by [plant] equations for a reference, or use run/compare/validate"
             )
-        law = exp.scenario.build_law(verbose=True)
-        return simulate(exp, "reference", law=law, rtol=args.rtol, atol=args.atol)
+        exp.scenario.build_law(verbose=True)  # a synthesis (cache miss) says what it derives
+        try:
+            return simulate(exp, "reference", rtol=args.rtol, atol=args.atol, progress=True)
+        except ReferenceBudgetError as exc:
+            print(f"ptac-cosim: {exc}", file=sys.stderr)
+            return None
 
     for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not value > 0:
@@ -39,10 +45,13 @@ def _cmd_reference(args) -> int:
     if args.mode != "all":
         exp = _experiment(args, args.mode)
         result = reference(exp)
+        if result is None:
+            return 1
         stem = exp.name if args.mode is None else f"{exp.name}_{exp.mode}"
         csv = result.to_csv(args.out / f"{stem}_reference.csv")
         png = result.plot(args.out / f"{stem}_reference.png")
         print(result.summary())
+        print(reference_origin(result))
         print(f"wrote {csv}\nwrote {png}")
         return 0
     # --mode all: every mode of the scenario, on a common horizon
@@ -54,7 +63,7 @@ def _cmd_reference(args) -> int:
         )
     horizon = max(base.variant(mode=m).stop_time for m in modes)
     scns = [base.variant(mode=m, values=[("simulation.stop_time", horizon)]) for m in modes]
-    runs = []
+    runs, refused = [], []
     start = time.perf_counter()
     for i, scn in enumerate(scns, start=1):
         print(
@@ -64,11 +73,19 @@ def _cmd_reference(args) -> int:
             flush=True,
         )
         result = reference(scn)
+        if result is None:
+            refused.append(scn.mode)
+            continue
         csv = result.to_csv(args.out / f"{scn.name}_{scn.mode}_reference.csv")
         print(result.summary())
+        print(reference_origin(result))
         print(f"wrote {csv}")
         runs.append((scn.mode, result))
     print(f"[done] {len(scns)} modes in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+    if refused:
+        print(f"(refused: mode {', '.join(refused)}; the figure and the ordering are of the others)")
+    if not runs:
+        return 1
     from ..plotting import SIGNAL_LABELS
 
     png = plot_modes(
@@ -88,7 +105,7 @@ def _cmd_reference(args) -> int:
     print("paper's ordering (prescribed < super-exponential < exponential < asymptotic):")
     for t in times:
         print(f"  t = {t:g} s: {_ordering(runs, t, base.T)}")
-    return 0
+    return 1 if refused else 0
 
 
 def _ordering(runs: list, t: float, T: float) -> str:

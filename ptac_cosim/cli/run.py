@@ -75,14 +75,19 @@ def _cmd_run(args) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     csv = result.to_csv(csv)
     print(result.summary())
-    comparison = None
+    comparison = reference = None
+    reference_line = ""
     if result.ok and not args.no_reference and result.own_plant:
-        comparison = result.compare(result.reference())  # the figure then draws the reference under it
+        reference, reference_line = _reference(exp)
+        if reference is not None:
+            comparison = result.compare(reference)
     if len(result.data) > 1:
-        png = result.plot(args.out / f"{stem}_cosim.png")
+        png = result.plot(args.out / f"{stem}_cosim.png", reference=reference)  # the reference drawn under it
         print(f"wrote {csv}\nwrote {png}")
     else:
         print(f"wrote {csv}")
+    if reference_line:
+        print(reference_line)
     if comparison is not None:
         print(comparison.table())
     elif not result.own_plant:
@@ -90,6 +95,35 @@ def _cmd_run(args) -> int:
     verdict = result.verdict(comparison)
     print(verdict.line())
     return 0 if verdict.met else 1
+
+
+def _reference(exp):
+    """The run's monolithic reference and a line on where it came from; (None, why) when it is
+    refused (its budget of right-hand-side evaluations: the run's results and verdict stand
+    without it)."""
+    from ..reference import ReferenceBudgetError
+    from ..simulation import simulate
+
+    try:
+        ref = simulate(exp, "reference", progress=True)
+    except ReferenceBudgetError as exc:
+        return None, f"{exc}\n(no comparison with the reference: the verdict below is the co-simulation's alone)"
+    return ref, reference_origin(ref)
+
+
+def reference_origin(ref) -> str:
+    """``reference: read from the cache ...`` or ``reference: computed in ...`` (one line)."""
+    st = ref.stats
+    rhs = {"c": "compiled right-hand side", "python": "Python right-hand side"}.get(st.get("rhs"), "")
+    if st.get("rhs_note"):
+        rhs += f" ({st['rhs_note']})"
+    if st.get("cache") == "read":
+        return (
+            f"reference: read from the cache ({st['cache_path']}; computed there in "
+            f"{st.get('computed_wall_time', float('nan')):.2f} s, {st['nfev']:,} RHS evaluations, {rhs})"
+        )
+    stored = f", stored in the cache ({st['cache_path']})" if st.get("cache") == "stored" else ""
+    return f"reference: computed in {ref.wall_time:.2f} s ({st['nfev']:,} RHS evaluations, {rhs}){stored}"
 
 
 def _cmd_run_ssp(args) -> int:
