@@ -12,7 +12,8 @@ it times three ways of computing the closed loop:
   run loads the shared libraries. The master's own share (instantiation + stepping,
   ``CoSimResult.wall_time``) is given beside it.
 * **reference** — :func:`ptac_cosim.reference.simulate_reference` with its defaults
-  (python-control ``input_output_response`` on solve_ivp, prescribed-time phase in τ).
+  (python-control ``input_output_response`` on solve_ivp, prescribed-time phase in τ, the
+  compiled right-hand side where there is one), its cache off (each repeat computes it).
 * **solve_ivp** — the closed loop written plainly in this script: state [x, θ̂, δ̂, ρ̂],
   right-hand side ``[plant.dynamics(t, x, u, branch), est_dot]`` with u, est_dot from
   ``law.evaluate(t, x, est)``, integrated in t with DOP853 (rtol 1e-10, atol 1e-14), split at
@@ -23,8 +24,7 @@ The reference and solve_ivp timings include ``scn.build_law()`` (a cached module
 Each timing is repeated ``--repeat`` times (default 3; the three ways interleaved) and the
 median is reported. Accuracy is measured against a tight reference (``simulate_reference``
 with rtol 1e-12, atol 1e-16 — ``atol`` is its t-phase tolerance — and ``atol_tau``, the
-τ-phase one, 1e-30 for wing rock as by default but 1e-26 for the benchmark, whose τ phase
-stalls at rtol 1e-12 with 1e-30; see ``TIGHT_ATOL_TAU``), computed once in a child process
+τ-phase one, 1e-30 as by default, on the Python right-hand side, cache off), computed once in a child process
 that is given up after ``--tight-timeout`` seconds: ‖x(T(1 − 1e-9))‖/‖x(0)‖ of each way with
 its relative difference from the tight reference's, and the relative error of max|u| over
 [0, T(1 − 1e-9)] (each way's max over its own output points; the co-simulation's u is held
@@ -66,17 +66,17 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-#: The tight reference's absolute tolerance in the τ phase. simulate_reference's default 1e-30 stalls
-#: the benchmark at rtol 1e-12 (at τ ≈ 17.3, t ≈ T(1 − 3e-8), DOP853's step collapses: its states'
-#: right-hand side is not resolved to 1e-12 relative there — more than 25 min without finishing);
-#: 1e-26 finishes in about 13 s and agrees with 1e-24 to 3e-8 in ‖x(T(1 − 1e-9))‖.
-TIGHT_ATOL_TAU = {"wing-rock": 1e-30, "benchmark": 1e-26}
+#: The tight reference's absolute tolerance in the τ phase. Until issue 23 the default 1e-30 stalled
+#: the benchmark at rtol 1e-12 (at τ ≈ 17.3 DOP853's step collapsed on μ = 1/(T − t) computed from t,
+#: a staircase of relative steps eps·T/(T − t)), so the benchmark took 1e-26; μ now comes from
+#: T e^{−τ} and 1e-30 finishes (26,640 evaluations).
+TIGHT_ATOL_TAU = {"wing-rock": 1e-30, "benchmark": 1e-30}
 
 
 def _tight_child(conn, name: str, overrides: list, kwargs: dict) -> None:
     scn = load_scenario(name, overrides=overrides)
     start = time.perf_counter()
-    ref = simulate_reference(scn, **kwargs)
+    ref = simulate_reference(scn, rhs="python", cache=False, **kwargs)
     conn.send((ref.data, time.perf_counter() - start, ref.stats["nfev"]))
     conn.close()
 
@@ -188,7 +188,7 @@ def measure(name: str, args: argparse.Namespace) -> dict:
 
         log(f"{name}: repeat {r + 1}/{args.repeat}: reference")
         start = time.perf_counter()
-        ref = simulate_reference(scn)
+        ref = simulate_reference(scn, cache=False)
         walls["reference"].append(time.perf_counter() - start)
         rd = ref.data
         extra["reference_acc"] = acc(ref.norm_at(t_end) / x0, float(np.max(np.abs(rd["u"][rd["time"] <= t_end]))))
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         f"rtol {args.tight_rtol:g}, atol {args.tight_atol:g}, τ-phase atol as in its row). "
         "Co-simulation: cosim.run with the scenario's [cosim] schedule, FMUs built "
         "beforehand (the master's share — instantiation + stepping — in parentheses). Reference: "
-        "simulate_reference defaults (rtol 1e-10, atol 1e-14, τ phase atol 1e-30). solve_ivp: DOP853 in t, "
+        "simulate_reference defaults (rtol 1e-10, atol 1e-14, τ phase atol 1e-30; cache off). solve_ivp: DOP853 in t, "
         "rtol 1e-10, atol 1e-14.\n"
     )
     print(

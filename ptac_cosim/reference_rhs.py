@@ -90,9 +90,9 @@ class ReferenceBudgetError(RuntimeError):
     def __init__(self, budget: int, nfev: int, t_reached: float, stop_time: float) -> None:
         self.budget, self.nfev, self.t_reached, self.stop_time = budget, nfev, t_reached, stop_time
         super().__init__(
-            f"reference refused: {nfev:,} right-hand-side evaluations, past its budget of {budget:,}, had reached "
-            f"only t = {t_reached:.6g} of {stop_time:g} (the closed loop is stiff there); take a larger T, smaller "
-            "gains k, a smaller ‖x(0)‖, or a larger budget ([reference] max_evaluations in the scenario)"
+            f"reference refused: {nfev:,} right-hand-side evaluations, past its budget of {budget:,}, reached only "
+            f"t = {t_reached:.6g} of {stop_time:g} (the closed loop is stiff or fast there); take a larger T, smaller "
+            "gains k, a smaller ‖x(0)‖, or a larger budget ([reference] max_evaluations = N in the scenario)"
         )
 
 
