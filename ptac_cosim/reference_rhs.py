@@ -36,7 +36,6 @@ import logging
 import math
 import os
 import re
-import shutil
 import tempfile
 from dataclasses import fields
 from pathlib import Path
@@ -121,7 +120,13 @@ def rhs_kind(scn, rhs: str = "auto") -> str:
 
 
 def _cc_path() -> str | None:
-    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    """The system C compiler's path (:func:`~ptac_cosim.native.compilers.system_cc`), or None."""
+    from .native.compilers import CompileError, system_cc
+
+    try:
+        return system_cc().command[0]
+    except CompileError:
+        return None
 
 
 class LoopRHS:
@@ -299,6 +304,8 @@ class CompiledRHS(LoopRHS):
         lay = self.layout
         if (lay["n"], lay["q"]) != (self.n, self.q):
             raise RuntimeError(f"compiled reference library: n, q = {lay['n']}, {lay['q']}, not {self.n}, {self.q}")
+        if lay["gamma"] != 10 + self.n:  # k[n] follows the ten scalars (ptac_ref.h: PTAC_REF_K)
+            raise RuntimeError(f"compiled reference library: Gamma at {lay['gamma']}, not {10 + self.n}")
         self.nout = lay["nout"]
         p = scn.params
         ctx = np.zeros(lay["len"])

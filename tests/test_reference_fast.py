@@ -5,7 +5,10 @@ reference trajectories."""
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -320,3 +323,24 @@ def test_own_law_is_never_cached(own_cache):
     ref = simulate_reference(exp, law=exp.scenario.build_law())
     assert ref.stats["cache"] == "off" and ref.stats["rhs"] == "python"
     assert not own_cache.exists() or not list(own_cache.glob("*.npz"))
+
+
+def test_warm_reference_needs_no_python_control(tmp_path):
+    """Read from the cache, a reference imports neither python-control nor the solver (what keeps
+    a warm ``run`` near the run without reference): two processes on one fresh cache folder."""
+    code = (
+        "import sys\n"
+        "from ptac_cosim.experiments import experiment\n"
+        "from ptac_cosim.reference import simulate_reference\n"
+        "ref = simulate_reference(experiment('wing-rock'))\n"
+        "print(ref.stats['cache'], 'control' in sys.modules, ref.stats['nfev'])\n"
+    )
+    env = {**os.environ, "PTAC_COSIM_CACHE": str(tmp_path)}
+
+    def run() -> list[str]:
+        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        return proc.stdout.split()
+
+    first, second = run(), run()
+    assert first[:2] == ["stored", "True"]
+    assert second == ["read", "False", first[2]]
