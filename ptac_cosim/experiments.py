@@ -253,8 +253,9 @@ class Experiment:
 
         s = self.settings
         return make_schedule(
-            s.schedule, T=self.T, delta=self.delta, dtau=s.dtau, h_max=s.h_max, h=s.h, prescribed=self.is_prescribed
-        )
+            s.schedule, T=self.T, delta=self.delta, dtau=s.dtau, h_max=s.h_max, h=s.h, prescribed=self.is_prescribed,
+            step_budget=s.step_budget,
+        )  # fmt: skip
 
 
 def _schedule_options(settings: CosimSettings) -> dict:

@@ -22,6 +22,7 @@ from .core.sampled import SampledController, SamplingParams
 from .core.stepping import plant_step
 from .experiments import Experiment
 from .scenario import Scenario
+from .schedule_base import StepBudgetExceeded
 from .schedules import make_schedule
 from .trajectory import Trajectory
 
@@ -77,8 +78,9 @@ def simulate_sampled(
         sampling = SamplingParams(dtau=dtau, h_max=h_max, **scn.sampling)
     p = scn.params
     sched = make_schedule(
-        schedule, T=p.T, delta=scn.delta, dtau=dtau, h_max=h_max, h=h, prescribed=p.mode == "prescribed"
-    )
+        schedule, T=p.T, delta=scn.delta, dtau=dtau, h_max=h_max, h=h, prescribed=p.mode == "prescribed",
+        step_budget=settings.step_budget,
+    )  # fmt: skip
     stop = scn.stop_time if stop_time is None else float(stop_time)
     ctrl = SampledController(law, sampling)
     x = np.array(scn.x0, dtype=float)
@@ -92,7 +94,12 @@ def simulate_sampled(
         for i, v in enumerate(x):
             ctrl.set_input(i, float(v))
         out = ctrl.output()
-        t_next = min(sched.next_time(k, t, {"h_next": out.h_next}), stop) if t < stop else t
+        try:
+            t_next = min(sched.next_time(k, t, {"h_next": out.h_next, "gain": out.gain}), stop) if t < stop else t
+        except StepBudgetExceeded as exc:
+            rows.append([t, *x, out.u, *out.est, *out.diag, out.mu, out.h_next])
+            status = f"stopped: {exc}"
+            break
         if oracle_step and t_next > t:
             out = ctrl.oracle_output(t_next - t)
         rows.append([t, *x, out.u, *out.est, *out.diag, out.mu, out.h_next])

@@ -15,7 +15,29 @@ from .core.gains import check_finite
 from .master_types import Failure
 from .stepper import RunStopped, Stepper
 
-__all__ = ["StepSchedule", "reached_point"]
+__all__ = ["StepSchedule", "StepBudgetExceeded", "reached_point", "STEP_BUDGET_FACTOR", "tau_grid_steps"]
+
+#: The default step budget of the hint-following schedules: this many times the τ grid's own
+#: steps to T(1 − δ) (the grid without hints, at the run's Δτ and h_max).
+STEP_BUDGET_FACTOR = 20
+
+
+class StepBudgetExceeded(ValueError):
+    """The schedule's step budget ran out before the end of the prescribed phase (the message says
+    where, the controller's hint and gain, and what to change)."""
+
+
+def tau_grid_steps(T: float, delta: float, dtau: float, h_max: float, t0: float = 0.0) -> int:
+    """Steps of the τ-uniform grid from t0 to T(1 − δ) without hints (:class:`~ptac_cosim.schedules.TauUniform`)."""
+    from .schedules import TauUniform
+
+    grid = TauUniform(dtau, h_max, T=T, delta=delta, honours_hint=False)
+    grid.start(t0, end_time(T, delta) * (1.0 + 1e-9) + h_max)
+    t, k = t0, 0
+    while t < grid.t_end:
+        t = grid._next(k, t, {})
+        k += 1
+    return k
 
 
 def reached_point(t_next: float, reached: float | None) -> float:
@@ -80,9 +102,52 @@ class StepSchedule:
         self._aim: float | None = None  # the point an early return fell short of
         self.early_returns = 0
         self._reset()
+        self._start_budget()
 
     def _reset(self) -> None:
         """Reset the counters (subclass hook)."""
+
+    #: The most steps the run may take before :attr:`budget_end` (None: no budget): the
+    #: hint-following schedules' :data:`STEP_BUDGET_FACTOR` × the τ grid's steps unless set.
+    step_budget: int | None = None
+    #: The budget counts the steps before this time (the end of the prescribed phase).
+    budget_end: float = math.inf
+    #: The τ grid's own steps to T(1 − δ), for the budget's message (None: not computed).
+    grid_steps: int | None = None
+
+    def set_budget(self, budget: int | None, *, dtau: float | None = None) -> None:
+        """Set the step budget: ``budget`` steps, or (None) the default of a T-aware schedule that
+        follows the controller's hint, :data:`STEP_BUDGET_FACTOR` × :func:`tau_grid_steps` at ``dtau``."""
+        if budget is not None:
+            if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+                raise ParameterError("step_budget", budget, "must be an integer >= 1")
+        self._budget_setting, self._budget_dtau = budget, dtau
+
+    def _start_budget(self) -> None:
+        budget, dtau = getattr(self, "_budget_setting", None), getattr(self, "_budget_dtau", None)
+        T, delta = getattr(self, "T", None), getattr(self, "delta", None)
+        if T is None or delta is None or dtau is None or not getattr(self, "follows_hint", False):
+            self.step_budget = budget
+            return
+        self.budget_end = end_time(T, delta)
+        self.grid_steps = tau_grid_steps(T, delta, dtau, self.h_max, self.t0) if self.t0 < self.budget_end else 0
+        self.step_budget = budget if budget is not None else STEP_BUDGET_FACTOR * max(self.grid_steps, 1)
+
+    def _budget_message(self, k: int, t: float, outputs: Mapping[str, float]) -> str:
+        hint, gain = outputs.get("h_next"), outputs.get("gain")
+        grid = "" if self.grid_steps is None else f" (the tau grid's own: {self.grid_steps})"
+        parts = [
+            f"step budget of {self.step_budget} steps{grid} spent at t = {t!r}, before the end of the "
+            f"prescribed phase {self.budget_end!r}",
+        ]
+        if hint is not None:
+            parts.append(f"the controller's h_next = {float(hint):.6g}")
+        if gain is not None:
+            parts.append(f"its gain K = {float(gain):.6g}")
+        return (
+            "; ".join(parts) + ": the sampled loop needs steps that short to contract here — give it a larger T, "
+            "smaller gains k, a smaller ||x0||, or raise [cosim] step_budget"
+        )
 
     def _next(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
         """The next communication point after t (the k-th step starts at t)."""
@@ -91,6 +156,9 @@ class StepSchedule:
     def next_time(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
         """The next communication point after ``t``, clamped to the stop time (and stretched to it
         when the point would leave a sliver shorter than 1e-6 of the step before the stop)."""
+        budget = self.step_budget
+        if budget is not None and k >= budget and t < self.budget_end:
+            raise StepBudgetExceeded(self._budget_message(k, t, outputs))
         nxt = self._next(k, t, outputs)
         if nxt >= self.stop_time or self.stop_time - nxt < 1e-6 * (nxt - t):
             return self.stop_time
@@ -107,6 +175,8 @@ class StepSchedule:
         """
         try:
             t_next = self.next_time(k, t, outputs)
+        except StepBudgetExceeded as exc:
+            raise RunStopped(Failure("error", "master", "step budget", t, str(exc))) from None
         except (KeyError, ValueError) as exc:
             raise RunStopped(Failure("error", "master", "schedule", t, str(exc))) from None
         if not t_next > t:

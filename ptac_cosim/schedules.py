@@ -12,7 +12,8 @@ exact and reproducible (a test asserts it).
 * :class:`TauUniform` — the schedule made for prescribed-time control: steps of ``h_max``
   while ``(T − t)(1 − e^{−Δτ}) ≥ h_max``, then uniform in τ = ln T − ln(T − t), landing
   exactly on ``T(1 − δ)``, then one step onto T and the non-stop phase (u = 0) in equal
-  steps ≤ h_max up to the stop time. It reaches ``T(1 − δ)`` in about ``ln(1/δ)/Δτ`` steps
+  steps ≤ h_max up to the stop time; never a step longer than the controller's ``h_next``
+  (the grid re-planned from where a shortened step ends). It reaches ``T(1 − δ)`` in about ``ln(1/δ)/Δτ`` steps
   where a fixed step needs ``1/δ``.
 * :class:`Hinted` — honours the controller's ``h_next`` output, capped by ``h_max``,
   landing exactly on ``T(1 − δ)``, then onto T and on by ``h_max``.
@@ -75,6 +76,16 @@ class TauUniform(_PrescribedPhases):
     T, delta : float
         Prescribed time and the end of the prescribed phase T(1 − δ).
 
+    honours_hint : bool
+        Whether a step is shortened to the controller's ``h_next`` where the grid's is longer
+        (the default; factor 1): the grid then starts again from the point that step reaches —
+        phase 1 from there, or phase 2 re-planned from there to land on T(1 − δ) — so the
+        controller's prediction of the coming step (its own ``h_next``) is the step taken. A
+        step that would leave less than 1e-3 of itself before T(1 − δ) lands on it instead.
+        Without a recorded ``h_next`` (a controller that has none) the grid is followed.
+    hint : str
+        The output that carries the recommended step.
+
     Notes
     -----
     Phase 1: ``t_i = t0 + i·h_max`` while the τ-rule allows at least h_max, i.e. while
@@ -87,8 +98,12 @@ class TauUniform(_PrescribedPhases):
 
     name = "tau"
 
-    def __init__(self, dtau: float, h_max: float, *, T: float, delta: float) -> None:
+    def __init__(
+        self, dtau: float, h_max: float, *, T: float, delta: float, honours_hint: bool = True, hint: str = "h_next"
+    ) -> None:
         self.dtau = _positive("dtau", dtau)
+        self.honours_hint = bool(honours_hint)
+        self.hint = hint
         super().__init__(T, delta, h_max)
 
     @classmethod
@@ -102,9 +117,11 @@ class TauUniform(_PrescribedPhases):
     def _reset(self) -> None:
         super()._reset()
         self._phase = 1
+        self._origin = self.t0
         self._i = 0
         self._j = 0
         self._switch_distance = self.h_max / step_fraction(self.dtau)
+        self.hint_limited = 0  # steps the controller's h_next shortened
 
     def _enter_tau_phase(self, t: float) -> None:
         self._phase = 2
@@ -115,12 +132,37 @@ class TauUniform(_PrescribedPhases):
         self._dtau_eff = span / self._J
         self._j = 0
 
+    @property
+    def follows_hint(self) -> bool:  # noqa: D102 (the step budget counts only where the hint is followed)
+        return self.honours_hint
+
     def _next(self, k, t, outputs):
+        nxt = self._grid_next(t)
+        hint = outputs.get(self.hint) if self.honours_hint and t < self.t_end else None
+        if hint is None or not nxt - t > hint * (1.0 + 1e-12):
+            return nxt
+        h = float(hint)
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"{self.hint} = {h!r} at t = {t!r}: the tau schedule needs a finite step > 0")
+        t_h = t + h
+        if self.t_end - t_h < 1e-3 * h:  # no sliver before T(1 − δ): land on it (a step ≤ 1.001 h_next)
+            self._phase = 3
+            return self.t_end
+        # the grid starts again from the point the hint reaches, and still lands on T(1 − δ)
+        if self.T - t_h >= self._switch_distance:
+            self._phase, self._origin, self._i = 1, t_h, 0
+        else:
+            self._enter_tau_phase(t_h)
+        self.hint_limited += 1
+        return t_h
+
+    def _grid_next(self, t: float) -> float:
+        """The τ grid's next point after t (its counters advanced)."""
         if self._phase == 1:
             if t >= self.t_end:
                 self._phase = 3
             elif self.T - t >= self._switch_distance:
-                nxt = self.t0 + (self._i + 1) * self.h_max
+                nxt = self._origin + (self._i + 1) * self.h_max
                 if nxt >= self.t_end - 1e-3 * self.h_max:
                     self._phase = 3
                     return self.t_end
@@ -137,7 +179,8 @@ class TauUniform(_PrescribedPhases):
         return self._next_tail(t)
 
     def describe(self) -> str:
-        return f"tau(dtau = {self.dtau:g}, h_max = {self.h_max:g}, delta = {self.delta:g})"
+        hint = "" if self.honours_hint else ", hint ignored"
+        return f"tau(dtau = {self.dtau:g}, h_max = {self.h_max:g}, delta = {self.delta:g}{hint})"
 
 
 class Hinted(StepSchedule):
@@ -157,6 +200,7 @@ class Hinted(StepSchedule):
     """
 
     name = "hinted"
+    follows_hint = True
 
     def __init__(
         self, h_max: float, *, T: float | None = None, delta: float | None = None, hint: str = "h_next"
@@ -164,6 +208,8 @@ class Hinted(StepSchedule):
         self.h_max = _positive("h_max", h_max)
         self.hint = hint
         self._phases = _PrescribedPhases(T, delta, h_max) if T is not None else None
+        if self._phases is not None:
+            self.T, self.delta = self._phases.T, self._phases.delta
 
     @classmethod
     def from_settings(cls, *, T, delta, dtau, h_max, h=None, prescribed=True) -> Hinted:
@@ -208,13 +254,24 @@ SCHEDULES: dict[str, type[StepSchedule]] = {cls.name: cls for cls in (TauUniform
 
 
 def make_schedule(
-    kind: str, *, T: float, delta: float, dtau: float, h_max: float, h: float | None = None, prescribed: bool = True
+    kind: str,
+    *,
+    T: float,
+    delta: float,
+    dtau: float,
+    h_max: float,
+    h: float | None = None,
+    prescribed: bool = True,
+    step_budget: int | None = None,
 ) -> StepSchedule:
     """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``), ``hinted`` or
     ``error`` (error-controlled, first Δτ = ``dtau``; default tolerances).
 
     ``prescribed`` tells whether the controller runs the prescribed-time mode (μ = 1/(T − t));
-    the τ-uniform and error-controlled schedules exist only for it. The class comes from
+    the τ-uniform and error-controlled schedules exist only for it. ``step_budget`` is the
+    most steps before T(1 − δ) of a schedule that follows the controller's hint (None: its
+    default, :data:`~ptac_cosim.schedule_base.STEP_BUDGET_FACTOR` × the τ grid's own steps;
+    the run stops with :class:`~ptac_cosim.schedule_base.StepBudgetExceeded`'s verdict). The class comes from
     :data:`SCHEDULES` and builds itself (:meth:`StepSchedule.from_settings`).
 
     Raises
@@ -225,4 +282,6 @@ def make_schedule(
     cls = SCHEDULES.get(kind) if isinstance(kind, str) else None
     if cls is None:
         raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
-    return cls.from_settings(T=T, delta=delta, dtau=dtau, h_max=h_max, h=h, prescribed=prescribed)
+    schedule = cls.from_settings(T=T, delta=delta, dtau=dtau, h_max=h_max, h=h, prescribed=prescribed)
+    schedule.set_budget(step_budget, dtau=dtau if prescribed else None)
+    return schedule

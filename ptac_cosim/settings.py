@@ -16,7 +16,7 @@ from .scenario import DEFAULTS, Scenario
 __all__ = ["CosimSettings", "ValidationSettings"]
 
 #: The ``[cosim]`` settings, in the order :meth:`CosimSettings.describe` lists them.
-_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target", "fmi_version")
+_SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target", "fmi_version", "step_budget")
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,9 @@ class CosimSettings:
     default, see :data:`ptac_cosim.core.sampled.DISCRETISATIONS`); ``target`` the build of the
     FMUs, ``pythonfmu`` or ``native`` (:data:`~ptac_cosim.fmu_build.BACKENDS`); ``fmi_version``
     their FMI version, 2 (the default) or 3 (native only: FMI 3.0 Co-Simulation, whose
-    controller may return early from a step it cannot take, see ``docs/native.md``).
+    controller may return early from a step it cannot take, see ``docs/native.md``);
+    ``step_budget`` the most steps before T(1 − δ) of a schedule that follows the controller's
+    ``h_next`` (None: 20 × the τ grid's own steps, :mod:`ptac_cosim.schedule_base`).
     """
 
     schedule: str = DEFAULTS["cosim.schedule"]
@@ -39,6 +41,7 @@ class CosimSettings:
     discretisation: str | None = None
     target: str = DEFAULTS["cosim.target"]
     fmi_version: int = 2
+    step_budget: int | None = None
     sources: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -63,6 +66,11 @@ class CosimSettings:
                 raise ParameterError(name, getattr(self, name), "must be > 0")
         if self.h is not None and not check_finite("h", self.h) > 0:
             raise ParameterError("h", self.h, "must be > 0")
+        b = self.step_budget
+        if b is not None and (isinstance(b, bool) or not isinstance(b, int | float) or b != int(b) or not b >= 1):
+            raise ParameterError("step_budget", b, "must be an integer >= 1")
+        if b is not None:
+            object.__setattr__(self, "step_budget", int(b))
 
     @classmethod
     def from_table(cls, table: dict, **overrides) -> CosimSettings:
@@ -94,7 +102,7 @@ class CosimSettings:
             value = getattr(self, name)
             if name == "h" and (value is None and self.schedule != "fixed"):
                 continue
-            if name == "discretisation" and value is None:
+            if name in ("discretisation", "step_budget") and value is None:
                 continue
             if name in ("target", "fmi_version") and self.sources.get(name, "default") == "default":
                 continue

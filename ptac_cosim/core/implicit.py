@@ -56,7 +56,19 @@ __all__ = [
     "gain_interval",
     "step_aware_u",
     "chain_end",
+    "chain_state",
+    "contraction",
+    "contraction_hint",
+    "HINT_SLACK",
+    "HINT_GROWTH",
 ]
+
+#: The contraction hint keeps a step h whose predicted one-step contraction factor m(h) is at most
+#: 1, or no worse than the two half steps would be together: m(h) ≤ (1 + HINT_SLACK)·m(h/2)²
+#: (halving would then only cost steps: the loop itself does not contract e faster there), as
+#: long as m(h) ≤ HINT_GROWTH: a larger predicted growth is the sampling's, not the loop's.
+HINT_SLACK = 0.1
+HINT_GROWTH = 2.0
 
 # The measured lower bound of the input gain (module docstring; docs/discretisation.md, step 3 and
 # "The measured lower bound of the gain"):
@@ -315,6 +327,24 @@ def step_aware_u(
     return u, w, g
 
 
+def chain_state(
+    law: AdaptiveLaw, h: float, x: list[float], theta_hat: list[float], bu: float, substeps: int
+) -> list[float]:
+    """x at the end of a step h on the nominal chain from ``x`` with b·u = ``bu`` held (RK4).
+
+    The chain is the law's nominal model (:meth:`~ptac_cosim.core.law.AdaptiveLaw.drift_point`
+    with θ → θ̂ frozen) plus b·u in the last equation, ``substeps`` RK4 steps.
+    """
+    n = law.n
+
+    def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
+        d = law.drift_point(y, theta_hat)
+        d[n - 1] += bu
+        return d
+
+    return _rk4(f, 0.0, h, list(x), substeps)
+
+
 def chain_end(
     law: AdaptiveLaw,
     t: float,
@@ -325,18 +355,149 @@ def chain_end(
     bu: float,
     substeps: int,
 ) -> float:
-    """e at t + h on the nominal chain from x at t with b·u = ``bu`` held (RK4, ``substeps`` steps).
+    """e at t + h on the nominal chain from x at t with b·u = ``bu`` held (:func:`chain_state`):
+    the law's last diagnostic (s or z_n) at the chain's end state, with the estimates ``est``."""
+    y = chain_state(law, h, x, theta_hat, bu, substeps)
+    return float(law.evaluate_point(t + h, y, est).diag[-1])
 
-    The chain is the law's nominal model (:meth:`~ptac_cosim.core.law.AdaptiveLaw.drift_point`
-    with θ → θ̂ frozen) plus b·u in the last equation; e is the law's last diagnostic (s or z_n)
-    at its end.
+
+def contraction(
+    law: AdaptiveLaw,
+    t: float,
+    x: list[float],
+    h: float,
+    est: list[float],
+    u: float,
+    *,
+    e0: float,
+    b_ratio: float,
+    chain_substeps: int,
+    estimates_at=None,
+) -> float:
+    """m(h): the step-aware law's predicted one-step contraction factor of e over a step h.
+
+    With u held over the step, the end value of the driven coordinate is, on the nominal chain,
+    e⁺(u) and, for the real gain r·b_lower (r = |b|/b_lower ∈ [1, b_ratio]),
+    e⁺ ≈ w + r (e⁺(u) − w), w = e⁺(0): the law removes the fraction c = (w − e⁺(u))/w of w, and
+    leaves at worst γ = max_r |1 − r c|. A perturbation of the sample's x_n (which moves e one for
+    one) reaches the step's end amplified by A = ∂w/∂x_n (a forward difference on the chain). So
+
+        m(h) = |A| γ,
+
+    and the loop contracts over the step when m(h) ≤ 1 (docs/discretisation.md, "The step hint").
+    The end values are taken in the next sample's coordinates: the estimates there
+    (``estimates_at(y)``, the elapsed step's update from the chain's end state y) where e depends
+    on them (Theorem 1's z_n); as h → 0, A → 1 and c → 0, so m → 1 from the law's own decay.
+
+    Parameters
+    ----------
+    law : AdaptiveLaw
+    t, x : float, list of float
+        The sample.
+    h : float
+        The candidate step (> 0).
+    est : list of float
+        [θ̂, δ̂, ρ̂] at the sample.
+    u : float
+        The step-aware u for this step (:func:`step_aware_u`).
+    e0 : float
+        e at the sample (the difference's scale).
+    b_ratio : float
+        b_upper/b_lower.
+    chain_substeps : int
+    estimates_at : callable, optional
+        y ↦ the estimates at the step's end from its end state y (None: ``est``).
+
+    Returns
+    -------
+    float
+        m(h) ≥ 0, or inf where a prediction is not finite.
     """
+    p = law.params
+    q = law.q
+    theta_hat = est[:q]
+    bu = p.b_lower * p.b_sign
     n = law.n
 
-    def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
-        d = law.drift_point(y, theta_hat)
-        d[n - 1] += bu
-        return d
+    def end(x0: list[float], v: float) -> float:
+        y = chain_state(law, h, x0, theta_hat, bu * v, chain_substeps)
+        e1 = est if estimates_at is None else estimates_at(y)
+        return float(law.evaluate_point(t + h, y, e1).diag[-1])
 
-    y = _rk4(f, 0.0, h, list(x), substeps)
-    return float(law.evaluate_point(t + h, y, est).diag[-1])
+    w = end(x, 0.0)
+    d = 1e-6 * max(abs(x[n - 1]), abs(e0), 1e-12)
+    xp = list(x)
+    xp[n - 1] += d
+    growth = abs((end(xp, 0.0) - w) / d)
+    if w == 0.0:
+        return growth if math.isfinite(growth) else math.inf
+    c = (w - end(x, u)) / w
+    m = growth * max(abs(1.0 - c), abs(1.0 - b_ratio * c))
+    return m if math.isfinite(m) else math.inf
+
+
+def contraction_hint(
+    law: AdaptiveLaw,
+    t: float,
+    x: list[float],
+    out: PointOutput,
+    est: list[float],
+    *,
+    base: float,
+    levels: int,
+    chain_substeps: int,
+    estimates_at=None,
+) -> tuple[float, tuple[float, float, float] | None]:
+    """h_next of the step-aware law: the longest step h_j = base·2^−j (j ≤ ``levels``) that contracts.
+
+    m_j = :func:`contraction` of :func:`step_aware_u`'s u for h_j, from the schedule's own step
+    ``base`` (the τ step, at most h_max) down by halvings; h_j is kept when m_j ≤ 1, or when
+    m_j ≤ :data:`HINT_GROWTH` and m_j ≤ (1 + :data:`HINT_SLACK`)·m_{j+1}²: one step of h_j is then no worse than two of
+    h_{j+1}, so a shorter step would only cost steps (where e alone does not contract even as
+    h → 0, m_j → 1⁺ and the first candidate is kept). Past ``levels`` halvings the shortest
+    candidate (docs/discretisation.md, "The step hint").
+
+    Parameters
+    ----------
+    law, t, x, out, est :
+        As for :func:`step_aware_u`.
+    base : float
+        The schedule's step from t.
+    levels : int
+        How many halvings may be tried.
+    chain_substeps : int
+    estimates_at : callable, optional
+        (h, y) ↦ the estimates at t + h from the chain's end state y (see :func:`contraction`).
+
+    Returns
+    -------
+    (h, model)
+        The hint and :func:`step_aware_u`'s (u, w, g) for it (None where the model failed),
+        computed with the prior gain interval [1, b_ratio].
+    """
+    b_ratio = law.params.b_ratio
+    reach = 2.0 / (1.0 + b_ratio)
+    e0 = float(out.diag[-1])
+
+    def candidate(h: float) -> tuple[float, tuple | None]:
+        try:
+            model = step_aware_u(law, t, x, h, out, est, reach=reach, chain_substeps=chain_substeps)
+            u = out.u if model is None else model[0]
+            at = None if estimates_at is None else (lambda y: estimates_at(h, y))
+            m = contraction(
+                law, t, x, h, est, u, e0=e0, b_ratio=b_ratio, chain_substeps=chain_substeps, estimates_at=at
+            )
+        except (ArithmeticError, ValueError):
+            return math.inf, None
+        return m, model
+
+    h = base
+    m, model = candidate(h)
+    for _ in range(levels):
+        if m <= 1.0:
+            return h, model
+        m_half, model_half = candidate(0.5 * h)
+        if m <= HINT_GROWTH and m <= (1.0 + HINT_SLACK) * m_half * m_half:
+            return h, model
+        h, m, model = 0.5 * h, m_half, model_half
+    return h, model

@@ -115,6 +115,10 @@ class AdaptiveLaw:
     #: Whether the law has the form ū = −(k_n μ + δ̂ ff/N + ψ²/√(e²ψ² + ε²)) e and a nominal
     #: drift (:meth:`drift_point`): what the step-aware discretisation needs.
     step_aware: bool = False
+    #: Whether the driven coordinate e (``diag[-1]``) depends on the estimates (Theorem 1's z_n,
+    #: through the virtual controls; not Theorem 2's s): the step hint then takes e at the
+    #: step's end with the estimates updated there.
+    estimates_enter_e: bool = False
 
     def __init__(self, params: ControllerParams, n: int, q: int) -> None:
         if not self.adapts_rho and params.gamma_rho != 0:
@@ -131,6 +135,8 @@ class AdaptiveLaw:
         self._k = np.asarray(params.k, dtype=float)
         self._k_list = [float(v) for v in params.k]
         self._gamma_list = [[float(v) for v in row] for row in self._gamma]
+        #: ‖Γ‖∞, the largest absolute row sum of Γ (the step-aware estimators' normalisation)
+        self.gamma_norm = max((sum(abs(v) for v in row) for row in self._gamma_list), default=0.0)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:

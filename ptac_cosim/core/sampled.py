@@ -42,12 +42,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .clock import step_dtau
+from .clock import step_dtau, tau_step
 from .errors import ParameterError
 from .implicit import (
     GAIN_AGREEMENT,
     GAIN_DOMINANCE,
     GAIN_MARGIN,
+    contraction_hint,
     gain_interval,
     implicit_control,
     measure_gain,
@@ -57,6 +58,7 @@ from .implicit import (
 from .law import AdaptiveLaw, PointOutput
 from .sampling import DEFAULT_H_MAX, DISCRETISATIONS, SamplingParams
 from .stepping import (
+    estimator_increment,
     estimator_step,
     estimator_work_error,
     fixed_step_guard_trips,
@@ -80,7 +82,9 @@ class SampleOutput(NamedTuple):
     """What the controller outputs at a communication point (floats).
 
     ``est`` is [θ̂, δ̂, ρ̂] at this point; ``point`` the law's evaluation there (None when the
-    law is off or the guard ended the phase).
+    law is off or the guard ended the phase). ``refusal`` is '' or why no finite control exists
+    here (a non-finite stage, chain prediction or estimate, named): u is then 0 and the next
+    doStep is refused with it.
     """
 
     u: float
@@ -90,6 +94,7 @@ class SampleOutput(NamedTuple):
     h_next: float
     est: list[float]
     point: PointOutput | None
+    refusal: str = ""
 
 
 def _tau_schedule_limit(dtau: float) -> float:
@@ -130,9 +135,11 @@ class SampledController:
             )
         if sampling.rho_max <= abs(law.params.rho_hat0):
             raise ParameterError("rho_max", sampling.rho_max, f"must be > |rho_hat0| = {abs(law.params.rho_hat0)!r}")
-        self.law = law
         self.sampling = sampling
         self.implicit = sampling.discretisation == "implicit"
+        #: the law evaluated: the staged law for the step-aware discretisation (its intermediate
+        #: stages implicit, :meth:`~ptac_cosim.core.law.AdaptiveLaw.staged`), else the paper's
+        self.law = law.staged(sampling.stage_c) if self.implicit else law
         self.time = float(t0)
         self.x = [0.0] * law.n
         est0 = [float(v) for v in law.params.initial_estimates]
@@ -201,15 +208,11 @@ class SampledController:
         end = self.time if self.guard_t is None else min(self.time, self.guard_t)
         if end <= t_a:
             return list(self.est)
-        est = estimator_step(
-            self.law,
-            t_a,
-            end - t_a,
-            np.array(self._x_at(end, t_a, x_a)),
-            np.array(self.est),
-            substeps=self.sampling.substeps,
+        s = self.sampling
+        est = estimator_increment(
+            self.law, t_a, end - t_a, self._x_at(end, t_a, x_a), self.est, substeps=s.substeps, adapt_norm=s.adapt_norm
         )
-        return self._project([float(v) for v in est])
+        return self._project(est)
 
     def _x_at(self, t: float, t_a: float, x_a: list[float]) -> list[float]:
         """x at t on the segment from the anchor sample to the current one."""
@@ -226,11 +229,59 @@ class SampledController:
         return est
 
     def _h_next(self, out: PointOutput, est: list[float]) -> float:
+        """The emulated law's h_next: the τ rule capped by the gain rule (:func:`recommended_step`)."""
         s = self.sampling
         return recommended_step(
             self.law, self.time, float(out.gain), rho_hat=float(est[-1]), dtau=s.dtau, h_max=s.h_max,
             gain_factor=s.gain_factor,
-        )
+        )  # fmt: skip
+
+    def _hint(self, out: PointOutput, est: list[float]) -> tuple[float, tuple | None]:
+        """The step-aware law's h_next and its model (:func:`~ptac_cosim.core.implicit.contraction_hint`).
+
+        The candidates start from the τ step min(h_max, (T − t)(1 − e^{−Δτ})) (h_max outside the
+        prescribed-time mode); the end values are taken with the estimates the elapsed step
+        would give at the chain's end state where e depends on them (Theorem 1).
+        """
+        s, g = self.sampling, self.law.params.gain
+        base = s.h_max
+        if g.mode == "prescribed":
+            base = min(base, tau_step(g.T, self.time, s.dtau))
+        at = None
+        if self.law.estimates_enter_e:
+            t = self.time
+
+            def at(h: float, y: list[float]) -> list[float]:
+                inc = estimator_increment(self.law, t, h, y, est, substeps=s.substeps, adapt_norm=s.adapt_norm)
+                return self._project(inc)
+
+        return contraction_hint(
+            self.law, self.time, self.x, out, est, base=base, levels=s.hint_levels, chain_substeps=s.chain_substeps,
+            estimates_at=at,
+        )  # fmt: skip
+
+    def _refused(self, why: str, est: list[float], out: PointOutput | None = None) -> SampleOutput:
+        """The output where no finite control exists: u = 0 and the reason (:attr:`SampleOutput.refusal`)."""
+        n_diag = len(self.law.diagnostic_names)
+        diag = [0.0] * n_diag if out is None else [float(v) for v in out.diag]
+        mu = 0.0 if out is None else float(out.mu)
+        gain = 0.0 if out is None else float(out.gain)
+        return SampleOutput(0.0, mu, gain, diag, self.sampling.h_max, est, out, f"at t = {self.time!r}: {why}")
+
+    def _law_error(self, out: PointOutput) -> str:
+        """'' or which part of the law at the sample is not finite (the first stage that is not)."""
+        names = self.law.diagnostic_names
+        for i, (name, v) in enumerate(zip(names, out.diag, strict=True)):
+            if not math.isfinite(v):
+                where = f"stage {i + 1}: {name} = {v!r}"
+                if len(names) > 1 and i > 0:
+                    where += f" (the virtual control alpha{i} is not finite)"
+                return f"{where}, ||x|| = {math.sqrt(sum(a * a for a in self.x)):.6g}"
+        if not math.isfinite(out.gain):
+            return f"stage {len(names)}: the gain K = {out.gain!r} is not finite"
+        if not math.isfinite(out.u):
+            return f"u = rho_hat * ubar = {out.u!r} is not finite"
+        return ""
 
     def _compute(self) -> SampleOutput:
         self._step_model = None
@@ -239,21 +290,31 @@ class SampledController:
         n_diag = len(self.law.diagnostic_names)
         if not self.law_on:
             return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
+        bad = [f"{name} = {v!r}" for name, v in zip(self.law.estimate_names, est, strict=True) if not math.isfinite(v)]
+        if bad:
+            return self._refused(f"the estimators: {', '.join(bad)} over the elapsed step", est)
         out = self.law.evaluate_point(self.time, self.x, est)
         if not out.active:
             return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
-        h_next = self._h_next(out, est)
+        bad = self._law_error(out)
+        if bad:
+            return self._refused(bad, est, out)
         u = out.u
-        if self.implicit:
+        if not self.implicit:
+            h_next = self._h_next(out, est)
+        else:
+            h_next, hint_model = self._hint(out, est)
             try:
                 m = self._gain_measurement()
             except (ArithmeticError, ValueError):
                 m = None
             self._step_model = (m, None, None, None)
             try:
-                u = self._implicit_u(out, est, h_next, m)
+                u = self._implicit_u(out, est, h_next, m, hint=(h_next, hint_model))
             except (ArithmeticError, ValueError):  # never raised on a state this controller made itself
                 u = out.u
+            if not math.isfinite(u):
+                return self._refused(f"the chain prediction gives u = {u!r}", est, out)
         return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
 
     def oracle_output(self, h: float) -> SampleOutput:
@@ -288,8 +349,14 @@ class SampledController:
         """
         return gain_interval(self.law.params.b_ratio, self.gain_meas, m)
 
-    def _implicit_u(self, out: PointOutput, est: list[float], h_next: float, m: float | None = None) -> float:
-        """The step-aware u (:func:`~ptac_cosim.core.implicit.step_aware_u`), or the emulated one."""
+    def _implicit_u(
+        self, out: PointOutput, est: list[float], h_next: float, m: float | None = None, hint: tuple | None = None
+    ) -> float:
+        """The step-aware u (:func:`~ptac_cosim.core.implicit.step_aware_u`), or the emulated one.
+
+        ``hint`` is (h, model) of the contraction hint (computed with the prior gain interval):
+        its model is reused when the predicted step is its h and the interval is the prior.
+        """
         if not (math.isfinite(out.psi) and math.isfinite(out.ff) and math.isfinite(out.u)):
             return out.u
         h = self.predicted_step(h_next)
@@ -297,10 +364,13 @@ class SampledController:
             return out.u
         # the real input gain is r·g with r = |b|/b_lower in [r_lo, r_hi]: the minimax cap
         r_lo, r_hi = self.gain_interval(m)
-        model = step_aware_u(
-            self.law, self.time, self.x, h, out, est, reach=2.0 / (r_lo + r_hi),
-            chain_substeps=self.sampling.chain_substeps,
-        )  # fmt: skip
+        if hint is not None and hint[0] == h and hint[1] is not None and (r_lo, r_hi) == (1.0, self.law.params.b_ratio):
+            model = hint[1]
+        else:
+            model = step_aware_u(
+                self.law, self.time, self.x, h, out, est, reach=2.0 / (r_lo + r_hi),
+                chain_substeps=self.sampling.chain_substeps,
+            )  # fmt: skip
         if model is None:
             return out.u
         u, w, g = model
@@ -343,6 +413,8 @@ class SampledController:
         if bad:
             return bad
         self._check_guard()
+        if self.law_on and self.output().refusal:
+            return self.output().refusal
         h_next = self.output().h_next if self.guard_t is None else None
         self.followed = h_next is not None and abs(h - h_next) <= 1e-12 * max(h, h_next)
         self.steps = (self.steps[1], float(h))

@@ -9,7 +9,11 @@
   estimator right-hand side (T − t)·f is bounded; the law is off from T on (non-stop
   implementation), so a step that reaches T integrates up to T(1 − e^{−τ_cap}) of the
   remaining interval and freezes the estimates after it.
-* :func:`recommended_step` — the controller's ``h_next``: the τ-uniform rule
+* :func:`estimator_increment` — the step-aware discretisation's update of the estimators over
+  an elapsed step: the update laws' rates at the estimates of the step's start (explicit in
+  the estimates), x held at the step's later sample, integrated by Simpson's rule on the same
+  sub-grid, the θ̂ and δ̂ increments normalised by the regressor energy.
+* :func:`recommended_step` — the emulated controller's ``h_next``: the τ-uniform rule
   h = (T − t)(1 − e^{−Δτ}) capped by the gain rule h ≤ c / (b_lower·|ρ̂|·K) (K the total
   feedback gain, u = −ρ̂ K z_n: the sampled loop's fastest mode is |b|·|ρ̂|·K, at least
   b_lower·|ρ̂|·K) and by h_max.
@@ -34,6 +38,7 @@ from .plants import PlantModel
 __all__ = [
     "plant_step",
     "estimator_step",
+    "estimator_increment",
     "estimator_work_error",
     "recommended_step",
     "fixed_step_guard_trips",
@@ -191,6 +196,100 @@ def estimator_step(
         return np.array(_rk4(f, tau0, tau1, y0, m))
     m = max(substeps, math.ceil(h / h_sub))
     return np.array(_rk4(lambda s, y: point(s, x_at(s), y).est_dot, t, t + h, y0, m))
+
+
+def estimator_increment(
+    law: AdaptiveLaw,
+    t: float,
+    h: float,
+    x: list[float],
+    est: list[float],
+    *,
+    substeps: int = 1,
+    adapt_norm: float = 0.0,
+    dtau_sub: float = 0.02,
+    h_sub: float = H_SUB,
+) -> list[float]:
+    """[θ̂, δ̂, ρ̂] at t + h: the step-aware discretisation's estimator update over one step.
+
+    The update laws [thetahat-dot], [deltahat-dot], [rhohat-dot] with their rates evaluated at
+    the estimates ``est`` of the step's start (explicit in the estimates: over one step the
+    estimates do not feed back into their own rates, so a step on a large state cannot make them
+    excite themselves) and x held at ``x``, integrated over [t, t + h] by composite Simpson's rule
+    on the sub-grid of :func:`estimator_step` (uniform in τ in the prescribed-time mode, up to
+    T(1 − e^{−τ_cap}) for a step that reaches T). The increments of θ̂ and δ̂ are then divided by
+
+        1 + ν h ‖Γ‖∞ W     and     1 + ν h γ_δ W,
+
+    W = Σ_i w_iᵀw_i (:attr:`~ptac_cosim.core.law.PointOutput.wsum`) at the step's end: the
+    normalised (projection-algorithm) form of the gradient update, whose step never exceeds
+    1/ν in the regressor's own scale, however large the state. ν = 0 (``adapt_norm``) or W = 0
+    (Theorem 2) is the plain quadrature; as h → 0 both tend to the paper's update laws.
+
+    Parameters
+    ----------
+    law : AdaptiveLaw
+    t, h : float
+        The step's start and length (h ≥ 0).
+    x : list of float
+        The held state (the step's later sample).
+    est : list of float
+        [θ̂, δ̂, ρ̂] at t.
+    substeps : int
+        Least number of Simpson panels.
+    adapt_norm : float
+        ν ≥ 0.
+    dtau_sub, h_sub : float
+        Largest panel in τ (prescribed-time mode) or in t (other modes).
+
+    Returns
+    -------
+    list of float
+        The estimates at t + h (ρ̂ not yet projected: the caller's rule).
+    """
+    y0 = [float(v) for v in est]
+    if not h > 0:
+        return y0
+    x = [float(v) for v in x]
+    gain = law.params.gain
+    point = law.evaluate_point
+    if gain.mode == "prescribed":
+        T = gain.T
+        if t >= T:
+            return y0
+        tau0 = tau_of(t, T) if t > 0 else 0.0
+        tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
+        m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
+
+        def node(tau: float):
+            s = time_of(tau, T)
+            return dt_dtau(tau, T), point(s, x, y0)
+
+        s0, s1 = tau0, tau1
+    else:
+        m = max(substeps, math.ceil(h / h_sub))
+
+        def node(s: float):
+            return 1.0, point(s, x, y0)
+
+        s0, s1 = t, t + h
+    ds = (s1 - s0) / m
+    acc = [0.0] * len(y0)
+    last = None
+    for j in range(2 * m + 1):
+        weight = 1.0 if j in (0, 2 * m) else (4.0 if j % 2 else 2.0)
+        scale, out = node(s0 + (j * 0.5) * ds if j < 2 * m else s1)
+        acc = [a + weight * scale * r for a, r in zip(acc, out.est_dot, strict=True)]
+        last = out
+    d = [ds / 6.0 * a for a in acc]
+    wsum = float(last.wsum) if last is not None else 0.0
+    if adapt_norm > 0 and wsum > 0:
+        q = law.q
+        p = law.params
+        span = min(h, gain.T - t) if gain.mode == "prescribed" else h
+        d[:q] = [v / (1.0 + adapt_norm * span * law.gamma_norm * wsum) for v in d[:q]]
+        d[q] = d[q] / (1.0 + adapt_norm * span * p.gamma_delta * wsum)
+    return [a + b for a, b in zip(y0, d, strict=True)]
 
 
 def recommended_step(

@@ -40,6 +40,7 @@ class StrictFeedbackLaw(AdaptiveLaw):
 
     form = "strict-feedback"
     step_aware = True
+    estimates_enter_e = True
 
     def __init__(self, module: ModuleType, params: ControllerParams) -> None:
         if module.FORM != self.form:
