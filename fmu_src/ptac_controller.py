@@ -25,7 +25,8 @@ Behaviour (no exception ever reaches pythonfmu, see ``ptac_fmu_base``)
   message, u reads 0. With ``check_conditions = false`` a violated theorem condition is
   logged as a Warning instead and the instance runs.
 * A non-finite input: getReal of u logs an Error and reads 0 (never a non-finite u); doStep
-  returns Discard.
+  returns Discard. Likewise where the law has no finite control at the sample (a stage, the
+  chain prediction or an estimate not finite: ``SampleOutput.refusal`` names which).
 * ``discretisation = emulation``: u is the law at the sample, and doStep integrates the
   estimators over the coming step with x held (RK4, counter-based sub-grid).
   ``implicit`` (the default of the Theorem 1 and 2 controllers): u is the step-aware law and
@@ -166,16 +167,23 @@ class PtacController(_base.SafeSlave):
             if est_index is not None:
                 return float(self._initial_estimates()[est_index])
             return float(self._p["h_max"]) if name == "h_next" else 0.0
+        bad = ctrl.x_error()
         if est_index is not None:
             est = ctrl.estimates()
             self._flush_warnings()
-            return float(est[est_index])
-        bad = ctrl.x_error()
+            value = float(est[est_index])
+            if math.isfinite(value):
+                return value
+            self.error(f"getReal({name}) = {value!r} at t = {ctrl.time!r}: non-finite estimate refused (reads 0)")
+            return 0.0
         if bad:
             self.error(f"getReal({name}): {bad} (refused, reads 0)")
             return 0.0
         out = ctrl.output()
         self._flush_warnings()
+        if out.refusal:
+            self.error(f"getReal({name}): no finite control {out.refusal} (refused, reads 0)")
+            return 0.0
         value = {"u": out.u, "mu": out.mu, "gain": out.gain, "h_next": out.h_next}.get(name)
         if value is None:
             value = out.diag[ctrl.law.diagnostic_names.index(name)]

@@ -254,7 +254,7 @@ class Experiment:
         s = self.settings
         return make_schedule(
             s.schedule, T=self.T, delta=self.delta, dtau=s.dtau, h_max=s.h_max, h=s.h, prescribed=self.is_prescribed,
-            step_budget=s.step_budget,
+            step_budget=s.step_budget, honours_hint=s.discretisation != "emulation",
         )  # fmt: skip
 
 

@@ -79,7 +79,7 @@ def simulate_sampled(
     p = scn.params
     sched = make_schedule(
         schedule, T=p.T, delta=scn.delta, dtau=dtau, h_max=h_max, h=h, prescribed=p.mode == "prescribed",
-        step_budget=settings.step_budget,
+        step_budget=settings.step_budget, honours_hint=sampling.discretisation != "emulation",
     )  # fmt: skip
     stop = scn.stop_time if stop_time is None else float(stop_time)
     ctrl = SampledController(law, sampling)

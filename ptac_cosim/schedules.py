@@ -263,6 +263,7 @@ def make_schedule(
     h: float | None = None,
     prescribed: bool = True,
     step_budget: int | None = None,
+    honours_hint: bool = True,
 ) -> StepSchedule:
     """A schedule by its CLI name: ``tau``, ``fixed`` (step ``h`` or ``h_max``), ``hinted`` or
     ``error`` (error-controlled, first Δτ = ``dtau``; default tolerances).
@@ -271,7 +272,10 @@ def make_schedule(
     the τ-uniform and error-controlled schedules exist only for it. ``step_budget`` is the
     most steps before T(1 − δ) of a schedule that follows the controller's hint (None: its
     default, :data:`~ptac_cosim.schedule_base.STEP_BUDGET_FACTOR` × the τ grid's own steps;
-    the run stops with :class:`~ptac_cosim.schedule_base.StepBudgetExceeded`'s verdict). The class comes from
+    the run stops with :class:`~ptac_cosim.schedule_base.StepBudgetExceeded`'s verdict).
+    ``honours_hint`` False makes the τ schedule ignore ``h_next``: the emulated controller's
+    hint is its gain rule (:func:`~ptac_cosim.core.stepping.recommended_step`), advice calibrated
+    for the hinted schedule, which its validation runs do not follow. The class comes from
     :data:`SCHEDULES` and builds itself (:meth:`StepSchedule.from_settings`).
 
     Raises
@@ -283,5 +287,7 @@ def make_schedule(
     if cls is None:
         raise ParameterError("schedule", kind, f"must be one of {', '.join(SCHEDULES)}")
     schedule = cls.from_settings(T=T, delta=delta, dtau=dtau, h_max=h_max, h=h, prescribed=prescribed)
+    if isinstance(schedule, TauUniform):
+        schedule.honours_hint = bool(honours_hint)
     schedule.set_budget(step_budget, dtau=dtau if prescribed else None)
     return schedule

@@ -92,7 +92,12 @@ def test_implicit_control_solves_the_backward_euler_equation():
 
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_step_aware_u_tends_to_the_continuous_u(laws, name):
-    """At random points, |u_implicit(h) − ρ̂ ū| falls at first order as h halves."""
+    """At random points, |u_implicit(h) − ρ̂ ū| falls at first order as h halves.
+
+    The strict-feedback law's intermediate stages are implicit over their own τ-step Δτ_s
+    (``stage_dtau``, a parameter of the discretisation like Δτ): the scheme tends to the paper's
+    law as both go to 0, here with Δτ_s = 10·Δτ_h tied to the step (at a fixed Δτ_s it tends to
+    the staged law, :class:`~ptac_cosim.core.strict_feedback.StagedStrictFeedbackLaw`)."""
     scn, law = laws[name]
     rng = np.random.default_rng(11)
     T, q = scn.params.T, law.q
@@ -105,7 +110,7 @@ def test_step_aware_u_tends_to_the_continuous_u(laws, name):
         cont = law.evaluate_point(t, x, est).u
         dist = []
         for h in hs:
-            ctrl = SampledController(law, SamplingParams(), t0=t)
+            ctrl = SampledController(law, SamplingParams(stage_dtau=10 * h / (T - t)), t0=t)
             ctrl.est = list(est)
             for i, v in enumerate(x):
                 ctrl.set_input(i, v)
