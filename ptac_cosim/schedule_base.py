@@ -135,18 +135,18 @@ class StepSchedule:
 
     def _budget_message(self, k: int, t: float, outputs: Mapping[str, float]) -> str:
         hint, gain = outputs.get("h_next"), outputs.get("gain")
-        grid = "" if self.grid_steps is None else f" (the tau grid's own: {self.grid_steps})"
-        parts = [
-            f"step budget of {self.step_budget} steps{grid} spent at t = {t!r}, before the end of the "
-            f"prescribed phase {self.budget_end!r}",
-        ]
+        grid = "" if self.grid_steps is None else f" (the tau grid takes {self.grid_steps} to T(1 - delta))"
+        text = (
+            f"step budget of {self.step_budget} steps{grid} spent at t = {t!r}, before the end of the prescribed "
+            f"phase {self.budget_end!r}"
+        )
         if hint is not None:
-            parts.append(f"the controller's h_next = {float(hint):.6g}")
+            text += f"; the controller's h_next = {float(hint):.6g}"
         if gain is not None:
-            parts.append(f"its gain K = {float(gain):.6g}")
+            text += f", its gain K = {float(gain):.6g}"
         return (
-            "; ".join(parts) + ": the sampled loop needs steps that short to contract here — give it a larger T, "
-            "smaller gains k, a smaller ||x0||, or raise [cosim] step_budget"
+            text + ". To meet T in fewer steps: a larger T, smaller gains k or a smaller ||x0||; "
+            "or raise [cosim] step_budget"
         )
 
     def _next(self, k: int, t: float, outputs: Mapping[str, float]) -> float:
@@ -176,7 +176,7 @@ class StepSchedule:
         try:
             t_next = self.next_time(k, t, outputs)
         except StepBudgetExceeded as exc:
-            raise RunStopped(Failure("error", "master", "step budget", t, str(exc))) from None
+            raise RunStopped(Failure("error", "master", "schedule", t, str(exc))) from None
         except (KeyError, ValueError) as exc:
             raise RunStopped(Failure("error", "master", "schedule", t, str(exc))) from None
         if not t_next > t:

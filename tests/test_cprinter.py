@@ -60,12 +60,15 @@ SPECS = {
 
 # sha256 of emit_module's output (spec hash and synthesis version replaced by placeholders)
 # as printed before the C printer existed: sharing the graph construction with the C printer
-# must not change one byte of the Python module.
+# must not change one byte of the Python module. Re-recorded for issue 21, whose synthesis adds the
+# staged strict-feedback law (``HAS_STAGED``, ``evaluate_staged``, ``evaluate_point_staged``) and
+# says so in the module docstring; the paper's functions print as before (their outputs are
+# checked bit for bit by tests/test_sampled.py's emulation record).
 PYTHON_MODULE_DIGESTS = {
-    "benchmark": "8d417d048893c80cf0b8c8eb790907fdb3318024a0bf6bd6f16eb68d2e6e9923",
-    "wing-rock": "47e038707822fac9117c2daed28ba965742ad54549ab3a2c53362cfb6f2fc6c0",
-    "hua": "c85d006917952a126f84bd39038ffdc1eb2c1efd7f17e8061b6bdf269ab33cb3",
-    "linear": "ef5d21240d18077a88dc6e1b387abfbf413e4dd76e94cea80444d7f3af41436b",
+    "benchmark": "4c72dac16f7a86185a48aba4d51109fe13b2283f47057bd29d15bda90e8e0f8e",
+    "wing-rock": "f20d905cde87fe2a2448ea9a88e3adef403d33bbe757e2cd1b57f9673706c26b",
+    "hua": "d7617a6afc7c79bcd38f6f4c5dab39eb5f1bbc70cb25160109241701a84ca9a4",
+    "linear": "7335f88ef85ab78309e19d0201a8e1a061f25238d24989456290ced51942eba0",
 }
 
 SHIM = r"""

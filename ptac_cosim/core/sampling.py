@@ -15,6 +15,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
+from .clock import step_fraction
 from .errors import ParameterError
 from .stepping import GUARD_DTAU
 
@@ -121,7 +122,7 @@ class SamplingParams:
     @property
     def stage_c(self) -> float:
         """c = 1 − e^{−Δτ_s} of :attr:`stage_dtau`: the staged law's coefficient (h_s μ)."""
-        return -math.expm1(-self.stage_dtau)
+        return step_fraction(self.stage_dtau)
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
