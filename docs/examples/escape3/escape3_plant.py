@@ -63,7 +63,7 @@ class Escape3Plant(Fmi2Slave):
     def do_step(self, current_time, step_size):
         x = [self.x1, self.x2, self.x3]
         if not all(math.isfinite(v) for v in (*x, self.u)):
-            return self.refuse(f"t = {current_time:.12g}: non-finite u = {self.u!r} or state {x!r}")
+            return self.refuse(f"non-finite u = {self.u!r} or state x = {x!r} at t = {current_time:.12g}")
         end = current_time + step_size
         if end <= current_time:  # a step too short to move t: nothing to integrate
             return True
@@ -75,12 +75,11 @@ class Escape3Plant(Fmi2Slave):
             message = solver.step()
             y = solver.y
             if not all(math.isfinite(v) for v in y) or max(abs(v) for v in y) > ESCAPE:
-                return self.refuse(
-                    f"t = {solver.t:.12g}: the state escapes (x = {list(y)!r}, |x_i| > {ESCAPE:g}), u = {self.u:.6g}"
-                )
+                state = ", ".join(f"{v:.6g}" for v in y)
+                return self.refuse(f"the state escapes at t = {solver.t:.12g}: x = ({state}), u = {self.u:.6g}")
             if solver.nfev > MAX_EVALUATIONS:
-                return self.refuse(f"t = {solver.t:.12g}: more than {MAX_EVALUATIONS} evaluations in one step")
+                return self.refuse(f"more than {MAX_EVALUATIONS} evaluations in one step, at t = {solver.t:.12g}")
         if solver.status == "failed":
-            return self.refuse(f"t = {solver.t:.12g}: DOP853 failed ({message}) with u = {self.u:.6g}")
+            return self.refuse(f"DOP853 failed at t = {solver.t:.12g} ({message}), u = {self.u:.6g}")
         self.x1, self.x2, self.x3 = (float(v) for v in solver.y)
         return True
