@@ -242,14 +242,17 @@ def figure(path: Path, plant: str, base, rows: list[dict], work: Path) -> None:
     from ptac_cosim import metrics
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for r in rows:
+    for r in sorted(rows, key=lambda r: not r["met"]):  # the runs that did not meet drawn last, on top
         traj = work / "runs" / f"{r['run']:06d}.csv"
         if not traj.is_file():
             continue
         d = read_csv(str(traj))
         norms = metrics.norm(d)
         keep = np.isfinite(norms) & (norms > 0)
-        ax.semilogy(d["time"][keep], norms[keep], lw=0.6, color="0.4" if r["met"] else "tab:red", alpha=0.5)
+        if r["met"]:
+            ax.semilogy(d["time"][keep], norms[keep], lw=0.6, color="0.4", alpha=0.5)
+        elif keep.any():
+            ax.semilogy(d["time"][keep], norms[keep], lw=1.2, color="tab:red", marker="x", markevery=[-1])
     ax.axvline(base.T, color="k", lw=0.8, ls="--")
     ax.set(xlabel="t [s]", ylabel="‖x(t)‖₂", title=f"{plant}: ‖x(t)‖₂ of {len(rows)} draws (red: not met)")
     met = [r for r in rows if r["met"]]
