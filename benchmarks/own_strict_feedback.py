@@ -50,8 +50,18 @@ EXAMPLES = ROOT / "docs" / "examples"
 PLANTS = {"escape2": EXAMPLES / "escape2" / "escape2.toml", "escape3": EXAMPLES / "escape3" / "escape3.toml"}
 #: The ‖x(0)‖₂ bands of the table.
 BANDS = (0.0, 1.0, 2.0, 2.5, 3.0)
-#: The campaigns' defaults (``[campaign] tol``, ``settle_tol``): the prescribed-time property's tolerance.
-TOL, SETTLE_TOL = 1e-6, 1e-3
+
+
+def campaign_default(name: str) -> float:
+    """A ``[campaign]`` default of :class:`~ptac_cosim.campaign.CampaignSpec` (``tol``: the
+    prescribed-time property's tolerance, ``settle_tol``), so that "met" is the campaigns' own."""
+    import dataclasses
+
+    from ptac_cosim.campaign import CampaignSpec
+
+    return next(f.default for f in dataclasses.fields(CampaignSpec) if f.name == name)
+
+
 CSV_COLUMNS = (
     "draw", "x0", "xnorm_0", "status", "met", "kind", "steps", "xnorm_end", "max_u", "u_0", "step_over_hint",
     "wall_time", "error",
@@ -148,8 +158,8 @@ def tasks_for(base, draws: list[list[float]], fmu_dir: Path, work: Path) -> list
                 unzip=unzip,
                 fmu_key=key,
                 connect=connect,
-                tol=TOL,
-                settle_tol=SETTLE_TOL,
+                tol=campaign_default("tol"),
+                settle_tol=campaign_default("settle_tol"),
                 checkpoints=(),
                 estimates=tuple(base.estimate_names),
                 trajectory=str(work / "runs" / f"{i:06d}.csv"),
