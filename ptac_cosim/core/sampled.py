@@ -20,11 +20,17 @@ implemented here once for every FMU target and for the sampled-data mode of the 
     chain as e⁺ = w + g·u, and u is chosen so that e⁺ satisfies the law's own decay equation at
     the step's end (backward Euler); u → the paper's ρ̂ ū as h → 0.
 
-    The estimators are integrated over the *elapsed* step once its second sample arrives,
-    with x held at that later sample (the backward rectangle rule, the mirror of emulation's
-    forward hold), so no estimate integrates a stale x over a step in which the control has
-    already moved it; ρ̂ is projected onto [ρ̂(0), ρ_max] (sgn b = +1; mirrored for −1), so it
-    stays monotone as the paper needs.
+    The Theorem 1 law is evaluated in its staged form (every intermediate stage's damping
+    gain implicit over a τ-step, :meth:`~ptac_cosim.core.law.AdaptiveLaw.staged`). The
+    estimators are updated over the *elapsed* step once its second sample arrives, with x held
+    at that later sample (the backward rectangle rule, the mirror of emulation's forward hold),
+    their rates at the step's first estimates and normalised by the regressor energy
+    (:func:`~ptac_cosim.core.stepping.estimator_increment`); ρ̂ is projected onto
+    [ρ̂(0), ρ_max] (sgn b = +1; mirrored for −1), so it stays monotone as the paper needs.
+    ``h_next`` is the longest step over which the law's own predicted one-step contraction
+    holds (:func:`~ptac_cosim.core.implicit.contraction_hint`); where a stage, the chain
+    prediction or an estimate is not finite, the output carries a named refusal instead of u
+    (:attr:`SampleOutput.refusal`).
 
 The fixed-step guard and the non-stop phase (u = 0, estimators frozen for t ≥ T) hold in both
 discretisations.
