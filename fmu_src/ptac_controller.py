@@ -83,6 +83,8 @@ class PtacController(_base.SafeSlave):
         self._x = [0.0] * n  # the inputs before initialization (afterwards the controller's)
         self._time = 0.0
         self._ctrl = None  # core.sampled.SampledController, from exitInitializationMode on
+        self._real_names: dict[int, str] = {}  # value reference -> name, of every Real input and output
+        self._plan: dict[int, tuple[int, int]] = {}  # value reference -> where getReal reads it (_plan_reads)
         for v in table:
             kind = _KINDS[v["type"]][0]
             name, doc = v["name"], v["description"] or None
@@ -115,6 +117,8 @@ class PtacController(_base.SafeSlave):
                     getter=lambda k=name: self._output(k),
                 )
             self.register_variable(var)
+            if v["causality"] != "parameter" and v["type"] == "Real":
+                self._real_names[var.value_reference] = name
 
     # ------------------------------------------------------------------ parameters / inputs
     def _set_param(self, name, value):
@@ -138,7 +142,27 @@ class PtacController(_base.SafeSlave):
         ctrl = _core.sampled.SampledController(law, sampling, t0=t0)
         for i, v in enumerate(self._x):
             ctrl.set_input(i, v)
+        self._plan = self._plan_reads(ctrl)
         return ctrl
+
+    def _plan_reads(self, ctrl):
+        """Where :meth:`get_real` reads each Real input and output: value reference -> (kind, index).
+
+        kind 0: x[index]; 1: the estimates[index]; 2: ``SampleOutput[index]`` (u, mu, gain,
+        h_next); 3: the law's diagnostics[index].
+        """
+        fields = _core.sampled.SampleOutput._fields
+        plan = {}
+        for vr, name in self._real_names.items():
+            if name in self._est_index:
+                plan[vr] = (1, self._est_index[name])
+            elif name in ("u", "mu", "gain", "h_next"):
+                plan[vr] = (2, fields.index(name))
+            elif name in ctrl.law.diagnostic_names:
+                plan[vr] = (3, ctrl.law.diagnostic_names.index(name))
+            else:
+                plan[vr] = (0, int(name[1:]) - 1)
+        return plan
 
     # ------------------------------------------------------------------ FMI hooks
     def on_setup(self, start_time, stop_time, tolerance):
@@ -184,6 +208,52 @@ class PtacController(_base.SafeSlave):
             self.error(f"getReal({name}) = {value!r} at t = {ctrl.time!r}: non-finite value refused (reads 0)")
             return 0.0
         return value
+
+    def get_real(self, vrs):
+        """getReal: every requested value from one evaluation of the controller.
+
+        The values :meth:`_output` gives variable by variable, read from one ``output()`` and
+        one ``estimates()`` of the controller (both cached between the inputs' changes) — one
+        evaluation instead of one dispatch per variable. Anything else (before initialization,
+        a refused instance, a non-finite input or value, an unknown value reference, a value
+        that raises) goes through the base class's variable-by-variable path, which logs it.
+        """
+        ctrl = self._ctrl
+        if ctrl is not None:
+            values = None
+            with self._captured("getReal"):
+                try:
+                    values = self._read(ctrl, vrs)
+                except Exception:  # noqa: BLE001 - the variable-by-variable path logs it
+                    values = None
+            if values is not None:
+                return values
+        return super().get_real(vrs)
+
+    def _read(self, ctrl, vrs):
+        """The fast path of :meth:`get_real`: the values, or None where it does not apply."""
+        plan = self._plan
+        slots = []
+        need = 0  # bit 1: the estimates, bit 2: the outputs
+        for vr in vrs:
+            slot = plan.get(vr)
+            if slot is None:
+                return None
+            slots.append(slot)
+            need |= (slot[0] == 1) | ((slot[0] >= 2) << 1)
+        if ctrl.x_error():
+            return None
+        est = ctrl.estimates() if need & 1 else None
+        out = ctrl.output() if need & 2 else None
+        self._flush_warnings()
+        x, diag = ctrl.x, None if out is None else out.diag
+        values = []
+        for kind, i in slots:
+            value = float(x[i] if kind == 0 else est[i] if kind == 1 else out[i] if kind == 2 else diag[i])
+            if not math.isfinite(value):
+                return None
+            values.append(value)
+        return values
 
     def step(self, current_time, step_size):
         why = self._ctrl.step(float(current_time), float(step_size))

@@ -95,6 +95,8 @@ class GainFunction:
         object.__setattr__(self, "rate", rate)
         object.__setattr__(self, "eps0", eps0)
         object.__setattr__(self, "eps_decay", decay)
+        #: eps_point's lists by order while ε is constant (λ = 0): its value at every finite t
+        object.__setattr__(self, "_eps_const", {})
 
     @property
     def horizon(self) -> float:
@@ -149,6 +151,9 @@ class GainFunction:
         """:meth:`mu_derivatives` at one time, as Python floats (the FMUs' fast path)."""
         if self.mode == "prescribed":
             mu = 1.0 / (self.T - t)
+            if order <= 2:  # the loop's values without it (1.0·μ = μ, 1.0·μ² = μ·μ, 2.0·(μ·μ)·μ)
+                mu2 = mu * mu
+                return [mu, mu2, 2.0 * (mu2 * mu)][: order + 1]
             out, fact, power = [], 1.0, mu
             for j in range(order + 1):
                 out.append(fact * power)
@@ -177,7 +182,19 @@ class GainFunction:
         return [1.0] + [0.0] * order
 
     def eps_point(self, t: float, order: int) -> list[float]:
-        """:meth:`eps_derivatives` at one time, as Python floats."""
+        """:meth:`eps_derivatives` at one time, as Python floats.
+
+        A constant ε (λ = 0) gives the same list at every finite t: it is computed once per
+        order (at t = 0, the same operations) and copied.
+        """
+        if self.eps_decay == 0.0 and math.isfinite(t):
+            cached = self._eps_const.get(order)
+            if cached is None:
+                cached = self._eps_const[order] = self._eps_list(0.0, order)
+            return list(cached)
+        return self._eps_list(t, order)
+
+    def _eps_list(self, t: float, order: int) -> list[float]:
         eps = self.eps0 * math.exp(-self.eps_decay * t)
         lam = -self.eps_decay
         return [lam**j * eps for j in range(order + 1)]

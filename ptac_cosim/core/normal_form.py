@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from operator import mul
 from types import ModuleType
 
 import numpy as np
@@ -92,6 +93,7 @@ class FilterCoefficients:
             coeffs = new
         self.c = coeffs
         self.cdot = [_ddt(p, width) for p in coeffs]
+        self._point = _compile_point(self.c, self.cdot)
 
     @staticmethod
     def _eval(p: Poly, mu: np.ndarray) -> np.ndarray:
@@ -116,8 +118,12 @@ class FilterCoefficients:
         return out
 
     def evaluate_point(self, mu: list[float]) -> tuple[list[float], list[float]]:
-        """:meth:`evaluate` at one time, in Python floats (``mu`` = [μ, μ̇, ...])."""
-        return [self._eval_point(p, mu) for p in self.c], [self._eval_point(p, mu) for p in self.cdot]
+        """:meth:`evaluate` at one time, in Python floats (``mu`` = [μ, μ̇, ...]).
+
+        The polynomials compiled once into one function (:func:`_compile_point`): the same
+        operations, in the same order, as :meth:`_eval_point` on each of them.
+        """
+        return self._point(mu)
 
     def evaluate(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """c_j and ċ_j at μ^(0..order), each of shape ``(n,) + mu.shape[1:]``."""
@@ -125,6 +131,35 @@ class FilterCoefficients:
         c = np.stack([self._eval(p, mu) for p in self.c])
         cdot = np.stack([self._eval(p, mu) for p in self.cdot])
         return c, cdot
+
+
+def _poly_source(p: Poly) -> str:
+    """Python source of :meth:`FilterCoefficients._eval_point` of ``p`` on ``m0, m1, ...`` (= mu[j]).
+
+    The same float operations in the same order: ``0.0 + term_1 + term_2 + ...`` with each
+    term ``c * m_j ** e_j * ...`` over the nonzero exponents, left to right.
+    """
+    out = "0.0"
+    for m, c in p.items():
+        term = f"({float(c)!r})" + "".join(f" * m{j} ** {e}" for j, e in enumerate(m) if e)
+        out = f"({out} + {term})"
+    return out
+
+
+def _compile_point(c: list[Poly], cdot: list[Poly]) -> Callable[[list[float]], tuple]:
+    """One function mu -> (c_j(mu), ċ_j(mu)) for all j, the polynomials written out (:func:`_poly_source`).
+
+    Built once per law from the filter gains alone (numbers, no user text): the per-point
+    evaluation then has no loops over dictionaries and tuples.
+    """
+    used = sorted({j for p in (*c, *cdot) for m in p for j, e in enumerate(m) if e})
+    lines = ["def point(mu):"]
+    lines += [f"    m{j} = mu[{j}]" for j in used]
+    lines.append(f"    return [{', '.join(_poly_source(p) for p in c)}], [{', '.join(_poly_source(p) for p in cdot)}]")
+    body = "\n".join(lines) + "\n"
+    namespace: dict = {}
+    exec(compile(body, "<ptac filter coefficients>", "exec"), namespace)  # noqa: S102 - numbers only
+    return namespace["point"]
 
 
 class NormalFormLaw(AdaptiveLaw):
@@ -185,7 +220,7 @@ class NormalFormLaw(AdaptiveLaw):
             phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
         else:
             phi = self.regressor_point(x)
-        return [*x[1:], sum(float(v) * th for v, th in zip(phi, theta_hat, strict=True))]
+        return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
 
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         n = self.n
@@ -207,17 +242,18 @@ class NormalFormLaw(AdaptiveLaw):
     def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         if self.regressor_point is None:
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
-        n = self.n
+        # Python floats; each sum(map(mul, a, b)) is the sum() of the same products in the same
+        # order as sum(a_i * b_i for ...), a third of its cost at these sizes
         c, cdot = self.filter.evaluate_point(mu)
-        s = sum(cj * xj for cj, xj in zip(c, x, strict=True))
-        psi0 = sum(cj * xj for cj, xj in zip(cdot, x, strict=True)) + sum(c[j] * x[j + 1] for j in range(n - 1))
+        s = sum(map(mul, c, x))
+        psi0 = sum(map(mul, cdot, x)) + sum(map(mul, c, x[1:]))
         phi = [float(v) for v in self.regressor_point(x)]
-        ff = sum(v * v for v in phi)
-        psi = psi0 + sum(v * th for v, th in zip(phi, theta_hat, strict=True))
-        e = eps[0]
-        n_phi = math.sqrt(s * s * ff + e * e)
-        gain = self._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(s * s * psi * psi + e * e)
-        ubar = -gain * s
-        theta_dot = [sum(g * v for g, v in zip(row, phi, strict=True)) * s for row in self._gamma_list]
+        ff = sum(map(mul, phi, phi))
+        psi = psi0 + sum(map(mul, phi, theta_hat))
+        e2 = eps[0] * eps[0]
+        ss = s * s
+        n_phi = math.sqrt(ss * ff + e2)
+        gain = self._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(ss * psi * psi + e2)
+        theta_dot = [sum(map(mul, row, phi)) * s for row in self._gamma_list]
         delta_dot = self.params.gamma_delta * s * s * ff / n_phi
-        return ubar, gain, [s], theta_dot, delta_dot, psi, ff
+        return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff
