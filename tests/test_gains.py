@@ -88,3 +88,27 @@ def test_invalid_gain_parameters(kwargs, culprit):
         GainFunction(**kwargs)
     assert info.value.name == culprit
     assert str(info.value).startswith(f"{culprit} = ")
+
+
+@pytest.mark.parametrize("mode", ["prescribed", "exponential", "asymptotic"])
+def test_point_lists_are_the_loop_form_bit_for_bit(mode):
+    """mu_point's prescribed orders 0-2 without the loop and eps_point's cached constant ε give
+    the loop form's floats exactly (and a fresh list each call)."""
+    g = GainFunction(mode, T=1.3, eps0=0.2, eps_decay=0.0 if mode == "prescribed" else 0.1)
+    for t in (0.0, 0.37, 1.2999, -0.5):
+        for order in range(5):
+            mu = g.mu_point(t, order)
+            if mode == "prescribed":
+                base = 1.0 / (g.T - t)
+                want, fact, power = [], 1.0, base
+                for j in range(order + 1):
+                    want.append(fact * power)
+                    fact *= j + 1
+                    power *= base
+                assert [v.hex() for v in mu] == [v.hex() for v in want]
+            eps = g.eps_point(t, order)
+            e = g.eps0 * math.exp(-g.eps_decay * t)
+            assert [v.hex() for v in eps] == [((-g.eps_decay) ** j * e).hex() for j in range(order + 1)]
+            eps.append(1.0)  # a caller's list is its own
+            assert len(g.eps_point(t, order)) == order + 1
+    assert math.isnan(GainFunction("prescribed", T=1.0).eps_point(-math.inf, 0)[0])  # as the formula gives

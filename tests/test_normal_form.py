@@ -1,5 +1,6 @@
 """Theorem 2 law: closed form, filter coefficients, vectorisation, non-stop implementation."""
 
+import math
 import warnings
 
 import numpy as np
@@ -106,3 +107,70 @@ def test_infinite_horizon_modes_never_switch_off():
     out = law.evaluate(5.0, np.array([1e-3, 0.0]), np.array([0, 0, 0, 1.0]))
     assert out.active and out.u != 0.0
     assert out.mu == pytest.approx(np.exp(5.0))
+
+
+def _loop_point(law, x, theta_hat, delta_hat, mu, eps):
+    """The one-point float path in its loop form (the written-out one must give its exact floats)."""
+    f = law.filter
+    c = [f._eval_point(p, mu) for p in f.c]
+    cdot = [f._eval_point(p, mu) for p in f.cdot]
+    s = sum(a * b for a, b in zip(c, x, strict=True))
+    psi0 = sum(a * b for a, b in zip(cdot, x, strict=True)) + sum(c[j] * x[j + 1] for j in range(law.n - 1))
+    phi = [float(v) for v in law.regressor_point(x)]
+    ff = sum(v * v for v in phi)
+    psi = psi0 + sum(v * th for v, th in zip(phi, theta_hat, strict=True))
+    e = eps[0]
+    n_phi = math.sqrt(s * s * ff + e * e)
+    gain = law._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(s * s * psi * psi + e * e)
+    theta_dot = [sum(g * v for g, v in zip(row, phi, strict=True)) * s for row in law._gamma_list]
+    delta_dot = law.params.gamma_delta * s * s * ff / n_phi
+    return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff
+
+
+@pytest.mark.parametrize("n, q", [(1, 1), (2, 2), (3, 1), (4, 3)])
+def test_written_out_point_path_is_the_loop_form_bit_for_bit(n, q):
+    """The compiled filter coefficients and float path (FilterCoefficients.evaluate_point,
+    NormalFormLaw._evaluate_point) give the loop form's floats exactly: the same operations in
+    the same order, for any n, q, gains and a full Γ."""
+    rng = np.random.default_rng(n * 10 + q)
+    k = tuple(float(v) for v in rng.uniform(n + 1.0, n + 4.0, n))
+    a = rng.uniform(0.1, 2.0, (q, q))
+    gamma = a @ a.T + np.eye(q)  # symmetric, positive definite, full
+    p = ControllerParams(k=k, theta_hat0=(0.0,) * q, Gamma=gamma, gamma_delta=0.7, T=0.9)
+
+    def phi_point(x):
+        return [x[j % n] * (j + 1.5) - 0.25 * x[-1] ** 2 for j in range(q)]
+
+    law = NormalFormLaw(lambda x: np.stack(phi_point(x)), p, n=n, q=q, regressor_point=phi_point)
+    for _ in range(200):
+        t = float(rng.uniform(0.0, 0.9))
+        mu = p.gain.mu_point(t, law.mu_order)
+        eps = p.gain.eps_point(t, law.mu_order)
+        x = [float(v) for v in rng.normal(size=n) * 10.0 ** rng.integers(-6, 3)]
+        theta_hat = [float(v) for v in rng.normal(size=q)]
+        delta_hat = float(rng.uniform(0, 2))
+        fast = law._evaluate_point(x, theta_hat, delta_hat, mu, eps)
+        loop = _loop_point(law, x, theta_hat, delta_hat, mu, eps)
+        flat = [fast[0], fast[1], *fast[2], *fast[3], *fast[4:]]
+        want = [loop[0], loop[1], *loop[2], *loop[3], *loop[4:]]
+        assert [float(v).hex() for v in flat] == [float(v).hex() for v in want]
+        c, cdot = law.filter.evaluate_point(mu)
+        assert c + cdot == [law.filter._eval_point(poly, mu) for poly in (*law.filter.c, *law.filter.cdot)]
+    with pytest.raises(ValueError):  # a wrong-length x, as zip(strict=True) refused it
+        law._evaluate_point(x[:-1] if n > 1 else [*x, 1.0], theta_hat, delta_hat, mu, eps)
+
+
+def _phi2(x):
+    return [x[0], x[1] * x[0]]
+
+
+def test_a_law_with_its_compiled_float_path_pickles():
+    """The written-out float path is compiled again on unpickling (a law sent to a worker)."""
+    import pickle
+
+    p = ControllerParams(k=(3.0, 3.0), theta_hat0=(0.0, 0.0), Gamma=1.0, b_lower=1.8, T=0.5)
+    law = NormalFormLaw(np.stack, p, n=2, q=2, regressor_point=_phi2)
+    copy = pickle.loads(pickle.dumps(law))
+    assert pickle.loads(pickle.dumps(law.filter)).evaluate_point([2.0, 4.0]) == law.filter.evaluate_point([2.0, 4.0])
+    args = ([0.3, -0.2], [0.1, 0.2], 0.4, [2.0, 4.0], [0.1, 0.0])
+    assert copy._evaluate_point(*args) == law._evaluate_point(*args)

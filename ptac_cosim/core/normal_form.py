@@ -95,6 +95,13 @@ class FilterCoefficients:
         self.cdot = [_ddt(p, width) for p in coeffs]
         self._point = _compile_point(self.c, self.cdot)
 
+    def __getstate__(self) -> dict:  # the compiled function does not pickle: compiled again on load
+        return {k: v for k, v in self.__dict__.items() if k != "_point"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._point = _compile_point(self.c, self.cdot)
+
     @staticmethod
     def _eval(p: Poly, mu: np.ndarray) -> np.ndarray:
         out = np.zeros(mu.shape[1:])
@@ -196,6 +203,14 @@ class NormalFormLaw(AdaptiveLaw):
         self.regressor_point = regressor_point
         self.filter = FilterCoefficients(self._k[:-1])
         self.mu_order = self.filter.order
+        self._point = None if regressor_point is None else self._compile_point()
+
+    def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
+        return {k: v for k, v in self.__dict__.items() if k != "_point"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._point = None if self.regressor_point is None else self._compile_point()
 
     @classmethod
     def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
@@ -242,18 +257,57 @@ class NormalFormLaw(AdaptiveLaw):
     def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         if self.regressor_point is None:
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
-        # Python floats; each sum(map(mul, a, b)) is the sum() of the same products in the same
-        # order as sum(a_i * b_i for ...), a third of its cost at these sizes
-        c, cdot = self.filter.evaluate_point(mu)
-        s = sum(map(mul, c, x))
-        psi0 = sum(map(mul, cdot, x)) + sum(map(mul, c, x[1:]))
-        phi = [float(v) for v in self.regressor_point(x)]
-        ff = sum(map(mul, phi, phi))
-        psi = psi0 + sum(map(mul, phi, theta_hat))
-        e2 = eps[0] * eps[0]
-        ss = s * s
-        n_phi = math.sqrt(ss * ff + e2)
-        gain = self._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(ss * psi * psi + e2)
-        theta_dot = [sum(map(mul, row, phi)) * s for row in self._gamma_list]
-        delta_dot = self.params.gamma_delta * s * s * ff / n_phi
-        return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff
+        return self._point(x, theta_hat, delta_hat, mu, eps)
+
+    def _compile_point(self) -> Callable:
+        """:meth:`_evaluate_point` for this n, q, k_n, Γ and γ_δ, written out once (Python floats).
+
+        The operations of the loop form below, in its order: every sum is ``sum()`` of a tuple
+        of the same products (the same builtin, the same result on every Python version), the
+        constants are the parameters' exact reprs. Unpacking a wrong-length x, θ̂ or φ raises
+        ValueError, as the loop form's ``zip(strict=True)`` does.
+
+        The loop form::
+
+            c, cdot = filter.evaluate_point(mu)
+            s = sum(c_j x_j);  psi0 = sum(ċ_j x_j) + sum(c_j x_{j+1});  phi = [float(v) ...]
+            ff = sum(phi_i phi_i);  psi = psi0 + sum(phi_i θ̂_i);  e2 = ε²;  ss = s s
+            n_phi = sqrt(ss ff + e2)
+            K = k_n μ + δ̂ ff / n_phi + psi psi / sqrt(ss psi psi + e2)
+            θ̂̇ = [sum(Γ_ij phi_j) s];  δ̂̇ = γ_δ s s ff / n_phi;  ū = −K s
+        """
+        n, q = self.n, self.q
+
+        def tup(terms: list[str]) -> str:
+            return "(" + "".join(f"{t}, " for t in terms) + ")"
+
+        def names(prefix: str, size: int) -> str:
+            return "".join(f"{prefix}{i}, " for i in range(size))
+
+        k_n, gamma_delta = float(self._k_list[-1]), float(self.params.gamma_delta)
+        s_terms = tup([f"c{j} * x{j}" for j in range(n)])
+        psi0_terms = tup([f"d{j} * x{j}" for j in range(n)]), tup([f"c{j} * x{j + 1}" for j in range(n - 1)])
+        theta_dot = ", ".join(
+            f"sum({tup([f'({float(g)!r}) * p{i}' for i, g in enumerate(row)])}) * s" for row in self._gamma_list
+        )
+        lines = [
+            "def point(x, theta_hat, delta_hat, mu, eps):",
+            f"    ({names('c', n)}), ({names('d', n)}) = filt(mu)",
+            f"    {names('x', n)}= x",
+            f"    s = sum({s_terms})",
+            f"    psi0 = sum({psi0_terms[0]}) + sum({psi0_terms[1]})",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    ff = sum({tup([f'p{i} * p{i}' for i in range(q)])})",
+            f"    {names('t', q)}= theta_hat",
+            f"    psi = psi0 + sum({tup([f'p{i} * t{i}' for i in range(q)])})",
+            "    e2 = eps[0] * eps[0]",
+            "    ss = s * s",
+            "    n_phi = sqrt(ss * ff + e2)",
+            f"    gain = ({k_n!r}) * mu[0] + delta_hat * ff / n_phi + psi * psi / sqrt(ss * psi * psi + e2)",
+            f"    theta_dot = [{theta_dot}]",
+            f"    delta_dot = ({gamma_delta!r}) * s * s * ff / n_phi",
+            "    return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff",
+        ]
+        namespace = {"filt": self.filter.evaluate_point, "regressor": self.regressor_point, "sqrt": math.sqrt}
+        exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
+        return namespace["point"]
