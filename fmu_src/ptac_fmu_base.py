@@ -36,7 +36,6 @@ This module is bundled into each FMU under a versioned name (``ptac_fmu_base_<ha
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import numbers
@@ -83,6 +82,34 @@ def _as_kind(kind, value):
     elif isinstance(value, str):
         return value
     raise TypeError(f"value {value!r} is not a{'n' if kind is Integer else ''} {_KINDS[kind]}")
+
+
+class _Captured:
+    """The context of :meth:`SafeSlave._captured` (a class: a third cheaper than a generator-based one).
+
+    ``warnings.catch_warnings(record=True)`` with the filter ``"always"`` around the block; on
+    leaving it, each recorded warning whose text was not logged before is logged once.
+    """
+
+    __slots__ = ("_slave", "_where", "_args", "_cm", "_caught")
+
+    def __init__(self, slave: SafeSlave, where: str, args: tuple) -> None:
+        self._slave, self._where, self._args = slave, where, args
+
+    def __enter__(self) -> None:
+        self._cm = warnings.catch_warnings(record=True)
+        self._caught = self._cm.__enter__()
+        warnings.simplefilter("always")
+
+    def __exit__(self, *exc) -> bool:
+        self._cm.__exit__(*exc)
+        slave = self._slave
+        for w in self._caught:
+            text = f"{w.category.__name__}: {w.message}"
+            if text not in slave._warned:
+                slave._warned.add(text)
+                slave.warning(f"{text} (in {self._where.format(*self._args)}; logged once)")
+        return False
 
 
 class SafeSlave(Fmi2Slave):
@@ -141,20 +168,11 @@ class SafeSlave(Fmi2Slave):
         """Log a message with status Warning."""
         self.log(message, Fmi2Status.warning)
 
-    @contextlib.contextmanager
-    def _captured(self, where: str):
+    def _captured(self, where: str, *args) -> _Captured:
         """Python warnings raised in the block go to the FMU log (status Warning), never to the
-        importer's stderr: each distinct one once per instance, with where it first arose."""
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                yield
-            finally:
-                for w in caught:
-                    text = f"{w.category.__name__}: {w.message}"
-                    if text not in self._warned:
-                        self._warned.add(text)
-                        self.warning(f"{text} (in {where}; logged once)")
+        importer's stderr: each distinct one once per instance, with where it first arose
+        (``where.format(*args)``, formatted only then)."""
+        return _Captured(self, where, args)
 
     def settable(self, name: str) -> bool:
         """Whether a parameter of variability fixed may be set now; logs the refusal if not."""
@@ -242,7 +260,7 @@ class SafeSlave(Fmi2Slave):
             self.error(f"doStep(t = {current_time!r}, h = {step_size!r}): t and h must be finite, h >= 0")
             return False
         try:
-            with self._captured(f"doStep at t = {current_time!r}"):
+            with self._captured("doStep at t = {!r}", current_time):
                 return bool(self.step(current_time, step_size))
         except ArithmeticError as exc:  # an overflow in Python floats: what numpy would make inf
             span = f"[{current_time!r}, +{step_size!r}]"

@@ -130,7 +130,7 @@ def _loop_point(law, x, theta_hat, delta_hat, mu, eps):
 @pytest.mark.parametrize("n, q", [(1, 1), (2, 2), (3, 1), (4, 3)])
 def test_written_out_point_path_is_the_loop_form_bit_for_bit(n, q):
     """The compiled filter coefficients and float path (FilterCoefficients.evaluate_point,
-    NormalFormLaw._evaluate_point) give the loop form's floats exactly: the same operations in
+    NormalFormLaw._evaluate_point and drift_point) give the loop form's floats exactly: the same operations in
     the same order, for any n, q, gains and a full Γ."""
     rng = np.random.default_rng(n * 10 + q)
     k = tuple(float(v) for v in rng.uniform(n + 1.0, n + 4.0, n))
@@ -154,6 +154,8 @@ def test_written_out_point_path_is_the_loop_form_bit_for_bit(n, q):
         flat = [fast[0], fast[1], *fast[2], *fast[3], *fast[4:]]
         want = [loop[0], loop[1], *loop[2], *loop[3], *loop[4:]]
         assert [float(v).hex() for v in flat] == [float(v).hex() for v in want]
+        drift = [*x[1:], sum(float(v) * th for v, th in zip(phi_point(x), theta_hat, strict=True))]
+        assert [v.hex() for v in law.drift_point(x, theta_hat)] == [v.hex() for v in drift]
         c, cdot = law.filter.evaluate_point(mu)
         assert c + cdot == [law.filter._eval_point(poly, mu) for poly in (*law.filter.c, *law.filter.cdot)]
     with pytest.raises(ValueError):  # a wrong-length x, as zip(strict=True) refused it
@@ -174,3 +176,4 @@ def test_a_law_with_its_compiled_float_path_pickles():
     assert pickle.loads(pickle.dumps(law.filter)).evaluate_point([2.0, 4.0]) == law.filter.evaluate_point([2.0, 4.0])
     args = ([0.3, -0.2], [0.1, 0.2], 0.4, [2.0, 4.0], [0.1, 0.0])
     assert copy._evaluate_point(*args) == law._evaluate_point(*args)
+    assert copy.drift_point(args[0], args[1]) == law.drift_point(args[0], args[1])

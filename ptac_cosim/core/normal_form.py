@@ -203,14 +203,14 @@ class NormalFormLaw(AdaptiveLaw):
         self.regressor_point = regressor_point
         self.filter = FilterCoefficients(self._k[:-1])
         self.mu_order = self.filter.order
-        self._point = None if regressor_point is None else self._compile_point()
+        self._point, self._drift = (None, None) if regressor_point is None else self._compile_point()
 
     def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
-        return {k: v for k, v in self.__dict__.items() if k != "_point"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_point", "_drift")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._point = None if self.regressor_point is None else self._compile_point()
+        self._point, self._drift = (None, None) if self.regressor_point is None else self._compile_point()
 
     @classmethod
     def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
@@ -233,9 +233,8 @@ class NormalFormLaw(AdaptiveLaw):
     def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
         if self.regressor_point is None:
             phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
-        else:
-            phi = self.regressor_point(x)
-        return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
+            return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
+        return self._drift(x, theta_hat)
 
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         n = self.n
@@ -259,8 +258,9 @@ class NormalFormLaw(AdaptiveLaw):
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
         return self._point(x, theta_hat, delta_hat, mu, eps)
 
-    def _compile_point(self) -> Callable:
-        """:meth:`_evaluate_point` for this n, q, k_n, Γ and γ_δ, written out once (Python floats).
+    def _compile_point(self) -> tuple[Callable, Callable]:
+        """:meth:`_evaluate_point` and :meth:`drift_point` for this n, q, k_n, Γ and γ_δ, written out
+        once (Python floats).
 
         The operations of the loop form below, in its order: every sum is ``sum()`` of a tuple
         of the same products (the same builtin, the same result on every Python version), the
@@ -307,7 +307,13 @@ class NormalFormLaw(AdaptiveLaw):
             f"    theta_dot = [{theta_dot}]",
             f"    delta_dot = ({gamma_delta!r}) * s * s * ff / n_phi",
             "    return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff",
+            "",
+            "def drift(x, theta_hat):",  # [*x[1:], sum(phi_i θ̂_i)]
+            f"    {names('x', n)}= x",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    {names('t', q)}= theta_hat",
+            f"    return [{names('x', n)[4:]}sum({tup([f'p{i} * t{i}' for i in range(q)])})]",
         ]
         namespace = {"filt": self.filter.evaluate_point, "regressor": self.regressor_point, "sqrt": math.sqrt}
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
-        return namespace["point"]
+        return namespace["point"], namespace["drift"]
