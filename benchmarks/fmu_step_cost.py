@@ -23,7 +23,14 @@ of each to the trivial FMU's; then the importer's floor — fmpy's cost of one c
 no FMU work (``getReal`` of no variable on the trivial FMU: the ctypes round trip), times the
 three calls of a step. What a native row costs above that floor is the FMU's own work.
 
-Usage: ``python benchmarks/fmu_step_cost.py [--steps 2000] [--dtau 0.005] [--backend pythonfmu,native]``
+With ``--profile N`` it then runs each pythonfmu controller's loop once more under ``cProfile``
+(enabled around the controller's three calls only: pythonfmu calls the FMU's Python on the
+importer's thread, so the profiler sees it) and prints, per controller, the N functions with the
+most own time and how often each ran per step. The profiler slows small functions down most:
+read its times as shares, the table's as the cost.
+
+Usage: ``python benchmarks/fmu_step_cost.py [--steps 2000] [--dtau 0.005] [--backend pythonfmu,native]
+[--profile N]``
 """
 
 from __future__ import annotations
@@ -110,6 +117,45 @@ def run_loop(ctrl: FmuInstance, plant: FmuInstance, grid: list[float]) -> tuple[
     return c_cost, p_cost
 
 
+def profile_loop(ctrl: FmuInstance, plant: FmuInstance, grid: list[float], top: int) -> str:
+    """The Gauss–Seidel loop of :func:`run_loop`, cProfile on around the controller's calls only.
+
+    Returns the ``top`` functions by own time (pstats' table) with each one's calls per step.
+    """
+    import cProfile
+    import io
+    import pstats
+
+    xs = plant.names("output")
+    x_vrs, cx_vrs = [plant.vr(n) for n in xs], [ctrl.vr(n) for n in xs]
+    out_vrs = [ctrl.vr(n) for n in ctrl.names("output")]
+    u_index, u_in = out_vrs.index(ctrl.vr("u")), plant.vr("u")
+    cs, ps = ctrl.slave, plant.slave
+    prof = cProfile.Profile()
+    x = ps.getReal(x_vrs)
+    for t, t1 in zip(grid[:-1], grid[1:], strict=True):
+        prof.enable()
+        cs.setReal(cx_vrs, x)
+        outs = cs.getReal(out_vrs)
+        cs.doStep(t, t1 - t)
+        prof.disable()
+        ps.setReal([u_in], [outs[u_index]])
+        ps.doStep(t, t1 - t)
+        x = ps.getReal(x_vrs)
+    stats = pstats.Stats(prof, stream=io.StringIO())
+    rows = sorted(stats.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]  # (cc, nc, tt, ct, callers)
+    steps = len(grid) - 1
+    total = sum(v[2] for v in stats.stats.values())
+    lines = [f"profiled: {total / steps * 1e6:.1f} µs/step of own time in the controller's calls", ""]
+    lines += ["| function | calls/step | own µs/step | share | with callees µs/step |", "|---|---:|---:|---:|---:|"]
+    for (path, line, name), (_, nc, tt, ct, _) in rows:
+        where = f"{Path(path).name}:{line}({name})" if line else name
+        lines.append(
+            f"| `{where}` | {nc / steps:.1f} | {tt / steps * 1e6:.2f} | {tt / total:.1%} | {ct / steps * 1e6:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def run_trivial(inst: FmuInstance, grid: list[float]) -> list[float]:
     vx, vy = inst.vr("x"), inst.vr("y")
     s = inst.slave
@@ -144,7 +190,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--backend", default="pythonfmu,native", help="FMU builds to time, comma-separated (default pythonfmu,native)"
     )
+    ap.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="then profile each pythonfmu controller's loop and print its N costliest functions (default: off)",
+    )
     args = ap.parse_args(argv)
+    if args.profile < 0:
+        ap.error(f"--profile {args.profile}: must be >= 0 (0: no profile)")
     backends = [b.strip() for b in args.backend.split(",") if b.strip()]
     bad = sorted(set(backends) - set(BACKENDS))
     if bad or not backends:
@@ -185,6 +240,13 @@ def main(argv: list[str] | None = None) -> None:
                 c.initialize()
                 p.initialize()
                 rows[ctrl_m]["cost"], rows[plant_m]["cost"] = run_loop(c, p, tau_grid(T, args.dtau, args.steps))
+        profiles = {}
+        for (backend, _), (T, ctrl_m, plant_m) in pairs.items():
+            if args.profile and backend == "pythonfmu":
+                with FmuInstance(rows[ctrl_m]["path"], "c") as c, FmuInstance(rows[plant_m]["path"], "p") as p:
+                    c.initialize()
+                    p.initialize()
+                    profiles[ctrl_m] = profile_loop(c, p, tau_grid(T, args.dtau, args.steps), args.profile)
 
     base = rows["Trivial"]
     base_mean, base_median = statistics.fmean(base["cost"]) * 1e6, statistics.median(base["cost"]) * 1e6
@@ -211,6 +273,8 @@ def main(argv: list[str] | None = None) -> None:
         f"(median), so the three calls of a step cost about {3 * floor * 1e6:.1f} µs before the FMU does anything; "
         "what a native row has above that is the FMU's own work."
     )
+    for model, text in profiles.items():
+        print(f"\n### {model}: where a step's time goes (cProfile, the controller's calls only)\n\n{text}")
 
 
 if __name__ == "__main__":
