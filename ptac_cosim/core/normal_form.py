@@ -224,7 +224,11 @@ class NormalFormLaw(AdaptiveLaw):
 
         point = getattr(module, "regressors_point", None)
         phi_n_point = None if point is None else (lambda x: point(x)[n - 1])
-        return cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
+        law = cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
+        if point is not None:  # the float path calls the module's function itself: point(x)[n - 1]
+            law._rows_point = point
+            law._point, law._drift = law._compile_point()
+        return law
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -314,6 +318,9 @@ class NormalFormLaw(AdaptiveLaw):
             f"    {names('t', q)}= theta_hat",
             f"    return [{names('x', n)[4:]}sum({tup([f'p{i} * t{i}' for i in range(q)])})]",
         ]
-        namespace = {"filt": self.filter.evaluate_point, "regressor": self.regressor_point, "sqrt": math.sqrt}
+        rows = getattr(self, "_rows_point", None)  # from_module: φ_n(x) = rows(x)[n - 1], one call fewer
+        if rows is not None:
+            lines = [line.replace("regressor(x)", f"regressor(x)[{n - 1}]") for line in lines]
+        namespace = {"filt": self.filter.evaluate_point, "regressor": rows or self.regressor_point, "sqrt": math.sqrt}
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
         return namespace["point"], namespace["drift"]
