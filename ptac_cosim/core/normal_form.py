@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from operator import mul
 from types import ModuleType
 
 import numpy as np
@@ -92,6 +93,14 @@ class FilterCoefficients:
             coeffs = new
         self.c = coeffs
         self.cdot = [_ddt(p, width) for p in coeffs]
+        self._point = _compile_point(self.c, self.cdot)
+
+    def __getstate__(self) -> dict:  # the compiled function does not pickle: compiled again on load
+        return {k: v for k, v in self.__dict__.items() if k != "_point"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._point = _compile_point(self.c, self.cdot)
 
     @staticmethod
     def _eval(p: Poly, mu: np.ndarray) -> np.ndarray:
@@ -116,8 +125,12 @@ class FilterCoefficients:
         return out
 
     def evaluate_point(self, mu: list[float]) -> tuple[list[float], list[float]]:
-        """:meth:`evaluate` at one time, in Python floats (``mu`` = [μ, μ̇, ...])."""
-        return [self._eval_point(p, mu) for p in self.c], [self._eval_point(p, mu) for p in self.cdot]
+        """:meth:`evaluate` at one time, in Python floats (``mu`` = [μ, μ̇, ...]).
+
+        The polynomials compiled once into one function (:func:`_compile_point`): the same
+        operations, in the same order, as :meth:`_eval_point` on each of them.
+        """
+        return self._point(mu)
 
     def evaluate(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """c_j and ċ_j at μ^(0..order), each of shape ``(n,) + mu.shape[1:]``."""
@@ -125,6 +138,35 @@ class FilterCoefficients:
         c = np.stack([self._eval(p, mu) for p in self.c])
         cdot = np.stack([self._eval(p, mu) for p in self.cdot])
         return c, cdot
+
+
+def _poly_source(p: Poly) -> str:
+    """Python source of :meth:`FilterCoefficients._eval_point` of ``p`` on ``m0, m1, ...`` (= mu[j]).
+
+    The same float operations in the same order: ``0.0 + term_1 + term_2 + ...`` with each
+    term ``c * m_j ** e_j * ...`` over the nonzero exponents, left to right.
+    """
+    out = "0.0"
+    for m, c in p.items():
+        term = f"({float(c)!r})" + "".join(f" * m{j} ** {e}" for j, e in enumerate(m) if e)
+        out = f"({out} + {term})"
+    return out
+
+
+def _compile_point(c: list[Poly], cdot: list[Poly]) -> Callable[[list[float]], tuple]:
+    """One function mu -> (c_j(mu), ċ_j(mu)) for all j, the polynomials written out (:func:`_poly_source`).
+
+    Built once per law from the filter gains alone (numbers, no user text): the per-point
+    evaluation then has no loops over dictionaries and tuples.
+    """
+    used = sorted({j for p in (*c, *cdot) for m in p for j, e in enumerate(m) if e})
+    lines = ["def point(mu):"]
+    lines += [f"    m{j} = mu[{j}]" for j in used]
+    lines.append(f"    return [{', '.join(_poly_source(p) for p in c)}], [{', '.join(_poly_source(p) for p in cdot)}]")
+    body = "\n".join(lines) + "\n"
+    namespace: dict = {}
+    exec(compile(body, "<ptac filter coefficients>", "exec"), namespace)  # noqa: S102 - numbers only
+    return namespace["point"]
 
 
 class NormalFormLaw(AdaptiveLaw):
@@ -161,6 +203,14 @@ class NormalFormLaw(AdaptiveLaw):
         self.regressor_point = regressor_point
         self.filter = FilterCoefficients(self._k[:-1])
         self.mu_order = self.filter.order
+        self._point, self._drift = (None, None) if regressor_point is None else self._compile_point()
+
+    def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
+        return {k: v for k, v in self.__dict__.items() if k not in ("_point", "_drift")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._point, self._drift = (None, None) if self.regressor_point is None else self._compile_point()
 
     @classmethod
     def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
@@ -174,7 +224,11 @@ class NormalFormLaw(AdaptiveLaw):
 
         point = getattr(module, "regressors_point", None)
         phi_n_point = None if point is None else (lambda x: point(x)[n - 1])
-        return cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
+        law = cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
+        if point is not None:  # the float path calls the module's function itself: point(x)[n - 1]
+            law._rows_point = point
+            law._point, law._drift = law._compile_point()
+        return law
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -183,9 +237,8 @@ class NormalFormLaw(AdaptiveLaw):
     def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
         if self.regressor_point is None:
             phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
-        else:
-            phi = self.regressor_point(x)
-        return [*x[1:], sum(float(v) * th for v, th in zip(phi, theta_hat, strict=True))]
+            return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
+        return self._drift(x, theta_hat)
 
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         n = self.n
@@ -207,17 +260,67 @@ class NormalFormLaw(AdaptiveLaw):
     def _evaluate_point(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         if self.regressor_point is None:
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
-        n = self.n
-        c, cdot = self.filter.evaluate_point(mu)
-        s = sum(cj * xj for cj, xj in zip(c, x, strict=True))
-        psi0 = sum(cj * xj for cj, xj in zip(cdot, x, strict=True)) + sum(c[j] * x[j + 1] for j in range(n - 1))
-        phi = [float(v) for v in self.regressor_point(x)]
-        ff = sum(v * v for v in phi)
-        psi = psi0 + sum(v * th for v, th in zip(phi, theta_hat, strict=True))
-        e = eps[0]
-        n_phi = math.sqrt(s * s * ff + e * e)
-        gain = self._k_list[-1] * mu[0] + delta_hat * ff / n_phi + psi * psi / math.sqrt(s * s * psi * psi + e * e)
-        ubar = -gain * s
-        theta_dot = [sum(g * v for g, v in zip(row, phi, strict=True)) * s for row in self._gamma_list]
-        delta_dot = self.params.gamma_delta * s * s * ff / n_phi
-        return ubar, gain, [s], theta_dot, delta_dot, psi, ff
+        return self._point(x, theta_hat, delta_hat, mu, eps)
+
+    def _compile_point(self) -> tuple[Callable, Callable]:
+        """:meth:`_evaluate_point` and :meth:`drift_point` for this n, q, k_n, Γ and γ_δ, written out
+        once (Python floats).
+
+        The operations of the loop form below, in its order: every sum is ``sum()`` of a tuple
+        of the same products (the same builtin, the same result on every Python version), the
+        constants are the parameters' exact reprs. Unpacking a wrong-length x, θ̂ or φ raises
+        ValueError, as the loop form's ``zip(strict=True)`` does.
+
+        The loop form::
+
+            c, cdot = filter.evaluate_point(mu)
+            s = sum(c_j x_j);  psi0 = sum(ċ_j x_j) + sum(c_j x_{j+1});  phi = [float(v) ...]
+            ff = sum(phi_i phi_i);  psi = psi0 + sum(phi_i θ̂_i);  e2 = ε²;  ss = s s
+            n_phi = sqrt(ss ff + e2)
+            K = k_n μ + δ̂ ff / n_phi + psi psi / sqrt(ss psi psi + e2)
+            θ̂̇ = [sum(Γ_ij phi_j) s];  δ̂̇ = γ_δ s s ff / n_phi;  ū = −K s
+        """
+        n, q = self.n, self.q
+
+        def tup(terms: list[str]) -> str:
+            return "(" + "".join(f"{t}, " for t in terms) + ")"
+
+        def names(prefix: str, size: int) -> str:
+            return "".join(f"{prefix}{i}, " for i in range(size))
+
+        k_n, gamma_delta = float(self._k_list[-1]), float(self.params.gamma_delta)
+        s_terms = tup([f"c{j} * x{j}" for j in range(n)])
+        psi0_terms = tup([f"d{j} * x{j}" for j in range(n)]), tup([f"c{j} * x{j + 1}" for j in range(n - 1)])
+        theta_dot = ", ".join(
+            f"sum({tup([f'({float(g)!r}) * p{i}' for i, g in enumerate(row)])}) * s" for row in self._gamma_list
+        )
+        lines = [
+            "def point(x, theta_hat, delta_hat, mu, eps):",
+            f"    ({names('c', n)}), ({names('d', n)}) = filt(mu)",
+            f"    {names('x', n)}= x",
+            f"    s = sum({s_terms})",
+            f"    psi0 = sum({psi0_terms[0]}) + sum({psi0_terms[1]})",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    ff = sum({tup([f'p{i} * p{i}' for i in range(q)])})",
+            f"    {names('t', q)}= theta_hat",
+            f"    psi = psi0 + sum({tup([f'p{i} * t{i}' for i in range(q)])})",
+            "    e2 = eps[0] * eps[0]",
+            "    ss = s * s",
+            "    n_phi = sqrt(ss * ff + e2)",
+            f"    gain = ({k_n!r}) * mu[0] + delta_hat * ff / n_phi + psi * psi / sqrt(ss * psi * psi + e2)",
+            f"    theta_dot = [{theta_dot}]",
+            f"    delta_dot = ({gamma_delta!r}) * s * s * ff / n_phi",
+            "    return -gain * s, gain, [s], theta_dot, delta_dot, psi, ff",
+            "",
+            "def drift(x, theta_hat):",  # [*x[1:], sum(phi_i θ̂_i)]
+            f"    {names('x', n)}= x",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    {names('t', q)}= theta_hat",
+            f"    return [{names('x', n)[4:]}sum({tup([f'p{i} * t{i}' for i in range(q)])})]",
+        ]
+        rows = getattr(self, "_rows_point", None)  # from_module: φ_n(x) = rows(x)[n - 1], one call fewer
+        if rows is not None:
+            lines = [line.replace("regressor(x)", f"regressor(x)[{n - 1}]") for line in lines]
+        namespace = {"filt": self.filter.evaluate_point, "regressor": rows or self.regressor_point, "sqrt": math.sqrt}
+        exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
+        return namespace["point"], namespace["drift"]
