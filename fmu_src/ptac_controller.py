@@ -254,6 +254,8 @@ class PtacController(_base.SafeSlave):
         est = ctrl.estimates() if need & 1 else None
         out = ctrl.output() if need & 2 else None
         self._flush_warnings()
+        if out is not None and out.refusal:
+            return None  # no finite control here: the variable-by-variable path logs why
         x, diag = ctrl.x, None if out is None else out.diag
         values = []
         for kind, i in slots:
