@@ -425,12 +425,16 @@ def test_non_stop_after_T(open_fmu):
 
 
 def test_h_next_is_the_tau_rule_capped_by_the_loop_gain_rule(open_fmu):
-    # h_next = min(h_max, (T - t)(1 - e^-dtau), c / (b_lower |rho_hat| K)): u = rho_hat ubar,
+    # the emulated law's h_next = min(h_max, (T - t)(1 - e^-dtau), c / (b_lower |rho_hat| K)): u = rho_hat ubar,
     # ubar = -K z_n, so the sampled loop's fastest mode is |b| |rho_hat| K >= b_lower |rho_hat| K
+    # (the step-aware law's is its contraction hint: tests/test_sampled.py)
     b_lower, dtau, h_max, T = 1.8, 0.2, 0.01, 0.5
     seen = set()
     for c in (0.5, 1e3):  # with c = 1e3 the gain rule gives way to the tau rule near T
-        start = {"gain_factor": c, "b_lower": b_lower, "dtau": dtau, "h_max": h_max, "fixed_step_guard": False}
+        start = {
+            "gain_factor": c, "b_lower": b_lower, "dtau": dtau, "h_max": h_max, "fixed_step_guard": False,
+            "discretisation": "emulation",
+        }  # fmt: skip
         ctrl = open_fmu("WingRockController", start=start)
         t, h = 0.0, 1e-3
         for k in range(499):

@@ -11,7 +11,7 @@ import pytest
 from draws import DTAU_05_DRAW
 from fmpy.util import read_csv
 
-from ptac_cosim import cosim
+from ptac_cosim import cosim, metrics
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.core.linear import LinearFeedbackLaw
 from ptac_cosim.core.params import ControllerParams
@@ -278,3 +278,63 @@ def test_learned_gain_makes_the_terminal_steps_deadbeat_at_dtau_05():
     r_true = float(scn.plant.b(T)) / 1.4
     late = [m for t, m in seen if T - t < 1e-4 and m is not None]
     assert late and max(abs(m / r_true - 1) for m in late) < 1e-3, (late, r_true)
+
+
+# ------------------------------------------------------------------ issue 21: the step hint
+ESCAPE3 = Path(__file__).resolve().parent / "data" / "escape3-equations.toml"
+
+
+def _met(tr, exp) -> bool:
+    d = tr.data
+    nx = metrics.norm(d)
+    i = np.searchsorted(d["time"], exp.t_check, side="right") - 1
+    return tr.status == "finished" and nx[i] <= 1e-6 * max(1.0, nx[0])
+
+
+@pytest.mark.parametrize("x0", [(-2.9, 4.84, 0.61), (-3.7, 0.11, 0.15)])
+def test_the_hint_is_what_makes_a_large_state_meet(x0, monkeypatch):
+    """escape3 from ‖x(0)‖ ≈ 5.7 and 3.7 (beyond the tested ball of 3): the τ grid alone diverges in
+    the first steps; the τ grid honouring the controller's h_next meets, in at most 1.1× its steps."""
+    import ptac_cosim.sampled_reference as sr
+    from ptac_cosim.experiments import experiment
+
+    exp = experiment(ESCAPE3, overrides=[("plant.x0", list(x0))])
+    followed = sr.simulate_sampled(exp)
+    assert _met(followed, exp), followed.status
+    original = sr.make_schedule
+    monkeypatch.setattr(sr, "make_schedule", lambda *a, **k: original(*a, **{**k, "honours_hint": False}))
+    alone = sr.simulate_sampled(exp)
+    assert not _met(alone, exp) and alone.steps < 20, alone.status
+    assert followed.steps <= 1.1 * 315
+
+
+def test_the_hint_is_a_halving_of_the_tau_step_and_binds_on_large_states():
+    from ptac_cosim.core.clock import tau_step
+    from ptac_cosim.experiments import experiment
+
+    law = experiment("benchmark").scenario.build_law()
+    sampling = SamplingParams(dtau=0.05, h_max=0.01)
+    base = min(0.01, tau_step(2.0, 0.0, 0.05))
+    seen = []
+    for x0 in [(0.2, 0.2, 0.0), (3.0, 3.0, 3.0), (9.0, 3.0, -2.0)]:
+        ctrl = SampledController(law, sampling)
+        for i, v in enumerate(x0):
+            ctrl.set_input(i, v)
+        h = ctrl.output().h_next
+        j = math.log2(base / h)
+        assert j == round(j) and 0 <= j <= sampling.hint_levels, (x0, h)
+        seen.append(round(j))
+    assert seen[0] == 0 and seen[-1] >= 1, seen  # the nominal start takes the tau step, (9, 3, -2) a shorter one
+
+
+def test_a_non_finite_stage_is_refused_with_its_name():
+    from ptac_cosim.experiments import experiment
+
+    law = experiment("benchmark").scenario.build_law()
+    ctrl = SampledController(law, SamplingParams())
+    for i, v in enumerate((1e200, 1e200, 0.0)):
+        ctrl.set_input(i, v)
+    out = ctrl.output()
+    assert out.refusal.startswith("at t = 0.0: stage ") and out.u == 0.0, out.refusal
+    assert "is not finite" in out.refusal or " = inf" in out.refusal or " = nan" in out.refusal
+    assert ctrl.step(0.0, 0.01) == out.refusal

@@ -77,7 +77,12 @@ class StrictFeedbackLaw(AdaptiveLaw):
     def staged(self, stage_c: float) -> AdaptiveLaw:  # noqa: D102 (see base class)
         if not getattr(self.module, "HAS_STAGED", False):
             raise ValueError(f"law module {self.module.__name__} has no staged law (synthesised before it existed)")
-        return StagedStrictFeedbackLaw(self.module, self.params, stage_c)
+        # the same law with the staged evaluation: its parameters were checked (and a violated
+        # condition warned about) once, when this law was made
+        law = StagedStrictFeedbackLaw.__new__(StagedStrictFeedbackLaw)
+        law.__dict__.update(self.__dict__)
+        law.stage_c = StagedStrictFeedbackLaw.check_stage_c(stage_c)
+        return law
 
     def drift_point(self, x, theta_hat):  # noqa: D102 (see base class)
         if self._regressors_point is None:
@@ -118,13 +123,23 @@ class StagedStrictFeedbackLaw(StrictFeedbackLaw):
 
     def __init__(self, module: ModuleType, params: ControllerParams, stage_c: float) -> None:
         super().__init__(module, params)
+        self.stage_c = self.check_stage_c(stage_c)
+
+    @staticmethod
+    def check_stage_c(stage_c: float) -> float:
+        """``stage_c`` as a float, refused (ValueError) outside [0, 1)."""
         c = float(stage_c)
         if not 0.0 <= c < 1.0:
             raise ValueError(f"stage_c = {stage_c!r}: must be in [0, 1) (1 - exp(-stage_dtau))")
-        self.stage_c = c
+        return c
 
     def staged(self, stage_c: float) -> AdaptiveLaw:  # noqa: D102 (see base class)
-        return self if float(stage_c) == self.stage_c else StagedStrictFeedbackLaw(self.module, self.params, stage_c)
+        if float(stage_c) == self.stage_c:
+            return self
+        law = StagedStrictFeedbackLaw.__new__(StagedStrictFeedbackLaw)
+        law.__dict__.update(self.__dict__)
+        law.stage_c = self.check_stage_c(stage_c)
+        return law
 
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         out = self.module.evaluate_staged(
