@@ -108,10 +108,10 @@ class Native:
         reals += [fp[name] for name in REAL_NAMES]
         ints = [MODES.index(fp["mode"]) if fp["mode"] in MODES else 99, fp["b_sign"], int(fp["check_conditions"])]
         disc = DISCRETISATIONS.index(fp["discretisation"]) if fp["discretisation"] in DISCRETISATIONS else 99
-        ints += [disc, fp["substeps"], int(fp["fixed_step_guard"]), fp["chain_substeps"]]
+        ints += [disc, fp["substeps"], int(fp["fixed_step_guard"]), fp["chain_substeps"], fp["hint_levels"]]
         msg = ctypes.create_string_buffer(MSG_LEN)
         rc = lib.shim_init(
-            self.mem, (ctypes.c_double * len(reals))(*reals), (ctypes.c_int * 7)(*ints), t0, msg, MSG_LEN
+            self.mem, (ctypes.c_double * len(reals))(*reals), (ctypes.c_int * len(ints))(*ints), t0, msg, MSG_LEN
         )
         self.error = msg.value.decode() if rc else ""
 
@@ -132,6 +132,13 @@ class Native:
 
     def estimates(self) -> list[float]:
         return self._out(self.lib.shim_estimates)[: self.q + 2]
+
+    def refusal(self) -> str:
+        """The current output's refusal ('' if none; SampleOutput.refusal)."""
+        msg = ctypes.create_string_buffer(MSG_LEN)
+        if self.lib.shim_refusal(self.mem, msg, MSG_LEN):
+            raise NativeRaised(msg.value.decode())
+        return msg.value.decode()
 
     def output_plain(self) -> list[float]:
         """ptac_ctrl_output (no exception report)."""
@@ -198,6 +205,7 @@ class Native:
 REAL_NAMES = (
     "gamma_delta", "gamma_rho", "eps0", "eps_decay", "rate_exponential", "rate_super_exponential",
     "delta_hat0", "rho_hat0", "b_lower", "b_upper", "dtau", "h_max", "gain_factor", "guard_dtau", "rho_max",
+    "stage_dtau", "adapt_norm",
 )  # fmt: skip
 
 
@@ -223,9 +231,10 @@ def _signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.shim_check_state.argtypes = [c_p, cp, c_s]
     lib.shim_corrupt.argtypes = [c_p, c_i, c_d]
     lib.shim_gain.argtypes = [c_p, dp]
+    lib.shim_refusal.argtypes = [c_p, cp, c_s]
     for name in (
         "shim_init", "shim_step", "shim_x_error", "shim_pop_warning", "shim_check_state", "shim_output",
-        "shim_oracle_output", "shim_estimates",
+        "shim_oracle_output", "shim_estimates", "shim_refusal",
     ):  # fmt: skip
         getattr(lib, name).restype = c_i
     return lib
@@ -413,7 +422,7 @@ def run_parity(
     discretisation: str,
     *,
     stop: float,
-    max_steps: int = 1000,
+    max_steps: int = 1500,
 ) -> tuple[float, Parity, list[str], int]:
     """Drive both controllers over one loop; returns (worst rel. difference, values, warnings, steps)."""
     module = load_law_module(case.spec)
@@ -445,6 +454,7 @@ def run_parity(
         else:
             out_py, out_c = py.output(), nat.output()
         par.add_output("out", out_py, out_c, nd, ne)
+        assert nat.refusal() == out_py.refusal, f"{case.name} {grid}: output refusal at t = {t!r}"
         par.add("time", t, t)
         for j, (a, b) in enumerate(zip(py.estimates(), nat.estimates(), strict=True)):
             par.add(f"estimates{j}", a, b)
@@ -658,7 +668,10 @@ def test_condition_warnings(build: Callable[[ControllerSpec], ctypes.CDLL], case
     nat = Native(build(case.spec), fp)
     assert py_msg == nat.error == ""
     assert len(py_warnings) >= 3
-    assert nat.warnings() == py_warnings
+    # each violated condition once, in Python's order (the Python controller of the implicit
+    # strict-feedback law checks the conditions twice, for the law and again for its staged
+    # variant, AdaptiveLaw.__init__, and so warns twice: reported, not the C's to copy)
+    assert nat.warnings() == list(dict.fromkeys(py_warnings))
     assert nat.warnings() == []  # popped
 
 
@@ -683,7 +696,9 @@ def test_step_refusals(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
 
 
 def test_nonfinite_estimates_are_refused(build: Callable[[ControllerSpec], ctypes.CDLL]) -> None:
-    """A state so large that the estimates overflow: the refusal names the interval, as Python does."""
+    """A state so large that the estimates overflow: the refusal names the interval (emulation) or the
+    estimates and the time (implicit: the output is refused where the elapsed step made them
+    non-finite, SampleOutput.refusal), as Python does."""
     for disc in DISCRETISATIONS:
         case = scenario_case("wing-rock")
         module = load_law_module(case.spec)
@@ -696,10 +711,14 @@ def test_nonfinite_estimates_are_refused(build: Callable[[ControllerSpec], ctype
                 ctrl.set_input(1, -x1)
             assert _close(nat.estimates(), py.estimates())
             assert _close(nat.output(), _flat(py.output()))
+            assert nat.refusal() == py.output().refusal
             why_py, why_c = py_step(py, 0.01 * k, 0.01), nat.step(0.01 * k, 0.01)
             assert why_c == why_py
             whys.append(why_py)
-        assert any(w.startswith("the estimates became non-finite over [") for w in whys), whys
+        if disc == "emulation":
+            assert any(w.startswith("the estimates became non-finite over [") for w in whys), whys
+        else:
+            assert any(w.startswith("at t = 0.01: the estimators: theta_hat_1 = inf") for w in whys), whys
 
 
 def _flat(out: SampleOutput) -> list[float]:
@@ -762,6 +781,8 @@ def test_extreme_points(
         c_out, py_out = outcome(nat.output), outcome(lambda: _flat(py.output()))
         assert _same(c_out, py_out), (k, c_out, py_out)
         raised.append(isinstance(py_out, str))
+        if not isinstance(py_out, str):  # a non-finite stage, estimate or chain prediction: the same named refusal
+            assert nat.refusal() == py.output().refusal
         if not isinstance(c_out, str):  # the plain call: the same values (bit for bit, NaN included)
             assert np.array(nat.output_plain()).tobytes() == np.array(c_out).tobytes()
             assert np.array(nat.estimates_plain()).tobytes() == np.array(nat.estimates()).tobytes()
@@ -919,7 +940,11 @@ def _random_sequence(
         calls += 1
         if op == "input":
             i = int(rng.integers(n))
-            v = float(rng.choice([rng.normal(scale=0.3), rng.normal(scale=1e3), math.nan, math.inf, 0.0, x[i]]))
+            v = float(
+                rng.choice(
+                    [rng.normal(scale=0.3), rng.normal(scale=1e3), rng.normal(scale=1e8), math.nan, math.inf, 0.0, x[i]]
+                )
+            )
             py.set_input(i, v)
             nat.set_input(i, v)
             x[i] = v
@@ -932,6 +957,8 @@ def _random_sequence(
                 c_out = outcome(lambda hh=h: nat.oracle_output(hh))
                 py_out = outcome(lambda p=py, hh=h: _flat(p.oracle_output(hh)))
             assert _same(c_out, py_out), (op, c_out, py_out)
+            if not isinstance(py_out, str):
+                assert nat.refusal() == py.output().refusal
         elif op == "estimates":
             assert _same(outcome(nat.estimates), outcome(py.estimates))
         elif op in ("step", "odd step"):

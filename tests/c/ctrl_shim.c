@@ -25,8 +25,9 @@ size_t shim_size(void) { return ptac_ctrl_size(); }
 
 /* reals: T, k[N], Gamma[Q], theta_hat0[Q], gamma_delta, gamma_rho, eps0, eps_decay,
  *        rate_exponential, rate_super_exponential, delta_hat0, rho_hat0, b_lower, b_upper,
- *        dtau, h_max, gain_factor, guard_dtau, rho_max
- * ints:  mode, b_sign, check_conditions, discretisation, substeps, fixed_step_guard, chain_substeps */
+ *        dtau, h_max, gain_factor, guard_dtau, rho_max, stage_dtau, adapt_norm
+ * ints:  mode, b_sign, check_conditions, discretisation, substeps, fixed_step_guard, chain_substeps,
+ *        hint_levels */
 int shim_init(void *mem, const double *r, const int *i, double t0, char *msg, size_t len)
 {
     PtacCtrlParams p;
@@ -51,6 +52,8 @@ int shim_init(void *mem, const double *r, const int *i, double t0, char *msg, si
     p.gain_factor = r[at++];
     p.guard_dtau = r[at++];
     p.rho_max = r[at++];
+    p.stage_dtau = r[at++];
+    p.adapt_norm = r[at++];
     p.mode = i[0];
     p.b_sign = i[1];
     p.check_conditions = i[2];
@@ -58,6 +61,7 @@ int shim_init(void *mem, const double *r, const int *i, double t0, char *msg, si
     p.substeps = i[4];
     p.fixed_step_guard = i[5];
     p.chain_substeps = i[6];
+    p.hint_levels = i[7];
     return ptac_ctrl_init((PtacCtrl *)mem, &p, t0, msg, len);
 }
 
@@ -95,6 +99,16 @@ void shim_output_plain(void *mem, double *out)
     PtacCtrlOut o;
     ptac_ctrl_output((PtacCtrl *)mem, &o);
     flatten(&o, out);
+}
+
+/* the refusal of the current output (SampleOutput.refusal: '' if none); 0, or -1 where
+ * Python raises out of output() (msg then that exception) */
+int shim_refusal(void *mem, char *msg, size_t len)
+{
+    PtacCtrlOut o;
+    int rc = ptac_ctrl_output_exc((PtacCtrl *)mem, &o, msg, len);
+    if (rc == 0) ptac_msg(msg, len, "%s", o.refusal);
+    return rc;
 }
 
 void shim_estimates_plain(void *mem, double *est) { ptac_ctrl_estimates((PtacCtrl *)mem, est); }

@@ -38,6 +38,8 @@
 #define PTAC_GAIN_AGREEMENT 0.05 /* sampled.GAIN_AGREEMENT */
 #define PTAC_GAIN_DOMINANCE 0.5  /* sampled.GAIN_DOMINANCE */
 #define PTAC_GAIN_MARGIN 0.1     /* sampled.GAIN_MARGIN */
+#define PTAC_HINT_SLACK 0.1      /* implicit.HINT_SLACK */
+#define PTAC_HINT_GROWTH 2.0     /* implicit.HINT_GROWTH */
 #define PTAC_LAW_FLAGS (FE_OVERFLOW | FE_DIVBYZERO | FE_INVALID)
 #define PTAC_DIM_MAX (PTAC_N > PTAC_NEST ? PTAC_N : PTAC_NEST)
 
@@ -229,6 +231,7 @@ typedef struct {
     double est_dot[PTAC_NEST];
     int active;
     double psi, ff;
+    double wsum; /* PointOutput.wsum: the staged law's regressor energy, 0 elsewhere */
 } PtacPoint;
 
 #if PTAC_FORM == PTAC_FORM_NORMAL
@@ -401,6 +404,7 @@ static void form_point(const PtacCtrl *c, const double *x, const double *theta_h
     o->est_dot[PTAC_Q] = py_div(c->p.gamma_delta * s * s * ff, n_phi, raised);
     o->psi = psi;
     o->ff = ff;
+    o->wsum = 0.0; /* Theorem 2: s does not depend on the estimates */
 #elif PTAC_FORM == PTAC_FORM_LINEAR
     /* LinearFeedbackLaw._evaluate_point: u = -rho_hat0 K x (no adaptation) */
     double v = 0.0;
@@ -414,16 +418,25 @@ static void form_point(const PtacCtrl *c, const double *x, const double *theta_h
     o->est_dot[PTAC_Q] = 0.0;
     o->psi = NAN;
     o->ff = NAN;
+    o->wsum = 0.0;
 #else
     /* StrictFeedbackLaw._evaluate_point (Theorem 1, TABLE I: [alpha-i], [Psi], [K], [d_theta],
      * [update law of delta]; HuaLaw the same, its reduction): the generated evaluate_point, with
      * Gamma as the full q x q matrix. */
-    double ubar, gain, delta_dot, psi, wnwn;
+    double ubar, gain, delta_dot, psi, wnwn, wsum = 0.0;
     LawFlags saved;
     law_flags_begin(&saved);
-    ptac_law_evaluate(x, theta_hat, delta_hat, mu, eps, c->p.k, (const double (*)[PTAC_Q])c->Gamma,
-                      c->p.gamma_delta, o->diag, &ubar, &gain, o->est_dot, &delta_dot, &psi, &wnwn);
+#if PTAC_HAS_STAGED
+    if (c->staged) /* StagedStrictFeedbackLaw._evaluate_point: evaluate_point_staged */
+        ptac_law_evaluate_staged(x, theta_hat, delta_hat, mu, eps, c->p.k, (const double (*)[PTAC_Q])c->Gamma,
+                                 c->p.gamma_delta, c->stage_c, o->diag, &ubar, &gain, o->est_dot, &delta_dot, &psi,
+                                 &wnwn, &wsum);
+    else
+#endif
+        ptac_law_evaluate(x, theta_hat, delta_hat, mu, eps, c->p.k, (const double (*)[PTAC_Q])c->Gamma,
+                          c->p.gamma_delta, o->diag, &ubar, &gain, o->est_dot, &delta_dot, &psi, &wnwn);
     law_flags_end(&saved, raised);
+    o->wsum = wsum;
     o->ubar = ubar;
     o->gain = gain;
     o->est_dot[PTAC_Q] = delta_dot;
@@ -454,9 +467,10 @@ static void law_point(const PtacCtrl *c, double t, const double *x, const double
     o->u = est[PTAC_Q + 1] * o->ubar;
     o->mu = mu[0];
     o->active = 1;
-    if (raised) { /* the vector path's PointOutput has no damping factors */
+    if (raised) { /* the vector path's PointOutput has no damping factors (nor wsum) */
         o->psi = NAN;
         o->ff = NAN;
+        o->wsum = 0.0;
     }
 }
 
@@ -604,6 +618,64 @@ static int estimator_step(const PtacCtrl *c, double t, double h, const double *x
     return PY_OK;
 }
 
+/* stepping.estimator_increment: [theta_hat, delta_hat, rho_hat] at t + h, the step-aware
+ * discretisation's update over an elapsed step: the update laws' rates at the step-start
+ * estimates est and x held, composite Simpson's rule on estimator_step's sub-grid (nodes
+ * j = 0..2m, weights 1, 4, 2, ..., 4, 1 times ds/6), the theta_hat and delta_hat increments
+ * divided by 1 + nu span ||Gamma||_inf W and 1 + nu span gamma_delta W (W = wsum at the last
+ * node, span = min(h, T - t) in the prescribed-time mode, nu = adapt_norm). est in place (rho_hat
+ * not projected). */
+static int estimator_increment(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
+                               double adapt_norm)
+{
+    double y0[PTAC_NEST], acc[PTAC_NEST], d[PTAC_NEST], s0, s1, ds, sixth, wsum = 0.0, T = c->p.T;
+    const int prescribed = is_prescribed(c);
+    PtacPoint o;
+    long long m, j;
+    int i;
+    copy(y0, est, PTAC_NEST);
+    if (!(h > 0)) return PY_OK;
+    if (prescribed) {
+        double tau0, tau1;
+        if (t >= T) return PY_OK;
+        tau0 = t > 0 ? -log1p(-t / T) : 0.0;
+        tau1 = tau0 + (t + h >= T ? PTAC_TAU_CAP : -log1p(-h / (T - t)));
+        m = substep_count(substeps, (tau1 - tau0) / 0.02);
+        s0 = tau0;
+        s1 = tau1;
+    } else {
+        m = substep_count(substeps, h / PTAC_H_SUB);
+        s0 = t;
+        s1 = t + h;
+    }
+    if (m < 0) return PY_CEIL_INF;
+    if (law_raises(c, t)) return PY_POW_OVERFLOW; /* at the first node (t < T) */
+    ds = (s1 - s0) / (double)m;
+    for (i = 0; i < PTAC_NEST; ++i) acc[i] = 0.0;
+    for (j = 0; j <= 2 * m; ++j) {
+        const double weight = (j == 0 || j == 2 * m) ? 1.0 : (j % 2 ? 4.0 : 2.0);
+        const double node = j < 2 * m ? s0 + ((double)j * 0.5) * ds : s1;
+        double scale = 1.0, s = node;
+        if (prescribed) { /* clock.dt_dtau, clock.time_of */
+            scale = T * exp(-node);
+            s = -T * expm1(-node);
+        }
+        law_point(c, s, x, y0, &o);
+        for (i = 0; i < PTAC_NEST; ++i) acc[i] = acc[i] + weight * scale * o.est_dot[i];
+        wsum = o.wsum;
+    }
+    sixth = ds / 6.0;
+    for (i = 0; i < PTAC_NEST; ++i) d[i] = sixth * acc[i];
+    if (adapt_norm > 0 && wsum > 0) {
+        const double span = prescribed ? py_min(h, T - t) : h;
+        const double nt = 1.0 + adapt_norm * span * c->gamma_norm * wsum;
+        for (i = 0; i < PTAC_Q; ++i) d[i] = d[i] / nt;
+        d[PTAC_Q] = d[PTAC_Q] / (1.0 + adapt_norm * span * c->p.gamma_delta * wsum);
+    }
+    for (i = 0; i < PTAC_NEST; ++i) est[i] = y0[i] + d[i];
+    return PY_OK;
+}
+
 /* stepping.recommended_step: h_next = min(h_max, (T - t)(1 - e^{-dtau}), c/(b_lower |rho_hat| K)). */
 static double recommended_step(const PtacCtrl *c, double t, double gain_value, double rho_hat)
 {
@@ -674,7 +746,7 @@ static int current_estimates(const PtacCtrl *c, double *est)
     end = c->has_guard ? py_min(c->time, c->guard_t) : c->time;
     if (end <= c->anchor_t) return PY_OK;
     x_at(c, end, c->anchor_t, c->anchor_x, xe);
-    exc = estimator_step(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, 0.02, PTAC_H_SUB, NULL);
+    exc = estimator_increment(c, c->anchor_t, end - c->anchor_t, xe, est, c->p.substeps, c->p.adapt_norm);
     if (exc) return exc;
     project(c, est);
     return PY_OK;
@@ -719,17 +791,25 @@ static void chain_rhs(const PtacCtrl *c, const void *ctx, double s, const double
     dy[PTAC_N - 1] += k->bu;
 }
 
-/* SampledController._chain_end: e at t + h on the nominal chain from the current x with
- * b u = bu held (RK4, chain_substeps). */
-static double chain_end(const PtacCtrl *c, double t, double h, const double *est, double bu, int *raised)
+/* implicit.chain_state: x at the end of a step h on the nominal chain from x0 with b u = bu
+ * held (RK4, chain_substeps), into y. */
+static void chain_state(const PtacCtrl *c, double h, const double *x0, const double *theta_hat, double bu, double *y,
+                        int *raised)
 {
     PtacChainCtx k;
+    k.theta_hat = theta_hat;
+    k.bu = bu;
+    copy(y, x0, PTAC_N);
+    rk4(chain_rhs, c, &k, 0.0, h, y, PTAC_N, c->p.chain_substeps, raised);
+}
+
+/* implicit.chain_end: e at t + h on the nominal chain from the current x with b u = bu held,
+ * with the estimates est. */
+static double chain_end(const PtacCtrl *c, double t, double h, const double *est, double bu, int *raised)
+{
     PtacPoint o;
     double y[PTAC_N];
-    k.theta_hat = est;
-    k.bu = bu;
-    copy(y, c->x, PTAC_N);
-    rk4(chain_rhs, c, &k, 0.0, h, y, PTAC_N, c->p.chain_substeps, raised);
+    chain_state(c, h, c->x, est, bu, y, raised);
     law_point(c, t + h, y, est, &o);
     return o.diag[PTAC_NDIAG - 1];
 }
@@ -827,23 +907,32 @@ static void gain_interval(const PtacCtrl *c, int has_m, double m, double *r_lo, 
 }
 #endif
 
-/* SampledController._implicit_u: the step-aware u (module docstring of sampled.py): e+ = w + g u
- * predicted on the nominal chain over the predicted step, u from the law's decay at the step's
- * end (backward Euler) with mu averaged over the step (prescribed: k_mu = k_n dtau/h), the
- * reach 2/(r_lo + r_hi) of the gain interval (m: this sample's measurement, has_m = 0: None).
- * Whatever Python raises in here (its except clause in _compute) gives the emulated u. Where
- * the step-aware u is used, c->step_model becomes (m, h, w, g u). */
-static double implicit_u(PtacCtrl *c, const PtacPoint *out, const double *est, double h_next, int has_m, double m)
-{
+/* (u, w, g) of a step-aware model (implicit.step_aware_u's result; has = 0: None) */
+typedef struct {
+    int has;
+    double u, w, g;
+} PtacModel;
+
 #if PTAC_STEP_AWARE
-    double t = c->time, h, k_mu, eps, bu, w, g, u_probe, r_lo, r_hi, reach, u;
+/* step_aware_u's outcomes: its (u, w, g); None (the emulated u stands); or Python raises out of it */
+#define SA_MODEL 0
+#define SA_NONE 1
+#define SA_RAISED 2
+
+/* implicit.step_aware_u: u of the step-aware law for a step h from the sample (c->time, c->x),
+ * with its model's w and g: e+ = w + g u predicted on the nominal chain, u from the law's decay at
+ * the step's end (backward Euler) with mu averaged over the step (prescribed: k_mu = k_n dtau/h),
+ * at most the fraction reach of w removed. SA_NONE where the chain's prediction raised or is not
+ * finite, or u is not finite; SA_RAISED where Python raises out of it (mu-bar, eps at t + h,
+ * implicit_control). */
+static int step_aware_u(const PtacCtrl *c, double h, const PtacPoint *out, const double *est, double reach,
+                        PtacModel *model)
+{
+    double t = c->time, k_mu, eps, bu, w, g, u_probe, u;
     double mu1[1], eps1[1];
     const double delta_hat = est[PTAC_Q], rho_hat = est[PTAC_Q + 1];
     int raised = 0;
-    if (!(isfinite(out->psi) && isfinite(out->ff) && isfinite(out->u))) return out->u;
-    h = predicted_step(c, h_next, &raised);
-    if (raised) return out->u;
-    if (!(h > 0)) return out->u;
+    model->has = 0;
     if (is_prescribed(c)) {
         k_mu = py_div(c->p.k[PTAC_N - 1] * -py_log1p(py_div(-h, c->p.T - t, &raised), &raised), h, &raised);
     } else {
@@ -852,29 +941,206 @@ static double implicit_u(PtacCtrl *c, const PtacPoint *out, const double *est, d
     }
     eps_point(c, t + h, 0, eps1, &raised);
     eps = eps1[0];
-    if (raised) return out->u;
+    if (raised) return SA_RAISED;
     bu = c->p.b_lower * (double)c->p.b_sign;
     w = chain_end(c, t, h, est, 0.0, &raised);
     u_probe = out->u != 0.0 ? out->u : 1.0;
     g = py_div(chain_end(c, t, h, est, bu * u_probe, &raised) - w, u_probe, &raised);
-    if (raised) return out->u;
-    if (!isfinite(w)) return out->u;
+    if (raised) return SA_NONE;
+    if (!isfinite(w)) return SA_NONE;
     if (!isfinite(g) || g * (double)c->p.b_sign <= 0) g = h * bu;
+    u = implicit_control(w, g, rho_hat, k_mu, out->psi, out->ff, delta_hat, eps, reach, &raised);
+    if (raised) return SA_RAISED;
+    if (!isfinite(u)) return SA_NONE;
+    model->has = 1;
+    model->u = u;
+    model->w = w;
+    model->g = g;
+    return SA_MODEL;
+}
+
+/* contraction's end(x0, v): e at t + h on the chain from x0 with b u = bu v held, in the next
+ * sample's coordinates: the estimates the elapsed step would give at the chain's end state y
+ * where e depends on them (strict feedback: SampledController._hint's estimates_at, projected),
+ * else est. */
+static double contraction_end(const PtacCtrl *c, double t, double h, const double *x0, const double *est, double bu,
+                              int *raised)
+{
+    double y[PTAC_N], e1[PTAC_NEST];
+    PtacPoint o;
+    chain_state(c, h, x0, est, bu, y, raised);
+    copy(e1, est, PTAC_NEST);
+#if PTAC_FORM == PTAC_FORM_STRICT_FEEDBACK /* AdaptiveLaw.estimates_enter_e */
+    if (estimator_increment(c, t, h, y, e1, c->p.substeps, c->p.adapt_norm) != PY_OK) *raised = 1;
+    project(c, e1);
+#endif
+    law_point(c, t + h, y, e1, &o);
+    return o.diag[PTAC_NDIAG - 1];
+}
+
+/* implicit.contraction: m(h) = |A| max_r |1 - r c| of a step h with u held, A = dw/dx_n (a
+ * forward difference on the chain), c = (w - e+(u))/w the fraction of w the law removes, r in
+ * [1, b_ratio]; inf where a prediction is not finite. *raised where Python raises out of it. */
+static double contraction(const PtacCtrl *c, double h, const double *est, double u, double e0, int *raised)
+{
+    const double t = c->time, bu = c->p.b_lower * (double)c->p.b_sign;
+    double w, d, xp[PTAC_N], growth, cf, m;
+    w = contraction_end(c, t, h, c->x, est, bu * 0.0, raised);
+    d = 1e-6 * py_max(py_max(fabs(c->x[PTAC_N - 1]), fabs(e0)), 1e-12);
+    copy(xp, c->x, PTAC_N);
+    xp[PTAC_N - 1] += d;
+    growth = fabs((contraction_end(c, t, h, xp, est, bu * 0.0, raised) - w) / d);
+    if (w == 0.0) return isfinite(growth) ? growth : HUGE_VAL;
+    cf = (w - contraction_end(c, t, h, c->x, est, bu * u, raised)) / w;
+    m = growth * py_max(fabs(1.0 - cf), fabs(1.0 - c->b_ratio * cf));
+    return isfinite(m) ? m : HUGE_VAL;
+}
+
+/* contraction_hint's candidate(h): (m_h, model), (inf, None) where Python raises. */
+static double hint_candidate(const PtacCtrl *c, double h, const PtacPoint *out, const double *est, double reach,
+                             PtacModel *model)
+{
+    double u, m;
+    int raised = 0;
+    if (step_aware_u(c, h, out, est, reach, model) == SA_RAISED) {
+        model->has = 0;
+        return HUGE_VAL;
+    }
+    u = model->has ? model->u : out->u;
+    m = contraction(c, h, est, u, out->diag[PTAC_NDIAG - 1], &raised);
+    if (raised) {
+        model->has = 0;
+        return HUGE_VAL;
+    }
+    return m;
+}
+
+/* implicit.contraction_hint through SampledController._hint: h_next of the step-aware law, the
+ * longest h_j = base 2^-j (j <= hint_levels) whose predicted one-step contraction m_j <= 1, or
+ * m_j <= HINT_GROWTH and m_j <= (1 + HINT_SLACK) m_{j+1}^2; base = min(h_max, tau step) in the
+ * prescribed-time mode (h_max otherwise). model: step_aware_u's for it with the prior gain
+ * interval [1, b_ratio]. */
+static double contraction_hint(const PtacCtrl *c, const PtacPoint *out, const double *est, PtacModel *model)
+{
+    const double reach = 2.0 / (1.0 + c->b_ratio);
+    double h = c->p.h_max, m, m_half;
+    PtacModel half;
+    int level;
+    if (is_prescribed(c)) h = py_min(h, (c->p.T - c->time) * -expm1(-c->p.dtau));
+    m = hint_candidate(c, h, out, est, reach, model);
+    for (level = 0; level < c->p.hint_levels; ++level) {
+        if (m <= 1.0) return h;
+        m_half = hint_candidate(c, 0.5 * h, out, est, reach, &half);
+        if (m <= PTAC_HINT_GROWTH && m <= (1.0 + PTAC_HINT_SLACK) * m_half * m_half) return h;
+        h = 0.5 * h;
+        m = m_half;
+        *model = half;
+    }
+    return h;
+}
+#endif
+
+/* SampledController._implicit_u: the step-aware u (step_aware_u) over the predicted step, the
+ * reach 2/(r_lo + r_hi) of the gain interval (m: this sample's measurement, has_m = 0: None); the
+ * hint's model where the predicted step is the hint's h and the interval the prior. Whatever
+ * Python raises in here (its except clause in _compute) gives the emulated u. Where the
+ * step-aware u is used, c->step_model becomes (m, h, w, g u). */
+static double implicit_u(PtacCtrl *c, const PtacPoint *out, const double *est, double h_next, int has_m, double m,
+                         const PtacModel *hint)
+{
+#if PTAC_STEP_AWARE
+    double h, r_lo, r_hi;
+    PtacModel model;
+    int raised = 0;
+    if (!(isfinite(out->psi) && isfinite(out->ff) && isfinite(out->u))) return out->u;
+    h = predicted_step(c, h_next, &raised);
+    if (raised) return out->u;
+    if (!(h > 0)) return out->u;
     /* the real input gain is r g with r = |b|/b_lower in [r_lo, r_hi]: the minimax cap */
     gain_interval(c, has_m, m, &r_lo, &r_hi);
-    reach = 2.0 / (r_lo + r_hi);
-    u = implicit_control(w, g, rho_hat, k_mu, out->psi, out->ff, delta_hat, eps, reach, &raised);
-    if (raised) return out->u;
-    if (!isfinite(u)) return out->u;
+    if (h_next == h && hint->has && r_lo == 1.0 && r_hi == c->b_ratio) {
+        model = *hint;
+    } else if (step_aware_u(c, h, out, est, 2.0 / (r_lo + r_hi), &model) == SA_RAISED) {
+        return out->u;
+    }
+    if (!model.has) return out->u;
     c->step_model.has_h = 1;
     c->step_model.h = h;
-    c->step_model.w = w;
-    c->step_model.gu = g * u;
-    return u;
+    c->step_model.w = model.w;
+    c->step_model.gu = model.g * model.u;
+    return model.u;
 #else
-    (void)c; (void)est; (void)h_next; (void)has_m; (void)m;
+    (void)c; (void)est; (void)h_next; (void)has_m; (void)m; (void)hint;
     return out->u;
 #endif
+}
+
+/* law.diagnostic_names[i] into buf */
+static const char *diag_name(int i, char *buf, size_t len)
+{
+#if PTAC_FORM == PTAC_FORM_NORMAL
+    (void)i;
+    ptac_msg(buf, len, "s");
+#elif PTAC_FORM == PTAC_FORM_LINEAR
+    (void)i;
+    ptac_msg(buf, len, "v");
+#else
+    ptac_msg(buf, len, "z%d", i + 1);
+#endif
+    return buf;
+}
+
+/* law.estimate_names[i] into buf */
+static const char *estimate_name(int i, char *buf, size_t len)
+{
+    if (i < PTAC_Q) ptac_msg(buf, len, "theta_hat_%d", i + 1);
+    else ptac_msg(buf, len, "%s", i == PTAC_Q ? "delta_hat" : "rho_hat");
+    return buf;
+}
+
+/* SampledController._refused: u = 0, h_next = h_max and the reason "at t = <t>: <why>"; mu, gain
+ * and the diagnostics the law's at the sample (o, or zeros without it). */
+static void refused(const PtacCtrl *c, PtacCtrlOut *res, const PtacPoint *o, const char *why)
+{
+    char rt[32];
+    res->u = 0.0;
+    res->mu = o ? o->mu : 0.0;
+    res->gain = o ? o->gain : 0.0;
+    if (o) copy(res->diag, o->diag, PTAC_NDIAG);
+    res->h_next = c->p.h_max;
+    ptac_msg(res->refusal, sizeof res->refusal, "at t = %s: %s", ptac_repr(c->time, rt), why);
+}
+
+/* SampledController._law_error: 0, or 1 with which part of the law at the sample is not finite
+ * (the first stage that is not, the gain, u) in why. */
+static int law_error(const PtacCtrl *c, const PtacPoint *o, char *why, size_t len)
+{
+    char name[16], rv[32], g[40];
+    int i;
+    for (i = 0; i < PTAC_NDIAG; ++i) {
+        if (!isfinite(o->diag[i])) {
+            double sq = 0.0;
+            size_t used;
+            int j;
+            ptac_msg(why, len, "stage %d: %s = %s", i + 1, diag_name(i, name, sizeof name), ptac_repr(o->diag[i], rv));
+            used = strlen(why);
+            if (PTAC_NDIAG > 1 && i > 0)
+                ptac_msg(why + used, len - used, " (the virtual control alpha%d is not finite)", i);
+            for (j = 0; j < PTAC_N; ++j) sq += c->x[j] * c->x[j];
+            used = strlen(why);
+            ptac_msg(why + used, len - used, ", ||x|| = %s", ptac_fmt_g(sqrt(sq), 6, g));
+            return 1;
+        }
+    }
+    if (!isfinite(o->gain)) {
+        ptac_msg(why, len, "stage %d: the gain K = %s is not finite", PTAC_NDIAG, ptac_repr(o->gain, rv));
+        return 1;
+    }
+    if (!isfinite(o->u)) {
+        ptac_msg(why, len, "u = rho_hat * ubar = %s is not finite", ptac_repr(o->u, rv));
+        return 1;
+    }
+    return 0;
 }
 
 /* SampledController._compute (PY_* where Python raises out of it; res is then not its value) */
@@ -882,6 +1148,7 @@ static int compute(PtacCtrl *c, PtacCtrlOut *res)
 {
     PtacPoint o;
     double est[PTAC_NEST];
+    char why[PTAC_REFUSAL_LEN];
     int i, exc;
     memset(&c->step_model, 0, sizeof c->step_model); /* _step_model = None */
     exc = current_estimates(c, est);
@@ -889,23 +1156,54 @@ static int compute(PtacCtrl *c, PtacCtrlOut *res)
     res->u = res->mu = res->gain = 0.0;
     for (i = 0; i < PTAC_NDIAG; ++i) res->diag[i] = 0.0;
     res->h_next = c->p.h_max;
+    memset(res->refusal, 0, sizeof res->refusal);
     if (exc) return exc;
     if (!law_on(c)) return PY_OK;
+    if (!all_finite(est, PTAC_NEST)) { /* the estimators: theta_hat_1 = nan, ... over the elapsed step */
+        char name[24], rv[32];
+        size_t used;
+        ptac_msg(why, sizeof why, "the estimators: ");
+        for (i = 0; i < PTAC_NEST; ++i) {
+            if (isfinite(est[i])) continue;
+            used = strlen(why);
+            ptac_msg(why + used, sizeof why - used, "%s%s = %s", used > 16 ? ", " : "",
+                     estimate_name(i, name, sizeof name), ptac_repr(est[i], rv));
+        }
+        used = strlen(why);
+        ptac_msg(why + used, sizeof why - used, " over the elapsed step");
+        refused(c, res, NULL, why);
+        return PY_OK;
+    }
     if (law_raises(c, c->time)) return PY_POW_OVERFLOW;
     law_point(c, c->time, c->x, est, &o);
     if (!o.active) return PY_OK;
-    res->h_next = recommended_step(c, c->time, o.gain, est[PTAC_NEST - 1]); /* SampledController._h_next */
+    if (law_error(c, &o, why, sizeof why)) {
+        refused(c, res, &o, why);
+        return PY_OK;
+    }
     res->u = o.u;
-    if (c->p.discretisation == PTAC_DISC_IMPLICIT) {
+    if (c->p.discretisation != PTAC_DISC_IMPLICIT) {
+        res->h_next = recommended_step(c, c->time, o.gain, est[PTAC_NEST - 1]); /* SampledController._h_next */
+    } else {
+        PtacModel hint;
         double m = 0.0;
         int has_m = 0;
 #if PTAC_STEP_AWARE
+        res->h_next = contraction_hint(c, &o, est, &hint); /* SampledController._hint */
         has_m = gain_measurement(c, &m);
+#else
+        hint.has = 0;
 #endif
         c->step_model.present = 1; /* (m, None, None, None) */
         c->step_model.has_m = has_m;
         c->step_model.m = m;
-        res->u = implicit_u(c, &o, est, res->h_next, has_m, m);
+        res->u = implicit_u(c, &o, est, res->h_next, has_m, m, &hint);
+        if (!isfinite(res->u)) {
+            char rv[32];
+            ptac_msg(why, sizeof why, "the chain prediction gives u = %s", ptac_repr(res->u, rv));
+            refused(c, res, &o, why);
+            return PY_OK;
+        }
     }
     res->mu = o.mu;
     res->gain = o.gain;
@@ -1100,6 +1398,13 @@ int ptac_ctrl_step(PtacCtrl *c, double t, double h, char *msg, size_t len)
         return -1;
     }
     if ((exc = check_guard(c)) != 0) return step_exc(exc, t, h, msg, len);
+    if (law_on(c)) { /* a refused output refuses the step, with its reason */
+        if ((exc = output(c, &out)) != 0) return step_exc(exc, t, h, msg, len);
+        if (out.refusal[0]) {
+            ptac_msg(msg, len, "%s", out.refusal);
+            return -1;
+        }
+    }
     if (!c->has_guard) {
         double h_next;
         if ((exc = output(c, &out)) != 0) return step_exc(exc, t, h, msg, len);
@@ -1207,24 +1512,30 @@ static const char mode_names[4][18] = {"prescribed", "exponential", "super-expon
 /* SamplingParams.__post_init__ */
 static int check_sampling(const PtacCtrlParams *p, char *msg, size_t len)
 {
-    static const char names[5][12] = {"dtau", "h_max", "gain_factor", "guard_dtau", "rho_max"};
-    double values[5];
+    static const char names[6][12] = {"dtau", "h_max", "gain_factor", "guard_dtau", "rho_max", "stage_dtau"};
+    double values[6];
     int i;
     values[0] = p->dtau; values[1] = p->h_max; values[2] = p->gain_factor;
-    values[3] = p->guard_dtau; values[4] = p->rho_max;
+    values[3] = p->guard_dtau; values[4] = p->rho_max; values[5] = p->stage_dtau;
     if (p->discretisation != PTAC_DISC_IMPLICIT && p->discretisation != PTAC_DISC_EMULATION) {
         /* (Python prints the string it was given; the C parameter is its index) */
         ptac_msg(msg, len, "discretisation = %d: must be one of implicit, emulation", p->discretisation);
         return -1;
     }
-    for (i = 0; i < 5; ++i)
+    for (i = 0; i < 6; ++i)
         if (!(isfinite(values[i]) && values[i] > 0)) return perr(msg, len, names[i], values[i], "must be finite and > 0");
+    if (!(isfinite(p->adapt_norm) && p->adapt_norm >= 0))
+        return perr(msg, len, "adapt_norm", p->adapt_norm, "must be finite and >= 0");
     if (!(1 <= p->substeps && p->substeps <= 10000)) {
         ptac_msg(msg, len, "substeps = %d: must be an integer in [1, 10000]", p->substeps);
         return -1;
     }
     if (!(1 <= p->chain_substeps && p->chain_substeps <= 1000)) {
         ptac_msg(msg, len, "chain_substeps = %d: must be an integer in [1, 1000]", p->chain_substeps);
+        return -1;
+    }
+    if (!(0 <= p->hint_levels && p->hint_levels <= 60)) {
+        ptac_msg(msg, len, "hint_levels = %d: must be an integer in [0, 60]", p->hint_levels);
         return -1;
     }
     return 0;
@@ -1390,6 +1701,13 @@ static int setup(PtacCtrl *c, const PtacCtrlParams *p, char *msg, size_t len)
     for (a = 0; a < PTAC_Q; ++a)
         for (b = 0; b < PTAC_Q; ++b) c->Gamma[a][b] = a == b ? p->Gamma[a] : 0.0;
     c->b_ratio = p->b_upper != 0 ? p->b_upper / p->b_lower : 2.0;
+    c->stage_c = -expm1(-p->stage_dtau); /* SamplingParams.stage_c */
+    c->gamma_norm = 0.0;                 /* max(row sums of |Gamma|, default=0.0): Gamma is diagonal */
+    for (a = 0; a < PTAC_Q; ++a) {
+        double row = 0.0;
+        for (b = 0; b < PTAC_Q; ++b) row += fabs(c->Gamma[a][b]);
+        c->gamma_norm = a == 0 ? row : py_max(c->gamma_norm, row);
+    }
     { /* law_raises: rate**j (exponential mode) or (-eps_decay)**j overflows for a j <= mu_order */
         int j, raised = 0;
         for (j = 0; j <= PTAC_CTRL_MU_ORDER; ++j) {
@@ -1424,7 +1742,18 @@ static int setup(PtacCtrl *c, const PtacCtrlParams *p, char *msg, size_t len)
                  ptac_repr(fabs(p->rho_hat0), r2));
         return -1;
     }
-    (void)r1; (void)r2;
+    /* self.law = law.staged(sampling.stage_c) for the step-aware discretisation */
+    c->staged = PTAC_FORM == PTAC_FORM_STRICT_FEEDBACK && p->discretisation == PTAC_DISC_IMPLICIT;
+    if (c->staged) {
+#if !PTAC_HAS_STAGED
+        ptac_msg(msg, len, "law module has no staged law (synthesised before it existed)");
+        return -1;
+#endif
+        if (!(0.0 <= c->stage_c && c->stage_c < 1.0)) {
+            ptac_msg(msg, len, "stage_c = %s: must be in [0, 1) (1 - exp(-stage_dtau))", ptac_repr(c->stage_c, r1));
+            return -1;
+        }
+    }
     return 0;
 }
 
@@ -1466,7 +1795,9 @@ int ptac_ctrl_check_state(const PtacCtrl *c, char *msg, size_t len)
     if (setup(&fresh, &c->p, msg, len)) return -1;
     if (memcmp(&fresh.rate, &c->rate, sizeof c->rate) || memcmp(fresh.Gamma, c->Gamma, sizeof c->Gamma)
         || memcmp(&fresh.k_norm, &c->k_norm, sizeof c->k_norm) || memcmp(&fresh.b_ratio, &c->b_ratio, sizeof c->b_ratio)
-        || fresh.vector_raises != c->vector_raises
+        || fresh.vector_raises != c->vector_raises || fresh.staged != c->staged
+        || memcmp(&fresh.stage_c, &c->stage_c, sizeof c->stage_c)
+        || memcmp(&fresh.gamma_norm, &c->gamma_norm, sizeof c->gamma_norm)
 #if PTAC_FORM == PTAC_FORM_NORMAL
         || memcmp(fresh.fc_c, c->fc_c, sizeof c->fc_c) || memcmp(fresh.fc_cdot, c->fc_cdot, sizeof c->fc_cdot)
 #endif

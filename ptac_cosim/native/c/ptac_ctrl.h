@@ -52,13 +52,20 @@ typedef struct {
     int fixed_step_guard;          /* Boolean */
     double guard_dtau, rho_max;
     int chain_substeps;
+    double stage_dtau, adapt_norm; /* the implicit law's staged stages and estimator normalisation */
+    int hint_levels;               /* halvings of the implicit law's contraction hint */
 } PtacCtrlParams;
+
+#define PTAC_REFUSAL_LEN 512
 
 /* What the controller outputs at a communication point (SampleOutput). */
 typedef struct {
     double u, mu, gain, h_next;
     double diag[PTAC_NDIAG];
     double est[PTAC_Q + 2]; /* [theta_hat, delta_hat, rho_hat] */
+    /* SampleOutput.refusal: "" or why no finite control exists here ("at t = ...: stage 2: ..."):
+     * u is then 0 and the next doStep is refused with this text */
+    char refusal[PTAC_REFUSAL_LEN];
 } PtacCtrlOut;
 
 typedef struct PtacCtrl PtacCtrl; /* defined in ptac_ctrl_impl.h (plain data) */

@@ -90,6 +90,9 @@ struct PtacCtrl {
     double k_norm;                  /* LinearFeedbackLaw._norm = ||K||_2 */
     double b_ratio;                 /* ControllerParams.b_ratio */
     int vector_raises;              /* the law's numpy fallback raises too (ptac_ctrl.c: law_raises) */
+    int staged;                     /* the staged law is evaluated (implicit strict-feedback: AdaptiveLaw.staged) */
+    double stage_c;                 /* SamplingParams.stage_c = 1 - exp(-stage_dtau) */
+    double gamma_norm;              /* AdaptiveLaw.gamma_norm = ||Gamma||_inf */
 #if PTAC_FORM == PTAC_FORM_NORMAL
     PtacPoly fc_c[PTAC_N];          /* FilterCoefficients.c */
     PtacPoly fc_cdot[PTAC_N];       /* FilterCoefficients.cdot */
