@@ -56,6 +56,8 @@ def _case(name: str, tmp_path: Path):
         return controller_variant(experiment("wing-rock"), name)
     if name == "benchmark":
         return experiment("benchmark")
+    if name == "benchmark:large":  # a large-state draw: |u(0)| ~ 1e4+, the staged law and the hint at work
+        return experiment("benchmark", overrides=[("plant.x0", list(LARGE_X0))])
     if name == "benchmark:emulation":
         return experiment("benchmark", overrides=[("cosim.discretisation", "emulation")])
     if name == "user-q2":
@@ -63,12 +65,16 @@ def _case(name: str, tmp_path: Path):
     raise AssertionError(name)
 
 
+#: The benchmark's large-state draw of issue 21 (the continuous law's |u(0)| is above 1e4).
+LARGE_X0 = (6.0, -5.0, 4.0)
+
 CASES = [
     "wing-rock:prescribed",
     "wing-rock:exponential",
     "wing-rock:super-exponential",
     "wing-rock:asymptotic",
     "benchmark",
+    "benchmark:large",
     "benchmark:emulation",
     "hua",
     "lqr",

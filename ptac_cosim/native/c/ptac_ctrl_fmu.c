@@ -6,7 +6,11 @@
  * instance refused at exitInitializationMode, the estimates read their initial values, h_next
  * reads h_max and the other outputs 0. A read of u (or of any output but the estimates) with a
  * non-finite input is refused, logged, and reads 0; the doStep then refuses the step. A read
- * the Python core would end with an ArithmeticError (an overflow) is refused the same way.
+ * the Python core would end with an ArithmeticError (an overflow) is refused the same way. Where
+ * the controller refuses its output (a non-finite stage, estimate or chain prediction, named:
+ * PtacCtrlOut.refusal), a read of u logs that reason as an Error and reads 0, the other outputs
+ * read their values (a non-finite one is refused and reads 0), and the doStep is refused
+ * (Discard) with the same text. No output ever reads a non-finite value.
  *
  * The model block: this file's head (parameters, the inputs before initialization) and, 16-byte
  * aligned after it, the controller (PtacCtrl, plain data of ptac_ctrl_size() bytes).
@@ -116,6 +120,10 @@ int ptac_model_get_output(void *m, int index, const char *name, double *value, P
     }
     if (ptac_ctrl_output_exc(c, &out, msg, sizeof msg) != 0) return arithmetic_error(name, msg, log);
     status = flush_warnings(m, log);
+    if (out.refusal[0] && index == PTAC_OUT_U) { /* no finite control here: u reads 0, the doStep is refused */
+        ptac_log(log, PTAC_ERROR, "getReal(u): %s (refused, reads 0)", out.refusal);
+        return PTAC_WARNING;
+    }
     switch (index) {
     case PTAC_OUT_U: *value = out.u; break;
     case PTAC_OUT_MU: *value = out.mu; break;
