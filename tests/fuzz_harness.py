@@ -268,16 +268,29 @@ def _set_param(c: Chooser, info: ModelInfo, p_special: float) -> list:
     return ["set", var.type, var.vr, _value(c, var, p_special)]
 
 
-def _set_input(c: Chooser, info: ModelInfo, p_special: float) -> list:
+def _large(c: Chooser) -> float:
+    """A large state value: ±10^3 .. ±10^8 (issue 21's large-state sequences)."""
+    return c.choice((-1.0, 1.0)) * 10.0 ** c.uniform(3.0, 8.0)
+
+
+def _set_input(c: Chooser, info: ModelInfo, p_special: float, large: bool = False) -> list:
     var = c.choice(info.of("input"))
     typical = 0.2 if info.is_controller else 1.0
+    if large and c.chance(0.7):  # a large state, jumping from one value to the next
+        return ["set", "Real", var.vr, _large(c)]
     return ["set", "Real", var.vr, _real(c, typical, p_special)]
 
 
-def _step(c: Chooser, info: ModelInfo) -> list:
+#: The steps of a large-state sequence: long ones (the law's own hint would be far shorter), onto and across T.
+LARGE_STEPS = (0.05, 0.1, 0.5, 1.0, 10.0, 1e3)
+
+
+def _step(c: Chooser, info: ModelInfo, large: bool = False) -> list:
     t = None  # the master's current time
     if c.chance(0.05):
         t = c.choice((NAN, INF, -1.0, 1e300, info.T, 2 * info.T))
+    if large and c.chance(0.5):
+        return ["step", t, c.choice((*LARGE_STEPS, info.T * 0.25, "cross"))]
     how = c.integer(0, 19)
     if how < 12:
         h: Any = c.choice(STEP_SIZES)
@@ -324,7 +337,7 @@ def _init(c: Chooser, info: ModelInfo, p_special: float) -> list[list]:
     return ops
 
 
-def generate(c: Chooser, info: ModelInfo, *, max_ops: int = 30) -> list[list]:
+def generate(c: Chooser, info: ModelInfo, *, max_ops: int = 30, large: bool | None = None) -> list[list]:
     """One call sequence for one FMU (a JSON-serialisable list of calls).
 
     Parameters
@@ -335,15 +348,23 @@ def generate(c: Chooser, info: ModelInfo, *, max_ops: int = 30) -> list[list]:
         The FMU the sequence is for.
     max_ops : int
         Upper bound on the number of calls after initialisation.
+    large : bool, optional
+        A large-state sequence (issue 21): after initialisation every input is set to ±10^3 ..
+        ±10^8, inputs then jump between such values (beside the hostile ones: NaN, ±Inf), and
+        half the steps are long (up to 1e3, across T). None: one sequence in four.
     """
     p_special = c.choice((0.0, 0.1, 0.5))  # how hostile this sequence's values are
+    if large is None:
+        large = c.chance(0.25)
     ops = _init(c, info, p_special)
+    if large:
+        ops += [["set", "Real", var.vr, _large(c)] for var in info.of("input")]
     for _ in range(c.integer(1, max_ops)):
         r = c.integer(0, 99)
         if r < 34:
-            ops.append(_step(c, info))
+            ops.append(_step(c, info, large))
         elif r < 56:
-            ops.append(_set_input(c, info, p_special))
+            ops.append(_set_input(c, info, p_special, large))
         elif r < 64:
             ops.append(_get(c, info))
         elif r < 70:
@@ -401,6 +422,14 @@ _PATTERNS = [
         (
             "non-finite result",
             r"^doStep refused: the (?P<var>state|estimates|step) (?P<rule>became non-finite) over .+$",
+        ),
+        (  # the step-aware law's named refusals (SampleOutput.refusal): read as u (reads 0), then the doStep
+            "no finite control",
+            r"^(?:doStep refused|get(?:Real|Float64)\(\w+\)): at t = [^:]+: "
+            r"(?P<var>stage \d+|the estimators|the chain prediction|u = rho_hat \* ubar)"
+            r"(?:: | )(?P<rule>.+ over the elapsed step|\w+ = \S+? \(the virtual control alpha\d+ is not finite\)"
+            r"|\w+ = \S+?(?=,)|the gain K = \S+ is not finite|gives u = \S+|= \S+ is not finite)"
+            r".*$",
         ),
         ("non-finite output", r"^get(?:Real|Float64)\(" + _VAR + r"\) = .+?: (?P<rule>non-finite value refused).*$"),
         ("integration", r"^doStep refused: (?P<var>plant) (?P<rule>integration failed.+|needs .+)$"),

@@ -325,6 +325,24 @@ def test_float_overflow_is_a_refused_non_finite_value(env):
     assert {("Error", "non-finite output", "u"), ("Discard", "non-finite result", "step")} <= got, got
 
 
+def test_large_states_are_controlled_or_refused_by_name(env):
+    """Issue 21: large states (10^3 .. 10^160), inputs that jump and long steps: every output reads
+    finite after every call, and where the law has no finite control the read of u and the
+    doStep name the stage (the 'no finite control' rule), never a NaN."""
+    info = env[2]["BenchmarkController"]
+    xs = [info.var(f"x{i}").vr for i in (1, 2, 3)]
+    outputs = [v.vr for v in info.of("output")]
+    ops: list[list] = [*INIT]
+    for state, h in (((1e3, -1e3, 1e3), 0.5), ((1e160, 1.0, 1.0), 0.01), ((1e8, 1e8, -1e8), 10.0)):
+        ops += [["set", "Real", vr, v] for vr, v in zip(xs, state, strict=True)]
+        ops += [["get", "Real", outputs], ["step", None, h]]
+    report = play(env, "BenchmarkController", ops)
+    assert_clean(report)  # includes: every output read finite after every call
+    got = {(kind, rule, var) for kind, rule, var, _ in refusals(report, "doStep")}
+    # x1 = 1e160 before T: the elapsed step's estimates, or alpha1, overflow - refused by name
+    assert any(kind == "Discard" and rule == "no finite control" for kind, rule, _ in got), got
+
+
 def test_negative_communication_point(env):
     """Found by scripts/fuzz_fmus.py (seed 1, sequence 804): from t = -1, a step of 1e-12 and
     one landing on T = 0.5; t + h rounds below T while h / (T - t) rounds to 1."""
@@ -360,4 +378,11 @@ def test_classify_names_variable_and_rule():
     assert classify("getReal(u): x2 = nan: input must be finite (refused, reads 0)")[:2] == ("non-finite input", "x2")
     assert classify("setReal: valueReference -1: no variable (ignored)")[:2] == ("unknown valueReference", "-1")
     assert classify("doStep refused: something odd") is None
+    assert classify(
+        "doStep refused: at t = 0.0: stage 2: z2 = nan (the virtual control alpha1 is not finite), ||x|| = inf"
+    )[:2] == ("no finite control", "stage 2")
+    assert classify("getReal(u): at t = 0.5: the chain prediction gives u = nan (refused, reads 0)")[:2] == (
+        "no finite control",
+        "the chain prediction",
+    )
     assert classify("getReal(u): OverflowError") is None
