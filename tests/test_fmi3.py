@@ -221,7 +221,9 @@ def test_fixed_importer_without_early_return_is_the_fmi2_fixed_schedule(fmus):
 def test_master_tau_schedule_with_early_return_lands_on_its_marks(fmus):
     exp = experiment("wing-rock")
     run = simulate(exp, system=_system(fmus, 3, 3, "wing-rock"))
-    assert run.ok and run.step_counts["early_returns"] > 10
+    # the tau schedule honours h_next itself (issue 21): the controller cuts a step short only where
+    # its own landing point T(1 - 1e-6) falls inside a tau step (before: every hint-limited step)
+    assert run.ok and run.step_counts["early_returns"] >= 1
     t = run.data["time"]
     sched = exp.schedule()
     assert isinstance(sched, TauUniform)
