@@ -91,6 +91,9 @@ PARAM_DOCS = {
     "law at the sample, estimators over the coming step with x held)",
     "rho_max": "projection bound of |rho_hat| (implicit discretisation)",
     "chain_substeps": "RK4 sub-steps of the implicit law's nominal-chain prediction",
+    "stage_dtau": "tau-step of the implicit law's intermediate stages (damping gains at most mu/(1 - e^-stage_dtau))",
+    "adapt_norm": "normalisation nu of the implicit law's estimator increments (0: none)",
+    "hint_levels": "halvings of the tau step the implicit law's h_next may take (its contraction hint)",
     "b_upper": "known upper bound of |b(t)| (0: 2 b_lower); the implicit law removes at most "
     "2/(1 + b_upper/b_lower) of the predicted error in one step",
 }
