@@ -198,15 +198,15 @@ class PtacController(_base.SafeSlave):
             value = float(est[est_index])
             if math.isfinite(value):
                 return value
-            self.error(f"getReal({name}) = {value!r} at t = {ctrl.time!r}: non-finite estimate refused (reads 0)")
+            self.error(f"getReal({name}) = {value!r} at t = {ctrl.time!r}: non-finite value refused (reads 0)")
             return 0.0
         if bad:
             self.error(f"getReal({name}): {bad} (refused, reads 0)")
             return 0.0
         out = ctrl.output()
         self._flush_warnings()
-        if out.refusal:
-            self.error(f"getReal({name}): no finite control {out.refusal} (refused, reads 0)")
+        if out.refusal and name == "u":  # the other outputs read their values (non-finite ones refused below)
+            self.error(f"getReal(u): {out.refusal} (refused, reads 0)")
             return 0.0
         value = {"u": out.u, "mu": out.mu, "gain": out.gain, "h_next": out.h_next}.get(name)
         if value is None:
