@@ -25,7 +25,8 @@ Behaviour (no exception ever reaches pythonfmu, see ``ptac_fmu_base``)
   message, u reads 0. With ``check_conditions = false`` a violated theorem condition is
   logged as a Warning instead and the instance runs.
 * A non-finite input: getReal of u logs an Error and reads 0 (never a non-finite u); doStep
-  returns Discard.
+  returns Discard. Likewise where the law has no finite control at the sample (a stage, the
+  chain prediction or an estimate not finite: ``SampleOutput.refusal`` names which).
 * ``discretisation = emulation``: u is the law at the sample, and doStep integrates the
   estimators over the coming step with x held (RK4, counter-based sub-grid).
   ``implicit`` (the default of the Theorem 1 and 2 controllers): u is the step-aware law and
@@ -190,16 +191,23 @@ class PtacController(_base.SafeSlave):
             if est_index is not None:
                 return float(self._initial_estimates()[est_index])
             return float(self._p["h_max"]) if name == "h_next" else 0.0
+        bad = ctrl.x_error()
         if est_index is not None:
             est = ctrl.estimates()
             self._flush_warnings()
-            return float(est[est_index])
-        bad = ctrl.x_error()
+            value = float(est[est_index])
+            if math.isfinite(value):
+                return value
+            self.error(f"getReal({name}) = {value!r} at t = {ctrl.time!r}: non-finite value refused (reads 0)")
+            return 0.0
         if bad:
             self.error(f"getReal({name}): {bad} (refused, reads 0)")
             return 0.0
         out = ctrl.output()
         self._flush_warnings()
+        if out.refusal and name == "u":  # the other outputs read their values (non-finite ones refused below)
+            self.error(f"getReal(u): {out.refusal} (refused, reads 0)")
+            return 0.0
         value = {"u": out.u, "mu": out.mu, "gain": out.gain, "h_next": out.h_next}.get(name)
         if value is None:
             value = out.diag[ctrl.law.diagnostic_names.index(name)]
@@ -246,6 +254,8 @@ class PtacController(_base.SafeSlave):
         est = ctrl.estimates() if need & 1 else None
         out = ctrl.output() if need & 2 else None
         self._flush_warnings()
+        if out is not None and out.refusal:
+            return None  # no finite control here: the variable-by-variable path logs why
         x, diag = ctrl.x, None if out is None else out.diag
         values = []
         for kind, i in slots:
