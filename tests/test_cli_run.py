@@ -89,6 +89,7 @@ BAD_ARGS = {
     ),
     "connect without plant": (["run", "wing-rock", "--connect", "x1=x1"], ["--connect", "--plant"]),
     "missing plant file": (["run", "wing-rock", "--plant", "{tmp}/missing.fmu"], ["missing.fmu", "no such FMU file"]),
+    "step_budget=0": (["run", "wing-rock", "--set", "cosim.step_budget=0"], ["step_budget = 0", "integer >= 1"]),
 }
 
 
@@ -239,3 +240,18 @@ def test_run_wing_rock(capsys, fmu_dir, tmp_path):
     data = read_csv(str(csv))
     assert data.dtype.names[0] == "time" and data["time"][-1] == 1.0
     assert {"x1", "x2", "u", "h"} <= set(data.dtype.names)
+
+
+def test_run_stops_at_its_step_budget_with_what_to_change(capsys, fmu_dir, tmp_path):
+    """Issue 21: a run that would need more steps than ``[cosim] step_budget`` stops with a verdict
+    naming the time, the hint, the gain K and what to change; exit 1, the CSV kept."""
+    code, out, err = run_cli(
+        capsys, "run", "wing-rock", "--no-reference", "--set", "cosim.step_budget=20",
+        "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code == 1 and "Traceback" not in out + err, out + err
+    verdict = next(line for line in out.splitlines() if line.startswith("verdict:"))
+    for part in ("NOT met", "step budget of 20 steps", "at t = 0.2", "h_next = ", "gain K = ", "a larger T", "step_budget"):
+        assert part in verdict, (part, verdict)
+    rows = (tmp_path / "wing-rock_cosim.csv").read_text().splitlines()
+    assert len(rows) >= 20  # the header and the points up to the budget's end

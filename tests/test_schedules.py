@@ -466,3 +466,43 @@ def test_tau_uniform_grid_property(T, log_delta, dtau, log_h_max, stop_factor):
         if k == e - 1:  # the step ending on T(1 − δ): see test_tau_uniform_no_sliver_before_end_of_prescribed_phase
             continue
         assert steps[k] >= 1e-6 * steps[k - 1], (k, grid[k], steps[k], steps[k - 1])
+
+
+# ------------------------------------------------------------------ issue 21: the hint and the budget
+def test_tau_uniform_honours_the_hint_and_replans_to_land_on_its_marks():
+    """A hint shorter than the grid's step is the step; the grid starts again from there and still
+    lands exactly on T(1 − δ) and T; the emulated law's hint (honours_hint False) is ignored."""
+    T, delta, stop = 2.0, 1e-6, 2.5
+    sched = make_schedule("tau", T=T, delta=delta, dtau=0.2, h_max=0.05)
+    sched.start(0.0, stop)
+    t, k, points = 0.0, 0, [0.0]
+    while t < stop:
+        hint = 0.003 if 0.5 <= t < 0.6 or 1.99 <= t < 1.999 else 1.0  # two stretches where the hint binds
+        nxt = sched.propose(k, t, {"h_next": hint})
+        assert nxt - t <= hint * (1 + 1e-3) + 1e-15, (t, nxt, hint)
+        points.append(nxt)
+        t, k = nxt, k + 1
+    assert sched.hint_limited >= 30  # 0.1 / 0.003 steps in the first stretch alone
+    assert T * (1 - delta) in points and T in points and points[-1] == stop
+    ignoring = make_schedule("tau", T=T, delta=delta, dtau=0.2, h_max=0.05, honours_hint=False)
+    ignoring.start(0.0, stop)
+    assert ignoring.propose(0, 0.0, {"h_next": 0.003}) == 0.05 and ignoring.hint_limited == 0
+
+
+def test_the_step_budget_stops_the_run_with_what_to_change():
+    sched = make_schedule("tau", T=2.0, delta=1e-9, dtau=0.05, h_max=0.01)
+    sched.start(0.0, 3.0)
+    assert sched.grid_steps == 549 and sched.step_budget == 20 * 549  # the default: 20 x the tau grid's steps
+    small = make_schedule("tau", T=2.0, delta=1e-9, dtau=0.05, h_max=0.01, step_budget=5)
+    small.start(0.0, 3.0)
+    t = 0.0
+    for k in range(5):
+        t = small.propose(k, t, {"h_next": 1e-4, "gain": 123.0})
+    with pytest.raises(RunStopped) as stop:
+        small.propose(5, t, {"h_next": 1e-4, "gain": 123.0})
+    message = stop.value.failure.message
+    assert stop.value.failure.call == "schedule" and f"t = {t!r}" in message
+    for part in ("step budget of 5 steps", "h_next = 0.0001", "gain K = 123", "a larger T", "step_budget"):
+        assert part in message, message
+    with pytest.raises(ParameterError, match="step_budget"):
+        make_schedule("tau", T=2.0, delta=1e-9, dtau=0.05, h_max=0.01, step_budget=0)
