@@ -251,7 +251,8 @@ def test_run_stops_at_its_step_budget_with_what_to_change(capsys, fmu_dir, tmp_p
     )  # fmt: skip
     assert code == 1 and "Traceback" not in out + err, out + err
     verdict = next(line for line in out.splitlines() if line.startswith("verdict:"))
-    for part in ("NOT met", "step budget of 20 steps", "at t = 0.2", "h_next = ", "gain K = ", "a larger T", "step_budget"):
+    parts = ("NOT met", "step budget of 20 steps", "at t = 0.2", "h_next = ", "gain K = ", "a larger T", "step_budget")
+    for part in parts:
         assert part in verdict, (part, verdict)
     rows = (tmp_path / "wing-rock_cosim.csv").read_text().splitlines()
     assert len(rows) >= 20  # the header and the points up to the budget's end
