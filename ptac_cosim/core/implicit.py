@@ -226,7 +226,7 @@ def measure_gain(
     w, gu = pred[1], pred[2]
     if gu == 0.0 or not abs(gu) >= GAIN_DOMINANCE * abs(w):
         return None
-    e = float(law.evaluate_point(t, x, est).diag[-1])
+    e = law.driven_point(t, x, est)
     m = (e - w) / gu
     return m if math.isfinite(m) else None
 
@@ -333,8 +333,12 @@ def chain_state(
     """x at the end of a step h on the nominal chain from ``x`` with b·u = ``bu`` held (RK4).
 
     The chain is the law's nominal model (:meth:`~ptac_cosim.core.law.AdaptiveLaw.drift_point`
-    with θ → θ̂ frozen) plus b·u in the last equation, ``substeps`` RK4 steps.
+    with θ → θ̂ frozen) plus b·u in the last equation, ``substeps`` RK4 steps; where the law has
+    :attr:`~ptac_cosim.core.law.AdaptiveLaw.chain_point`, that (the same operations written out).
     """
+    fast = law.chain_point
+    if fast is not None:  # the same RK4 with the law's drift written into its stages
+        return fast(h, list(x), theta_hat, bu, substeps)
     n = law.n
 
     def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
@@ -358,7 +362,7 @@ def chain_end(
     """e at t + h on the nominal chain from x at t with b·u = ``bu`` held (:func:`chain_state`):
     the law's last diagnostic (s or z_n) at the chain's end state, with the estimates ``est``."""
     y = chain_state(law, h, x, theta_hat, bu, substeps)
-    return float(law.evaluate_point(t + h, y, est).diag[-1])
+    return law.driven_point(t + h, y, est)
 
 
 def contraction(
@@ -373,6 +377,7 @@ def contraction(
     b_ratio: float,
     chain_substeps: int,
     estimates_at=None,
+    w: float | None = None,
 ) -> float:
     """m(h): the step-aware law's predicted one-step contraction factor of e over a step h.
 
@@ -407,6 +412,10 @@ def contraction(
     chain_substeps : int
     estimates_at : callable, optional
         y ↦ the estimates at the step's end from its end state y (None: ``est``).
+    w : float, optional
+        e⁺(0) where the caller has it: :func:`step_aware_u`'s w for this h is the same number
+        when ``estimates_at`` is None (the same chain, u = 0, and e at its end with ``est``).
+        Ignored where ``estimates_at`` is given.
 
     Returns
     -------
@@ -421,10 +430,12 @@ def contraction(
 
     def end(x0: list[float], v: float) -> float:
         y = chain_state(law, h, x0, theta_hat, bu * v, chain_substeps)
-        e1 = est if estimates_at is None else estimates_at(y)
-        return float(law.evaluate_point(t + h, y, e1).diag[-1])
+        if estimates_at is None:
+            return law.driven_point(t + h, y, est)
+        return float(law.evaluate_point(t + h, y, estimates_at(y)).diag[-1])
 
-    w = end(x, 0.0)
+    if w is None or estimates_at is not None:
+        w = end(x, 0.0)
     d = 1e-6 * max(abs(x[n - 1]), abs(e0), 1e-12)
     xp = list(x)
     xp[n - 1] += d
@@ -485,8 +496,9 @@ def contraction_hint(
             u = out.u if model is None else model[0]
             at = None if estimates_at is None else (lambda y: estimates_at(h, y))
             m = contraction(
-                law, t, x, h, est, u, e0=e0, b_ratio=b_ratio, chain_substeps=chain_substeps, estimates_at=at
-            )
+                law, t, x, h, est, u, e0=e0, b_ratio=b_ratio, chain_substeps=chain_substeps, estimates_at=at,
+                w=None if model is None else model[1],
+            )  # fmt: skip
         except (ArithmeticError, ValueError):
             return math.inf, None
         return m, model

@@ -119,6 +119,9 @@ class AdaptiveLaw:
     #: through the virtual controls; not Theorem 2's s): the step hint then takes e at the
     #: step's end with the estimates updated there.
     estimates_enter_e: bool = False
+    #: :func:`~ptac_cosim.core.implicit.chain_state` written out for this law,
+    #: ``(h, x, theta_hat, bu, substeps) -> x(h)``, or None (the generic RK4 of :meth:`drift_point`).
+    chain_point = None
 
     def __init__(self, params: ControllerParams, n: int, q: int) -> None:
         if not self.adapts_rho and params.gamma_rho != 0:
@@ -276,6 +279,14 @@ class AdaptiveLaw:
             )
         rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
         return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True, *extra)
+
+    def driven_point(self, t: float, x, est) -> float:
+        """The driven coordinate e at one point: ``diag[-1]`` of :meth:`evaluate_point`, as a float.
+
+        The same number; a law whose e needs less than the whole evaluation (Theorem 2's
+        s = Σ c_j(t) x_j) computes only that.
+        """
+        return float(self.evaluate_point(t, x, est).diag[-1])
 
     def control(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
         """u(t, x, est) ([new controller])."""

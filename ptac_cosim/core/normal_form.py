@@ -21,6 +21,7 @@ This module is numpy-only: it is bundled into the controller FMU.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from operator import mul
 from types import ModuleType
@@ -203,14 +204,24 @@ class NormalFormLaw(AdaptiveLaw):
         self.regressor_point = regressor_point
         self.filter = FilterCoefficients(self._k[:-1])
         self.mu_order = self.filter.order
-        self._point, self._drift = (None, None) if regressor_point is None else self._compile_point()
+        self._compile()
+
+    _COMPILED = ("_point", "_drift", "chain_point", "_driven", "_driven_at")
 
     def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
-        return {k: v for k, v in self.__dict__.items() if k not in ("_point", "_drift")}
+        return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._point, self._drift = (None, None) if self.regressor_point is None else self._compile_point()
+        self._compile()
+
+    def _compile(self) -> None:
+        """The written-out float path (:meth:`_compile_point`), or none without ``regressor_point``."""
+        self._driven_at = None  # (t, its filter coefficients c) of the last driven_point
+        if self.regressor_point is None:
+            self._point = self._drift = self.chain_point = self._driven = None
+        else:
+            self._point, self._drift, self.chain_point, self._driven = self._compile_point()
 
     @classmethod
     def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
@@ -227,7 +238,7 @@ class NormalFormLaw(AdaptiveLaw):
         law = cls(phi_n, params, n=n, q=int(module.Q), regressor_point=phi_n_point)
         if point is not None:  # the float path calls the module's function itself: point(x)[n - 1]
             law._rows_point = point
-            law._point, law._drift = law._compile_point()
+            law._compile()
         return law
 
     @property
@@ -239,6 +250,30 @@ class NormalFormLaw(AdaptiveLaw):
             phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
             return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
         return self._drift(x, theta_hat)
+
+    def driven_point(self, t, x, est):  # noqa: D102 (see base class)
+        fast = self._driven
+        if fast is not None:
+            t = float(t)
+            p = self.params
+            if not t < p.gain.horizon:
+                return 0.0
+            try:
+                cached = self._driven_at
+                if cached is not None and cached[0] == t:
+                    c = cached[1]
+                else:
+                    mu = p.gain.mu_point(t, self.mu_order)
+                    eps = p.gain.eps_point(t, self.mu_order)[0]
+                    # with eps^2 > 0 nothing in the point's float path after φ can raise, so the
+                    # point evaluation gives this s (else it falls back: so does this)
+                    c = self.filter.evaluate_point(mu)[0] if eps * eps > 0 else None
+                    self._driven_at = (t, c)
+                if c is not None:
+                    return fast(x, c)
+            except (ArithmeticError, ValueError):
+                pass
+        return super().driven_point(t, x, est)
 
     def _evaluate(self, x, theta_hat, delta_hat, mu, eps):  # noqa: D102 (see base class)
         n = self.n
@@ -262,9 +297,9 @@ class NormalFormLaw(AdaptiveLaw):
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
         return self._point(x, theta_hat, delta_hat, mu, eps)
 
-    def _compile_point(self) -> tuple[Callable, Callable]:
-        """:meth:`_evaluate_point` and :meth:`drift_point` for this n, q, k_n, Γ and γ_δ, written out
-        once (Python floats).
+    def _compile_point(self) -> tuple[Callable, Callable, Callable, Callable]:
+        """:meth:`_evaluate_point`, :meth:`drift_point`, :attr:`chain_point` and :meth:`driven_point`'s
+        s for this n, q, k_n, Γ and γ_δ, written out once (Python floats).
 
         The operations of the loop form below, in its order: every sum is ``sum()`` of a tuple
         of the same products (the same builtin, the same result on every Python version), the
@@ -317,10 +352,62 @@ class NormalFormLaw(AdaptiveLaw):
             f"    {names('p', q)}= map(float, regressor(x))",
             f"    {names('t', q)}= theta_hat",
             f"    return [{names('x', n)[4:]}sum({tup([f'p{i} * t{i}' for i in range(q)])})]",
+            "",
+            "def driven(x, c):",  # s = sum(c_j x_j), φ evaluated as the point does (it may raise there)
+            f"    {names('c', n)}= c",
+            f"    {names('x', n)}= x",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    return sum({s_terms})",
+            "",
+            *self._chain_source(),
         ]
         rows = getattr(self, "_rows_point", None)  # from_module: φ_n(x) = rows(x)[n - 1], one call fewer
         if rows is not None:
-            lines = [line.replace("regressor(x)", f"regressor(x)[{n - 1}]") for line in lines]
+            lines = [re.sub(r"regressor\((x|\[[^]]*\])\)", rf"regressor(\1)[{n - 1}]", line) for line in lines]
         namespace = {"filt": self.filter.evaluate_point, "regressor": rows or self.regressor_point, "sqrt": math.sqrt}
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
-        return namespace["point"], namespace["drift"]
+        return namespace["point"], namespace["drift"], namespace["chain"], namespace["driven"]
+
+    def _chain_source(self) -> list[str]:
+        """Source lines of :attr:`chain_point`: :func:`~ptac_cosim.core.implicit.chain_state` on this law.
+
+        ``chain(h, x, theta_hat, bu, m)`` is ``_rk4(f, 0.0, h, list(x), m)`` with f(y) =
+        :meth:`drift_point`(y, θ̂) plus b·u in the last equation, the drift written into the
+        stages: the same float operations in the same order (the stages' ``y + c·k`` elementwise,
+        the drift's ``sum()`` of the same products, then ``+ bu``).
+        """
+        n, q = self.n, self.q
+
+        def names(prefix: str, size: int) -> str:
+            return "".join(f"{prefix}{i}, " for i in range(size))
+
+        theta_sum = "sum((" + "".join(f"p{i} * t{i}, " for i in range(q)) + "))"
+
+        def stage(k: int, y: str) -> list[str]:  # k_k = f(state y_0..y_{n-1}) into k{k}_0..
+            return [
+                f"        {names('p', q)}= map(float, regressor([{names(y, n)}]))",
+                *(f"        k{k}_{i} = {y}{i + 1}" for i in range(n - 1)),
+                f"        k{k}_{n - 1} = {theta_sum} + bu",
+            ]
+
+        def point(c: str, k: int) -> list[str]:  # z = y + c·k_k
+            return [f"        z{i} = y{i} + {c} * k{k}_{i}" for i in range(n)]
+
+        return [
+            "def chain(h, x, theta_hat, bu, m):",
+            "    ds = (h - 0.0) / m",
+            "    half, sixth = 0.5 * ds, ds / 6.0",
+            f"    {names('y', n)}= x",
+            "    for j in range(m):",
+            f"        {names('t', q)}= theta_hat",
+            *stage(1, "y"),
+            *point("half", 1),
+            *stage(2, "z"),
+            *point("half", 2),
+            *stage(3, "z"),
+            *point("ds", 3),
+            *stage(4, "z"),
+            f"        {names('y', n)}= "
+            + "".join(f"y{i} + sixth * (k1_{i} + 2.0 * k2_{i} + 2.0 * k3_{i} + k4_{i}), " for i in range(n)),
+            f"    return [{names('y', n)}]",
+        ]

@@ -116,18 +116,60 @@ def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *
     return x
 
 
+def _rk4_source(n: int) -> str:
+    """Python source of :func:`_rk4` for a state of size n, the stages written out.
+
+    The same float operations in the same order as the loop form (on a list y)::
+
+        ds = (s1 - s0) / m;  half, sixth = 0.5 ds, ds / 6
+        for j < m:  s = s0 + j ds
+            k1 = f(s, y);  k2 = f(s + half, y + half k1);  k3 = f(s + half, y + half k2)
+            k4 = f(s + ds, y + ds k3);  y = y + sixth (k1 + 2 k2 + 2 k3 + k4)
+
+    (every ``y + c k`` elementwise, left to right) without the per-stage list comprehensions.
+    """
+    ys = [f"y{i}" for i in range(n)]
+
+    def unpack(names: list[str]) -> str:
+        return "".join(f"{v}, " for v in names)
+
+    def stage(c: str, k: int) -> str:
+        return "[" + "".join(f"y{i} + {c} * k{k}_{i}, " for i in range(n)) + "]"
+
+    lines = [
+        "def rk4(f, s0, s1, y, m):",
+        "    ds = (s1 - s0) / m",
+        "    half, sixth = 0.5 * ds, ds / 6.0",
+        f"    {unpack(ys)}= y",
+        "    for j in range(m):",
+        "        s = s0 + j * ds",
+        f"        {unpack([f'k1_{i}' for i in range(n)])}= f(s, [{unpack(ys)}])",
+        f"        {unpack([f'k2_{i}' for i in range(n)])}= f(s + half, {stage('half', 1)})",
+        f"        {unpack([f'k3_{i}' for i in range(n)])}= f(s + half, {stage('half', 2)})",
+        f"        {unpack([f'k4_{i}' for i in range(n)])}= f(s + ds, {stage('ds', 3)})",
+        f"        {unpack(ys)}= "
+        + "".join(f"y{i} + sixth * (k1_{i} + 2.0 * k2_{i} + 2.0 * k3_{i} + k4_{i}), " for i in range(n)),
+        f"    return [{unpack(ys)}]",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+_RK4: dict[int, object] = {}
+
+
 def _rk4(f, s0: float, s1: float, y: list[float], m: int) -> list[float]:
-    """Classical RK4 on lists of floats, m equal sub-steps from a counter."""
-    ds = (s1 - s0) / m
-    half, sixth = 0.5 * ds, ds / 6.0
-    for j in range(m):
-        s = s0 + j * ds
-        k1 = f(s, y)
-        k2 = f(s + half, [a + half * b for a, b in zip(y, k1, strict=True)])
-        k3 = f(s + half, [a + half * b for a, b in zip(y, k2, strict=True)])
-        k4 = f(s + ds, [a + ds * b for a, b in zip(y, k3, strict=True)])
-        y = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
-    return y
+    """Classical RK4 on lists of floats, m equal sub-steps from a counter.
+
+    Runs the form written out for ``len(y)`` (:func:`_rk4_source`, compiled once per size):
+    the loop form's operations in its order. A right-hand side whose result is not of the
+    state's size raises ValueError, as the loop form's ``zip(strict=True)`` does.
+    """
+    fn = _RK4.get(len(y))
+    if fn is None:
+        namespace: dict = {}
+        exec(compile(_rk4_source(len(y)), "<ptac rk4>", "exec"), namespace)  # noqa: S102 - sizes only
+        fn = _RK4[len(y)] = namespace["rk4"]
+    return fn(f, s0, s1, y, m)
 
 
 def estimator_step(
