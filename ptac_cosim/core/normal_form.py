@@ -20,8 +20,11 @@ This module is numpy-only: it is bundled into the controller FMU.
 
 from __future__ import annotations
 
+import ast
+import inspect
 import math
 import re
+import textwrap
 from collections.abc import Callable
 from operator import mul
 from types import ModuleType
@@ -170,6 +173,10 @@ def _compile_point(c: list[Poly], cdot: list[Poly]) -> Callable[[list[float]], t
     return namespace["point"]
 
 
+#: The names the written-out chain binds itself (a regressor body written into it must not read them).
+_CHAIN_NAMES = frozenset({"h", "x", "theta_hat", "bu", "m", "ds", "half", "sixth", "j", "filt", "regressor", "sqrt"})
+
+
 class NormalFormLaw(AdaptiveLaw):
     """The Theorem 2 controller and estimators for an n-th order normal-form plant.
 
@@ -206,7 +213,7 @@ class NormalFormLaw(AdaptiveLaw):
         self.mu_order = self.filter.order
         self._compile()
 
-    _COMPILED = ("_point", "_drift", "chain_point", "_driven", "_driven_at")
+    _COMPILED = ("_point", "_drift", "chain_point", "_driven", "_driven_at", "_inline_globals")
 
     def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
         return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
@@ -365,8 +372,109 @@ class NormalFormLaw(AdaptiveLaw):
         if rows is not None:
             lines = [re.sub(r"regressor\((x|\[[^]]*\])\)", rf"regressor(\1)[{n - 1}]", line) for line in lines]
         namespace = {"filt": self.filter.evaluate_point, "regressor": rows or self.regressor_point, "sqrt": math.sqrt}
+        namespace.update(getattr(self, "_inline_globals", {}))
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
         return namespace["point"], namespace["drift"], namespace["chain"], namespace["driven"]
+
+    def _inline_regressor(self) -> list[str] | None:
+        """A generated module's ``regressors_point`` body as source lines from ``{y}0..`` to ``p0..`` (φ_n).
+
+        The module's function (``x1 = x[0]`` ..., its assignments, then ``return`` of the rows of
+        atoms: names or float literals; :mod:`ptac_cosim.synthesis.codegen`) with ``x[i]`` read as
+        the stage's ``{y}i``, its names prefixed ``r_`` and φ_n's entries bound to ``p0..``: the
+        same operations on the same values, without the call and the rows' lists. An entry bound
+        once to an x[i] is taken as it is (a float: the chain's states are floats); any other
+        through ``float()``, as the call's caller does. None (the call stays) unless the function
+        has exactly that form: one argument ``x``, plain assignments to names, constants only in
+        the rows before the last, q atoms in the last, every other name its module's (and none
+        the chain binds itself).
+        """
+        rows = getattr(self, "_rows_point", None)
+        module = inspect.getmodule(rows) if rows is not None else None
+        if module is None:
+            return None
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(rows)))
+        except (OSError, TypeError, SyntaxError):
+            return None
+        fn = tree.body[0] if len(tree.body) == 1 else None
+        if not isinstance(fn, ast.FunctionDef) or [a.arg for a in fn.args.args] != ["x"] or fn.decorator_list:
+            return None
+        body = list(fn.body)
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+            body = body[1:]  # the docstring
+        if not body or not isinstance(body[-1], ast.Return) or not isinstance(body[-1].value, ast.List):
+            return None
+        table = body[-1].value.elts
+        if len(table) != self.n or not all(isinstance(r, ast.List) for r in table):
+            return None
+        if any(not isinstance(v, ast.Constant) for r in table[:-1] for v in r.elts):
+            return None
+        last = table[-1].elts
+        if len(last) != self.q or not all(isinstance(v, ast.Name | ast.Constant) for v in last):
+            return None
+        assigns = body[:-1]
+        if not all(
+            isinstance(a, ast.Assign) and len(a.targets) == 1 and isinstance(a.targets[0], ast.Name) for a in assigns
+        ):
+            return None
+        targets = [a.targets[0].id for a in assigns]
+        own = set(targets)
+        aliases = {  # names bound once, to an x[i]
+            a.targets[0].id
+            for a in assigns
+            if isinstance(a.value, ast.Subscript)
+            and isinstance(a.value.value, ast.Name)
+            and a.value.value.id == "x"
+            and targets.count(a.targets[0].id) == 1
+        }
+        n = self.n
+        used: set[str] = set()
+        for node in (node for a in assigns for node in ast.walk(a)):
+            if isinstance(node, ast.NamedExpr | ast.Lambda | ast.comprehension):
+                return None
+            if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) and node.value.id == "x":
+                i = node.slice
+                if not (isinstance(i, ast.Constant) and type(i.value) is int and 0 <= i.value < n):
+                    return None
+            elif isinstance(node, ast.Name) and node.id not in own and node.id != "x":
+                used.add(node.id)
+        if any(name in _CHAIN_NAMES or not hasattr(module, name) for name in used):
+            return None
+
+        class Rename(ast.NodeTransformer):
+            def visit_Subscript(self, node):  # x[i] -> {y}i
+                if isinstance(node.value, ast.Name) and node.value.id == "x":
+                    return ast.Name(id=f"__y__{node.slice.value}", ctx=ast.Load())
+                return self.generic_visit(node)
+
+            def visit_Name(self, node):
+                if node.id in own:
+                    node.id = f"r_{node.id}"
+                elif node.id == "x":  # x other than x[i]
+                    raise ValueError("x")
+                return node
+
+        lines = []
+        try:
+            for a in assigns:
+                text = ast.unparse(Rename().visit(a))
+                lines.append(text.replace("{", "{{").replace("}", "}}").replace("__y__", "{y}"))
+        except ValueError:
+            return None
+        for i, v in enumerate(last):
+            if isinstance(v, ast.Constant):
+                if type(v.value) is not float:
+                    return None
+                lines.append(f"p{i} = {v.value!r}")
+            elif v.id in aliases:
+                lines.append(f"p{i} = r_{v.id}")
+            elif v.id in own:
+                lines.append(f"p{i} = float(r_{v.id})")
+            else:
+                return None
+        self._inline_globals = {name: getattr(module, name) for name in used}
+        return lines
 
     def _chain_source(self) -> list[str]:
         """Source lines of :attr:`chain_point`: :func:`~ptac_cosim.core.implicit.chain_state` on this law.
@@ -374,7 +482,9 @@ class NormalFormLaw(AdaptiveLaw):
         ``chain(h, x, theta_hat, bu, m)`` is ``_rk4(f, 0.0, h, list(x), m)`` with f(y) =
         :meth:`drift_point`(y, θ̂) plus b·u in the last equation, the drift written into the
         stages: the same float operations in the same order (the stages' ``y + c·k`` elementwise,
-        the drift's ``sum()`` of the same products, then ``+ bu``).
+        the drift's ``sum()`` of the same products, then ``+ bu``). Where the regressor is a
+        generated module's ``regressors_point`` of the expected shape, its body is written into
+        each stage too (:meth:`_inline_regressor`).
         """
         n, q = self.n, self.q
 
@@ -383,9 +493,16 @@ class NormalFormLaw(AdaptiveLaw):
 
         theta_sum = "sum((" + "".join(f"p{i} * t{i}, " for i in range(q)) + "))"
 
+        inline = self._inline_regressor()
+
+        def phi(y: str) -> list[str]:  # p0.. = φ_n at the stage's state y0..
+            if inline is None:
+                return [f"        {names('p', q)}= map(float, regressor([{names(y, n)}]))"]
+            return ["        " + line.format(y=y) for line in inline]
+
         def stage(k: int, y: str) -> list[str]:  # k_k = f(state y_0..y_{n-1}) into k{k}_0..
             return [
-                f"        {names('p', q)}= map(float, regressor([{names(y, n)}]))",
+                *phi(y),
                 *(f"        k{k}_{i} = {y}{i + 1}" for i in range(n - 1)),
                 f"        k{k}_{n - 1} = {theta_sum} + bu",
             ]
@@ -398,8 +515,8 @@ class NormalFormLaw(AdaptiveLaw):
             "    ds = (h - 0.0) / m",
             "    half, sixth = 0.5 * ds, ds / 6.0",
             f"    {names('y', n)}= x",
+            f"    {names('t', q)}= theta_hat",
             "    for j in range(m):",
-            f"        {names('t', q)}= theta_hat",
             *stage(1, "y"),
             *point("half", 1),
             *stage(2, "z"),
