@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -98,9 +99,9 @@ class GainFunction:
         #: eps_point's lists by order while ε is constant (λ = 0): its value at every finite t
         object.__setattr__(self, "_eps_const", {})
 
-    @property
+    @cached_property
     def horizon(self) -> float:
-        """End of the control horizon: T for the prescribed-time mode, ``inf`` otherwise."""
+        """End of the control horizon: T for the prescribed-time mode, ``inf`` otherwise (computed once)."""
         return self.T if self.mode == "prescribed" else math.inf
 
     def is_active(self, t: np.ndarray | float) -> np.ndarray:

@@ -254,13 +254,14 @@ class AdaptiveLaw:
         point — what the controller FMU and the estimator integrator evaluate. Non-finite
         intermediate values (where a float path would raise) give what :meth:`evaluate` gives.
         """
+        return self._point_floats(float(t), list(map(float, x)), list(map(float, est)))
+
+    def _point_floats(self, t: float, x: list[float], est: list[float]) -> PointOutput:
+        """:meth:`evaluate_point` of a float t and lists of floats x, est (not converted again)."""
         p = self.params
-        t = float(t)
         q = self.q
         if not t < p.gain.horizon:
             return PointOutput(0.0, 0.0, 0.0, 0.0, [0.0] * len(self.diagnostic_names), [0.0] * (q + 2), False)
-        x = [float(v) for v in x]
-        est = [float(v) for v in est]
         theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
         try:
             mu = p.gain.mu_point(t, self.mu_order)

@@ -165,6 +165,8 @@ class SampledController:
         self._version = 0
         self._cache_key: tuple | None = None
         self._cache: SampleOutput | None = None
+        self._guard_limit = max(sampling.guard_dtau, _tau_schedule_limit(sampling.dtau))  # Δτ the guard admits
+        self._guard_clear: tuple | None = None  # the (time, steps) the guard last found clear
 
     # ------------------------------------------------------------------ inputs
     def set_input(self, i: int, value: float) -> None:
@@ -386,28 +388,32 @@ class SampledController:
     # ------------------------------------------------------------------ doStep
     def _check_guard(self) -> None:
         """End the prescribed-time phase early if a fixed step would now be too large (once)."""
+        if self.guard_t is not None or self._guard_clear == (self.time, self.steps):
+            return
         s, p = self.sampling, self.law.params
-        if self.guard_t is not None or not s.fixed_step_guard or p.mode != "prescribed":
+        if not s.fixed_step_guard or p.mode != "prescribed":
             return
         h_prev, h_last = self.steps
         T, t = p.T, self.time
-        limit = max(s.guard_dtau, _tau_schedule_limit(s.dtau))
-        if fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
-            if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
-                est = self._current_estimates()
-                if all(math.isfinite(v) for v in est) and not self.x_error():
-                    self.est, self.anchor = est, (t, list(self.x))
-            self.guard_t = t
-            self._version += 1
-            residual = math.sqrt(sum(v * v for v in self.x))
-            dtau = math.inf if h_last >= T - t else step_dtau(T, t, h_last)
-            self.warnings.append(
-                f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
-                f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "
-                "prescribed-time phase ends "
-                f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
-                "(set fixed_step_guard = false to run on)"
-            )
+        limit = self._guard_limit
+        if not fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
+            self._guard_clear = (t, self.steps)  # the same (t, steps) cannot trip it: not checked again
+            return
+        if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
+            est = self._current_estimates()
+            if all(math.isfinite(v) for v in est) and not self.x_error():
+                self.est, self.anchor = est, (t, list(self.x))
+        self.guard_t = t
+        self._version += 1
+        residual = math.sqrt(sum(v * v for v in self.x))
+        dtau = math.inf if h_last >= T - t else step_dtau(T, t, h_last)
+        self.warnings.append(
+            f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
+            f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "
+            "prescribed-time phase ends "
+            f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
+            "(set fixed_step_guard = false to run on)"
+        )
 
     def step(self, t: float, h: float) -> str:
         """doStep(t, h): advance to t + h. Returns '' or the reason the step is refused."""

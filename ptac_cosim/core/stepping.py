@@ -289,39 +289,37 @@ def estimator_increment(
     list of float
         The estimates at t + h (ρ̂ not yet projected: the caller's rule).
     """
-    y0 = [float(v) for v in est]
+    y0 = list(map(float, est))
     if not h > 0:
         return y0
-    x = [float(v) for v in x]
+    x = list(map(float, x))
     gain = law.params.gain
-    point = law.evaluate_point
-    if gain.mode == "prescribed":
+    point = law._point_floats  # t, x and the estimates are floats here
+    prescribed = gain.mode == "prescribed"
+    if prescribed:
         T = gain.T
         if t >= T:
             return y0
         tau0 = tau_of(t, T) if t > 0 else 0.0
         tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
         m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
-
-        def node(tau: float):
-            s = time_of(tau, T)
-            return dt_dtau(tau, T), point(s, x, y0)
-
         s0, s1 = tau0, tau1
     else:
         m = max(substeps, math.ceil(h / h_sub))
-
-        def node(s: float):
-            return 1.0, point(s, x, y0)
-
         s0, s1 = t, t + h
     ds = (s1 - s0) / m
     acc = [0.0] * len(y0)
     last = None
-    for j in range(2 * m + 1):
-        weight = 1.0 if j in (0, 2 * m) else (4.0 if j % 2 else 2.0)
-        scale, out = node(s0 + (j * 0.5) * ds if j < 2 * m else s1)
-        acc = [a + weight * scale * r for a, r in zip(acc, out.est_dot, strict=True)]
+    top = 2 * m
+    for j in range(top + 1):
+        weight = 1.0 if j == 0 or j == top else (4.0 if j % 2 else 2.0)
+        s = s0 + (j * 0.5) * ds if j < top else s1
+        if prescribed:  # the node at τ = s: dt/dτ = T − t there
+            scale, out = dt_dtau(s, T), point(float(time_of(s, T)), x, y0)
+        else:
+            scale, out = 1.0, point(float(s), x, y0)
+        ws = weight * scale  # weight·scale·r, left to right
+        acc = [a + ws * r for a, r in zip(acc, out.est_dot, strict=True)]
         last = out
     d = [ds / 6.0 * a for a in acc]
     wsum = float(last.wsum) if last is not None else 0.0
