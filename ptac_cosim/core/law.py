@@ -281,6 +281,16 @@ class AdaptiveLaw:
         rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
         return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True, *extra)
 
+    def rates_points(self, times: list[float], x: list[float], est: list[float]) -> tuple[list[list[float]], float]:
+        """The estimators' rates at each of ``times`` for one x and one est (floats), and W at the last.
+
+        ``[evaluate_point(t, x, est).est_dot for t in times]`` and the last point's
+        :attr:`PointOutput.wsum` (the step-aware estimator increment's Simpson nodes): the same
+        numbers; a law may compute the parts that do not depend on t once.
+        """
+        outs = [self._point_floats(t, x, est) for t in times]
+        return [out.est_dot for out in outs], outs[-1].wsum
+
     def driven_point(self, t: float, x, est) -> float:
         """The driven coordinate e at one point: ``diag[-1]`` of :meth:`evaluate_point`, as a float.
 

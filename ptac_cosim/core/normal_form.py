@@ -157,6 +157,19 @@ def _poly_source(p: Poly) -> str:
     return out
 
 
+def _sum_source(terms: list[str]) -> str:
+    """Python source of ``sum()`` of the terms (a tuple of them), the same float on every Python version.
+
+    One or two terms are written out, ``(0.0 + a + b)``: ``sum()`` starts from the int 0, so its
+    first addition is 0.0 + a, and a second term is one float addition — which Python 3.12's
+    compensated ``sum()`` also rounds to the float a + b (the compensation of one addition is
+    its exact rounding error, and t + err rounds back to t). Longer sums stay ``sum()`` calls.
+    """
+    if 1 <= len(terms) <= 2:
+        return "(0.0 + " + " + ".join(terms) + ")"
+    return "sum((" + "".join(f"{t}, " for t in terms) + "))"
+
+
 def _compile_point(c: list[Poly], cdot: list[Poly]) -> Callable[[list[float]], tuple]:
     """One function mu -> (c_j(mu), ċ_j(mu)) for all j, the polynomials written out (:func:`_poly_source`).
 
@@ -213,7 +226,7 @@ class NormalFormLaw(AdaptiveLaw):
         self.mu_order = self.filter.order
         self._compile()
 
-    _COMPILED = ("_point", "_drift", "chain_point", "_driven", "_driven_at", "_inline_globals")
+    _COMPILED = ("_point", "_drift", "chain_point", "_driven", "_driven_at", "_inline_globals", "_rates")
 
     def __getstate__(self) -> dict:  # the compiled float path does not pickle: compiled again on load
         return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
@@ -226,9 +239,9 @@ class NormalFormLaw(AdaptiveLaw):
         """The written-out float path (:meth:`_compile_point`), or none without ``regressor_point``."""
         self._driven_at = None  # (t, its filter coefficients c) of the last driven_point
         if self.regressor_point is None:
-            self._point = self._drift = self.chain_point = self._driven = None
+            self._point = self._drift = self.chain_point = self._driven = self._rates = None
         else:
-            self._point, self._drift, self.chain_point, self._driven = self._compile_point()
+            self._point, self._drift, self.chain_point, self._driven, self._rates = self._compile_point()
 
     @classmethod
     def from_module(cls, module: ModuleType, params: ControllerParams) -> NormalFormLaw:
@@ -257,6 +270,21 @@ class NormalFormLaw(AdaptiveLaw):
             phi = np.asarray(self.regressor(np.asarray(x, dtype=float)), dtype=float).ravel()
             return [*x[1:], sum(map(mul, map(float, phi), theta_hat))]
         return self._drift(x, theta_hat)
+
+    def rates_points(self, times, x, est):  # noqa: D102 (see base class)
+        fast = self._rates
+        p = self.params
+        g = p.gain
+        if fast is not None and all(t < g.horizon for t in times):
+            q = self.q
+            try:
+                mus = [g.mu_point(t, self.mu_order) for t in times]
+                epss = [g.eps_point(t, self.mu_order) for t in times]
+                # -γ_ρ sgn(b) s ū as evaluate_point's ((−γ_ρ)·sgn(b))·s·ū
+                return fast(x, est[:q], est[q], mus, epss, -p.gamma_rho * p.b_sign), 0.0
+            except (ArithmeticError, ValueError):  # a point that raises falls back there: so do these
+                pass
+        return super().rates_points(times, x, est)
 
     def driven_point(self, t, x, est):  # noqa: D102 (see base class)
         fast = self._driven
@@ -304,12 +332,13 @@ class NormalFormLaw(AdaptiveLaw):
             return super()._evaluate_point(x, theta_hat, delta_hat, mu, eps)
         return self._point(x, theta_hat, delta_hat, mu, eps)
 
-    def _compile_point(self) -> tuple[Callable, Callable, Callable, Callable]:
-        """:meth:`_evaluate_point`, :meth:`drift_point`, :attr:`chain_point` and :meth:`driven_point`'s
-        s for this n, q, k_n, Γ and γ_δ, written out once (Python floats).
+    def _compile_point(self) -> tuple[Callable, ...]:
+        """:meth:`_evaluate_point`, :meth:`drift_point`, :attr:`chain_point`, :meth:`driven_point`'s
+        s and :meth:`rates_points` for this n, q, k_n, Γ and γ_δ, written out once (Python floats).
 
         The operations of the loop form below, in its order: every sum is ``sum()`` of a tuple
-        of the same products (the same builtin, the same result on every Python version), the
+        of the same products (the same builtin, the same result on every Python version; one or
+        two terms written out as the same additions, :func:`_sum_source`), the
         constants are the parameters' exact reprs. Unpacking a wrong-length x, θ̂ or φ raises
         ValueError, as the loop form's ``zip(strict=True)`` does.
 
@@ -324,28 +353,29 @@ class NormalFormLaw(AdaptiveLaw):
         """
         n, q = self.n, self.q
 
-        def tup(terms: list[str]) -> str:
-            return "(" + "".join(f"{t}, " for t in terms) + ")"
+        add = _sum_source
 
         def names(prefix: str, size: int) -> str:
             return "".join(f"{prefix}{i}, " for i in range(size))
 
         k_n, gamma_delta = float(self._k_list[-1]), float(self.params.gamma_delta)
-        s_terms = tup([f"c{j} * x{j}" for j in range(n)])
-        psi0_terms = tup([f"d{j} * x{j}" for j in range(n)]), tup([f"c{j} * x{j + 1}" for j in range(n - 1)])
-        theta_dot = ", ".join(
-            f"sum({tup([f'({float(g)!r}) * p{i}' for i, g in enumerate(row)])}) * s" for row in self._gamma_list
-        )
+        s_sum = add([f"c{j} * x{j}" for j in range(n)])
+        psi0_sum = f"{add([f'd{j} * x{j}' for j in range(n)])} + {add([f'c{j} * x{j + 1}' for j in range(n - 1)])}"
+        gamma_sums = [add([f"({float(g)!r}) * p{i}" for i, g in enumerate(row)]) for row in self._gamma_list]
+        theta_dot = ", ".join(f"{g} * s" for g in gamma_sums)
+        ff_sum = add([f"p{i} * p{i}" for i in range(q)])
+        theta_sum = add([f"p{i} * t{i}" for i in range(q)])
+        theta_rates = "".join(f"g{a} * s, " for a in range(len(self._gamma_list)))
         lines = [
             "def point(x, theta_hat, delta_hat, mu, eps):",
             f"    ({names('c', n)}), ({names('d', n)}) = filt(mu)",
             f"    {names('x', n)}= x",
-            f"    s = sum({s_terms})",
-            f"    psi0 = sum({psi0_terms[0]}) + sum({psi0_terms[1]})",
+            f"    s = {s_sum}",
+            f"    psi0 = {psi0_sum}",
             f"    {names('p', q)}= map(float, regressor(x))",
-            f"    ff = sum({tup([f'p{i} * p{i}' for i in range(q)])})",
+            f"    ff = {ff_sum}",
             f"    {names('t', q)}= theta_hat",
-            f"    psi = psi0 + sum({tup([f'p{i} * t{i}' for i in range(q)])})",
+            f"    psi = psi0 + {theta_sum}",
             "    e2 = eps[0] * eps[0]",
             "    ss = s * s",
             "    n_phi = sqrt(ss * ff + e2)",
@@ -358,13 +388,34 @@ class NormalFormLaw(AdaptiveLaw):
             f"    {names('x', n)}= x",
             f"    {names('p', q)}= map(float, regressor(x))",
             f"    {names('t', q)}= theta_hat",
-            f"    return [{names('x', n)[4:]}sum({tup([f'p{i} * t{i}' for i in range(q)])})]",
+            f"    return [{names('x', n)[4:]}{theta_sum}]",
             "",
             "def driven(x, c):",  # s = sum(c_j x_j), φ evaluated as the point does (it may raise there)
             f"    {names('c', n)}= c",
             f"    {names('x', n)}= x",
             f"    {names('p', q)}= map(float, regressor(x))",
-            f"    return sum({s_terms})",
+            f"    return {s_sum}",
+            "",
+            "def rates(x, theta_hat, delta_hat, mus, epss, rho_c):",  # point's est_dot at each (mu, eps)
+            f"    {names('x', n)}= x",
+            f"    {names('p', q)}= map(float, regressor(x))",
+            f"    ff = {ff_sum}",
+            f"    {names('t', q)}= theta_hat",
+            f"    pt = {theta_sum}",
+            *(f"    g{a} = {g}" for a, g in enumerate(gamma_sums)),
+            "    out = []",
+            "    for mu, eps in zip(mus, epss):",
+            f"        ({names('c', n)}), ({names('d', n)}) = filt(mu)",
+            f"        s = {s_sum}",
+            f"        psi0 = {psi0_sum}",
+            "        psi = psi0 + pt",
+            "        e2 = eps[0] * eps[0]",
+            "        ss = s * s",
+            "        n_phi = sqrt(ss * ff + e2)",
+            f"        gain = ({k_n!r}) * mu[0] + delta_hat * ff / n_phi + psi * psi / sqrt(ss * psi * psi + e2)",
+            f"        delta_dot = ({gamma_delta!r}) * s * s * ff / n_phi",
+            f"        out.append([{theta_rates}delta_dot, rho_c * s * (-gain * s)])",
+            "    return out",
             "",
             *self._chain_source(),
         ]
@@ -374,7 +425,7 @@ class NormalFormLaw(AdaptiveLaw):
         namespace = {"filt": self.filter.evaluate_point, "regressor": rows or self.regressor_point, "sqrt": math.sqrt}
         namespace.update(getattr(self, "_inline_globals", {}))
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
-        return namespace["point"], namespace["drift"], namespace["chain"], namespace["driven"]
+        return namespace["point"], namespace["drift"], namespace["chain"], namespace["driven"], namespace["rates"]
 
     def _inline_regressor(self) -> list[str] | None:
         """A generated module's ``regressors_point`` body as source lines from ``{y}0..`` to ``p0..`` (φ_n).
@@ -491,7 +542,7 @@ class NormalFormLaw(AdaptiveLaw):
         def names(prefix: str, size: int) -> str:
             return "".join(f"{prefix}{i}, " for i in range(size))
 
-        theta_sum = "sum((" + "".join(f"p{i} * t{i}, " for i in range(q)) + "))"
+        theta_sum = _sum_source([f"p{i} * t{i}" for i in range(q)])
 
         inline = self._inline_regressor()
 

@@ -294,7 +294,6 @@ def estimator_increment(
         return y0
     x = list(map(float, x))
     gain = law.params.gain
-    point = law._point_floats  # t, x and the estimates are floats here
     prescribed = gain.mode == "prescribed"
     if prescribed:
         T = gain.T
@@ -308,21 +307,22 @@ def estimator_increment(
         m = max(substeps, math.ceil(h / h_sub))
         s0, s1 = t, t + h
     ds = (s1 - s0) / m
-    acc = [0.0] * len(y0)
-    last = None
     top = 2 * m
-    for j in range(top + 1):
+    nodes = [s0 + (j * 0.5) * ds for j in range(top)] + [s1]
+    if prescribed:  # the nodes at τ: dt/dτ = T − t there
+        scales = [dt_dtau(s, T) for s in nodes]
+        times = [float(time_of(s, T)) for s in nodes]
+    else:
+        scales = [1.0] * (top + 1)
+        times = [float(s) for s in nodes]
+    rates, wsum = law.rates_points(times, x, y0)
+    acc = [0.0] * len(y0)
+    for j, (scale, rate) in enumerate(zip(scales, rates, strict=True)):
         weight = 1.0 if j == 0 or j == top else (4.0 if j % 2 else 2.0)
-        s = s0 + (j * 0.5) * ds if j < top else s1
-        if prescribed:  # the node at τ = s: dt/dτ = T − t there
-            scale, out = dt_dtau(s, T), point(float(time_of(s, T)), x, y0)
-        else:
-            scale, out = 1.0, point(float(s), x, y0)
         ws = weight * scale  # weight·scale·r, left to right
-        acc = [a + ws * r for a, r in zip(acc, out.est_dot, strict=True)]
-        last = out
+        acc = [a + ws * r for a, r in zip(acc, rate, strict=True)]
     d = [ds / 6.0 * a for a in acc]
-    wsum = float(last.wsum) if last is not None else 0.0
+    wsum = float(wsum)
     if adapt_norm > 0 and wsum > 0:
         q = law.q
         p = law.params
