@@ -337,8 +337,8 @@ def chain_state(
     :attr:`~ptac_cosim.core.law.AdaptiveLaw.chain_point`, that (the same operations written out).
     """
     fast = law.chain_point
-    if fast is not None:  # the same RK4 with the law's drift written into its stages
-        return fast(h, list(x), theta_hat, bu, substeps)
+    if fast is not None:  # the same RK4 with the law's drift written into its stages (x only read)
+        return fast(h, x, theta_hat, bu, substeps)
     n = law.n
 
     def f(_s: float, y: list[float]) -> list[float]:  # autonomous: θ̂ frozen, b·u held
@@ -361,7 +361,8 @@ def chain_end(
 ) -> float:
     """e at t + h on the nominal chain from x at t with b·u = ``bu`` held (:func:`chain_state`):
     the law's last diagnostic (s or z_n) at the chain's end state, with the estimates ``est``."""
-    y = chain_state(law, h, x, theta_hat, bu, substeps)
+    fast = law.chain_point  # chain_state's fast path, called here directly
+    y = chain_state(law, h, x, theta_hat, bu, substeps) if fast is None else fast(h, x, theta_hat, bu, substeps)
     return law.driven_point(t + h, y, est)
 
 

@@ -427,18 +427,19 @@ class NormalFormLaw(AdaptiveLaw):
         exec(compile("\n".join(lines) + "\n", "<ptac normal-form point>", "exec"), namespace)  # noqa: S102 - numbers only
         return namespace["point"], namespace["drift"], namespace["chain"], namespace["driven"], namespace["rates"]
 
-    def _inline_regressor(self) -> list[str] | None:
-        """A generated module's ``regressors_point`` body as source lines from ``{y}0..`` to ``p0..`` (φ_n).
+    def _inline_regressor(self) -> tuple[list[str], list[str]] | None:
+        """A generated module's ``regressors_point`` body as source lines from ``{y}0..``, and φ_n's entries.
 
         The module's function (``x1 = x[0]`` ..., its assignments, then ``return`` of the rows of
         atoms: names or float literals; :mod:`ptac_cosim.synthesis.codegen`) with ``x[i]`` read as
-        the stage's ``{y}i``, its names prefixed ``r_`` and φ_n's entries bound to ``p0..``: the
-        same operations on the same values, without the call and the rows' lists. An entry bound
-        once to an x[i] is taken as it is (a float: the chain's states are floats); any other
-        through ``float()``, as the call's caller does. None (the call stays) unless the function
-        has exactly that form: one argument ``x``, plain assignments to names, constants only in
-        the rows before the last, q atoms in the last, every other name its module's (and none
-        the chain binds itself).
+        the stage's ``{y}i`` and its names prefixed ``r_``; φ_n's entries are returned as
+        expressions: the same operations on the same values, without the call and the rows'
+        lists. An entry bound once to an x[i] is that ``{y}i`` as it is (a float: the chain's
+        states are floats; the assignment is dropped where nothing else reads it), a literal is
+        itself, any other a ``p{i}`` bound through ``float()``, as the call's caller does. None
+        (the call stays) unless the function has exactly that form: one argument ``x``, plain
+        assignments to names, constants only in the rows before the last, q atoms in the last,
+        every other name its module's (and none the chain binds itself).
         """
         rows = getattr(self, "_rows_point", None)
         module = inspect.getmodule(rows) if rows is not None else None
@@ -506,26 +507,34 @@ class NormalFormLaw(AdaptiveLaw):
                     raise ValueError("x")
                 return node
 
+        loads = {  # the names the assignments read
+            node.id for a in assigns for node in ast.walk(a.value) if isinstance(node, ast.Name)
+        }
         lines = []
         try:
             for a in assigns:
+                if a.targets[0].id in aliases and a.targets[0].id not in loads:
+                    continue  # an x[i] only returned: the entry reads the stage's state itself
                 text = ast.unparse(Rename().visit(a))
                 lines.append(text.replace("{", "{{").replace("}", "}}").replace("__y__", "{y}"))
         except ValueError:
             return None
+        index = {a.targets[0].id: a.value.slice.value for a in assigns if a.targets[0].id in aliases}
+        atoms = []
         for i, v in enumerate(last):
             if isinstance(v, ast.Constant):
                 if type(v.value) is not float:
                     return None
-                lines.append(f"p{i} = {v.value!r}")
+                atoms.append(f"({v.value!r})")
             elif v.id in aliases:
-                lines.append(f"p{i} = r_{v.id}")
+                atoms.append(f"{{y}}{index[v.id]}")
             elif v.id in own:
                 lines.append(f"p{i} = float(r_{v.id})")
+                atoms.append(f"p{i}")
             else:
                 return None
         self._inline_globals = {name: getattr(module, name) for name in used}
-        return lines
+        return lines, atoms
 
     def _chain_source(self) -> list[str]:
         """Source lines of :attr:`chain_point`: :func:`~ptac_cosim.core.implicit.chain_state` on this law.
@@ -542,18 +551,19 @@ class NormalFormLaw(AdaptiveLaw):
         def names(prefix: str, size: int) -> str:
             return "".join(f"{prefix}{i}, " for i in range(size))
 
-        theta_sum = _sum_source([f"p{i} * t{i}" for i in range(q)])
-
         inline = self._inline_regressor()
 
-        def phi(y: str) -> list[str]:  # p0.. = φ_n at the stage's state y0..
+        def phi(y: str) -> tuple[list[str], list[str]]:  # lines and φ_n's entries at the stage's state y0..
             if inline is None:
-                return [f"        {names('p', q)}= map(float, regressor([{names(y, n)}]))"]
-            return ["        " + line.format(y=y) for line in inline]
+                return [f"        {names('p', q)}= map(float, regressor([{names(y, n)}]))"], [f"p{i}" for i in range(q)]
+            lines, atoms = inline
+            return ["        " + line.format(y=y) for line in lines], [a.format(y=y) for a in atoms]
 
         def stage(k: int, y: str) -> list[str]:  # k_k = f(state y_0..y_{n-1}) into k{k}_0..
+            lines, atoms = phi(y)
+            theta_sum = _sum_source([f"{a} * t{i}" for i, a in enumerate(atoms)])
             return [
-                *phi(y),
+                *lines,
                 *(f"        k{k}_{i} = {y}{i + 1}" for i in range(n - 1)),
                 f"        k{k}_{n - 1} = {theta_sum} + bu",
             ]
