@@ -86,6 +86,8 @@ class PtacController(_base.SafeSlave):
         self._ctrl = None  # core.sampled.SampledController, from exitInitializationMode on
         self._real_names: dict[int, str] = {}  # value reference -> name, of every Real input and output
         self._plan: dict[int, tuple[int, int]] = {}  # value reference -> where getReal reads it (_plan_reads)
+        self._requests: dict[tuple, tuple] = {}  # getReal's value references -> (their plan, what they need)
+        self._inputs: dict[int, int] = {}  # value reference of x_{i+1} -> i
         for v in table:
             kind = _KINDS[v["type"]][0]
             name, doc = v["name"], v["description"] or None
@@ -120,6 +122,8 @@ class PtacController(_base.SafeSlave):
             self.register_variable(var)
             if v["causality"] != "parameter" and v["type"] == "Real":
                 self._real_names[var.value_reference] = name
+            if v["causality"] == "input":
+                self._inputs[var.value_reference] = int(name[1:]) - 1
 
     # ------------------------------------------------------------------ parameters / inputs
     def _set_param(self, name, value):
@@ -143,7 +147,7 @@ class PtacController(_base.SafeSlave):
         ctrl = _core.sampled.SampledController(law, sampling, t0=t0)
         for i, v in enumerate(self._x):
             ctrl.set_input(i, v)
-        self._plan = self._plan_reads(ctrl)
+        self._plan, self._requests = self._plan_reads(ctrl), {}
         return ctrl
 
     def _plan_reads(self, ctrl):
@@ -238,17 +242,33 @@ class PtacController(_base.SafeSlave):
                 return values
         return super().get_real(vrs)
 
+    def _request(self, vrs):
+        """(slots, need) of a getReal's value references: where each is read (:meth:`_plan_reads`) and
+        whether the estimates (bit 1) or the outputs (bit 2) are needed; None for an unknown one.
+        Kept per sequence of value references (an importer asks for the same ones every step)."""
+        key = tuple(vrs)
+        req = self._requests.get(key)
+        if req is None:
+            plan = self._plan
+            slots = []
+            need = 0  # bit 1: the estimates, bit 2: the outputs
+            for vr in key:
+                slot = plan.get(vr)
+                if slot is None:
+                    return None
+                slots.append(slot)
+                need |= (slot[0] == 1) | ((slot[0] >= 2) << 1)
+            req = (slots, need)
+            if len(self._requests) < 64:
+                self._requests[key] = req
+        return req
+
     def _read(self, ctrl, vrs):
         """The fast path of :meth:`get_real`: the values, or None where it does not apply."""
-        plan = self._plan
-        slots = []
-        need = 0  # bit 1: the estimates, bit 2: the outputs
-        for vr in vrs:
-            slot = plan.get(vr)
-            if slot is None:
-                return None
-            slots.append(slot)
-            need |= (slot[0] == 1) | ((slot[0] >= 2) << 1)
+        req = self._request(vrs)
+        if req is None:
+            return None
+        slots, need = req
         if ctrl.x_error():
             return None
         est = ctrl.estimates() if need & 1 else None
@@ -257,13 +277,31 @@ class PtacController(_base.SafeSlave):
         if out is not None and out.refusal:
             return None  # no finite control here: the variable-by-variable path logs why
         x, diag = ctrl.x, None if out is None else out.diag
-        values = []
-        for kind, i in slots:
-            value = float(x[i] if kind == 0 else est[i] if kind == 1 else out[i] if kind == 2 else diag[i])
-            if not math.isfinite(value):
-                return None
-            values.append(value)
-        return values
+        values = [
+            float(x[i] if kind == 0 else est[i] if kind == 1 else out[i] if kind == 2 else diag[i]) for kind, i in slots
+        ]
+        return values if all(map(math.isfinite, values)) else None
+
+    def set_real(self, vrs, values):
+        """setReal: the inputs x straight to the controller; anything else through the base class.
+
+        The base class's path sets each value through its variable's setter (``float`` of it, then
+        the controller's ``set_input``) and logs what it refuses (an unknown value reference, a
+        variable that is not an input, after terminate); where every value reference is an input,
+        the controller runs and its values convert, the same happens here without the dispatch.
+        """
+        ctrl = self._ctrl
+        if ctrl is not None and not self._terminated:
+            inputs = self._inputs
+            try:
+                pairs = [(inputs[vr], float(value)) for vr, value in zip(vrs, values, strict=False)]
+            except (KeyError, TypeError, ValueError):
+                pairs = None
+            if pairs is not None:
+                for i, value in pairs:
+                    ctrl.set_input(i, value)
+                return
+        super().set_real(vrs, values)
 
     def step(self, current_time, step_size):
         why = self._ctrl.step(float(current_time), float(step_size))

@@ -121,8 +121,13 @@ def implicit_control(
     a = 1.0 + G * k_mu
     lo, hi = (0.0, w / a) if w >= 0 else (w / a, 0.0)
     e = w / a
+    e2 = eps * eps  # _damping's terms that do not depend on e, once
+    a2, b = psi * psi, delta_hat * ff
+    sqrt = math.sqrt
     for _ in range(60):
-        d, dd = _damping(e, psi, ff, delta_hat, eps)
+        na = sqrt(a2 * e * e + e2)  # d, dd = _damping(e, psi, ff, delta_hat, eps), written out
+        nb = sqrt(ff * e * e + e2)
+        d, dd = a2 * e / na + b * e / nb, a2 * e2 / na**3 + b * e2 / nb**3
         f = a * e + G * d - w
         if f > 0:
             hi = e

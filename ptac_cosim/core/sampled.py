@@ -176,6 +176,8 @@ class SampledController:
 
     def x_error(self) -> str:
         """Why the current inputs are refused ('' when they are finite)."""
+        if all(map(math.isfinite, self.x)):
+            return ""
         for i, v in enumerate(self.x):
             if not math.isfinite(v):
                 return f"x{i + 1} = {v!r}: input must be finite"
@@ -278,6 +280,8 @@ class SampledController:
 
     def _law_error(self, out: PointOutput) -> str:
         """'' or which part of the law at the sample is not finite (the first stage that is not)."""
+        if all(map(math.isfinite, out.diag)) and math.isfinite(out.gain) and math.isfinite(out.u):
+            return ""
         names = self.law.diagnostic_names
         for i, (name, v) in enumerate(zip(names, out.diag, strict=True)):
             if not math.isfinite(v):
@@ -298,8 +302,9 @@ class SampledController:
         n_diag = len(self.law.diagnostic_names)
         if not self.law_on:
             return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
-        bad = [f"{name} = {v!r}" for name, v in zip(self.law.estimate_names, est, strict=True) if not math.isfinite(v)]
-        if bad:
+        if not all(map(math.isfinite, est)):
+            names = self.law.estimate_names
+            bad = [f"{name} = {v!r}" for name, v in zip(names, est, strict=True) if not math.isfinite(v)]
             return self._refused(f"the estimators: {', '.join(bad)} over the elapsed step", est)
         out = self.law.evaluate_point(self.time, self.x, est)
         if not out.active:

@@ -172,6 +172,41 @@ def _rk4(f, s0: float, s1: float, y: list[float], m: int) -> list[float]:
     return fn(f, s0, s1, y, m)
 
 
+def _simpson_source(k: int, size: int) -> str:
+    """Python source of :func:`_simpson` for k nodes and rates of ``size``, the sums written out."""
+    rows = "".join(f"r{j}, " for j in range(k))
+    ws = "".join(f"w{j}, " for j in range(k))
+    unpack = [f"    {''.join(f'r{j}_{i}, ' for i in range(size))}= r{j}" for j in range(k)]
+    terms = [f"c * (0.0 + {' + '.join(f'w{j} * r{j}_{i}' for j in range(k))})" for i in range(size)]
+    lines = ["def simpson(c, weights, rates):", f"    {rows}= rates", f"    {ws}= weights", *unpack]
+    return "\n".join([*lines, f"    return [{', '.join(terms)}]"]) + "\n"
+
+
+_SIMPSON: dict[tuple[int, int], object] = {}
+
+
+def _simpson(c: float, weights: list[float], rates: list[list[float]], size: int) -> list[float]:
+    """[c·Σ_j w_j r_j[i]]_i, each sum from 0.0, node by node (the loop ``acc_i = acc_i + w_j·r_j[i]``).
+
+    Written out for up to 9 nodes (compiled once per node count and size: the same additions in
+    the same order); more nodes loop. Rates of another length than ``size`` raise ValueError.
+    """
+    k = len(rates)
+    if len(weights) != k:
+        raise ValueError("one weight per node")
+    if k > 9:
+        acc = [0.0] * size
+        for w, rate in zip(weights, rates, strict=True):
+            acc = [a + w * r for a, r in zip(acc, rate, strict=True)]
+        return [c * a for a in acc]
+    fn = _SIMPSON.get((k, size))
+    if fn is None:
+        namespace: dict = {}
+        exec(compile(_simpson_source(k, size), "<ptac simpson>", "exec"), namespace)  # noqa: S102 - sizes only
+        fn = _SIMPSON[k, size] = namespace["simpson"]
+    return fn(c, weights, rates)
+
+
 def estimator_step(
     law: AdaptiveLaw,
     t: float,
@@ -316,12 +351,8 @@ def estimator_increment(
         scales = [1.0] * (top + 1)
         times = [float(s) for s in nodes]
     rates, wsum = law.rates_points(times, x, y0)
-    acc = [0.0] * len(y0)
-    for j, (scale, rate) in enumerate(zip(scales, rates, strict=True)):
-        weight = 1.0 if j == 0 or j == top else (4.0 if j % 2 else 2.0)
-        ws = weight * scale  # weight·scale·r, left to right
-        acc = [a + ws * r for a, r in zip(acc, rate, strict=True)]
-    d = [ds / 6.0 * a for a in acc]
+    weights = [(1.0 if j == 0 or j == top else (4.0 if j % 2 else 2.0)) * scale for j, scale in enumerate(scales)]
+    d = _simpson(ds / 6.0, weights, rates, len(y0))
     wsum = float(wsum)
     if adapt_norm > 0 and wsum > 0:
         q = law.q
