@@ -314,10 +314,16 @@ def step_aware_u(
         k_mu = p.k[-1] * g_fn.mu_point(t + h, 0)[0]
     eps = g_fn.eps_point(t + h, 0)[0]
     bu = p.b_lower * p.b_sign
+    fast = law.chain_point
     try:
-        w = chain_end(law, t, h, x, theta_hat, est, 0.0, chain_substeps)
         u_probe = out.u if out.u != 0.0 else 1.0
-        g = (chain_end(law, t, h, x, theta_hat, est, bu * u_probe, chain_substeps) - w) / u_probe
+        if fast is None:
+            w = chain_end(law, t, h, x, theta_hat, est, 0.0, chain_substeps)
+            g = (chain_end(law, t, h, x, theta_hat, est, bu * u_probe, chain_substeps) - w) / u_probe
+        else:  # chain_end's calls, made here
+            t_end = t + h
+            w = law.driven_point(t_end, fast(h, x, theta_hat, 0.0, chain_substeps), est)
+            g = (law.driven_point(t_end, fast(h, x, theta_hat, bu * u_probe, chain_substeps), est) - w) / u_probe
     except (ArithmeticError, ValueError):
         return None
     if not math.isfinite(w):
@@ -434,8 +440,14 @@ def contraction(
     bu = p.b_lower * p.b_sign
     n = law.n
 
+    fast = law.chain_point
+
     def end(x0: list[float], v: float) -> float:
-        y = chain_state(law, h, x0, theta_hat, bu * v, chain_substeps)
+        y = (
+            chain_state(law, h, x0, theta_hat, bu * v, chain_substeps)
+            if fast is None
+            else fast(h, x0, theta_hat, bu * v, chain_substeps)
+        )
         if estimates_at is None:
             return law.driven_point(t + h, y, est)
         return float(law.evaluate_point(t + h, y, estimates_at(y)).diag[-1])
