@@ -26,6 +26,7 @@ __all__ = [
     "tau_of",
     "time_of",
     "dt_dtau",
+    "tau_nodes",
     "end_time",
     "tau_end",
     "MIN_DELTA",
@@ -85,6 +86,18 @@ def dt_dtau(tau: float, T: float) -> float:
         The prescribed time (> 0).
     """
     return T * math.exp(-tau)
+
+
+def tau_nodes(taus: list[float], T: float) -> tuple[list[float], list[float]]:
+    """[:func:`dt_dtau`] and [:func:`time_of`] of each τ in ``taus`` (the same expressions, one call).
+
+    Returns
+    -------
+    (scales, times) : two lists of float
+        T e^{−τ} and T(1 − e^{−τ}) at each τ.
+    """
+    exp, expm1 = math.exp, math.expm1
+    return [T * exp(-tau) for tau in taus], [-T * expm1(-tau) for tau in taus]
 
 
 def end_time(T: float, delta: float) -> float:

@@ -275,7 +275,7 @@ class NormalFormLaw(AdaptiveLaw):
         fast = self._rates
         p = self.params
         g = p.gain
-        if fast is not None and all(t < g.horizon for t in times):
+        if fast is not None and all(map(float(g.horizon).__gt__, times)):  # every (float) t < horizon
             q = self.q
             try:
                 mus = [g.mu_point(t, self.mu_order) for t in times]

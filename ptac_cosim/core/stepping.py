@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .clock import dt_dtau, step_dtau, tau_of, tau_step, time_of
+from .clock import dt_dtau, step_dtau, tau_nodes, tau_of, tau_step, time_of
 from .law import AdaptiveLaw
 from .plants import PlantModel
 
@@ -345,8 +345,7 @@ def estimator_increment(
     top = 2 * m
     nodes = [s0 + (j * 0.5) * ds for j in range(top)] + [s1]
     if prescribed:  # the nodes at τ: dt/dτ = T − t there
-        scales = [dt_dtau(s, T) for s in nodes]
-        times = [float(time_of(s, T)) for s in nodes]
+        scales, times = tau_nodes(nodes, T)
     else:
         scales = [1.0] * (top + 1)
         times = [float(s) for s in nodes]
