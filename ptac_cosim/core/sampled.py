@@ -328,7 +328,7 @@ class SampledController:
                 u = out.u
             if not math.isfinite(u):
                 return self._refused(f"the chain prediction gives u = {u!r}", est, out)
-        return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
+        return SampleOutput(float(u), float(out.mu), float(out.gain), list(map(float, out.diag)), h_next, est, out)
 
     def oracle_output(self, h: float) -> SampleOutput:
         """:meth:`output` with the coming step's length known (no prediction)."""
@@ -438,7 +438,7 @@ class SampledController:
         self.known_step = None
         if self.implicit:
             est = self.output().est  # the elapsed step, integrated once for the outputs already
-            if not all(math.isfinite(v) for v in est):
+            if not all(map(math.isfinite, est)):
                 return f"the estimates became non-finite over [{self.anchor[0]!r}, {t!r}]"
             self.est, self.anchor = est, (float(t), list(self.x))
             model = self._step_model if self.law_on else None
