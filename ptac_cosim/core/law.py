@@ -119,6 +119,9 @@ class AdaptiveLaw:
     #: through the virtual controls; not Theorem 2's s): the step hint then takes e at the
     #: step's end with the estimates updated there.
     estimates_enter_e: bool = False
+    #: :func:`~ptac_cosim.core.implicit.chain_state` written out for this law,
+    #: ``(h, x, theta_hat, bu, substeps) -> x(h)``, or None (the generic RK4 of :meth:`drift_point`).
+    chain_point = None
 
     def __init__(self, params: ControllerParams, n: int, q: int) -> None:
         if not self.adapts_rho and params.gamma_rho != 0:
@@ -251,13 +254,14 @@ class AdaptiveLaw:
         point — what the controller FMU and the estimator integrator evaluate. Non-finite
         intermediate values (where a float path would raise) give what :meth:`evaluate` gives.
         """
+        return self._point_floats(float(t), list(map(float, x)), list(map(float, est)))
+
+    def _point_floats(self, t: float, x: list[float], est: list[float]) -> PointOutput:
+        """:meth:`evaluate_point` of a float t and lists of floats x, est (not converted again)."""
         p = self.params
-        t = float(t)
         q = self.q
         if not t < p.gain.horizon:
             return PointOutput(0.0, 0.0, 0.0, 0.0, [0.0] * len(self.diagnostic_names), [0.0] * (q + 2), False)
-        x = [float(v) for v in x]
-        est = [float(v) for v in est]
         theta_hat, delta_hat, rho_hat = est[:q], est[q], est[q + 1]
         try:
             mu = p.gain.mu_point(t, self.mu_order)
@@ -276,6 +280,24 @@ class AdaptiveLaw:
             )
         rho_dot = -p.gamma_rho * p.b_sign * diag[-1] * ubar
         return PointOutput(rho_hat * ubar, ubar, gain, mu[0], diag, [*theta_dot, delta_dot, rho_dot], True, *extra)
+
+    def rates_points(self, times: list[float], x: list[float], est: list[float]) -> tuple[list[list[float]], float]:
+        """The estimators' rates at each of ``times`` for one x and one est (floats), and W at the last.
+
+        ``[evaluate_point(t, x, est).est_dot for t in times]`` and the last point's
+        :attr:`PointOutput.wsum` (the step-aware estimator increment's Simpson nodes): the same
+        numbers; a law may compute the parts that do not depend on t once.
+        """
+        outs = [self._point_floats(t, x, est) for t in times]
+        return [out.est_dot for out in outs], outs[-1].wsum
+
+    def driven_point(self, t: float, x, est) -> float:
+        """The driven coordinate e at one point: ``diag[-1]`` of :meth:`evaluate_point`, as a float.
+
+        The same number; a law whose e needs less than the whole evaluation (Theorem 2's
+        s = Σ c_j(t) x_j) computes only that.
+        """
+        return float(self.evaluate_point(t, x, est).diag[-1])
 
     def control(self, t: np.ndarray | float, x: np.ndarray, est: np.ndarray) -> np.ndarray:
         """u(t, x, est) ([new controller])."""

@@ -165,6 +165,8 @@ class SampledController:
         self._version = 0
         self._cache_key: tuple | None = None
         self._cache: SampleOutput | None = None
+        self._guard_limit = max(sampling.guard_dtau, _tau_schedule_limit(sampling.dtau))  # Δτ the guard admits
+        self._guard_clear: tuple | None = None  # the (time, steps) the guard last found clear
 
     # ------------------------------------------------------------------ inputs
     def set_input(self, i: int, value: float) -> None:
@@ -174,6 +176,8 @@ class SampledController:
 
     def x_error(self) -> str:
         """Why the current inputs are refused ('' when they are finite)."""
+        if all(map(math.isfinite, self.x)):
+            return ""
         for i, v in enumerate(self.x):
             if not math.isfinite(v):
                 return f"x{i + 1} = {v!r}: input must be finite"
@@ -276,6 +280,8 @@ class SampledController:
 
     def _law_error(self, out: PointOutput) -> str:
         """'' or which part of the law at the sample is not finite (the first stage that is not)."""
+        if all(map(math.isfinite, out.diag)) and math.isfinite(out.gain) and math.isfinite(out.u):
+            return ""
         names = self.law.diagnostic_names
         for i, (name, v) in enumerate(zip(names, out.diag, strict=True)):
             if not math.isfinite(v):
@@ -296,8 +302,9 @@ class SampledController:
         n_diag = len(self.law.diagnostic_names)
         if not self.law_on:
             return SampleOutput(0.0, 0.0, 0.0, [0.0] * n_diag, h_max, est, None)
-        bad = [f"{name} = {v!r}" for name, v in zip(self.law.estimate_names, est, strict=True) if not math.isfinite(v)]
-        if bad:
+        if not all(map(math.isfinite, est)):
+            names = self.law.estimate_names
+            bad = [f"{name} = {v!r}" for name, v in zip(names, est, strict=True) if not math.isfinite(v)]
             return self._refused(f"the estimators: {', '.join(bad)} over the elapsed step", est)
         out = self.law.evaluate_point(self.time, self.x, est)
         if not out.active:
@@ -321,7 +328,7 @@ class SampledController:
                 u = out.u
             if not math.isfinite(u):
                 return self._refused(f"the chain prediction gives u = {u!r}", est, out)
-        return SampleOutput(float(u), float(out.mu), float(out.gain), [float(v) for v in out.diag], h_next, est, out)
+        return SampleOutput(float(u), float(out.mu), float(out.gain), list(map(float, out.diag)), h_next, est, out)
 
     def oracle_output(self, h: float) -> SampleOutput:
         """:meth:`output` with the coming step's length known (no prediction)."""
@@ -386,28 +393,32 @@ class SampledController:
     # ------------------------------------------------------------------ doStep
     def _check_guard(self) -> None:
         """End the prescribed-time phase early if a fixed step would now be too large (once)."""
+        if self.guard_t is not None or self._guard_clear == (self.time, self.steps):
+            return
         s, p = self.sampling, self.law.params
-        if self.guard_t is not None or not s.fixed_step_guard or p.mode != "prescribed":
+        if not s.fixed_step_guard or p.mode != "prescribed":
             return
         h_prev, h_last = self.steps
         T, t = p.T, self.time
-        limit = max(s.guard_dtau, _tau_schedule_limit(s.dtau))
-        if fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
-            if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
-                est = self._current_estimates()
-                if all(math.isfinite(v) for v in est) and not self.x_error():
-                    self.est, self.anchor = est, (t, list(self.x))
-            self.guard_t = t
-            self._version += 1
-            residual = math.sqrt(sum(v * v for v in self.x))
-            dtau = math.inf if h_last >= T - t else step_dtau(T, t, h_last)
-            self.warnings.append(
-                f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
-                f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "
-                "prescribed-time phase ends "
-                f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
-                "(set fixed_step_guard = false to run on)"
-            )
+        limit = self._guard_limit
+        if not fixed_step_guard_trips(t, T, h_last, h_prev, dtau_limit=limit):
+            self._guard_clear = (t, self.steps)  # the same (t, steps) cannot trip it: not checked again
+            return
+        if self.implicit and self.anchor is not None:  # the estimates up to here, then frozen
+            est = self._current_estimates()
+            if all(math.isfinite(v) for v in est) and not self.x_error():
+                self.est, self.anchor = est, (t, list(self.x))
+        self.guard_t = t
+        self._version += 1
+        residual = math.sqrt(sum(v * v for v in self.x))
+        dtau = math.inf if h_last >= T - t else step_dtau(T, t, h_last)
+        self.warnings.append(
+            f"fixed-step guard: at t = {t!r} (T - t = {T - t:.6g}) the importer's constant step h = {h_last!r} "
+            f"is {dtau:.3g} in tau, above the guard's limit {limit:.3g} (guard_dtau = {s.guard_dtau!r}): the "
+            "prescribed-time phase ends "
+            f"here (u = 0, estimators frozen); residual ||x|| = {residual:.6g} "
+            "(set fixed_step_guard = false to run on)"
+        )
 
     def step(self, t: float, h: float) -> str:
         """doStep(t, h): advance to t + h. Returns '' or the reason the step is refused."""
@@ -427,7 +438,7 @@ class SampledController:
         self.known_step = None
         if self.implicit:
             est = self.output().est  # the elapsed step, integrated once for the outputs already
-            if not all(math.isfinite(v) for v in est):
+            if not all(map(math.isfinite, est)):
                 return f"the estimates became non-finite over [{self.anchor[0]!r}, {t!r}]"
             self.est, self.anchor = est, (float(t), list(self.x))
             model = self._step_model if self.law_on else None

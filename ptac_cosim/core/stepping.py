@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .clock import dt_dtau, step_dtau, tau_of, tau_step, time_of
+from .clock import dt_dtau, step_dtau, tau_nodes, tau_of, tau_step, time_of
 from .law import AdaptiveLaw
 from .plants import PlantModel
 
@@ -116,18 +116,95 @@ def plant_step(plant: PlantModel, t: float, h: float, x: np.ndarray, u: float, *
     return x
 
 
+def _rk4_source(n: int) -> str:
+    """Python source of :func:`_rk4` for a state of size n, the stages written out.
+
+    The same float operations in the same order as the loop form (on a list y)::
+
+        ds = (s1 - s0) / m;  half, sixth = 0.5 ds, ds / 6
+        for j < m:  s = s0 + j ds
+            k1 = f(s, y);  k2 = f(s + half, y + half k1);  k3 = f(s + half, y + half k2)
+            k4 = f(s + ds, y + ds k3);  y = y + sixth (k1 + 2 k2 + 2 k3 + k4)
+
+    (every ``y + c k`` elementwise, left to right) without the per-stage list comprehensions.
+    """
+    ys = [f"y{i}" for i in range(n)]
+
+    def unpack(names: list[str]) -> str:
+        return "".join(f"{v}, " for v in names)
+
+    def stage(c: str, k: int) -> str:
+        return "[" + "".join(f"y{i} + {c} * k{k}_{i}, " for i in range(n)) + "]"
+
+    lines = [
+        "def rk4(f, s0, s1, y, m):",
+        "    ds = (s1 - s0) / m",
+        "    half, sixth = 0.5 * ds, ds / 6.0",
+        f"    {unpack(ys)}= y",
+        "    for j in range(m):",
+        "        s = s0 + j * ds",
+        f"        {unpack([f'k1_{i}' for i in range(n)])}= f(s, [{unpack(ys)}])",
+        f"        {unpack([f'k2_{i}' for i in range(n)])}= f(s + half, {stage('half', 1)})",
+        f"        {unpack([f'k3_{i}' for i in range(n)])}= f(s + half, {stage('half', 2)})",
+        f"        {unpack([f'k4_{i}' for i in range(n)])}= f(s + ds, {stage('ds', 3)})",
+        f"        {unpack(ys)}= "
+        + "".join(f"y{i} + sixth * (k1_{i} + 2.0 * k2_{i} + 2.0 * k3_{i} + k4_{i}), " for i in range(n)),
+        f"    return [{unpack(ys)}]",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+_RK4: dict[int, object] = {}
+
+
 def _rk4(f, s0: float, s1: float, y: list[float], m: int) -> list[float]:
-    """Classical RK4 on lists of floats, m equal sub-steps from a counter."""
-    ds = (s1 - s0) / m
-    half, sixth = 0.5 * ds, ds / 6.0
-    for j in range(m):
-        s = s0 + j * ds
-        k1 = f(s, y)
-        k2 = f(s + half, [a + half * b for a, b in zip(y, k1, strict=True)])
-        k3 = f(s + half, [a + half * b for a, b in zip(y, k2, strict=True)])
-        k4 = f(s + ds, [a + ds * b for a, b in zip(y, k3, strict=True)])
-        y = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
-    return y
+    """Classical RK4 on lists of floats, m equal sub-steps from a counter.
+
+    Runs the form written out for ``len(y)`` (:func:`_rk4_source`, compiled once per size):
+    the loop form's operations in its order. A right-hand side whose result is not of the
+    state's size raises ValueError, as the loop form's ``zip(strict=True)`` does.
+    """
+    fn = _RK4.get(len(y))
+    if fn is None:
+        namespace: dict = {}
+        exec(compile(_rk4_source(len(y)), "<ptac rk4>", "exec"), namespace)  # noqa: S102 - sizes only
+        fn = _RK4[len(y)] = namespace["rk4"]
+    return fn(f, s0, s1, y, m)
+
+
+def _simpson_source(k: int, size: int) -> str:
+    """Python source of :func:`_simpson` for k nodes and rates of ``size``, the sums written out."""
+    rows = "".join(f"r{j}, " for j in range(k))
+    ws = "".join(f"w{j}, " for j in range(k))
+    unpack = [f"    {''.join(f'r{j}_{i}, ' for i in range(size))}= r{j}" for j in range(k)]
+    terms = [f"c * (0.0 + {' + '.join(f'w{j} * r{j}_{i}' for j in range(k))})" for i in range(size)]
+    lines = ["def simpson(c, weights, rates):", f"    {rows}= rates", f"    {ws}= weights", *unpack]
+    return "\n".join([*lines, f"    return [{', '.join(terms)}]"]) + "\n"
+
+
+_SIMPSON: dict[tuple[int, int], object] = {}
+
+
+def _simpson(c: float, weights: list[float], rates: list[list[float]], size: int) -> list[float]:
+    """[c·Σ_j w_j r_j[i]]_i, each sum from 0.0, node by node (the loop ``acc_i = acc_i + w_j·r_j[i]``).
+
+    Written out for up to 9 nodes (compiled once per node count and size: the same additions in
+    the same order); more nodes loop. Rates of another length than ``size`` raise ValueError.
+    """
+    k = len(rates)
+    if len(weights) != k:
+        raise ValueError("one weight per node")
+    if k > 9:
+        acc = [0.0] * size
+        for w, rate in zip(weights, rates, strict=True):
+            acc = [a + w * r for a, r in zip(acc, rate, strict=True)]
+        return [c * a for a in acc]
+    fn = _SIMPSON.get((k, size))
+    if fn is None:
+        namespace: dict = {}
+        exec(compile(_simpson_source(k, size), "<ptac simpson>", "exec"), namespace)  # noqa: S102 - sizes only
+        fn = _SIMPSON[k, size] = namespace["simpson"]
+    return fn(c, weights, rates)
 
 
 def estimator_step(
@@ -247,42 +324,35 @@ def estimator_increment(
     list of float
         The estimates at t + h (ρ̂ not yet projected: the caller's rule).
     """
-    y0 = [float(v) for v in est]
+    y0 = list(map(float, est))
     if not h > 0:
         return y0
-    x = [float(v) for v in x]
+    x = list(map(float, x))
     gain = law.params.gain
-    point = law.evaluate_point
-    if gain.mode == "prescribed":
+    prescribed = gain.mode == "prescribed"
+    if prescribed:
         T = gain.T
         if t >= T:
             return y0
         tau0 = tau_of(t, T) if t > 0 else 0.0
         tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
         m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
-
-        def node(tau: float):
-            s = time_of(tau, T)
-            return dt_dtau(tau, T), point(s, x, y0)
-
         s0, s1 = tau0, tau1
     else:
         m = max(substeps, math.ceil(h / h_sub))
-
-        def node(s: float):
-            return 1.0, point(s, x, y0)
-
         s0, s1 = t, t + h
     ds = (s1 - s0) / m
-    acc = [0.0] * len(y0)
-    last = None
-    for j in range(2 * m + 1):
-        weight = 1.0 if j in (0, 2 * m) else (4.0 if j % 2 else 2.0)
-        scale, out = node(s0 + (j * 0.5) * ds if j < 2 * m else s1)
-        acc = [a + weight * scale * r for a, r in zip(acc, out.est_dot, strict=True)]
-        last = out
-    d = [ds / 6.0 * a for a in acc]
-    wsum = float(last.wsum) if last is not None else 0.0
+    top = 2 * m
+    nodes = [s0 + (j * 0.5) * ds for j in range(top)] + [s1]
+    if prescribed:  # the nodes at τ: dt/dτ = T − t there
+        scales, times = tau_nodes(nodes, T)
+    else:
+        scales = [1.0] * (top + 1)
+        times = [float(s) for s in nodes]
+    rates, wsum = law.rates_points(times, x, y0)
+    weights = [(1.0 if j == 0 or j == top else (4.0 if j % 2 else 2.0)) * scale for j, scale in enumerate(scales)]
+    d = _simpson(ds / 6.0, weights, rates, len(y0))
+    wsum = float(wsum)
     if adapt_norm > 0 and wsum > 0:
         q = law.q
         p = law.params
