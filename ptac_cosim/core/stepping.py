@@ -207,6 +207,15 @@ def _simpson(c: float, weights: list[float], rates: list[list[float]], size: int
     return fn(c, weights, rates)
 
 
+def _tau_span(T: float, t: float, h: float, substeps: int, dtau_sub: float) -> tuple[float, float, int]:
+    """(τ0, τ1, m) of the estimators' sub-grid over a step h from t < T: its ends in τ (a step that
+    reaches T integrates τ_cap into the remaining interval) and how many sub-steps of at most
+    ``dtau_sub`` (at least ``substeps``)."""
+    tau0 = tau_of(t, T) if t > 0 else 0.0
+    tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
+    return tau0, tau1, max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
+
+
 def estimator_step(
     law: AdaptiveLaw,
     t: float,
@@ -261,9 +270,7 @@ def estimator_step(
         T = gain.T
         if t >= T:
             return est
-        tau0 = tau_of(t, T) if t > 0 else 0.0
-        tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
-        m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
+        tau0, tau1, m = _tau_span(T, t, h, substeps, dtau_sub)
 
         def f(tau: float, y: list[float]) -> list[float]:
             scale = dt_dtau(tau, T)  # dt/dτ = T − t
@@ -334,9 +341,7 @@ def estimator_increment(
         T = gain.T
         if t >= T:
             return y0
-        tau0 = tau_of(t, T) if t > 0 else 0.0
-        tau1 = tau0 + (TAU_CAP if t + h >= T else step_dtau(T, t, h))
-        m = max(substeps, math.ceil((tau1 - tau0) / dtau_sub))
+        tau0, tau1, m = _tau_span(T, t, h, substeps, dtau_sub)
         s0, s1 = tau0, tau1
     else:
         m = max(substeps, math.ceil(h / h_sub))
