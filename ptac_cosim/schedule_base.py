@@ -114,6 +114,10 @@ class StepSchedule:
     budget_end: float = math.inf
     #: The τ grid's own steps to T(1 − δ), for the budget's message (None: not computed).
     grid_steps: int | None = None
+    #: Whether the schedule follows the controller's ``h_next`` (only such a schedule has a default budget).
+    follows_hint: bool = False
+    _budget_setting: int | None = None  # set_budget's values
+    _budget_dtau: float | None = None
 
     def set_budget(self, budget: int | None, *, dtau: float | None = None) -> None:
         """Set the step budget: ``budget`` steps, or (None) the default of a T-aware schedule that
@@ -124,9 +128,9 @@ class StepSchedule:
         self._budget_setting, self._budget_dtau = budget, dtau
 
     def _start_budget(self) -> None:
-        budget, dtau = getattr(self, "_budget_setting", None), getattr(self, "_budget_dtau", None)
-        T, delta = getattr(self, "T", None), getattr(self, "delta", None)
-        if T is None or delta is None or dtau is None or not getattr(self, "follows_hint", False):
+        budget, dtau = self._budget_setting, self._budget_dtau
+        T, delta = getattr(self, "T", None), getattr(self, "delta", None)  # None: not T-aware
+        if T is None or delta is None or dtau is None or not self.follows_hint:
             self.step_budget = budget
             return
         self.budget_end = end_time(T, delta)
