@@ -4,7 +4,7 @@
 Usage: python build.py [--out DIR] [--target pythonfmu|native] [--only NAME ...] [--force]
 
 ``--target native`` builds the self-contained C FMUs into DIR/native
-(``ptac_cosim.fmu_build.build_all(backend_dir(DIR, "native"), backend="native")``); the
+(``ptac_cosim.fmus.build.build_all(backend_dir(DIR, "native"), backend="native")``); the
 default, pythonfmu, builds into DIR as always.
 """
 

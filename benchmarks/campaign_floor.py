@@ -6,7 +6,7 @@ run:
 
 * ``execute`` — :func:`ptac_cosim.campaign.runs.execute`, what a worker process does for a run
   (the co-simulation on the worker's kept system, the row's metrics);
-* ``simulate`` — :func:`ptac_cosim.simulation.simulate` of the run's experiment on that system
+* ``simulate`` — :func:`ptac_cosim.engines.simulation.simulate` of the run's experiment on that system
   (the co-simulation alone; it also gives the run's grid);
 * ``minimal`` — :class:`minimal_loop.MinimalLoop` on the same FMUs, the run's start values and
   its grid (the floor: a hand-written fmpy loop, see ``benchmarks/master_overhead.py``).
@@ -41,9 +41,9 @@ from minimal_loop import MinimalLoop  # noqa: E402
 from ptac_cosim.campaign import load_campaign  # noqa: E402
 from ptac_cosim.campaign.driver import _plan  # noqa: E402 - the campaign's own task maker
 from ptac_cosim.campaign.runs import _system, execute  # noqa: E402 - the worker's system cache
-from ptac_cosim.fmu_build import DEFAULT_OUT  # noqa: E402
-from ptac_cosim.simulation import simulate  # noqa: E402
-from ptac_cosim.system import start_values  # noqa: E402
+from ptac_cosim.cosim.system import start_values  # noqa: E402
+from ptac_cosim.engines.simulation import simulate  # noqa: E402
+from ptac_cosim.fmus.build import DEFAULT_OUT  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

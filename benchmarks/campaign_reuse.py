@@ -6,7 +6,7 @@ worker can
 * ``fresh`` — what ``simulate`` does for a single run: extract each ``.fmu``, instantiate,
   run, free, remove the copy;
 * ``reinstantiate`` — extract once, then instantiate and free the instances at every run
-  (:meth:`ptac_cosim.master.CoSimulation.keep_instances` with ``"reinstantiate"``);
+  (:meth:`ptac_cosim.cosim.master.CoSimulation.keep_instances` with ``"reinstantiate"``);
 * ``reset`` — instantiate once, and between runs ``fmi2Terminate`` + ``fmi2Reset`` then
   setupExperiment, the start values (a pythonfmu FMU re-creates its Python object at reset,
   with its built-in defaults, so they are set again) and initialisation
@@ -14,7 +14,7 @@ worker can
 
 For each way it times ``--runs`` one-step runs (the lifecycle cost: what reuse can save),
 each with other start values (x0 in [-0.3, 0.3]², θ₁ scaled ±20 %, as a campaign varies them: variants of one
-:class:`~ptac_cosim.experiments.Experiment`, the scenario read once), and ``--full``
+:class:`~ptac_cosim.config.experiment.Experiment`, the scenario read once), and ``--full``
 complete wing-rock runs to T(1 − 1e-9) and on to the stop time (for scale), and checks that
 the three give bit-identical trajectories. Prints a Markdown table; the campaign
 (``ptac_cosim.campaign``) uses the fastest way measured here.
@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmu_build import DEFAULT_OUT
-from ptac_cosim.schedules import Fixed
-from ptac_cosim.simulation import simulate
-from ptac_cosim.system import experiment_system, start_values
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.cosim.schedules import Fixed
+from ptac_cosim.cosim.system import experiment_system, start_values
+from ptac_cosim.engines.simulation import simulate
+from ptac_cosim.fmus.build import DEFAULT_OUT
 
 WAYS = ("fresh", "reinstantiate", "reset")
 

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 from ptac_cosim.campaign import campaign_from_dict, load_campaign, run_campaign
-from ptac_cosim.fmu_build import DEFAULT_OUT
+from ptac_cosim.fmus.build import DEFAULT_OUT
 
 DEFAULT = {
     "campaign": {"name": "throughput", "scenario": "wing-rock", "seed": 11},

@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from ptac_cosim.compare import compare
+from ptac_cosim.compare.run import compare
 
 
 def _overrides(example: str, s: float) -> list[tuple[str, float]]:

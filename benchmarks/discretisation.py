@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim, metrics
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import SamplingParams
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.sampled_reference import simulate_sampled
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.engines.sampled import simulate_sampled
+from ptac_cosim.results import metrics
 
 EXAMPLES = ("wing-rock", "benchmark")
 ROBUST = {  # as the robust-* campaign specs: b_lower lowered to hold over the +-20 % draws, b_upper

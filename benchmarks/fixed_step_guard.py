@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim.experiments import Experiment
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import make_schedule
-from ptac_cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.config.experiment import Experiment
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim.schedules import make_schedule
+from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
 
 
 def run_fixed(

@@ -7,7 +7,7 @@ Builds, into a temporary directory and with ``force=True``:
   output ``y = x``, ``do_step`` returns True. Its step cost is the floor that pythonfmu's
   C++ → Python call path sets.
 * the shipped FMUs (``WingRockController``, ``WingRock``, ``BenchmarkController``,
-  ``Benchmark``) with :func:`ptac_cosim.fmu_build.build_fmu`, for each ``--backend``:
+  ``Benchmark``) with :func:`ptac_cosim.fmus.build.build_fmu`, for each ``--backend``:
   ``pythonfmu`` and ``native`` (the same laws and plants in C; rows tagged ``[native]``).
 
 It then runs each scenario's closed loop (Gauss–Seidel, as a master does it) on the
@@ -47,9 +47,9 @@ import fmpy
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import BACKENDS, build_fmu, scenario_targets
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.fmus.build import BACKENDS, build_fmu, scenario_targets
 
 SCENARIOS = ("wing-rock", "benchmark")
 

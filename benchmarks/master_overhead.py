@@ -3,10 +3,10 @@
 On the native wing-rock FMUs (built into ``--fmu-dir`` if out of date; FMI 2.0), one process
 times, run after run in turn (so that a busy machine slows all three alike):
 
-* ``simulate`` — :func:`ptac_cosim.simulation.simulate` of the scenario on a system that keeps
+* ``simulate`` — :func:`ptac_cosim.engines.simulation.simulate` of the scenario on a system that keeps
   its instances (``keep_instances("reset")``, as a campaign's worker runs it): the master,
   the schedule, the row watch that streams the rows, the Trajectory;
-* ``master`` — :meth:`ptac_cosim.master.CoSimulation.run` alone on the same system (the
+* ``master`` — :meth:`ptac_cosim.cosim.master.CoSimulation.run` alone on the same system (the
   scenario's schedule, its record list and start values; no row callback);
 * ``minimal`` — :class:`minimal_loop.MinimalLoop`: fmpy's ``FMU2Slave`` on the same FMUs over
   the same grid (the master's recorded time points), the same calls per step — set x, get the
@@ -41,10 +41,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from minimal_loop import MinimalLoop  # noqa: E402
 
-from ptac_cosim.experiments import experiment  # noqa: E402
-from ptac_cosim.fmu_build import DEFAULT_OUT  # noqa: E402
-from ptac_cosim.simulation import simulate  # noqa: E402
-from ptac_cosim.system import CONTROLLER, PLANT, experiment_system, record_names, start_values  # noqa: E402
+from ptac_cosim.config.experiment import experiment  # noqa: E402
+from ptac_cosim.cosim.system import CONTROLLER, PLANT, experiment_system, record_names, start_values  # noqa: E402
+from ptac_cosim.engines.simulation import simulate  # noqa: E402
+from ptac_cosim.fmus.build import DEFAULT_OUT  # noqa: E402
 
 WAYS = ("simulate", "master", "minimal")
 

@@ -13,10 +13,10 @@ The runs are the real co-simulation — the master, the controller FMU the proje
 (pythonfmu) and the user's plant FMU — run by the campaign machinery
 (:func:`ptac_cosim.campaign.execute` on a local process pool of ``--workers``), so "met" is the
 campaigns' own criterion: the run finished and ‖x(T(1 − δ))‖₂ ≤ 1e-6·max(1, ‖x(0)‖₂)
-(:func:`ptac_cosim.metrics.property_check`). Printed per plant: met / draws; every other run's
+(:func:`ptac_cosim.results.metrics.property_check`). Printed per plant: met / draws; every other run's
 status line, grouped by kind (the budget verdict, a NaN, the plant refusing a step, ...); median,
 p90 and max steps of the met runs against the τ grid's own step count at the same settings (the
-points of :class:`ptac_cosim.schedules.TauUniform` with the experiment's Δτ, h_max, T, δ and stop
+points of :class:`ptac_cosim.cosim.schedules.TauUniform` with the experiment's Δτ, h_max, T, δ and stop
 time) and their ratio; a table by ‖x(0)‖ band. Written: ``<out>/own-strict-feedback-<plant>.csv``
 (one row per draw) and ``.png`` (‖x(t)‖₂ of every draw on a log axis; steps against ‖x(0)‖₂).
 
@@ -86,9 +86,9 @@ def draw_values(x0: list[float]) -> list[tuple[str, float]]:
 
 def tau_grid_steps(exp) -> tuple[int, int]:
     """The τ grid's own step count at the experiment's settings: (steps to the stop time, steps to
-    T(1 − δ)) — the points of :class:`~ptac_cosim.schedules.TauUniform`, driven as the master
+    T(1 − δ)) — the points of :class:`~ptac_cosim.cosim.schedules.TauUniform`, driven as the master
     drives a schedule."""
-    from ptac_cosim.schedules import TauUniform
+    from ptac_cosim.cosim.schedules import TauUniform
 
     s = exp.settings
     sched = TauUniform(s.dtau, s.h_max, T=exp.T, delta=exp.delta)
@@ -134,8 +134,8 @@ def tasks_for(base, draws: list[list[float]], fmu_dir: Path, work: Path) -> list
     from fmpy import extract
 
     from ptac_cosim.campaign import RunTask
-    from ptac_cosim.fmu_build import backend_dir, build_fmu
-    from ptac_cosim.system import controller_fmu_target
+    from ptac_cosim.cosim.system import controller_fmu_target
+    from ptac_cosim.fmus.build import backend_dir, build_fmu
 
     scn, target = base.scenario, base.settings.target
     folder = backend_dir(fmu_dir, target, base.settings.fmi_version)
@@ -171,7 +171,7 @@ def tasks_for(base, draws: list[list[float]], fmu_dir: Path, work: Path) -> list
 def run_draws(plant: str, base, draws: list[list[float]], *, workers: int, fmu_dir: Path, work: Path) -> list[dict]:
     """Run every draw of one plant (``base``: its scenario's experiment); the rows in draw order."""
     from ptac_cosim.campaign.executors import PoolBackend, drive
-    from ptac_cosim.progress import ProgressBar
+    from ptac_cosim.results.progress import ProgressBar
 
     tasks = tasks_for(base, draws, fmu_dir, work)
     rows: dict[int, dict] = {}
@@ -249,7 +249,7 @@ def figure(path: Path, plant: str, base, rows: list[dict], work: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ptac_cosim import metrics
+    from ptac_cosim.results import metrics
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
     for r in sorted(rows, key=lambda r: not r["met"]):  # the runs that did not meet drawn last, on top

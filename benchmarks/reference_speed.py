@@ -55,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmu_build import DEFAULT_OUT
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.reference_rhs import PythonRHS, make_rhs
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.engines.reference_rhs import PythonRHS, make_rhs
+from ptac_cosim.fmus.build import DEFAULT_OUT
 from ptac_cosim.synthesis.cache import default_cache_dir
 
 PARTS = ("commands", "rhs", "accuracy", "sweep", "cause")
@@ -227,7 +227,7 @@ def accuracy(name: str, old_csv: Path | None) -> None:
     if old_csv is not None:
         from fmpy.util import read_csv
 
-        from ptac_cosim.trajectory import Trajectory
+        from ptac_cosim.results.trajectory import Trajectory
 
         old = Trajectory(read_csv(str(old_csv)), engine="reference", experiment=exp)
         rows.append((f"old default reference ({old_csv.name})", *_measures(exp, old)))
@@ -278,7 +278,7 @@ class _MuFromT(PythonRHS):
 
 
 def cause(name: str) -> None:
-    import ptac_cosim.reference as reference
+    import ptac_cosim.engines.reference as reference
 
     exp = experiment(name)
     T = exp.T

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim, metrics
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.results import metrics
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
 
 escape3 (``tests/data/escape3-equations.toml``: n = 3, finite escape time in open loop, T = 2) from
 x(0) uniform in the ball ‖x(0)‖₂ ≤ radius — beyond the ball of 3 the acceptance draws from — in
-the sampled-data reference (``ptac_cosim.sampled_reference``, the controller of the FMUs, the plant
+the sampled-data reference (``ptac_cosim.engines.sampled``, the controller of the FMUs, the plant
 integrated at rtol 1e-12), each draw twice: with the default τ schedule, which never steps longer
 than the controller's ``h_next`` (docs/discretisation.md, "The step hint"), and with the same grid
 ignoring it. Prints, for both, the draws that meet (‖x(T(1 − δ))‖ ≤ 1e-6·max(1, ‖x(0)‖)), the steps of
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-import ptac_cosim.sampled_reference as sampled
-from ptac_cosim import metrics
-from ptac_cosim.experiments import experiment
+import ptac_cosim.engines.sampled as sampled
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.results import metrics
 
 SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "escape3-equations.toml"
 

@@ -50,12 +50,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ptac_cosim import cosim
-from ptac_cosim.experiments import CosimSettings, Experiment
-from ptac_cosim.fmu_build import DEFAULT_OUT
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import make_schedule
-from ptac_cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.config.experiment import CosimSettings, Experiment
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim.schedules import make_schedule
+from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.fmus.build import DEFAULT_OUT
 
 
 def log(msg: str) -> None:

@@ -11,7 +11,7 @@ it times three ways of computing the closed loop:
   freeing them — but not the one-time FMU build: the FMUs are built first, and one untimed
   run loads the shared libraries. The master's own share (instantiation + stepping,
   ``CoSimResult.wall_time``) is given beside it.
-* **reference** — :func:`ptac_cosim.reference.simulate_reference` with its defaults
+* **reference** — :func:`ptac_cosim.engines.reference.simulate_reference` with its defaults
   (python-control ``input_output_response`` on solve_ivp, prescribed-time phase in τ, the
   compiled right-hand side where there is one), its cache off (each repeat computes it).
 * **solve_ivp** — the closed loop written plainly in this script: state [x, θ̂, δ̂, ρ̂],
@@ -54,12 +54,12 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ptac_cosim import cosim
-from ptac_cosim.experiments import Experiment
-from ptac_cosim.fmu_build import BACKENDS, DEFAULT_OUT
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.scenario import Scenario, load_scenario
-from ptac_cosim.system import experiment_system
+from ptac_cosim.config.experiment import Experiment
+from ptac_cosim.config.scenario import Scenario, load_scenario
+from ptac_cosim.cosim.system import experiment_system
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.fmus.build import BACKENDS, DEFAULT_OUT
 
 
 def log(msg: str) -> None:

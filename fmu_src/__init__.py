@@ -1,1 +1,1 @@
-"""pythonfmu sources of the controller FMU (installed as ``ptac_cosim._fmu_src``)."""
+"""pythonfmu sources of the controller FMU (installed as ``ptac_cosim.fmus._fmu_src``)."""

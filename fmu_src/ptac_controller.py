@@ -5,7 +5,7 @@ A thin map from FMI variables to ``ptac_cosim.core`` (the parameters through
 sampled controller around it (``core.sampled.SampledController``: the discretisation, the
 estimators between samples, h_next, the fixed-step guard), bundled in the FMU's resources
 under a versioned package name, next to the generated law module, the safe FMU base class and
-a JSON configuration written by ``ptac_cosim.fmu_build``. Nothing here re-implements the law.
+a JSON configuration written by ``ptac_cosim.fmus.build``. Nothing here re-implements the law.
 
 Variables
 ---------
@@ -78,7 +78,7 @@ class PtacController(_base.SafeSlave):
         self._n, self._q = n, q = int(cfg["n"]), int(cfg["q"])
         self._est_index = {**{f"theta_hat_{j + 1}": j for j in range(q)}, "delta_hat": q, "rho_hat": q + 1}
         # The variables, in value-reference order, from the FMU's variable table
-        # (ptac_cosim.fmu_vars, as pythonfmu declares it: Enumerations as Strings).
+        # (ptac_cosim.fmus.variables, as pythonfmu declares it: Enumerations as Strings).
         table = cfg["variables"]["variables"]
         self._p: dict = {v["name"]: _KINDS[v["type"]][1](v["start"]) for v in table if v["causality"] == "parameter"}
         self._x = [0.0] * n  # the inputs before initialization (afterwards the controller's)

@@ -1,1 +1,1 @@
-"""pythonfmu sources of the plant FMUs (installed as ``ptac_cosim._plants``)."""
+"""pythonfmu sources of the plant FMUs (installed as ``ptac_cosim.fmus._plants``)."""

@@ -118,7 +118,7 @@ class PtacPlant(_base.SafeSlave):
         self._x0 = [float(v) for v in cfg["x0"]]
         self._x = list(self._x0)
         self._u = 0.0
-        # The variables, in value-reference order, from the FMU's variable table (ptac_cosim.fmu_vars).
+        # The variables, in value-reference order, from the FMU's variable table (ptac_cosim.fmus.variables).
         for v in cfg["variables"]["variables"]:
             self.register_variable(self._variable(v["name"], v["causality"], v["description"] or None))
 

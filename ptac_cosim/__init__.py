@@ -16,10 +16,10 @@ __version__ = "0.1.0"
 __all__ = ["__version__", "experiment", "simulate", "Experiment", "Trajectory"]
 
 _LAZY = {
-    "experiment": ("experiments", "experiment"),
-    "Experiment": ("experiments", "Experiment"),
-    "simulate": ("simulation", "simulate"),
-    "Trajectory": ("trajectory", "Trajectory"),
+    "experiment": ("config.experiment", "experiment"),
+    "Experiment": ("config.experiment", "Experiment"),
+    "simulate": ("engines.simulation", "simulate"),
+    "Trajectory": ("results.trajectory", "Trajectory"),
 }
 
 

@@ -1,6 +1,6 @@
 """The native FMUs' C code under AddressSanitizer and UndefinedBehaviorSanitizer.
 
-Builds the four native FMUs (``ptac_cosim.fmu_build``, ``backend="native"``), then recompiles
+Builds the four native FMUs (``ptac_cosim.fmus.build``, ``backend="native"``), then recompiles
 each one's shared library from the C sources the FMU ships (``sources/``, the files its model
 description lists in ``<SourceFiles>``) with
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from ptac_cosim.fmu_build import build_all, scenario_targets
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.fmus.build import build_all, scenario_targets
 
 
 @pytest.fixture(scope="session")

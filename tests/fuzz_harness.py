@@ -28,7 +28,7 @@ on from ``lastSuccessfulTime``, which must lie inside the step), ``cancelStep`` 
 unsupported fmi3EnterEventMode, the last-successful-time inquiry a read of ``time``.
 
 The *worker* (``python tests/fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR``) reads
-one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.fmi.FmuInstance`,
+one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.cosim.fmi.FmuInstance`,
 whose log callback keeps each instance's messages) and writes one JSON report a line. It
 checks, call by call, the properties of the fuzzing issue and lists every breach in the
 report's ``violations``:
@@ -97,7 +97,7 @@ T_ = TypeVar("T_")
 
 #: The fuzzed FMUs.
 MODELS = ("WingRockController", "BenchmarkController", "WingRock", "Benchmark")
-#: The FMU back ends (``ptac_cosim.fmu_build.BACKENDS``; ``native3``: the native FMI 3.0 FMUs).
+#: The FMU back ends (``ptac_cosim.fmus.build.BACKENDS``; ``native3``: the native FMI 3.0 FMUs).
 BACKENDS = ("pythonfmu", "native", "native3")
 #: The table's type of each FMI 3.0 type (an Enumeration is an Integer to the grammar).
 FMI3_KINDS = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
@@ -502,7 +502,7 @@ class _Player:
     """Plays one sequence on a fresh instance and checks every call (see the module docstring)."""
 
     def __init__(self, fmu: Path, unzip_dir: Path, info: ModelInfo, name: str) -> None:
-        from ptac_cosim.fmi import FmuInstance
+        from ptac_cosim.cosim.fmi import FmuInstance
 
         self.info = info
         self.outputs = info.of("output")
@@ -992,7 +992,7 @@ def _corrupt_bytes(blob: bytes, rng: random.Random) -> bytes:
     return bytes(data)
 
 
-#: The native FMU state's header (ptac_cosim/native/c/ptac_fmi2.c, ptac_fmi3.c): magic, four uint32,
+#: The native FMU state's header (ptac_cosim/fmus/native/c/ptac_fmi2.c, ptac_fmi3.c): magic, four uint32,
 #: the GUID (64 bytes), the FNV-1a checksum (uint64) of the bytes after the header, padded to 96 bytes.
 STATE_MAGIC, STATE_CHECKSUM_AT, STATE_HEADER = b"PTACFMU\0", 88, 96
 STATE_MAGIC3 = b"PTACFM3\0"
@@ -1094,7 +1094,7 @@ def prepare(
     """
     from fmpy import extract
 
-    from ptac_cosim.fmu_build import build_all
+    from ptac_cosim.fmus.build import build_all
 
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r}: not one of {BACKENDS}")

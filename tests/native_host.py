@@ -74,8 +74,8 @@ def compile_host(
 def build_native(scenario: str, out_dir: Path, fmi_version: int = 2) -> dict[str, Path]:
     """Build a scenario's native controller and plant FMUs (FMI ``fmi_version``) into ``out_dir``:
     {role: .fmu path}."""
-    from ptac_cosim.fmu_build import build_fmu, scenario_targets
-    from ptac_cosim.scenario import load_scenario
+    from ptac_cosim.config.scenario import load_scenario
+    from ptac_cosim.fmus.build import build_fmu, scenario_targets
 
     ctrl, plant = scenario_targets(load_scenario(scenario))
     return {
@@ -95,7 +95,7 @@ def extract(fmu: Path, where: Path) -> Path:
 
 def loop_settings(scenario: str) -> dict[str, float]:
     """T, Δτ, h_max and the stop time of a scenario's τ-uniform co-simulation."""
-    from ptac_cosim.scenario import DEFAULTS, load_scenario
+    from ptac_cosim.config.scenario import DEFAULTS, load_scenario
 
     scn = load_scenario(scenario)
     cosim = scn.data.get("cosim", {})

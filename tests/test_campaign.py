@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from ptac_cosim import campaign as cp
-from ptac_cosim import metrics
+from ptac_cosim.config.scenario import ScenarioError, load_scenario
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.scenario import ScenarioError, load_scenario
+from ptac_cosim.results import metrics
 
 SPEC = """
 [campaign]
@@ -292,11 +292,11 @@ def test_robustness_campaigns_stay_within_the_assumptions(name, b_terms):
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning", "ignore::UserWarning")  # the diverging run, inside the FMUs
 def test_reset_reuse_matches_fresh_instances(fmu_dir):
-    from ptac_cosim.experiments import experiment
-    from ptac_cosim.fmu_build import controller_start_values, plant_start_values
-    from ptac_cosim.schedules import Fixed
-    from ptac_cosim.simulation import simulate
-    from ptac_cosim.system import CONTROLLER, PLANT, experiment_system
+    from ptac_cosim.config.experiment import experiment
+    from ptac_cosim.cosim.schedules import Fixed
+    from ptac_cosim.cosim.system import CONTROLLER, PLANT, experiment_system
+    from ptac_cosim.engines.simulation import simulate
+    from ptac_cosim.fmus.build import controller_start_values, plant_start_values
 
     base = experiment("wing-rock", overrides=[("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)])
     first = base.variant(values=[("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])
@@ -326,7 +326,7 @@ def test_command_line(reference, spec_file, fmu_dir, tmp_path, capsys):
     import argparse
 
     from ptac_cosim import cli
-    from ptac_cosim.campaign import command as campaign_cli
+    from ptac_cosim.cli import campaign as campaign_cli
 
     parser = argparse.ArgumentParser(prog="ptac-cosim")
     campaign_cli.add_parser(parser.add_subparsers(dest="command"))
@@ -411,8 +411,8 @@ def test_tasks_carry_their_experiment_and_the_worker_reads_no_file(spec_file, fm
     """The campaign reads the scenario once (the spec's base experiment, which the plan reuses);
     every task carries its run's experiment — the grid point's values and the draws — and
     pickles; a worker reads nothing."""
-    from ptac_cosim import scenario
     from ptac_cosim.campaign import driver, runs
+    from ptac_cosim.config import scenario
 
     reads = scenario.READS[0]
     spec = cp.load_campaign(spec_file)
@@ -454,16 +454,20 @@ def test_progress_bar_into_a_file_writes_the_final_line_once(reference, spec_fil
 
 
 def test_public_names_and_a_light_command_import():
-    """Every public name resolves from its module; ``ptac-cosim`` imports only the command."""
+    """Every public name resolves from its module; ``ptac-cosim`` imports the campaign command
+    (``ptac_cosim.cli.campaign``) but none of the campaign package until a campaign runs."""
     import subprocess
     import sys
 
     assert set(cp.__all__) == set(cp._HOMES)
     for name in cp.__all__:
         assert getattr(cp, name) is getattr(__import__(f"ptac_cosim.campaign.{cp._HOMES[name]}", fromlist=[name]), name)
-    code = "import sys, ptac_cosim.cli; print(sorted(m for m in sys.modules if m.startswith('ptac_cosim.campaign')))"
+    code = (
+        "import sys, ptac_cosim.cli; "
+        "print(sorted(m for m in sys.modules if m.startswith(('ptac_cosim.campaign', 'ptac_cosim.cli.campaign'))))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "['ptac_cosim.campaign', 'ptac_cosim.campaign.command']", out
+    assert out.strip() == "['ptac_cosim.cli.campaign']", out
 
 
 def test_more_set_values_give_their_own_base_experiment(spec_file):
@@ -473,8 +477,8 @@ def test_more_set_values_give_their_own_base_experiment(spec_file):
     part of the spec's hash (a resumed table holds the runs of one build only)."""
     import dataclasses
 
-    from ptac_cosim import scenario
     from ptac_cosim.campaign import base_experiment
+    from ptac_cosim.config import scenario
 
     spec = cp.load_campaign(spec_file)
     assert base_experiment(spec).settings.target == "pythonfmu"

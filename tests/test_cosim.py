@@ -5,9 +5,9 @@ import warnings
 import numpy as np
 import pytest
 
-from ptac_cosim import cosim
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.reference import simulate_reference
 
 
 @pytest.fixture(scope="module")

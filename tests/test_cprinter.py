@@ -29,7 +29,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.synthesis import SYNTHESIS_VERSION, ControllerSpec, ccodegen, emit_c, law_c_sources, load_law_module
 from ptac_cosim.synthesis.codegen import emit_module
 from ptac_cosim.synthesis.cprinter import c_expression, c_number

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ptac_cosim.config.experiment import experiment
 from ptac_cosim.core.equations import EquationPlant, step_with_events
 from ptac_cosim.core.errors import ExpressionError, ParameterError
 from ptac_cosim.core.plants import Benchmark, WingRock
 from ptac_cosim.core.stepping import plant_step
-from ptac_cosim.experiments import experiment
 from ptac_cosim.synthesis.plant_cache import load_plant_module
 from ptac_cosim.synthesis.plant_spec import PlantEquations
 
@@ -153,7 +153,7 @@ def _agree(a: np.ndarray, b: np.ndarray, names: list[str]) -> None:
 
 @pytest.mark.parametrize("name", ["wing-rock", "benchmark"])
 def test_the_equation_forms_fmus_give_the_shipped_plants_trajectories(name, fmu_dir):
-    from ptac_cosim.simulation import simulate
+    from ptac_cosim.engines.simulation import simulate
 
     signals = ["x1", "x2", *(["x3"] if name == "benchmark" else []), "u", "rho_hat", "delta_hat"]
     shipped = experiment(name)
@@ -165,7 +165,7 @@ def test_the_equation_forms_fmus_give_the_shipped_plants_trajectories(name, fmu_
 
 
 def test_the_equation_forms_reference_is_the_shipped_plants():
-    from ptac_cosim.simulation import simulate
+    from ptac_cosim.engines.simulation import simulate
 
     short = [("simulation.delta", 1e-4), ("simulation.stop_time", 1.2)]
     tight = {"rtol": 1e-12, "atol": 1e-24}  # the non-stop phase's states are 1e-9 of x(0): resolve them

@@ -16,12 +16,12 @@ import math
 import numpy as np
 import pytest
 
-from ptac_cosim import cosim
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.master_types import Failure
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import ErrorControlled, make_schedule
-from ptac_cosim.stepper import RunStopped
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.cosim.master_types import Failure
+from ptac_cosim.cosim.schedules import ErrorControlled, make_schedule
+from ptac_cosim.cosim.stepper import RunStopped
+from ptac_cosim.engines import run as cosim
 
 
 def test_loop_rollback_is_bit_identical(fmu_dir):

@@ -8,15 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from ptac_cosim import compare, cosim, metrics, scenario
+from ptac_cosim.compare import run as compare
+from ptac_cosim.config import scenario
+from ptac_cosim.config.experiment import Experiment, experiment
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.clock import Clock, end_time, step_dtau, tau_of, tau_step, time_of
-from ptac_cosim.experiments import Experiment, experiment
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.results import metrics
 
 
 class Count:
-    """The scenario files read (:data:`ptac_cosim.scenario.READS`) and the scenarios resolved
-    (:data:`~ptac_cosim.scenario.RESOLVED`) since it was made."""
+    """The scenario files read (:data:`ptac_cosim.config.scenario.READS`) and the scenarios resolved
+    (:data:`~ptac_cosim.config.scenario.RESOLVED`) since it was made."""
 
     def __init__(self) -> None:
         self.reads0, self.resolved0 = scenario.READS[0], scenario.RESOLVED[0]
@@ -167,8 +170,8 @@ def test_a_run_builds_the_fmus_build_builds():
     """The FMUs of a run are built from the scenario file's own values exactly as ``ptac-cosim
     build`` builds them — with an override and with ``check_conditions=False`` too — so a run
     never rebuilds (or changes the defaults of) an FMU that ``build`` made, and back."""
-    from ptac_cosim.fmu_build import scenario_targets
-    from ptac_cosim.system import fmu_targets
+    from ptac_cosim.cosim.system import fmu_targets
+    from ptac_cosim.fmus.build import scenario_targets
 
     built = {t.model: t.content_hash() for t in scenario_targets(load_scenario("wing-rock"))}
     for exp in (
@@ -220,9 +223,8 @@ def test_bad_setting_types_are_one_clear_error(value, needle):
 
 
 def test_mode_prescribed_on_a_file_that_leaves_the_mode_at_its_default(tmp_path):
-    text = (scenario.read_source("wing-rock", package="ptac_cosim.scenarios", kind="s", file_label="f")[0]).replace(
-        'mode = "prescribed"', "# mode left at its default"
-    )
+    text = scenario.read_source("wing-rock", package="ptac_cosim.data.scenarios", kind="s", file_label="f")[0]
+    text = text.replace('mode = "prescribed"', "# mode left at its default")
     assert 'mode = "prescribed"' not in text
     path = tmp_path / "default-mode.toml"
     path.write_text(text)
@@ -235,7 +237,7 @@ def test_a_scenario_without_a_cosim_table_takes_a_target(tmp_path):
     (which needs a [cosim] table to set a value in); a campaign's too."""
     from ptac_cosim.campaign import base_experiment, campaign_from_dict
 
-    text = scenario.read_source("benchmark", package="ptac_cosim.scenarios", kind="s", file_label="f")[0]
+    text = scenario.read_source("benchmark", package="ptac_cosim.data.scenarios", kind="s", file_label="f")[0]
     head, _, rest = text.partition("[cosim]")
     path = tmp_path / "no-cosim.toml"
     path.write_text(head + "[validation]" + rest.partition("[validation]")[2])
@@ -246,8 +248,8 @@ def test_a_scenario_without_a_cosim_table_takes_a_target(tmp_path):
 
 
 def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
-    from ptac_cosim.fmu_build import build_fmu, plant_target
-    from ptac_cosim.scenario import ScenarioError
+    from ptac_cosim.config.scenario import ScenarioError
+    from ptac_cosim.fmus.build import build_fmu, plant_target
 
     asym = compare.controller_variant(Experiment.from_scenario(load_scenario("wing-rock")), "asymptotic")
     assert asym.mode == "asymptotic" and asym.settings.schedule == "hinted"  # no file: the fallback variant
@@ -272,7 +274,7 @@ def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
 
 
 def test_engine_options_and_the_verdicts_label():
-    from ptac_cosim.simulation import simulate
+    from ptac_cosim.engines.simulation import simulate
 
     exp = experiment("wing-rock", mode="asymptotic", overrides=["stop_time=1.0"])
     with pytest.raises(TypeError, match="csv belong to the 'cosim' engine"):
@@ -297,8 +299,8 @@ def test_a_missing_controller_parameter_is_one_clear_error():
 
 
 def test_the_estimates_settled_check_needs_estimates():
-    from ptac_cosim.experiments import ValidationSettings
-    from ptac_cosim.validate import property_checks
+    from ptac_cosim.config.experiment import ValidationSettings
+    from ptac_cosim.validate.theory import property_checks
 
     t = np.linspace(0.0, 1.0, 11)
     data = np.zeros(11, dtype=[("time", float), ("x1", float), ("u", float)])

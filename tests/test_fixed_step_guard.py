@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
+from ptac_cosim.config.experiment import Experiment
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
-from ptac_cosim.experiments import Experiment
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import make_schedule
-from ptac_cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.cosim.schedules import make_schedule
+from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
 
 
 def test_guard_rule():

@@ -30,21 +30,21 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from ptac_cosim.compare import controller_variant
+from ptac_cosim.compare.run import controller_variant
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.config.settings import CosimSettings
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import backend_dir, build_fmu, scenario_targets
-from ptac_cosim.master import CoSimulation
-from ptac_cosim.native import build_native_fmu
-from ptac_cosim.native.binaries import read_macho, read_pe
-from ptac_cosim.native.builder import fmi_headers_dir
-from ptac_cosim.native.compilers import zig_available
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import Fixed, TauUniform
-from ptac_cosim.settings import CosimSettings
-from ptac_cosim.simulation import simulate
-from ptac_cosim.system import fmu_system, fmu_targets
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.cosim.master import CoSimulation
+from ptac_cosim.cosim.schedules import Fixed, TauUniform
+from ptac_cosim.cosim.system import fmu_system, fmu_targets
+from ptac_cosim.engines.simulation import simulate
+from ptac_cosim.fmus.build import backend_dir, build_fmu, scenario_targets
+from ptac_cosim.fmus.native import build_native_fmu
+from ptac_cosim.fmus.native.binaries import read_macho, read_pe
+from ptac_cosim.fmus.native.builder import fmi_headers_dir
+from ptac_cosim.fmus.native.compilers import zig_available
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc): no native FMUs here")
 
@@ -118,7 +118,7 @@ def test_comparison_and_user_controllers_validate(tmp_path):
         assert validate_fmu(str(rec.path)) == [], name
     spec = tmp_path / "arm.toml"
     spec.write_text(USER_SPEC)
-    import ptac_cosim.native.builder as builder
+    import ptac_cosim.fmus.native.builder as builder
     from ptac_cosim.cli import main
 
     saved, builder.zig_available = builder.zig_available, lambda: False  # cc only: the suite's time
@@ -184,7 +184,7 @@ def test_fixed_step_importer_with_early_return_reaches_the_prescribed_time(fmus)
     controller's grid lands on T(1 − 1e-6) itself. Without early return the same importer gets
     the fixed-step guard (the prescribed-time phase ends early, ‖x‖ ≈ 1e-3‖x0‖ stays)."""
     ctrl, plant = (fmus[3] / f"{m}.fmu" for m in EXAMPLES["wing-rock"])
-    from ptac_cosim.native import EARLY_RETURN_DELTA
+    from ptac_cosim.fmus.native import EARLY_RETURN_DELTA
 
     T = load_scenario("wing-rock").params.T
     t_end = T * (1 - EARLY_RETURN_DELTA)
@@ -291,8 +291,8 @@ def test_early_return_point_and_consistency(fmus):
 
 
 def test_early_return_constants_are_the_headers():
-    from ptac_cosim.native import EARLY_RETURN_DELTA, EARLY_RETURN_FACTOR
-    from ptac_cosim.native.builder import C_DIR
+    from ptac_cosim.fmus.native import EARLY_RETURN_DELTA, EARLY_RETURN_FACTOR
+    from ptac_cosim.fmus.native.builder import C_DIR
 
     header = (C_DIR / "ptac_ctrl_fmu.h").read_text()
     factor = re.search(r"#define PTAC_EARLY_RETURN_FACTOR (\S+)", header).group(1)
@@ -410,7 +410,7 @@ def test_fmi_version_settings_and_cli_errors(tmp_path, capsys):
 def test_cli_run_fmi_version_3(tmp_path, capsys, monkeypatch):
     """``run --target native --fmi-version 3``: the FMI 3.0 FMUs built into <fmu dir>/native/fmi3,
     the run honouring early return."""
-    import ptac_cosim.native.builder as builder
+    import ptac_cosim.fmus.native.builder as builder
     from ptac_cosim.cli import main
 
     monkeypatch.setattr(builder, "zig_available", lambda: False)  # cc only: the suite's time
@@ -432,9 +432,9 @@ def test_build_fmu_refuses_fmi3_for_pythonfmu(tmp_path):
 def test_ssp_export_of_fmi3_fmus(tmp_path, monkeypatch):
     """An SSP 1.0 file of the FMI 3.0 loop: its parameters typed as SSP 1.0 has them (Float64 →
     Real); ``run FILE.ssp`` runs it."""
-    import ptac_cosim.native.builder as builder
-    from ptac_cosim.ssp_export import export_scenario
-    from ptac_cosim.ssp_run import run_ssp
+    import ptac_cosim.fmus.native.builder as builder
+    from ptac_cosim.ssp.export import export_scenario
+    from ptac_cosim.ssp.run import run_ssp
 
     monkeypatch.setattr(builder, "zig_available", lambda: False)
     out = export_scenario(
@@ -456,8 +456,8 @@ def test_cross_check_tree_of_the_fmi3_fmus(tmp_path, monkeypatch):
     import fmpy
     from fmpy.cross_check.validate_vendor_repo import validate_repo
 
-    import ptac_cosim.native.builder as builder
-    from ptac_cosim.crosscheck import tree_dir, write_cross_check
+    import ptac_cosim.fmus.native.builder as builder
+    from ptac_cosim.validate.crosscheck import tree_dir, write_cross_check
 
     monkeypatch.setattr(builder, "zig_available", lambda: False)
     folders = write_cross_check(
@@ -489,8 +489,8 @@ def test_cross_check_tree_of_the_fmi3_fmus(tmp_path, monkeypatch):
 def test_every_command_with_target_takes_fmi_version(argv):
     """``--fmi-version`` wherever ``--target`` is; a run's command gets it as the
     ``cosim.fmi_version`` override (``build`` as its own argument, default 2)."""
+    from ptac_cosim.cli.args import fmi_version_overrides
     from ptac_cosim.cli.parser import _parser
-    from ptac_cosim.cli_args import fmi_version_overrides
 
     args = _parser().parse_args([*argv, "--target", "native", "--fmi-version", "3"])
     assert args.fmi_version == 3 and args.target == "native"

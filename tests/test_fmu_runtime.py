@@ -22,7 +22,7 @@ import pytest
 import scipy
 from fmpy import extract
 
-from ptac_cosim.fmu_build import build_all
+from ptac_cosim.fmus.build import build_all
 
 MODELS = ["WingRockController", "WingRock", "BenchmarkController", "Benchmark"]
 FORBIDDEN = ("sympy", "fmpy", "control", "ptac_cosim", "matplotlib")

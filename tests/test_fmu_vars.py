@@ -1,4 +1,4 @@
-"""The variable tables (ptac_cosim.fmu_vars): one per FMU kind, the interface of both targets.
+"""The variable tables (ptac_cosim.fmus.variables): one per FMU kind, the interface of both targets.
 
 The pythonfmu FMUs register their variables from the table: their model descriptions carry
 the table's names, value references, causalities, variabilities, types (an Enumeration as a
@@ -10,9 +10,9 @@ from __future__ import annotations
 import pytest
 from fmpy import read_model_description
 
-from ptac_cosim.fmu_build import scenario_targets
-from ptac_cosim.fmu_vars import MODE_TYPE, EnumType, Variable, VariableTable
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.fmus.build import scenario_targets
+from ptac_cosim.fmus.variables import MODE_TYPE, EnumType, Variable, VariableTable
 
 MODELS = {"WingRockController": "wing-rock", "WingRock": "wing-rock", "BenchmarkController": "benchmark",
           "Benchmark": "benchmark"}  # fmt: skip
@@ -105,7 +105,7 @@ def test_from_fmu_values_of_the_table_is_the_scenarios_controller(model):
     the adapter's ControllerParams.from_fmu_values / SamplingParams.from_fmu_values."""
     from ptac_cosim.core.params import ControllerParams
     from ptac_cosim.core.sampling import SamplingParams
-    from ptac_cosim.fmu_build import default_discretisation
+    from ptac_cosim.fmus.build import default_discretisation
 
     scn = load_scenario(MODELS[model])
     view = _target(model).table().for_pythonfmu()
@@ -120,7 +120,7 @@ def test_the_controller_tables_h_max_is_the_core_default():
     h_next before initialization (pythonfmu and native: the native ptac_vars.c prints this table),
     and the controller's DefaultExperiment stepSize."""
     from ptac_cosim.core.sampled import DEFAULT_H_MAX, SamplingParams
-    from ptac_cosim.native.ctable import vars_c
+    from ptac_cosim.fmus.native.ctable import vars_c
 
     assert SamplingParams().h_max == DEFAULT_H_MAX == 0.02
     target = _target("WingRockController")

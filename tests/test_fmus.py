@@ -24,12 +24,12 @@ from fmpy.fmi1 import FMICallException
 from fmpy.util import read_csv, validate_signal
 from fmpy.validation import validate_fmu
 
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import SampledController, SamplingParams
 from ptac_cosim.core.stepping import estimator_step
-from ptac_cosim.crosscheck import tree_dir, write_references
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import build_all, default_targets
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.fmus.build import build_all, default_targets
+from ptac_cosim.validate.crosscheck import tree_dir, write_references
 
 NAN, INF = float("nan"), float("inf")
 ERROR, DISCARD = 3, 2
@@ -82,7 +82,7 @@ def cross_check(fmus, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def mono_refs(tmp_path_factory) -> Path:
-    """The monolithic reference per FMU (what ptac_cosim/references/ holds), written once."""
+    """The monolithic reference per FMU (what ptac_cosim/data/references/ holds), written once."""
     out = tmp_path_factory.mktemp("mono-refs")
     write_references(out)
     return out
@@ -603,7 +603,7 @@ def test_percent_in_a_message_is_logged_verbatim(fmus):
     """
     mode = "%s%s%s%s%s%s%s%s%n"
     code = (
-        "from ptac_cosim.fmi import FmuInstance\n"
+        "from ptac_cosim.cosim.fmi import FmuInstance\n"
         f"inst = FmuInstance({str(fmus / 'WingRockController.fmu')!r}, 'pct')\n"
         f"inst.initialize(start_values={{'mode': {mode!r}}})\n"
         "print(*[f'{r.status}|{r.message}' for r in inst.log], sep='\\n')\n"

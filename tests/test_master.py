@@ -21,14 +21,16 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 from roll_plant import roll_plant_source
 
-from ptac_cosim import cosim, fmi, master, reports
-from ptac_cosim.experiments import Experiment, experiment
-from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import Fixed, TauUniform
-from ptac_cosim.stepper import RunStopped, SavedState, Stepper
-from ptac_cosim.system import experiment_system
-from ptac_cosim.trajectory import Trajectory
+from ptac_cosim.config.experiment import Experiment, experiment
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim import fmi, master
+from ptac_cosim.cosim.master import ConfigurationError, Connection, CoSimulation, Failure
+from ptac_cosim.cosim.schedules import Fixed, TauUniform
+from ptac_cosim.cosim.stepper import RunStopped, SavedState, Stepper
+from ptac_cosim.cosim.system import experiment_system
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.results import reports
+from ptac_cosim.results.trajectory import Trajectory
 
 FAULT_TIME = 0.2
 
@@ -561,7 +563,7 @@ def test_stepper_failures_stop_the_run():
 
 
 def test_no_fmu_state_calls_outside_fmi():
-    """Only ptac_cosim/fmi.py calls the slave's get/set/free FMU state."""
+    """Only ptac_cosim/cosim/fmi.py calls the slave's get/set/free FMU state."""
     root = Path(__file__).resolve().parents[1]
     offenders = [
         str(p.relative_to(root))

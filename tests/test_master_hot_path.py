@@ -1,8 +1,8 @@
 """The master's hot path (issue 23): the exchange resolved once per system
-(:class:`~ptac_cosim.stepper.ExchangePlan`), FMI calls bound to one value vector
-(:meth:`~ptac_cosim.fmi.FmuInstance.reader`/``writer``), rows in a preallocated array
-(:class:`~ptac_cosim.recorder.Recorder`) and the schedule's outputs read where they lie
-(:class:`~ptac_cosim.recorder.PointOutputs`).
+(:class:`~ptac_cosim.cosim.stepper.ExchangePlan`), FMI calls bound to one value vector
+(:meth:`~ptac_cosim.cosim.fmi.FmuInstance.reader`/``writer``), rows in a preallocated array
+(:class:`~ptac_cosim.cosim.recorder.Recorder`) and the schedule's outputs read where they lie
+(:class:`~ptac_cosim.cosim.recorder.PointOutputs`).
 
 What it must keep: the Gauss–Seidel order and values (a plant whose outputs do not depend on its
 input is not read again — six FMI calls a step on the native loop, as a hand-written fmpy loop),
@@ -21,16 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptac_cosim import master
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import scenario_targets
-from ptac_cosim.master import ConfigurationError, Connection
-from ptac_cosim.native import build_native_fmu
-from ptac_cosim.recorder import PointOutputs, Recorder
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import Fixed
-from ptac_cosim.stepper import ExchangePlan, Stepper
-from ptac_cosim.system import fmu_system
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim import master
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.cosim.master import ConfigurationError, Connection
+from ptac_cosim.cosim.recorder import PointOutputs, Recorder
+from ptac_cosim.cosim.schedules import Fixed
+from ptac_cosim.cosim.stepper import ExchangePlan, Stepper
+from ptac_cosim.cosim.system import fmu_system
+from ptac_cosim.fmus.build import scenario_targets
+from ptac_cosim.fmus.native import build_native_fmu
 
 LOOP = [
     Connection("plant", "x1", "controller", "x1"),

@@ -1,4 +1,4 @@
-"""The native controller (ptac_cosim/native/c/ptac_ctrl.c) against the Python core, through ctypes.
+"""The native controller (ptac_cosim/fmus/native/c/ptac_ctrl.c) against the Python core, through ctypes.
 
 For each law the test compiles one shared library from ``ptac_ctrl.c``, ``ptac_util.c``, the
 shim ``tests/c/ctrl_shim.c`` (flat entry points: ctypes never sees ``struct PtacCtrl``) and the
@@ -41,17 +41,17 @@ import pytest
 from draws import DTAU_05_DRAW
 from scipy.integrate import solve_ivp
 
-from ptac_cosim.compare import controller_variant
+from ptac_cosim.compare.run import controller_variant
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.config.scenario import Scenario, load_scenario
 from ptac_cosim.core.errors import ConditionWarning, ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.plants import PlantModel
 from ptac_cosim.core.sampled import DEFAULT_H_MAX, SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmu_build import _controller_defaults
-from ptac_cosim.scenario import Scenario, load_scenario
-from ptac_cosim.schedules import make_schedule
+from ptac_cosim.cosim.schedules import make_schedule
+from ptac_cosim.fmus.build import _controller_defaults
 from ptac_cosim.synthesis import ControllerSpec, law_c_sources, load_law_module
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,12 +24,12 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import DEFAULT_H_MAX
-from ptac_cosim.fmi import FmuInstance
-from ptac_cosim.fmu_build import backend_dir, build_all, build_fmu, scenario_targets
-from ptac_cosim.native.binaries import read_macho, read_pe
-from ptac_cosim.native.compilers import zig_available
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.fmus.build import backend_dir, build_all, build_fmu, scenario_targets
+from ptac_cosim.fmus.native.binaries import read_macho, read_pe
+from ptac_cosim.fmus.native.compilers import zig_available
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 MODELS = ("WingRockController", "WingRock", "BenchmarkController", "Benchmark")
@@ -234,7 +234,7 @@ def test_export_readers_agree_with_llvm_objdump(native_dir, tmp_path):
 def test_build_is_incremental_and_cc_only_without_zig(tmp_path):
     """Without the cross compilers the FMU carries the system cc's linux64 binary; a second
     build is skipped (content hash), a changed start value rebuilds, with a new GUID."""
-    from ptac_cosim.native import build_native_fmu
+    from ptac_cosim.fmus.native import build_native_fmu
 
     scn = load_scenario("wing-rock")
     plant = scenario_targets(scn)[1]

@@ -48,7 +48,7 @@ def wing_rock(tmp_path_factory) -> dict[str, Path]:
 
 
 def tau_grid(T: float, dtau: float, h_max: float, end: float) -> list[float]:
-    """The host's grid, computed independently (ptac_cosim.schedules.TauUniform with the two marks)."""
+    """The host's grid, computed independently (ptac_cosim.cosim.schedules.TauUniform with the two marks)."""
     m6, m9 = T * (1 - 1e-6), T * (1 - 1e-9)
     grid, t, i = [0.0], 0.0, 0
     while T - t >= h_max / -math.expm1(-dtau):

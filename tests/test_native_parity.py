@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptac_cosim import cosim, reports
-from ptac_cosim.compare import controller_variant
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmu_build import backend_dir
+from ptac_cosim.compare.run import controller_variant
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.fmus.build import backend_dir
+from ptac_cosim.results import reports
 
 #: Relative tolerance of the comparison, and the absolute floor as a fraction of a signal's peak
 #: (where a signal is at the last bits of its own scale — the states near T are 1e-24 of their

@@ -1,4 +1,4 @@
-"""The native plants (ptac_cosim/native/c/ptac_plant.c) against the Python they mirror.
+"""The native plants (ptac_cosim/fmus/native/c/ptac_plant.c) against the Python they mirror.
 
 ptac_plant.c + ptac_util.c + tests/c/plant_shim.c are compiled once per session into a shared
 library and driven through ctypes:
@@ -420,8 +420,8 @@ def test_budget_boundary_matches_guarded(native):
 @pytest.fixture(scope="module")
 def plant_fmus(tmp_path_factory) -> dict[str, Path]:
     """The pythonfmu plant FMUs of both scenarios, built once."""
-    from ptac_cosim.fmu_build import build_fmu, plant_target
-    from ptac_cosim.scenario import load_scenario
+    from ptac_cosim.config.scenario import load_scenario
+    from ptac_cosim.fmus.build import build_fmu, plant_target
 
     out = tmp_path_factory.mktemp("plant_fmus")
     return {name: build_fmu(plant_target(load_scenario(name)), out).path for name in ("wing-rock", "benchmark")}
@@ -431,7 +431,7 @@ def fmu_messages(fmu: Path, start: dict, t: float, h: float, u: float) -> tuple[
     """(the Error messages logged, x after the step or None if it was refused)."""
     from fmpy.fmi1 import FMICallException
 
-    from ptac_cosim.fmi import FmuInstance
+    from ptac_cosim.cosim.fmi import FmuInstance
 
     inst = FmuInstance(fmu, "native-plant-test")
     try:
@@ -481,7 +481,7 @@ def test_refusals_match_the_pythonfmu_plant(native, plant_fmus, case):
 
 
 def _x0(scenario: str) -> list[float]:
-    from ptac_cosim.scenario import load_scenario
+    from ptac_cosim.config.scenario import load_scenario
 
     return [float(v) for v in load_scenario(scenario).x0]
 

@@ -79,7 +79,7 @@ def test_met_run_exits_0_with_verdict(capsys, fmu_dir, tmp_path):
 
 
 def test_api_result_has_the_verdict(fmu_dir):
-    from ptac_cosim import cosim
+    from ptac_cosim.engines import run as cosim
 
     r = cosim.run("wing-rock", schedule="fixed", h=0.1, fmu_dir=fmu_dir)
     v = r.verdict()
@@ -121,7 +121,7 @@ def test_record_list_does_not_take_the_scenario(capsys, fmu_dir, tmp_path):
 # ---------------------------------------------------------------------------- warnings inside an FMU
 CAPTURE = """
 import sys
-from ptac_cosim.fmi import FmuInstance
+from ptac_cosim.cosim.fmi import FmuInstance
 
 inst = FmuInstance(sys.argv[1], "plant")
 inst.initialize(0.0, 1.0, {"x0[1]": 1.0, "x0[2]": 1.0})
@@ -343,7 +343,9 @@ def test_step_far_over_the_hint_warns_once(capsys, fmu_dir, tmp_path):
 
 
 def test_an_interrupted_run_keeps_its_trajectory(fmu_dir, tmp_path, monkeypatch):
-    from ptac_cosim import cosim, fmi, progress
+    from ptac_cosim.cosim import fmi
+    from ptac_cosim.engines import run as cosim
+    from ptac_cosim.results import progress
 
     def interrupt(self, t):
         self.steps += 1
@@ -401,7 +403,7 @@ def _drawn_figure(monkeypatch, draw):
 
 
 def test_cosim_figure_labels_steps_reference_and_estimate_axes(monkeypatch, fmu_dir, tmp_path):
-    from ptac_cosim import cosim
+    from ptac_cosim.engines import run as cosim
 
     r = cosim.run("wing-rock", fmu_dir=fmu_dir)
     r.reference()
@@ -421,7 +423,7 @@ def test_cosim_figure_labels_steps_reference_and_estimate_axes(monkeypatch, fmu_
 def test_modes_figure_window_and_long_run(monkeypatch, tmp_path):
     import numpy as np
 
-    from ptac_cosim.plotting import plot_modes
+    from ptac_cosim.results.plotting import plot_modes
 
     t = np.linspace(0, 10, 1001)
     names = ["time", "x1", "x2", "u", "rho_hat"]
@@ -459,7 +461,7 @@ def test_plant_option_with_set_reaches_the_fmu_by_its_own_names(capsys, user_pla
 
 
 def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
-    from ptac_cosim import cosim
+    from ptac_cosim.engines import run as cosim
 
     r = cosim.run("wing-rock", mode="asymptotic", fmu_dir=fmu_dir)
     v = r.verdict()
@@ -468,8 +470,8 @@ def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
 
 
 def test_set_names_go_to_the_plant_fmu_or_the_scenario(user_plant):
-    from ptac_cosim.scenario import ScenarioError, value_paths
-    from ptac_cosim.system import split_plant_overrides
+    from ptac_cosim.config.scenario import ScenarioError, value_paths
+    from ptac_cosim.cosim.system import split_plant_overrides
 
     pairs = [("T", 1.5), ("q0", [1.0, 2.0, 3.0]), ("plant.force", 0.5), ("x0", [1, 0, 0])]
     scenario, fmu = split_plant_overrides(pairs, user_plant, external=False, scenario_paths=value_paths("benchmark"))

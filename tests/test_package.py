@@ -20,7 +20,7 @@ HEAVY = ("fmpy", "sympy", "control", "matplotlib", "scipy")
         "ptac_cosim.core.strict_feedback",
         "ptac_cosim.core.plants",
         "ptac_cosim.synthesis",
-        "ptac_cosim.scenario",
+        "ptac_cosim.config.scenario",
     ],
 )
 def test_imports_are_light(module):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.engines.reference import simulate_reference
 
 
 @pytest.fixture(scope="module", params=["wing-rock", "benchmark"])

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptac_cosim import reference_cache
 from ptac_cosim.cli import main
+from ptac_cosim.config.experiment import experiment
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.experiments import experiment
-from ptac_cosim.reference import ReferenceBudgetError, closed_loop_system, simulate_reference
-from ptac_cosim.reference_rhs import PythonRHS, make_rhs, prescribed_mu, rhs_kind
+from ptac_cosim.engines import reference_cache
+from ptac_cosim.engines.reference import ReferenceBudgetError, closed_loop_system, simulate_reference
+from ptac_cosim.engines.reference_rhs import PythonRHS, make_rhs, prescribed_mu, rhs_kind
 
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_CC = shutil.which("cc") is not None or shutil.which("gcc") is not None or shutil.which("clang") is not None
@@ -156,7 +156,7 @@ def test_rhs_choice():
 def test_without_a_compiler_the_python_rhs(monkeypatch, own_cache):
     """No cc on PATH: auto takes the Python right-hand side and says why; a compiler that fails
     falls back the same way."""
-    import ptac_cosim.reference_rhs as rr
+    import ptac_cosim.engines.reference_rhs as rr
 
     scn = experiment("benchmark").scenario
     monkeypatch.setattr(rr, "_cc_path", lambda: None)
@@ -166,7 +166,7 @@ def test_without_a_compiler_the_python_rhs(monkeypatch, own_cache):
     monkeypatch.setattr(rr, "_cc_path", lambda: "/usr/bin/cc")
 
     def broken(*_a, **_k):
-        from ptac_cosim.native.compilers import CompileError
+        from ptac_cosim.fmus.native.compilers import CompileError
 
         raise CompileError("cc: broken")
 
@@ -243,7 +243,7 @@ def test_reference_command_refuses_with_one_line(tmp_path, capsys):
 def test_run_keeps_its_results_when_the_reference_is_refused(capsys, fmu_dir, tmp_path, monkeypatch):
     """``ptac-cosim run``: a refused reference leaves the co-simulation's files, summary and
     verdict (and says there is no comparison)."""
-    import ptac_cosim.reference as reference
+    import ptac_cosim.engines.reference as reference
 
     monkeypatch.setattr(reference, "DEFAULT_MAX_EVALUATIONS", 500)
     code = main(["run", "wing-rock", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)])
@@ -330,8 +330,8 @@ def test_warm_reference_needs_no_python_control(tmp_path):
     a warm ``run`` near the run without reference): two processes on one fresh cache folder."""
     code = (
         "import sys\n"
-        "from ptac_cosim.experiments import experiment\n"
-        "from ptac_cosim.reference import simulate_reference\n"
+        "from ptac_cosim.config.experiment import experiment\n"
+        "from ptac_cosim.engines.reference import simulate_reference\n"
         "ref = simulate_reference(experiment('wing-rock'))\n"
         "print(ref.stats['cache'], 'control' in sys.modules, ref.stats['nfev'])\n"
     )

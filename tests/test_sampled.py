@@ -11,14 +11,15 @@ import pytest
 from draws import DTAU_05_DRAW
 from fmpy.util import read_csv
 
-from ptac_cosim import cosim, metrics
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.core.linear import LinearFeedbackLaw
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.core.sampled import SampledController, SamplingParams, implicit_control
-from ptac_cosim.reference import simulate_reference
-from ptac_cosim.sampled_reference import simulate_sampled
-from ptac_cosim.scenario import load_scenario
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.engines.sampled import simulate_sampled
+from ptac_cosim.results import metrics
 
 DATA = Path(__file__).parent / "data" / "emulation"
 EXAMPLES = ("wing-rock", "benchmark")
@@ -256,7 +257,7 @@ def test_learned_gain_makes_the_terminal_steps_deadbeat_at_dtau_05():
             seen.append((self.time, self.gain_meas))
             return why
 
-    import ptac_cosim.sampled_reference as sr
+    import ptac_cosim.engines.sampled as sr
 
     real = sr.SampledController
     sr.SampledController = Probe
@@ -295,8 +296,8 @@ def _met(tr, exp) -> bool:
 def test_the_hint_is_what_makes_a_large_state_meet(x0, monkeypatch):
     """escape3 from ‖x(0)‖ ≈ 5.7 and 3.7 (beyond the tested ball of 3): the τ grid alone diverges in
     the first steps; the τ grid honouring the controller's h_next meets, in at most 1.1× its steps."""
-    import ptac_cosim.sampled_reference as sr
-    from ptac_cosim.experiments import experiment
+    import ptac_cosim.engines.sampled as sr
+    from ptac_cosim.config.experiment import experiment
 
     exp = experiment(ESCAPE3, overrides=[("plant.x0", list(x0))])
     followed = sr.simulate_sampled(exp)
@@ -309,8 +310,8 @@ def test_the_hint_is_what_makes_a_large_state_meet(x0, monkeypatch):
 
 
 def test_the_hint_is_a_halving_of_the_tau_step_and_binds_on_large_states():
+    from ptac_cosim.config.experiment import experiment
     from ptac_cosim.core.clock import tau_step
-    from ptac_cosim.experiments import experiment
 
     law = experiment("benchmark").scenario.build_law()
     sampling = SamplingParams(dtau=0.05, h_max=0.01)
@@ -328,7 +329,7 @@ def test_the_hint_is_a_halving_of_the_tau_step_and_binds_on_large_states():
 
 
 def test_a_non_finite_stage_is_refused_with_its_name():
-    from ptac_cosim.experiments import experiment
+    from ptac_cosim.config.experiment import experiment
 
     law = experiment("benchmark").scenario.build_law()
     ctrl = SampledController(law, SamplingParams())

@@ -16,8 +16,16 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.schedules import SCHEDULES, ErrorControlled, Fixed, Hinted, StepSchedule, TauUniform, make_schedule
-from ptac_cosim.stepper import RunStopped
+from ptac_cosim.cosim.schedules import (
+    SCHEDULES,
+    ErrorControlled,
+    Fixed,
+    Hinted,
+    StepSchedule,
+    TauUniform,
+    make_schedule,
+)
+from ptac_cosim.cosim.stepper import RunStopped
 
 NAN, INF = float("nan"), float("inf")
 

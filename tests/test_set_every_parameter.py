@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 
 from ptac_cosim.cli import main
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.config.scenario import ScenarioError
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.experiments import experiment
-from ptac_cosim.scenario import ScenarioError
 
 
 def test_parameters_the_file_does_not_list_are_set_where_they_belong():
@@ -31,7 +31,7 @@ def test_an_unknown_name_lists_the_files_values_and_the_settable_ones():
 
 
 def test_the_sampling_parameters_reach_the_controller_fmu(fmu_dir):
-    from ptac_cosim.system import CONTROLLER, experiment_system, start_values
+    from ptac_cosim.cosim.system import CONTROLLER, experiment_system, start_values
 
     exp = experiment("wing-rock", overrides=["rho_max=50", "substeps=3"])
     system = experiment_system(exp, fmu_dir=fmu_dir)

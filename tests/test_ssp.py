@@ -15,10 +15,10 @@ from fmpy.util import read_csv
 from roll_plant import roll_plant_source
 
 from ptac_cosim.cli import main
-from ptac_cosim.master import Connection
-from ptac_cosim.ssp import SSD_NAME, SspError, read_ssp
-from ptac_cosim.ssp_export import export_scenario, write_ssp
-from ptac_cosim.ssp_run import is_ptac_controller, run_ssp
+from ptac_cosim.cosim.master import Connection
+from ptac_cosim.ssp.export import export_scenario, write_ssp
+from ptac_cosim.ssp.files import SSD_NAME, SspError, read_ssp
+from ptac_cosim.ssp.run import is_ptac_controller, run_ssp
 
 XSD = Path(__file__).parent / "data" / "ssp-1.0"
 

@@ -17,12 +17,7 @@ import numpy as np
 import pytest
 
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.synthesis import (
-    ControllerSpec,
-    law_module_path,
-    load_law_module,
-    synthesize,
-)
+from ptac_cosim.synthesis import ControllerSpec, law_module_path, load_law_module, synthesize
 from ptac_cosim.synthesis import cache as cache_module
 from ptac_cosim.synthesis.codegen import emit_module
 

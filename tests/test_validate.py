@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ptac_cosim.cli import main
-from ptac_cosim.validate import reference_dir
+from ptac_cosim.validate.theory import reference_dir
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Campaigns: many co-simulations of one scenario — Monte-Carlo over x(0) and plant data, grids.
 
-A campaign spec is a TOML file (shipped ones live in ``ptac_cosim/campaigns/``)::
+A campaign spec is a TOML file (shipped ones live in ``ptac_cosim/data/campaigns/``)::
 
     [campaign]
     scenario = "wing-rock"        # a shipped scenario or a .toml path (relative to the spec)
@@ -27,13 +27,13 @@ A campaign spec is a TOML file (shipped ones live in ``ptac_cosim/campaigns/``):
     "controller.params.T" = [0.5, 1.0]
 
 Every key names a scenario value by its dotted path or a unique suffix of it, as ``--set``
-does (each is a dotted-path value of :meth:`ptac_cosim.experiments.Experiment.variant`); the
+does (each is a dotted-path value of :meth:`ptac_cosim.config.experiment.Experiment.variant`); the
 schedule is the scenario's ``[cosim]`` table (``cosim.dtau``, ``cosim.h_max``, ``cosim.schedule``).
 Distributions: ``uniform`` (``low``, ``high``), ``normal`` (``mean``, ``std``),
 ``loguniform`` (``low``, ``high`` > 0), ``ball`` (``center``, ``radius``: uniform in the Euclidean
 ball); bounds are scalars or lists as long as the value.
 Other ``[campaign]`` fields: ``name``, ``mode``, ``checkpoints`` (fractions of T, default
-:data:`ptac_cosim.metrics.CHECKPOINT_FRACTIONS`: ``[0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6]``),
+:data:`ptac_cosim.results.metrics.CHECKPOINT_FRACTIONS`: ``[0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6]``),
 ``metrics`` (a subset of :data:`METRICS`, default all), ``trajectories`` (also write each
 run's trajectory) and ``check_conditions``.
 
@@ -42,9 +42,9 @@ Runs are numbered i = g·samples + j (grid point g, sample j). The draws of samp
 quantity, the same at every grid point (common random numbers) — so a run's inputs depend on
 (seed, i) only, and a local pool and a dask cluster give the same table.
 
-The scenario file is read once: the campaign's base :class:`~ptac_cosim.experiments.Experiment`
+The scenario file is read once: the campaign's base :class:`~ptac_cosim.config.experiment.Experiment`
 is its scenario with ``mode`` and the ``[set]`` values; each grid point's experiment is a
-:meth:`~ptac_cosim.experiments.Experiment.variant` of it, and each run's a variant of its grid
+:meth:`~ptac_cosim.config.experiment.Experiment.variant` of it, and each run's a variant of its grid
 point's with the run's draws, resolved in the calling process. A :class:`RunTask` carries the
 run's experiment to the worker, which never reads the file; a draw that makes the run invalid
 (a parameter out of its range) is an ``error`` row.
@@ -65,7 +65,7 @@ for free + re-instantiate and 40–90 ms for extract + instantiate, ``benchmarks
 With a remote dask cluster, the workers must see the FMU and ``--out`` directories (a shared
 file system).
 
-Metrics per run, all from :mod:`ptac_cosim.metrics` (norms are Euclidean, ‖x(0)‖ as
+Metrics per run, all from :mod:`ptac_cosim.results.metrics` (norms are Euclidean, ‖x(0)‖ as
 recorded): ``xnorm_0``, ‖x‖ at the checkpoints (``xnorm_0.5T`` ...) and at the end of the prescribed phase T(1 − δ)
 (``xnorm_end``, at ``t_end``; a mode without T uses fractions of the stop time and ends
 there), ``settling_time`` (log-interpolated between the recorded points, NaN if never
@@ -81,7 +81,7 @@ The modules: :mod:`~ptac_cosim.campaign.spec` (the spec), :mod:`~ptac_cosim.camp
 run's task, row and :func:`execute`), :mod:`~ptac_cosim.campaign.executors` (process pool,
 dask), :mod:`~ptac_cosim.campaign.table` (``runs.csv``), :mod:`~ptac_cosim.campaign.result`
 (verdict, summary, figure), :mod:`~ptac_cosim.campaign.driver` (the plan, :func:`run_campaign`)
-and :mod:`~ptac_cosim.campaign.command` (``ptac-cosim campaign``). The names below are
+and :mod:`~ptac_cosim.cli.campaign` (``ptac-cosim campaign``). The names below are
 imported from them when first used, so that ``ptac-cosim`` (which imports the command) starts
 without them.
 """

@@ -1,9 +1,9 @@
 """Running a campaign: the plan (one base experiment, one experiment and one FMU pair per grid
 point, a task per run) and :func:`run_campaign`, which drives the runs not yet in the table.
 
-The scenario file is read once: the base :class:`~ptac_cosim.experiments.Experiment` is the
+The scenario file is read once: the base :class:`~ptac_cosim.config.experiment.Experiment` is the
 campaign's scenario with its mode and ``[set]`` values; a grid point's experiment is a
-:meth:`~ptac_cosim.experiments.Experiment.variant` of it with the point's values, and a run's
+:meth:`~ptac_cosim.config.experiment.Experiment.variant` of it with the point's values, and a run's
 a variant of its grid point's with the run's draws — resolved and validated here, in the
 calling process, as the runs are submitted.
 """
@@ -18,11 +18,11 @@ from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
+from ..config.experiment import Experiment, experiment
+from ..config.scenario import ScenarioError
 from ..core.errors import ParameterError
-from ..experiments import Experiment, experiment
-from ..fmu_build import DEFAULT_OUT
-from ..progress import ProgressBar, duration
-from ..scenario import ScenarioError
+from ..fmus.build import DEFAULT_OUT
+from ..results.progress import ProgressBar, duration
 from .executors import DaskBackend, PoolBackend, drive
 from .result import CampaignResult
 from .runs import KILL_ENV, RunTask, columns, input_items
@@ -72,8 +72,8 @@ def _kills() -> dict[int, str]:
 
 def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
     """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
-    from ..fmu_build import backend_dir, build_fmu
-    from ..system import controller_fmu_target, equations_connect, fmu_targets
+    from ..cosim.system import controller_fmu_target, equations_connect, fmu_targets
+    from ..fmus.build import backend_dir, build_fmu
 
     base = base_experiment(spec)
     points = spec.grid_points
@@ -197,7 +197,7 @@ def run_campaign(
     resume : bool
         Continue the campaign in ``out``: skip the runs in its ``runs.csv``.
     progress : bool
-        A progress bar with rate and ETA on stderr (:class:`~ptac_cosim.progress.ProgressBar`).
+        A progress bar with rate and ETA on stderr (:class:`~ptac_cosim.results.progress.ProgressBar`).
     trajectories : bool, optional
         Write each run's trajectory (default: the spec's ``trajectories``).
     fmu_dir : str or Path

@@ -26,7 +26,7 @@ class PoolBackend:
         methods = mp.get_all_start_methods()
         self._ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
         if "forkserver" in methods:
-            self._ctx.set_forkserver_preload(["ptac_cosim.campaign.runs", "ptac_cosim.simulation"])
+            self._ctx.set_forkserver_preload(["ptac_cosim.campaign.runs", "ptac_cosim.engines.simulation"])
         self._pool = None
         self.start()
 

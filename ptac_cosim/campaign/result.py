@@ -127,7 +127,7 @@ class CampaignResult:
 
     def plot(self, path: str | Path | None = None) -> Path:
         """Histogram of settling times, ‖x(T(1−δ))‖ vs ‖x(0)‖ (log axes), max|u| distribution."""
-        from ..plotting import _plt
+        from ..results.plotting import _plt
 
         plt = _plt()
         path = Path(path) if path is not None else self.out / "summary.png"

@@ -1,9 +1,9 @@
-"""One campaign run: its task (the resolved :class:`~ptac_cosim.experiments.Experiment` and where
+"""One campaign run: its task (the resolved :class:`~ptac_cosim.config.experiment.Experiment` and where
 its FMUs are), its row of the table, and :func:`execute`, which a worker process calls.
 
 A task carries its experiment — the grid point's experiment with the run's draws, resolved in
 the calling process from the scenario tree read once — so a worker never reads the scenario
-file. Every number of the row comes from :mod:`ptac_cosim.metrics`.
+file. Every number of the row comes from :mod:`ptac_cosim.results.metrics`.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
-from ..experiments import Experiment
+from ..config.experiment import Experiment
+from ..results import metrics
 from .spec import CampaignSpec
 
 __all__ = ["RunTask", "execute", "KILL_ENV"]
@@ -151,7 +151,7 @@ _MAX_SYSTEMS = 4
 
 
 def _system(task: RunTask, blobs: dict | None = None):
-    from ..system import CONTROLLER, PLANT, fmu_system
+    from ..cosim.system import CONTROLLER, PLANT, fmu_system
 
     system = _SYSTEMS.get(task.fmu_key)
     if system is None:
@@ -219,7 +219,7 @@ def execute(task: RunTask, blobs: dict | None = None) -> dict:
 
     ``blobs`` (a dask run) maps each of the task's FMU paths to the file's bytes: the worker runs
     its own copy of them, so the FMUs need not be on the worker's file system."""
-    from ..simulation import simulate
+    from ..engines.simulation import simulate
 
     start = time.perf_counter()
     attempt = _count_attempt(task)

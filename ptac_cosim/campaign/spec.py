@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from ..config.experiment import Experiment, experiment
+from ..config.overrides import leaf_paths
+from ..config.scenario import ScenarioError, read_source, shipped_names
 from ..core.errors import ParameterError
-from ..experiments import Experiment, experiment
-from ..metrics import CHECKPOINT_FRACTIONS
-from ..overrides import leaf_paths
-from ..scenario import ScenarioError, read_source, shipped_names
+from ..results.metrics import CHECKPOINT_FRACTIONS
 
 __all__ = [
     "CampaignSpec",
@@ -105,7 +105,7 @@ class CampaignSpec:
     tol, settle_tol : float
     checkpoints : tuple of float
         Fractions of T at which ‖x‖ is recorded (T(1 − δ) always is); default
-        :data:`ptac_cosim.metrics.CHECKPOINT_FRACTIONS`.
+        :data:`ptac_cosim.results.metrics.CHECKPOINT_FRACTIONS`.
     metrics : tuple of str
     fixed : tuple of (key, value)
         The ``[set]`` overrides.
@@ -191,7 +191,7 @@ class CampaignSpec:
 
 def campaign_names() -> list[str]:
     """Names of the campaigns shipped with the package."""
-    return shipped_names("ptac_cosim.campaigns")
+    return shipped_names("ptac_cosim.data.campaigns")
 
 
 def _walk(tree: dict, prefix: str, *, stop: Callable[[Any], bool]) -> Iterator[tuple[str, Any]]:
@@ -220,7 +220,7 @@ def _resolve(tree: dict, key: str, where: str) -> tuple[str, ...]:
         return parts
     if parts[:2] == ("plant", "start") and len(parts) == 3:  # a plant FMU's variable the file does not list
         return parts
-    from ..scenario import settable_defaults
+    from ..config.scenario import settable_defaults
 
     hits = [tuple(p.split(".")) for p in settable_defaults().values() if tuple(p.split("."))[-len(parts) :] == parts]
     if len(hits) == 1:  # a controller or sampling parameter the file leaves at its default
@@ -232,7 +232,7 @@ def fmu_key(scn, key: str) -> str:
     """A campaign key of a scenario with a plant FMU: a name that is one of the FMU's parameters
     or inputs (optionally ``plant.`` / ``plant.start.`` first) becomes ``plant.start.<name>``
     (a list value's base name too: ``q0`` for ``q0[1]..q0[3]``); any other key is the scenario's."""
-    from ..system import settable_variables
+    from ..cosim.system import settable_variables
 
     names = set(settable_variables(scn.external.path))
     bare = key
@@ -440,7 +440,7 @@ def load_campaign(name_or_path: str | Path) -> CampaignSpec:
         A value that breaks a rule (``samples`` < 1, ``low`` > ``high``, ...), naming it.
     """
     text, origin = read_source(
-        name_or_path, package="ptac_cosim.campaigns", kind="campaign", file_label="campaign spec"
+        name_or_path, package="ptac_cosim.data.campaigns", kind="campaign", file_label="campaign spec"
     )
     try:
         tree = tomllib.loads(text)

@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..scenario import ScenarioError
+from ..config.scenario import ScenarioError
 
 __all__ = ["TABLE", "RunTable", "read_table"]
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from ..campaign import command as campaign_cli
+from . import campaign as campaign_cli
 from .commands import _cmd_build, _cmd_compare, _cmd_export_ssp, _cmd_validate
 from .common import user_errors
 from .parser import _parser

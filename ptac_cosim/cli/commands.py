@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..cli_args import fmi_version_overrides
+from .args import fmi_version_overrides
 from .common import UsageError, user_errors
 
 
 def _cmd_compare(args) -> int:
-    from ..compare import compare, parse_controllers
+    from ..compare.run import compare, parse_controllers
 
     names = parse_controllers(args.controllers)
     result = compare(
@@ -29,8 +29,8 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from ..scenario import scenario_names
-    from ..validate import validate_scenario
+    from ..config.scenario import scenario_names
+    from ..validate.theory import validate_scenario
 
     if _user_systems(args):
         return _cmd_validate_systems(args)
@@ -58,7 +58,7 @@ def _print_checks(checks) -> None:
 
 def _report(checks, junit) -> int:
     """The validation's closing count, the JUnit report if asked, and the exit status."""
-    from ..validate import write_junit
+    from ..validate.theory import write_junit
 
     failed = [c for c in checks if not c.passed]
     print(f"{len(checks) - len(failed)} passed, {len(failed)} failed")
@@ -68,8 +68,8 @@ def _report(checks, junit) -> int:
 
 
 def _cmd_build(args) -> int:
-    from ..fmu_build import backend_dir, build_all, controller_target
-    from ..scenario import load_controller_file
+    from ..config.scenario import load_controller_file
+    from ..fmus.build import backend_dir, build_all, controller_target
 
     targets = None
     if args.controller is not None:
@@ -92,7 +92,7 @@ def _cmd_build(args) -> int:
             raise
         raise UsageError(str(exc)) from None
     if args.cross_check is not None:
-        from ..crosscheck import write_cross_check
+        from ..validate.crosscheck import write_cross_check
 
         write_cross_check(args.cross_check, fmu_dir=args.out, backend=args.target, fmi_version=args.fmi_version)
     return 0
@@ -101,8 +101,8 @@ def _cmd_build(args) -> int:
 def _equations_plant_targets(path) -> list:
     """The plant FMU of a scenario file whose ``[plant]`` is given by equations (else none):
     ``build --controller SCENARIO.toml`` builds it beside the controller."""
-    from ..fmu_build import plant_target
-    from ..scenario import load_scenario, read_scenario
+    from ..config.scenario import load_scenario, read_scenario
+    from ..fmus.build import plant_target
 
     source = read_scenario(path)
     if "equations" not in source.tree.get("plant", {}):
@@ -132,7 +132,7 @@ def _user_systems(args) -> bool:
 def _cmd_validate_systems(args) -> int:
     import tempfile
 
-    from ..validate_user import system_ssp, validate_system
+    from ..validate.user import system_ssp, validate_system
 
     with tempfile.TemporaryDirectory(prefix="ptac_validate_") as tmp:
         if args.scenarios:
@@ -154,7 +154,7 @@ def _cmd_validate_systems(args) -> int:
 
 
 def _cmd_export_ssp(args) -> int:
-    from ..ssp_export import export_scenario
+    from ..ssp.export import export_scenario
 
     path = export_scenario(
         args.scenario,

@@ -15,9 +15,9 @@ class UsageError(Exception):
 
 def user_errors() -> tuple[type[Exception], ...]:
     """The exceptions that are the user's input, not a bug: one line and exit status 2."""
-    from ..baselines import DesignError
-    from ..scenario import ScenarioError
-    from ..ssp import SspError
+    from ..compare.baselines import DesignError
+    from ..config.scenario import ScenarioError
+    from ..ssp.files import SspError
 
     return (ParameterError, ExpressionError, ScenarioError, DesignError, UsageError, SspError)
 

@@ -6,14 +6,14 @@ import argparse
 from pathlib import Path
 
 from .. import __version__
-from ..campaign.command import add_parser as add_campaign_parser
-from ..cli_args import add_fmu_dir_arg, add_set_arg, add_target_arg
+from .args import add_fmu_dir_arg, add_set_arg, add_target_arg
+from .campaign import add_parser as add_campaign_parser
 
 
 def _add_scenario_args(
     p: argparse.ArgumentParser, *, allow_all: bool, with_mode: bool = True, optional: bool = False
 ) -> None:
-    from ..scenario import scenario_names
+    from ..config.scenario import scenario_names
 
     p.add_argument(
         "scenario",
@@ -38,7 +38,7 @@ def _add_scenario_args(
 
 def _default_text(key: str, table: str = "[cosim]") -> str:
     """``default: the scenario's [cosim] dtau, else 0.15`` — the built-in default from its one place."""
-    from ..scenario import describe_default
+    from ..config.scenario import describe_default
 
     return f"default: the scenario's {table} {key.split('.', 1)[1]}, else {describe_default(key)}"
 
@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
-    from ..scenario import DEFAULTS
+    from ..config.scenario import DEFAULTS
 
     run = sub.add_parser(
         "run",
@@ -243,7 +243,7 @@ def _add_validate_system_args(val) -> None:
 
 
 def _add_export_ssp_parser(sub) -> None:
-    from ..scenario import scenario_names
+    from ..config.scenario import scenario_names
 
     exp = sub.add_parser(
         "export-ssp",

@@ -9,7 +9,7 @@ from .common import MODE_ORDER, UsageError, scenario_overrides
 
 
 def _experiment(args, mode: str | None):
-    from ..experiments import experiment
+    from ..config.experiment import experiment
 
     return experiment(
         args.scenario, mode=mode, overrides=scenario_overrides(args), check_conditions=not args.no_check_conditions
@@ -17,11 +17,11 @@ def _experiment(args, mode: str | None):
 
 
 def _cmd_reference(args) -> int:
-    from ..experiments import COMPARISON_TIMES
-    from ..plotting import plot_modes
-    from ..reference import ReferenceBudgetError
-    from ..scenario import ScenarioError
-    from ..simulation import simulate
+    from ..config.experiment import COMPARISON_TIMES
+    from ..config.scenario import ScenarioError
+    from ..engines.reference import ReferenceBudgetError
+    from ..engines.simulation import simulate
+    from ..results.plotting import plot_modes
     from .run import reference_origin
 
     def reference(exp):
@@ -86,7 +86,7 @@ def _cmd_reference(args) -> int:
         print(f"(refused: mode {', '.join(refused)}; the figure and the ordering are of the others)")
     if not runs:
         return 1
-    from ..plotting import SIGNAL_LABELS
+    from ..results.plotting import SIGNAL_LABELS
 
     png = plot_modes(
         [(m, r.data) for m, r in runs],

@@ -5,13 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..cli_args import fmi_version_overrides
+from .args import fmi_version_overrides
 from .common import UsageError, check_steps, scenario_overrides
 
 
 def _scenario_from_record(args) -> None:
     """``--record x1 u wing-rock``: the greedy --record list took the scenario; take it back."""
-    from ..scenario import scenario_names
+    from ..config.scenario import scenario_names
 
     if args.scenario is not None:
         return
@@ -24,9 +24,9 @@ def _scenario_from_record(args) -> None:
 
 
 def _cmd_run(args) -> int:
-    from ..experiments import experiment
-    from ..master import ConfigurationError
-    from ..simulation import simulate
+    from ..config.experiment import experiment
+    from ..cosim.master import ConfigurationError
+    from ..engines.simulation import simulate
 
     _scenario_from_record(args)
     if str(args.scenario).endswith(".ssp"):
@@ -101,8 +101,8 @@ def _reference(exp):
     """The run's monolithic reference and a line on where it came from; (None, why) when it is
     refused (its budget of right-hand-side evaluations: the run's results and verdict stand
     without it)."""
-    from ..reference import ReferenceBudgetError
-    from ..simulation import simulate
+    from ..engines.reference import ReferenceBudgetError
+    from ..engines.simulation import simulate
 
     try:
         ref = simulate(exp, "reference", progress=True)
@@ -128,7 +128,7 @@ def reference_origin(ref) -> str:
 
 def _cmd_run_ssp(args) -> int:
     """``ptac-cosim run FILE.ssp``: the system, its connections and parameters from the file."""
-    from ..ssp_run import run_ssp, ssp_summary, ssp_verdict
+    from ..ssp.run import run_ssp, ssp_summary, ssp_verdict
 
     for given, option in ((args.mode, "--mode"), (args.plant, "--plant"), (args.connect, "--connect")):
         if given:

@@ -2,7 +2,7 @@
 
 The non-adaptive, non-prescribed-time controller an engineer would try first: a row K
 designed on the plant linearised at the origin with nominal θ and b (an LQR or a pole
-placement, see :mod:`ptac_cosim.baselines`, which designs it with python-control at build
+placement, see :mod:`ptac_cosim.compare.baselines`, which designs it with python-control at build
 time). In the controller parameters, ``k`` holds K and ρ̂(0) multiplies it (u = ρ̂(0)·(−K x),
 so ρ̂(0) = 1 leaves K as designed); there is no adaptation (γ_ρ = 0; θ̂ and δ̂ stay at their
 initial values). Run it in the ``"asymptotic"`` mode (μ = 1): the law is then on for all t.

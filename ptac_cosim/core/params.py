@@ -191,7 +191,7 @@ class ControllerParams:
         ``"hua"`` (Hua et al., Theorem 2, as the paper's remark after [dVntau_mid] restates it):
         k_i > n − i + 1 for i < n, k_n > n and sgn(ρ̂(0)) = sgn(b); ρ̂(0) is the known 1/b.
         ``"linear"``: none (stability of A − BK is the designer's, see
-        :mod:`ptac_cosim.baselines`).
+        :mod:`ptac_cosim.compare.baselines`).
         """
         if form not in FORMS:
             raise ParameterError("form", form, f"must be one of {', '.join(FORMS)}")
@@ -294,7 +294,7 @@ class ControllerParams:
         ----------
         values : mapping
             Parameter values by FMI name (the variables of
-            :func:`ptac_cosim.fmu_vars.controller_table`).
+            :func:`ptac_cosim.fmus.variables.controller_table`).
 
         Returns
         -------

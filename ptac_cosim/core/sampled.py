@@ -5,7 +5,7 @@ doStep(t_k, h); u is then held over [t_k, t_k + h]. How the continuous law of Th
 2 is turned into that held u, and how the estimators move between samples, is the
 *discretisation* — a controller parameter (:class:`~ptac_cosim.core.sampling.SamplingParams`),
 implemented here once for every FMU target and for the sampled-data mode of the reference
-(:func:`ptac_cosim.reference.simulate_sampled`):
+(:func:`ptac_cosim.engines.reference.simulate_sampled`):
 
 ``"emulation"``
     The paper's law evaluated at the sample and held: u_k = ρ̂ ū(t_k, x_k, est_k); the

@@ -137,7 +137,7 @@ class SamplingParams:
         ----------
         values : mapping
             The FMU's parameter values by FMI name (the controller FMU's variables,
-            :func:`ptac_cosim.fmu_vars.controller_table`); the keys of :meth:`names` are read,
+            :func:`ptac_cosim.fmus.variables.controller_table`); the keys of :meth:`names` are read,
             every other key (the law's parameters) is ignored.
 
         Returns

@@ -15,8 +15,8 @@ from typing import Any
 
 import sympy
 
-from ptac_cosim.synthesis.backstepping import LawGraph, regressor_graph, strict_feedback_graph
-from ptac_cosim.synthesis.spec import ControllerSpec
+from .backstepping import LawGraph, regressor_graph, strict_feedback_graph
+from .spec import ControllerSpec
 
 __all__ = ["POINT_OUTPUTS", "STAGED_POINT_OUTPUTS", "LawAssembly", "Section", "assemble", "flatten", "section"]
 

@@ -47,10 +47,10 @@ from typing import Any
 
 import sympy
 
-from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.synthesis.expressions import parse_expression
-from ptac_cosim.synthesis.graph import TIME, Graph
-from ptac_cosim.synthesis.spec import ControllerSpec
+from ..core.errors import ParameterError
+from .expressions import parse_expression
+from .graph import TIME, Graph
+from .spec import ControllerSpec
 
 __all__ = ["LawGraph", "regressor_graph", "strict_feedback_graph"]
 

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
-from ptac_cosim.synthesis.spec import ControllerSpec
+from .spec import ControllerSpec
 
 __all__ = [
     "CACHE_ENV",
@@ -74,7 +74,7 @@ def synthesize(spec: ControllerSpec, *, verbose: bool | Callable[[str], None] = 
     [Psi_delta_theta], [Psi], [K], [d_theta], [update law of delta]. Uses sympy (imported
     here, at build time only).
     """
-    from ptac_cosim.synthesis.codegen import emit_module
+    from .codegen import emit_module
 
     source, stats = emit_module(spec)
     line = f"synthesised {spec.name!r} ({spec.form}, n={spec.n}, q={spec.q}): {stats.summary()}"
@@ -147,7 +147,7 @@ def law_module_path(
 def _is_current_c(path: Path, spec_hash: str) -> bool:
     """Whether the C file ``path`` carries the spec-hash line of ``spec_hash`` in its opening
     comment (line 5; the first 40 lines are read)."""
-    from ptac_cosim.synthesis.ccodegen import SPEC_HASH_MARK
+    from .ccodegen import SPEC_HASH_MARK
 
     try:
         with path.open(encoding="utf-8") as handle:
@@ -182,10 +182,10 @@ def law_c_sources(
         ``<cache_dir>/c/ptac_law_<hash[:16]>/ptac_law.h`` and ``.../ptac_law.c``. Each file is
         written atomically and carries the full spec hash, so a reader never sees half a unit
         or a unit of another synthesis version. Compile ``source`` with ``-I`` on
-        ``ptac_cosim/native/c`` (the header includes ``ptac_law_api.h``) and on the returned
+        ``ptac_cosim/fmus/native/c`` (the header includes ``ptac_law_api.h``) and on the returned
         directory.
     """
-    from ptac_cosim.synthesis.ccodegen import HEADER_NAME, SOURCE_NAME, emit_c
+    from .ccodegen import HEADER_NAME, SOURCE_NAME, emit_c
 
     base = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
     directory = base / "c" / law_module_name(spec)

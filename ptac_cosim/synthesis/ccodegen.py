@@ -1,6 +1,6 @@
 """Emit a C law unit (``ptac_law.h`` + ``ptac_law.c``) from a synthesised law graph.
 
-The unit follows the contract of ``ptac_cosim/native/c/ptac_law_api.h``: the header defines
+The unit follows the contract of ``ptac_cosim/fmus/native/c/ptac_law_api.h``: the header defines
 ``PTAC_N``, ``PTAC_Q``, ``PTAC_FORM``, ``PTAC_MU_ORDER``, ``PTAC_SPEC_HASH`` and
 ``PTAC_HAS_EVALUATE`` and ``PTAC_HAS_STAGED`` and declares ``ptac_law_regressors`` (every form),
 for the strict-feedback and hua forms ``ptac_law_evaluate`` (``evaluate_point`` of the Python
@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import sympy
 
-from ptac_cosim.synthesis.assembly import LawAssembly, Section, assemble, flatten
-from ptac_cosim.synthesis.codegen import SynthesisStats
-from ptac_cosim.synthesis.cprinter import SIGN_DEFINITION, c_assignment, c_atom, uses_sign
-from ptac_cosim.synthesis.spec import SYNTHESIS_VERSION, ControllerSpec
+from .assembly import LawAssembly, Section, assemble, flatten
+from .codegen import SynthesisStats
+from .cprinter import SIGN_DEFINITION, c_assignment, c_atom, uses_sign
+from .spec import SYNTHESIS_VERSION, ControllerSpec
 
 __all__ = ["DEFAULT_MAX_FUNCTION", "HEADER_NAME", "SOURCE_NAME", "SPEC_HASH_MARK", "emit_c"]
 
@@ -296,7 +296,7 @@ def _preamble(spec: ControllerSpec, file: str) -> list[str]:
         f"{SPEC_HASH_MARK}{spec.spec_hash()}",
         f" *     form = {spec.form!r}, n = {spec.n}, q = {spec.q}",
         *(_comment(line) for line in phi),
-        " * Contract: ptac_cosim/native/c/ptac_law_api.h. IEEE arithmetic: where the Python",
+        " * Contract: ptac_cosim/fmus/native/c/ptac_law_api.h. IEEE arithmetic: where the Python",
         " * module's point functions raise, these return inf/nan and raise the FE flags.",
         " */",
     ]
@@ -350,7 +350,7 @@ def emit_c(spec: ControllerSpec, *, max_function: int = DEFAULT_MAX_FUNCTION) ->
     -------
     header : str
         ``ptac_law.h`` (includes ``ptac_law_api.h``, so compile with ``-I`` on
-        ``ptac_cosim/native/c``).
+        ``ptac_cosim/fmus/native/c``).
     source : str
         ``ptac_law.c`` (includes only ``<math.h>`` and ``ptac_law.h``); C99, warning-free
         under ``-std=c99 -Wall -Wextra -pedantic``. Compile without ``-ffast-math`` and

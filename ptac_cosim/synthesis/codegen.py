@@ -17,10 +17,10 @@ from typing import Any
 
 import sympy
 
-from ptac_cosim.synthesis.assembly import Section, assemble
-from ptac_cosim.synthesis.backstepping import LawGraph
-from ptac_cosim.synthesis.printer import atom_source, print_assignment
-from ptac_cosim.synthesis.spec import SYNTHESIS_VERSION, ControllerSpec
+from .assembly import Section, assemble
+from .backstepping import LawGraph
+from .printer import atom_source, print_assignment
+from .spec import SYNTHESIS_VERSION, ControllerSpec
 
 __all__ = ["SynthesisStats", "emit_module"]
 

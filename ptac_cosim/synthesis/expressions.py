@@ -14,8 +14,8 @@ from collections.abc import Callable
 
 import sympy
 
-from ptac_cosim.core.errors import ExpressionError
-from ptac_cosim.synthesis.syntax import check_expression, children
+from ..core.errors import ExpressionError
+from .syntax import check_expression, children
 
 __all__ = ["FUNCTION_MAP", "MAX_EXPONENT", "parse_expression", "state_symbol"]
 

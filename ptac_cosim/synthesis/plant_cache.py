@@ -15,8 +15,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from ptac_cosim.synthesis.cache import _is_current, _write_atomic, default_cache_dir
-from ptac_cosim.synthesis.plant_spec import PlantEquations
+from .cache import _is_current, _write_atomic, default_cache_dir
+from .plant_spec import PlantEquations
 
 __all__ = ["plant_module_name", "plant_module_path", "load_plant_module", "plant_c_sources"]
 
@@ -32,7 +32,7 @@ def _dir(cache_dir: str | os.PathLike[str] | None) -> Path:
 
 def plant_module_path(eq: PlantEquations, cache_dir: str | os.PathLike[str] | None = None) -> Path:
     """The cached numpy module of a plant, generated (atomically) only if missing or stale."""
-    from ptac_cosim.synthesis.plant_codegen import emit_plant_module
+    from .plant_codegen import emit_plant_module
 
     directory = _dir(cache_dir)
     path = directory / f"{plant_module_name(eq)}.py"
@@ -65,7 +65,7 @@ def load_plant_module(eq: PlantEquations, cache_dir: str | os.PathLike[str] | No
 
 def plant_c_sources(eq: PlantEquations, cache_dir: str | os.PathLike[str] | None = None) -> tuple[Path, Path]:
     """The cached C unit of a plant (header, source), generated only if missing or stale."""
-    from ptac_cosim.synthesis.plant_codegen import C_HEADER, C_SOURCE, HASH_MARK, emit_plant_c
+    from .plant_codegen import C_HEADER, C_SOURCE, HASH_MARK, emit_plant_c
 
     directory = _dir(cache_dir) / "c" / plant_module_name(eq)
     header, source = directory / C_HEADER, directory / C_SOURCE

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import sympy
 
-from ptac_cosim.synthesis.cprinter import SIGN_DEFINITION, SIGN_FUNCTION, c_assignment, c_atom
-from ptac_cosim.synthesis.expressions import parse_expression
-from ptac_cosim.synthesis.graph import Graph
-from ptac_cosim.synthesis.plant_spec import PlantEquations
-from ptac_cosim.synthesis.printer import atom_source, print_assignment
+from .cprinter import SIGN_DEFINITION, SIGN_FUNCTION, c_assignment, c_atom
+from .expressions import parse_expression
+from .graph import Graph
+from .plant_spec import PlantEquations
+from .printer import atom_source, print_assignment
 
 __all__ = ["PlantGraph", "plant_graph", "emit_plant_module", "emit_plant_c", "C_HEADER", "C_SOURCE", "HASH_MARK"]
 

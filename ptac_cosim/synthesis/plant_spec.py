@@ -36,8 +36,8 @@ import math
 import re
 from dataclasses import dataclass
 
-from ptac_cosim.core.errors import ExpressionError, ParameterError
-from ptac_cosim.synthesis.syntax import FUNCTIONS, canonical_text, check_expression
+from ..core.errors import ExpressionError, ParameterError
+from .syntax import FUNCTIONS, canonical_text, check_expression
 
 __all__ = ["PlantEquations", "PLANT_EQUATIONS_VERSION", "EQUATION_KEYS", "is_equations_table"]
 

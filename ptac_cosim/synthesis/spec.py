@@ -19,13 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ptac_cosim.core.errors import ExpressionError, ParameterError
-from ptac_cosim.synthesis.syntax import (
-    canonical_text,
-    check_expression,
-    is_literal_zero,
-    variables_used,
-)
+from ..core.errors import ExpressionError, ParameterError
+from .syntax import canonical_text, check_expression, is_literal_zero, variables_used
 
 __all__ = ["FORMS", "SYNTHESIS_VERSION", "ControllerSpec"]
 

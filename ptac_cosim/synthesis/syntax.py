@@ -22,7 +22,7 @@ import re
 import tokenize
 from collections.abc import Collection
 
-from ptac_cosim.core.errors import ExpressionError, ParameterError
+from ..core.errors import ExpressionError, ParameterError
 
 __all__ = [
     "FUNCTIONS",

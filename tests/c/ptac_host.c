@@ -29,7 +29,7 @@
  *                            controller step's RK4 sub-steps grow with h / 1e-3 outside the
  *                            prescribed mode: h = 1e9 is 1e12 sub-steps, i.e. a hang)
  *
- * loop: the grid is counter-based, as ptac_cosim.schedules.TauUniform: t_i = i h_max while
+ * loop: the grid is counter-based, as ptac_cosim.cosim.schedules.TauUniform: t_i = i h_max while
  * (T - t)(1 - e^-dtau) >= h_max, then t_j = T - (T - t_s) e^(-j dtau') in tau-uniform segments
  * that land exactly on T(1 - 1e-6) and on T(1 - 1e-9) (dtau' <= dtau), then T and on to 'end'.
  * Each step: plant x -> controller inputs, controller u -> plant input, doStep controller,
@@ -722,7 +722,7 @@ static void fz_garble(Fuzz *z, fmi2Byte *buf, size_t size) {
     }
 }
 
-/* The native FMU state's header (ptac_cosim/native/c/ptac_fmi2.c): "PTACFMU\0", four uint32, the
+/* The native FMU state's header (ptac_cosim/fmus/native/c/ptac_fmi2.c): "PTACFMU\0", four uint32, the
  * GUID (64 bytes), then at byte 88 the FNV-1a checksum of the bytes from 96 on. Rewriting it for a
  * garbled blob gets the garbage past the checksum to the state checks (other layouts: untouched). */
 static void fz_reseal(fmi2Byte *buf, size_t size) {
