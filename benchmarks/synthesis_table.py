@@ -58,7 +58,7 @@ SETS = {
     "squares": lambda n: tuple((f"x{i}**2",) for i in range(1, n + 1)),
     "q2": lambda n: tuple((f"sin(x1)*x{i}", f"x{i}**2") for i in range(1, n + 1)),
 }
-API_DIR = Path(__file__).resolve().parents[1] / "ptac_cosim" / "native" / "c"
+API_DIR = Path(__file__).resolve().parents[1] / "ptac_cosim" / "fmus" / "native" / "c"
 OVERFLOW = "overflow"
 COLUMNS = (
     "regressors",

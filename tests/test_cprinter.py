@@ -35,7 +35,7 @@ from ptac_cosim.synthesis.codegen import emit_module
 from ptac_cosim.synthesis.cprinter import c_expression, c_number
 
 RTOL = 1e-12
-API_DIR = Path(__file__).resolve().parents[1] / "ptac_cosim" / "native" / "c"
+API_DIR = Path(__file__).resolve().parents[1] / "ptac_cosim" / "fmus" / "native" / "c"
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2"]
 CC = shutil.which("cc")
 pytestmark = pytest.mark.skipif(CC is None, reason="needs a C compiler (cc)")

@@ -55,7 +55,7 @@ from ptac_cosim.fmus.build import _controller_defaults
 from ptac_cosim.synthesis import ControllerSpec, law_c_sources, load_law_module
 
 ROOT = Path(__file__).resolve().parents[1]
-C_DIR = ROOT / "ptac_cosim" / "native" / "c"
+C_DIR = ROOT / "ptac_cosim" / "fmus" / "native" / "c"
 SHIM = ROOT / "tests" / "c" / "ctrl_shim.c"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 CC = shutil.which("cc")

@@ -13,6 +13,7 @@ the test checks the time columns are identical).
 from __future__ import annotations
 
 import csv
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,7 @@ phi = [["0", "0"], ["x1", "x2"]]   # the wing-rock plant as a strict-feedback sy
 
 
 def _user_scenario(tmp_path: Path) -> Path:
-    text = (Path(cosim.__file__).parent / "scenarios" / "wing-rock.toml").read_text()
+    text = (resources.files("ptac_cosim.data.scenarios") / "wing-rock.toml").read_text()
     head, rest = text.split("[controller]\n", 1)
     rest = rest.split("[controller.params]", 1)[1]
     path = tmp_path / "wing-rock-sf.toml"

@@ -37,7 +37,7 @@ from ptac_cosim.core.plants import Benchmark, PlantModel, WingRock
 from ptac_cosim.core.stepping import plant_step
 
 ROOT = Path(__file__).resolve().parents[1]
-C_DIR = ROOT / "ptac_cosim" / "native" / "c"
+C_DIR = ROOT / "ptac_cosim" / "fmus" / "native" / "c"
 SOURCES = [
     C_DIR / "ptac_plant.c", C_DIR / "ptac_dop853.c", C_DIR / "ptac_util.c", ROOT / "tests" / "c" / "plant_shim.c"
 ]

@@ -217,7 +217,7 @@ def test_budget_settings():
 
 
 def _scenario_file(tmp_path: Path, extra: str) -> Path:
-    text = (ROOT / "ptac_cosim" / "scenarios" / "benchmark.toml").read_text()
+    text = (ROOT / "ptac_cosim" / "data" / "scenarios" / "benchmark.toml").read_text()
     path = tmp_path / "stiff.toml"
     path.write_text(text + "\n" + extra)
     return path
