@@ -48,8 +48,8 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.cosim.fmi import FmuInstance
 from ptac_cosim.fmus.build import BACKENDS, build_fmu, scenario_targets
+from ptac_cosim.fmus.fmi import FmuInstance
 
 SCENARIOS = ("wing-rock", "benchmark")
 

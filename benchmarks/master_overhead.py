@@ -42,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from minimal_loop import MinimalLoop  # noqa: E402
 
 from ptac_cosim.config.experiment import experiment  # noqa: E402
+from ptac_cosim.cosim.schedules import experiment_schedule  # noqa: E402
 from ptac_cosim.cosim.system import CONTROLLER, PLANT, experiment_system, record_names, start_values  # noqa: E402
 from ptac_cosim.engines.simulation import simulate  # noqa: E402
 from ptac_cosim.fmus.build import DEFAULT_OUT  # noqa: E402
@@ -69,7 +70,7 @@ class Ways:
 
     def master(self):
         return self.system.run(
-            self.exp.schedule(), stop_time=self.exp.stop_time, record=self.record, start_values=self.start
+            experiment_schedule(self.exp), stop_time=self.exp.stop_time, record=self.record, start_values=self.start
         )
 
     def minimal(self):
@@ -188,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         ways.close()
     per_step = {w: statistics.median(s) / ways.steps * 1e6 for w, s in seconds.items()}
     print(
-        f"Master overhead — {args.scenario}, native FMUs (FMI 2.0), {ways.steps} steps ({exp.schedule().describe()}), "
+        f"Master overhead — {args.scenario}, native FMUs (FMI 2.0), {ways.steps} steps "
+        f"({experiment_schedule(exp).describe()}), "
         f"median of {args.repeat} runs each, taking turns; Python {platform.python_version()}, "
         f"fmpy {fmpy.__version__}, {platform.machine()}\n"
     )

@@ -12,7 +12,8 @@ functions, laws, estimators, plant dynamics, parameters, the clock) lives in
 from a scenario to a trajectory and its metrics is described in ``docs/architecture.md``.
 """
 
-__version__ = "0.1.0"
+from .config.version import __version__
+
 __all__ = ["__version__", "experiment", "simulate", "Experiment", "Trajectory"]
 
 _LAZY = {

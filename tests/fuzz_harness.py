@@ -28,7 +28,7 @@ on from ``lastSuccessfulTime``, which must lie inside the step), ``cancelStep`` 
 unsupported fmi3EnterEventMode, the last-successful-time inquiry a read of ``time``.
 
 The *worker* (``python tests/fuzz_harness.py worker --fmu-dir DIR --unzip-dir DIR``) reads
-one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.cosim.fmi.FmuInstance`,
+one JSON job a line from stdin, plays it through fmpy (:class:`ptac_cosim.fmus.fmi.FmuInstance`,
 whose log callback keeps each instance's messages) and writes one JSON report a line. It
 checks, call by call, the properties of the fuzzing issue and lists every breach in the
 report's ``violations``:
@@ -502,7 +502,7 @@ class _Player:
     """Plays one sequence on a fresh instance and checks every call (see the module docstring)."""
 
     def __init__(self, fmu: Path, unzip_dir: Path, info: ModelInfo, name: str) -> None:
-        from ptac_cosim.cosim.fmi import FmuInstance
+        from ptac_cosim.fmus.fmi import FmuInstance
 
         self.info = info
         self.outputs = info.of("output")

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from ptac_cosim import campaign as cp
-from ptac_cosim.config.scenario import ScenarioError, load_scenario
+from ptac_cosim.config.errors import ScenarioError
+from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.results import metrics
 

@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.cosim.fmi import FmuInstance
 from ptac_cosim.cosim.master_types import Failure
 from ptac_cosim.cosim.schedules import ErrorControlled, make_schedule
 from ptac_cosim.cosim.stepper import RunStopped
 from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.simulation import simulate
+from ptac_cosim.fmus.fmi import FmuInstance
 
 
 def test_loop_rollback_is_bit_identical(fmu_dir):
@@ -252,7 +253,7 @@ def test_error_schedule_fewer_steps_within_bands(fmu_dir, name):
     assert err.ok and err.marks["end_of_prescribed_phase"] == T * (1 - delta)
     counts = err.step_counts
     assert counts["accepted"] > 0 and counts["rejected"] > 0  # it did control something
-    ref = err.reference()
+    ref = simulate(err.experiment, engine="reference")
     assert _outside(err, ref) == {}
     val = scn.data["validation"]
     tau = cosim.run(name, schedule="tau", dtau=val["dtau"], h_max=val["h_max"], fmu_dir=fmu_dir)

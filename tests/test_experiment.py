@@ -248,7 +248,7 @@ def test_a_scenario_without_a_cosim_table_takes_a_target(tmp_path):
 
 
 def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
-    from ptac_cosim.config.scenario import ScenarioError
+    from ptac_cosim.config.errors import ScenarioError
     from ptac_cosim.fmus.build import build_fmu, plant_target
 
     asym = compare.controller_variant(Experiment.from_scenario(load_scenario("wing-rock")), "asymptotic")

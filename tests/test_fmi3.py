@@ -35,12 +35,12 @@ from ptac_cosim.config.experiment import experiment
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.config.settings import CosimSettings
 from ptac_cosim.core.errors import ParameterError
-from ptac_cosim.cosim.fmi import FmuInstance
 from ptac_cosim.cosim.master import CoSimulation
-from ptac_cosim.cosim.schedules import Fixed, TauUniform
+from ptac_cosim.cosim.schedules import Fixed, TauUniform, experiment_schedule
 from ptac_cosim.cosim.system import fmu_system, fmu_targets
 from ptac_cosim.engines.simulation import simulate
 from ptac_cosim.fmus.build import backend_dir, build_fmu, scenario_targets
+from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.fmus.native import build_native_fmu
 from ptac_cosim.fmus.native.binaries import read_macho, read_pe
 from ptac_cosim.fmus.native.builder import fmi_headers_dir
@@ -225,7 +225,7 @@ def test_master_tau_schedule_with_early_return_lands_on_its_marks(fmus):
     # its own landing point T(1 - 1e-6) falls inside a tau step (before: every hint-limited step)
     assert run.ok and run.step_counts["early_returns"] >= 1
     t = run.data["time"]
-    sched = exp.schedule()
+    sched = experiment_schedule(exp)
     assert isinstance(sched, TauUniform)
     t_end = run.marks["end_of_prescribed_phase"]
     assert t_end in t and exp.T in t and t[-1] == exp.stop_time

@@ -27,8 +27,8 @@ from fmpy.validation import validate_fmu
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import SampledController, SamplingParams
 from ptac_cosim.core.stepping import estimator_step
-from ptac_cosim.cosim.fmi import FmuInstance
 from ptac_cosim.fmus.build import build_all, default_targets
+from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.validate.crosscheck import tree_dir, write_references
 
 NAN, INF = float("nan"), float("inf")
@@ -603,7 +603,7 @@ def test_percent_in_a_message_is_logged_verbatim(fmus):
     """
     mode = "%s%s%s%s%s%s%s%s%n"
     code = (
-        "from ptac_cosim.cosim.fmi import FmuInstance\n"
+        "from ptac_cosim.fmus.fmi import FmuInstance\n"
         f"inst = FmuInstance({str(fmus / 'WingRockController.fmu')!r}, 'pct')\n"
         f"inst.initialize(start_values={{'mode': {mode!r}}})\n"
         "print(*[f'{r.status}|{r.message}' for r in inst.log], sep='\\n')\n"

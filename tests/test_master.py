@@ -21,14 +21,17 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 from roll_plant import roll_plant_source
 
+from ptac_cosim.config.errors import ConfigurationError
 from ptac_cosim.config.experiment import Experiment, experiment
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.cosim import fmi, master
-from ptac_cosim.cosim.master import ConfigurationError, Connection, CoSimulation, Failure
+from ptac_cosim.cosim import master
+from ptac_cosim.cosim.master import Connection, CoSimulation, Failure
 from ptac_cosim.cosim.schedules import Fixed, TauUniform
 from ptac_cosim.cosim.stepper import RunStopped, SavedState, Stepper
 from ptac_cosim.cosim.system import experiment_system
 from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.simulation import simulate
+from ptac_cosim.fmus import fmi
 from ptac_cosim.results import reports
 from ptac_cosim.results.trajectory import Trajectory
 
@@ -185,8 +188,8 @@ def test_user_plant_with_connect(test_fmus, fmu_dir):
         "controller.u -> plant.aileron",
     }
     assert "status finished" in result.summary()
-    with pytest.raises(ValueError, match="no reference"):
-        result.reference()
+    with pytest.raises(ValueError, match="no model of a plant from outside the package"):
+        simulate(result.experiment, engine="reference")
 
 
 def test_user_plant_via_cli(test_fmus, fmu_dir, tmp_path):
@@ -563,7 +566,7 @@ def test_stepper_failures_stop_the_run():
 
 
 def test_no_fmu_state_calls_outside_fmi():
-    """Only ptac_cosim/cosim/fmi.py calls the slave's get/set/free FMU state."""
+    """Only ptac_cosim/fmus/fmi.py calls the slave's get/set/free FMU state."""
     root = Path(__file__).resolve().parents[1]
     offenders = [
         str(p.relative_to(root))

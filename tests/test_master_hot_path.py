@@ -1,6 +1,6 @@
 """The master's hot path (issue 23): the exchange resolved once per system
 (:class:`~ptac_cosim.cosim.stepper.ExchangePlan`), FMI calls bound to one value vector
-(:meth:`~ptac_cosim.cosim.fmi.FmuInstance.reader`/``writer``), rows in a preallocated array
+(:meth:`~ptac_cosim.fmus.fmi.FmuInstance.reader`/``writer``), rows in a preallocated array
 (:class:`~ptac_cosim.cosim.recorder.Recorder`) and the schedule's outputs read where they lie
 (:class:`~ptac_cosim.cosim.recorder.PointOutputs`).
 
@@ -21,15 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ptac_cosim.config.errors import ConfigurationError
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.cosim import master
-from ptac_cosim.cosim.fmi import FmuInstance
-from ptac_cosim.cosim.master import ConfigurationError, Connection
+from ptac_cosim.cosim.master import Connection
 from ptac_cosim.cosim.recorder import PointOutputs, Recorder
 from ptac_cosim.cosim.schedules import Fixed
 from ptac_cosim.cosim.stepper import ExchangePlan, Stepper
 from ptac_cosim.cosim.system import fmu_system
 from ptac_cosim.fmus.build import scenario_targets
+from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.fmus.native import build_native_fmu
 
 LOOP = [

@@ -431,7 +431,7 @@ def fmu_messages(fmu: Path, start: dict, t: float, h: float, u: float) -> tuple[
     """(the Error messages logged, x after the step or None if it was refused)."""
     from fmpy.fmi1 import FMICallException
 
-    from ptac_cosim.cosim.fmi import FmuInstance
+    from ptac_cosim.fmus.fmi import FmuInstance
 
     inst = FmuInstance(fmu, "native-plant-test")
     try:

@@ -121,7 +121,7 @@ def test_record_list_does_not_take_the_scenario(capsys, fmu_dir, tmp_path):
 # ---------------------------------------------------------------------------- warnings inside an FMU
 CAPTURE = """
 import sys
-from ptac_cosim.cosim.fmi import FmuInstance
+from ptac_cosim.fmus.fmi import FmuInstance
 
 inst = FmuInstance(sys.argv[1], "plant")
 inst.initialize(0.0, 1.0, {"x0[1]": 1.0, "x0[2]": 1.0})
@@ -343,8 +343,8 @@ def test_step_far_over_the_hint_warns_once(capsys, fmu_dir, tmp_path):
 
 
 def test_an_interrupted_run_keeps_its_trajectory(fmu_dir, tmp_path, monkeypatch):
-    from ptac_cosim.cosim import fmi
     from ptac_cosim.engines import run as cosim
+    from ptac_cosim.fmus import fmi
     from ptac_cosim.results import progress
 
     def interrupt(self, t):
@@ -403,11 +403,12 @@ def _drawn_figure(monkeypatch, draw):
 
 
 def test_cosim_figure_labels_steps_reference_and_estimate_axes(monkeypatch, fmu_dir, tmp_path):
+    from ptac_cosim import simulate
     from ptac_cosim.engines import run as cosim
 
     r = cosim.run("wing-rock", fmu_dir=fmu_dir)
-    r.reference()
-    fig = _drawn_figure(monkeypatch, lambda: r.plot(tmp_path / "f.png"))
+    ref = simulate(r.experiment, engine="reference")
+    fig = _drawn_figure(monkeypatch, lambda: r.plot(tmp_path / "f.png", reference=ref))
     axes = {ax.get_ylabel(): ax for ax in fig.get_axes()}
     assert {"x1: roll angle φ [rad]", "x2: roll rate p [rad/s]", "u: aileron input C_δA [–]", "h [s]"} <= set(axes)
     u_ax = axes["u: aileron input C_δA [–]"]
@@ -470,8 +471,9 @@ def test_infinite_horizon_verdict_is_at_the_stop_time(fmu_dir):
 
 
 def test_set_names_go_to_the_plant_fmu_or_the_scenario(user_plant):
-    from ptac_cosim.config.scenario import ScenarioError, value_paths
-    from ptac_cosim.cosim.system import split_plant_overrides
+    from ptac_cosim.config.errors import ScenarioError
+    from ptac_cosim.config.plant_fmu import split_plant_overrides
+    from ptac_cosim.config.scenario import value_paths
 
     pairs = [("T", 1.5), ("q0", [1.0, 2.0, 3.0]), ("plant.force", 0.5), ("x0", [1, 0, 0])]
     scenario, fmu = split_plant_overrides(pairs, user_plant, external=False, scenario_paths=value_paths("benchmark"))

@@ -95,7 +95,7 @@ def test_the_open_loop_escapes_in_finite_time_and_the_fmu_refuses_the_step(examp
     from fmpy.fmi1 import FMICallException
     from scipy.optimize import brentq
 
-    from ptac_cosim.cosim.fmi import FmuInstance
+    from ptac_cosim.fmus.fmi import FmuInstance
 
     n, _, integral = FACTS[plant]
     t_escape = brentq(lambda t: integral(t) - 1.0, 0.0, 1.0)
@@ -127,7 +127,7 @@ def test_the_open_loop_escapes_in_finite_time_and_the_fmu_refuses_the_step(examp
 def test_a_non_finite_input_is_refused(examples, plant):
     from fmpy.fmi1 import FMICallException
 
-    from ptac_cosim.cosim.fmi import FmuInstance
+    from ptac_cosim.fmus.fmi import FmuInstance
 
     with FmuInstance(_fmu(examples, plant), "plant") as inst:
         inst.initialize(0.0, 2.0, start_values={"x1_0": 0.5})

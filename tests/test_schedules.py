@@ -514,3 +514,12 @@ def test_the_step_budget_stops_the_run_with_what_to_change():
         assert part in message, message
     with pytest.raises(ParameterError, match="step_budget"):
         make_schedule("tau", T=2.0, delta=1e-9, dtau=0.05, h_max=0.01, step_budget=0)
+
+
+def test_every_configured_schedule_has_its_class():
+    """The configuration's schedule names (checked before any FMU is built) are the classes'."""
+    from ptac_cosim.config.settings import SCHEDULE_KINDS
+    from ptac_cosim.cosim.schedules import SCHEDULES
+
+    assert list(SCHEDULES) == list(SCHEDULE_KINDS)
+    assert [SCHEDULES[n].name for n in SCHEDULE_KINDS] == list(SCHEDULE_KINDS)

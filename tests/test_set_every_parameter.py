@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from ptac_cosim.cli import main
+from ptac_cosim.config.errors import ScenarioError
 from ptac_cosim.config.experiment import experiment
-from ptac_cosim.config.scenario import ScenarioError
 from ptac_cosim.core.errors import ParameterError
 
 

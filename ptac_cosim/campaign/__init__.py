@@ -33,7 +33,7 @@ Distributions: ``uniform`` (``low``, ``high``), ``normal`` (``mean``, ``std``),
 ``loguniform`` (``low``, ``high`` > 0), ``ball`` (``center``, ``radius``: uniform in the Euclidean
 ball); bounds are scalars or lists as long as the value.
 Other ``[campaign]`` fields: ``name``, ``mode``, ``checkpoints`` (fractions of T, default
-:data:`ptac_cosim.results.metrics.CHECKPOINT_FRACTIONS`: ``[0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6]``),
+:data:`ptac_cosim.config.settings.CHECKPOINT_FRACTIONS`: ``[0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6]``),
 ``metrics`` (a subset of :data:`METRICS`, default all), ``trajectories`` (also write each
 run's trajectory) and ``check_conditions``.
 

@@ -18,8 +18,8 @@ from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
+from ..config.errors import ScenarioError
 from ..config.experiment import Experiment, experiment
-from ..config.scenario import ScenarioError
 from ..core.errors import ParameterError
 from ..fmus.build import DEFAULT_OUT
 from ..results.progress import ProgressBar, duration

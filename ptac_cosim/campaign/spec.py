@@ -20,11 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from ..config.errors import ScenarioError
 from ..config.experiment import Experiment, experiment
 from ..config.overrides import leaf_paths
-from ..config.scenario import ScenarioError, read_source, shipped_names
+from ..config.scenario import read_source, shipped_names
+from ..config.settings import CHECKPOINT_FRACTIONS
 from ..core.errors import ParameterError
-from ..results.metrics import CHECKPOINT_FRACTIONS
 
 __all__ = [
     "CampaignSpec",
@@ -105,7 +106,7 @@ class CampaignSpec:
     tol, settle_tol : float
     checkpoints : tuple of float
         Fractions of T at which ‖x‖ is recorded (T(1 − δ) always is); default
-        :data:`ptac_cosim.results.metrics.CHECKPOINT_FRACTIONS`.
+        :data:`ptac_cosim.config.settings.CHECKPOINT_FRACTIONS`.
     metrics : tuple of str
     fixed : tuple of (key, value)
         The ``[set]`` overrides.
@@ -232,7 +233,7 @@ def fmu_key(scn, key: str) -> str:
     """A campaign key of a scenario with a plant FMU: a name that is one of the FMU's parameters
     or inputs (optionally ``plant.`` / ``plant.start.`` first) becomes ``plant.start.<name>``
     (a list value's base name too: ``q0`` for ``q0[1]..q0[3]``); any other key is the scenario's."""
-    from ..cosim.system import settable_variables
+    from ..config.plant_fmu import settable_variables
 
     names = set(settable_variables(scn.external.path))
     bare = key

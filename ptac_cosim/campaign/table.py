@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..config.scenario import ScenarioError
+from ..config.errors import ScenarioError
 
 __all__ = ["TABLE", "RunTable", "read_table"]
 

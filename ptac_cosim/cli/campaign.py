@@ -3,7 +3,7 @@
 :func:`add_parser` adds the sub-command to the ``ptac-cosim`` parser, :func:`command` runs it:
 the campaign (local process pool, or dask with ``--scheduler``), then the summary table, the
 figures (``<out>/summary.png``) and the verdict. Bad input raises
-:class:`~ptac_cosim.config.scenario.ScenarioError` or :class:`~ptac_cosim.core.errors.ParameterError`,
+:class:`~ptac_cosim.config.errors.ScenarioError` or :class:`~ptac_cosim.core.errors.ParameterError`,
 which ``ptac-cosim`` turns into one line and exit status 2.
 """
 

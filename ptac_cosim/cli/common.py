@@ -16,7 +16,7 @@ class UsageError(Exception):
 def user_errors() -> tuple[type[Exception], ...]:
     """The exceptions that are the user's input, not a bug: one line and exit status 2."""
     from ..compare.baselines import DesignError
-    from ..config.scenario import ScenarioError
+    from ..config.errors import ScenarioError
     from ..ssp.files import SspError
 
     return (ParameterError, ExpressionError, ScenarioError, DesignError, UsageError, SspError)

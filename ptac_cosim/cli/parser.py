@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .. import __version__
+from ..config.version import __version__
 from .args import add_fmu_dir_arg, add_set_arg, add_target_arg
 from .campaign import add_parser as add_campaign_parser
 

@@ -17,8 +17,8 @@ def _experiment(args, mode: str | None):
 
 
 def _cmd_reference(args) -> int:
+    from ..config.errors import ScenarioError
     from ..config.experiment import COMPARISON_TIMES
-    from ..config.scenario import ScenarioError
     from ..engines.reference import ReferenceBudgetError
     from ..engines.simulation import simulate
     from ..results.plotting import plot_modes

@@ -24,8 +24,8 @@ def _scenario_from_record(args) -> None:
 
 
 def _cmd_run(args) -> int:
+    from ..config.errors import ConfigurationError
     from ..config.experiment import experiment
-    from ..cosim.master import ConfigurationError
     from ..engines.simulation import simulate
 
     _scenario_from_record(args)

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config.errors import ScenarioError
 from ..config.experiment import Experiment, experiment
-from ..config.scenario import ScenarioError
 from ..core.errors import ParameterError
 from ..core.gains import check_finite
 from ..results import metrics as m_

@@ -27,7 +27,8 @@ from ..core.clock import Clock, end_time
 from ..core.errors import ParameterError
 from ..core.law import estimate_names
 from ..core.params import ControllerParams
-from ..results.metrics import CHECKPOINT_FRACTIONS, checkpoint_label
+from .errors import ConfigurationError
+from .plant_fmu import settable_variables, split_plant_overrides
 from .scenario import (
     DEFAULTS,
     Scenario,
@@ -37,7 +38,7 @@ from .scenario import (
     read_scenario,
     resolve_scenario,
 )
-from .settings import CosimSettings, ValidationSettings
+from .settings import CHECKPOINT_FRACTIONS, CosimSettings, ValidationSettings, checkpoint_label
 
 __all__ = ["Experiment", "CosimSettings", "ValidationSettings", "experiment", "COMPARISON_TIMES"]
 
@@ -168,7 +169,7 @@ class Experiment:
     @property
     def checkpoints(self) -> list[tuple[str, float]]:
         """(label, t) of every report: the fractions of T of
-        :data:`~ptac_cosim.results.metrics.CHECKPOINT_FRACTIONS` and T(1 − δ); for an infinite-horizon
+        :data:`~ptac_cosim.config.settings.CHECKPOINT_FRACTIONS` and T(1 − δ); for an infinite-horizon
         mode the times of :data:`COMPARISON_TIMES` within the run."""
         if self.is_prescribed:
             marks = [(checkpoint_label(f), self.T * f) for f in CHECKPOINT_FRACTIONS]
@@ -246,17 +247,6 @@ class Experiment:
             exp = exp.with_settings(*args, **changes) if kind == "settings" else exp.with_controller(**changes)
         return exp
 
-    # ------------------------------------------------------------------ what the FMUs and the schedule get
-    def schedule(self):
-        """The step schedule (:mod:`ptac_cosim.cosim.schedules`) of this experiment's settings."""
-        from ..cosim.schedules import make_schedule
-
-        s = self.settings
-        return make_schedule(
-            s.schedule, T=self.T, delta=self.delta, dtau=s.dtau, h_max=s.h_max, h=s.h, prescribed=self.is_prescribed,
-            step_budget=s.step_budget, honours_hint=s.discretisation != "emulation",
-        )  # fmt: skip
-
 
 def _schedule_options(settings: CosimSettings) -> dict:
     """The settings that were given (not from the defaults or the [cosim] table) as options."""
@@ -306,8 +296,6 @@ def experiment(
     ConfigurationError
         ``--set plant.*`` given for a ``--plant`` FMU.
     """
-    from ..cosim.system import split_plant_overrides
-
     source = scenario if isinstance(scenario, ScenarioSource) else read_scenario(scenario)
     pairs = [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides or []]
     plant_path = Path(plant) if plant is not None else source.external_plant
@@ -347,16 +335,12 @@ def _build(
     record: tuple | None = None,
     **schedule: Any,
 ) -> Experiment:
-    from ..cosim.master import ConfigurationError
-
     values = [tuple(v) for v in values]
     scn = resolve_scenario(source, mode=mode, overrides=values, check_conditions=check_conditions)
     check_before_run(scn, check_conditions=check_conditions)
     if base is None:
         base = scn if mode is None and not values and check_conditions else _fmu_base(source)
     if plant_fmu is not None and scn.data.get("plant") != base.data.get("plant"):
-        from ..cosim.system import settable_variables
-
         raise ConfigurationError(
             "--set plant.*: the plant values apply to the scenario's own plant FMU, not to --plant "
             f"{plant_fmu} (set that FMU's own variables by name: "

@@ -11,16 +11,14 @@ import copy
 import tomllib
 from typing import Any
 
-__all__ = ["ScenarioError", "parse_override", "apply_override", "merge", "leaf_paths"]
+from .errors import ScenarioError
+
+__all__ = ["parse_override", "apply_override", "merge", "leaf_paths"]
 
 
 #: Tables a scenario may leave out that an override by full path creates (a plant FMU's start
 #: values, the controller's sampling parameters).
 CREATABLE = frozenset({"plant.start", "controller.sampling"})
-
-
-class ScenarioError(ValueError):
-    """A scenario cannot be found, read or overridden as asked."""
 
 
 def merge(base: dict, over: dict) -> dict:

@@ -46,7 +46,8 @@ from ..core.law import AdaptiveLaw
 from ..core.params import ControllerParams
 from ..core.plants import PlantModel, get_plant
 from ..core.sampling import DEFAULT_H_MAX
-from .overrides import ScenarioError, apply_override, leaf_paths, merge, parse_override
+from .errors import ScenarioError
+from .overrides import apply_override, leaf_paths, merge, parse_override
 
 __all__ = [
     "DEFAULTS",

@@ -13,7 +13,57 @@ from ..core.gains import check_finite
 from ..core.sampled import DISCRETISATIONS
 from .scenario import DEFAULTS, Scenario
 
-__all__ = ["CosimSettings", "ValidationSettings"]
+__all__ = [
+    "CosimSettings",
+    "ValidationSettings",
+    "TARGETS",
+    "ScheduleKind",
+    "SCHEDULE_KINDS",
+    "CHECKPOINT_FRACTIONS",
+    "checkpoint_label",
+]
+
+#: The FMU builds a run may ask for (``[cosim] target``): the back ends of
+#: :mod:`ptac_cosim.fmus.build`, which builds each by this name.
+TARGETS = ("pythonfmu", "native")
+
+
+@dataclass(frozen=True)
+class ScheduleKind:
+    """What a step schedule (``[cosim] schedule``) implies for the FMUs, known before any runs.
+
+    ``tells_controller``: the run tells the controller FMU the schedule's Δτ and h_max, so that
+    its ``h_next`` and the step-aware law's first prediction follow the schedule (the fixed
+    schedule plays a fixed-step importer, which tells the FMU nothing: it keeps its defaults).
+    ``error_controlled``: the schedule estimates each step's error by step doubling, with
+    rollback of the FMUs' state (the others are open-loop).
+    """
+
+    tells_controller: bool = True
+    error_controlled: bool = False
+
+
+#: The step schedules by their CLI name, in the order the CLI lists them; the classes of
+#: :mod:`ptac_cosim.cosim.schedules` are registered under these names.
+SCHEDULE_KINDS: dict[str, ScheduleKind] = {
+    "tau": ScheduleKind(),
+    "fixed": ScheduleKind(tells_controller=False),
+    "hinted": ScheduleKind(),
+    "error": ScheduleKind(error_controlled=True),
+}
+
+#: The checkpoints of every report, as fractions of T (plus T(1 − δ) itself, see
+#: :attr:`ptac_cosim.config.experiment.Experiment.checkpoints`); the reference lands on each exactly.
+CHECKPOINT_FRACTIONS: tuple[float, ...] = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
+
+
+def checkpoint_label(fraction: float) -> str:
+    """``0.5T``, ``0.9T``, ``0.99T``, ``T(1-1e-3)``, ``T(1-1e-6)``: a checkpoint as text."""
+    rest = 1.0 - fraction
+    if rest < 0.005:
+        return f"T(1-{rest:.0e})".replace("e-0", "e-")
+    return f"{fraction:g}T"
+
 
 #: The ``[cosim]`` settings, in the order :meth:`CosimSettings.describe` lists them.
 _SETTINGS = ("schedule", "dtau", "h_max", "h", "discretisation", "target", "fmi_version", "step_budget")
@@ -27,7 +77,7 @@ class CosimSettings:
     ``sources`` says, for each setting, where its value came from (``default``, ``[cosim]``
     or ``given``). ``discretisation`` is the controller's (None: the controller FMU's own
     default, see :data:`ptac_cosim.core.sampled.DISCRETISATIONS`); ``target`` the build of the
-    FMUs, ``pythonfmu`` or ``native`` (:data:`~ptac_cosim.fmus.build.BACKENDS`); ``fmi_version``
+    FMUs, ``pythonfmu`` or ``native`` (:data:`TARGETS`); ``fmi_version``
     their FMI version, 2 (the default) or 3 (native only: FMI 3.0 Co-Simulation, whose
     controller may return early from a step it cannot take, see ``docs/native.md``);
     ``step_budget`` the most steps before T(1 − δ) of a schedule that follows the controller's
@@ -45,13 +95,10 @@ class CosimSettings:
     sources: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        from ..cosim.schedules import SCHEDULES
-        from ..fmus.build import BACKENDS
-
-        if not isinstance(self.schedule, str) or self.schedule not in SCHEDULES:
-            raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULES)}")
-        if not isinstance(self.target, str) or self.target not in BACKENDS:
-            raise ParameterError("target", self.target, f"must be one of {', '.join(BACKENDS)}")
+        if not isinstance(self.schedule, str) or self.schedule not in SCHEDULE_KINDS:
+            raise ParameterError("schedule", self.schedule, f"must be one of {', '.join(SCHEDULE_KINDS)}")
+        if not isinstance(self.target, str) or self.target not in TARGETS:
+            raise ParameterError("target", self.target, f"must be one of {', '.join(TARGETS)}")
         if self.fmi_version not in (2, 3) or isinstance(self.fmi_version, bool):
             raise ParameterError("fmi_version", self.fmi_version, "must be 2 or 3")
         if self.fmi_version == 3 and self.target != "native":

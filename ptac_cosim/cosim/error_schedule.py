@@ -58,7 +58,6 @@ class ErrorControlled(_PrescribedPhases):
     """
 
     name = "error"
-    error_controlled = True
 
     def __init__(
         self,

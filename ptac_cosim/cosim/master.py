@@ -39,14 +39,15 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from ..config.errors import ConfigurationError
+from ..fmus.fmi import FmuInstance
 from ..results.trajectory import Trajectory
-from .fmi import FmuInstance
-from .master_types import ConfigurationError, Connection, Failure
+from .master_types import Connection, Failure
 from .recorder import PointOutputs, Recorder
 from .schedules import StepSchedule
 from .stepper import ExchangePlan, RunStopped, Stepper, guarded_call
 
-__all__ = ["Connection", "CoSimulation", "ConfigurationError", "Failure"]
+__all__ = ["Connection", "CoSimulation", "Failure"]
 
 #: The master's internal stop (an FMU's Discard or Error, a schedule failure), kept under its old name.
 _Stop = RunStopped

@@ -1,20 +1,16 @@
-"""The co-simulation master's value types: connections, configuration errors, failures.
+"""The co-simulation master's value types: connections and failures.
 
-:class:`Connection` wires an output to an input; :class:`ConfigurationError` is raised when a
-system cannot be wired as asked; a run that stops early reports a :class:`Failure` (a run's
-outcome is a :class:`~ptac_cosim.results.trajectory.Trajectory`). All of them are re-exported by
-:mod:`ptac_cosim.cosim.master`.
+:class:`Connection` wires an output to an input; a run that stops early reports a
+:class:`Failure` (a run's outcome is a :class:`~ptac_cosim.results.trajectory.Trajectory`). Both
+are re-exported by :mod:`ptac_cosim.cosim.master`; a system that cannot be wired as asked raises
+:class:`~ptac_cosim.config.errors.ConfigurationError`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Connection", "ConfigurationError", "Failure"]
-
-
-class ConfigurationError(ValueError):
-    """The system cannot be wired as asked (unknown instance or variable, wrong causality)."""
+__all__ = ["Connection", "Failure"]
 
 
 @dataclass(frozen=True)

@@ -7,15 +7,16 @@ T-aware ones share (the end of the prescribed phase at T(1 − δ), the non-stop
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
+from ..config.settings import SCHEDULE_KINDS, ScheduleKind
 from ..core.clock import check_delta, end_time
 from ..core.errors import ParameterError
 from ..core.gains import check_finite
 from .master_types import Failure
 from .stepper import RunStopped, Stepper
 
-__all__ = ["StepSchedule", "StepBudgetExceeded", "reached_point", "STEP_BUDGET_FACTOR", "tau_grid_steps"]
+__all__ = ["StepSchedule", "StepBudgetExceeded", "reached_point", "STEP_BUDGET_FACTOR"]
 
 #: The default step budget of the hint-following schedules: this many times the τ grid's own
 #: steps to T(1 − δ) (the grid without hints, at the run's Δτ and h_max).
@@ -25,19 +26,6 @@ STEP_BUDGET_FACTOR = 20
 class StepBudgetExceeded(ValueError):
     """The schedule's step budget ran out before the end of the prescribed phase (the message says
     where, the controller's hint and gain, and what to change)."""
-
-
-def tau_grid_steps(T: float, delta: float, dtau: float, h_max: float, t0: float = 0.0) -> int:
-    """Steps of the τ-uniform grid from t0 to T(1 − δ) without hints (:class:`.schedules.TauUniform`)."""
-    from .schedules import TauUniform
-
-    grid = TauUniform(dtau, h_max, T=T, delta=delta, honours_hint=False)
-    grid.start(t0, end_time(T, delta) * (1.0 + 1e-9) + h_max)
-    t, k = t0, 0
-    while t < grid.t_end:
-        t = grid._next(k, t, {})
-        k += 1
-    return k
 
 
 def reached_point(t_next: float, reached: float | None) -> float:
@@ -117,24 +105,26 @@ class StepSchedule:
     #: Whether the schedule follows the controller's ``h_next`` (only such a schedule has a default budget).
     follows_hint: bool = False
     _budget_setting: int | None = None  # set_budget's values
-    _budget_dtau: float | None = None
+    _grid_counter: Callable[[float], int] | None = None
 
-    def set_budget(self, budget: int | None, *, dtau: float | None = None) -> None:
+    def set_budget(self, budget: int | None, *, grid_steps: Callable[[float], int] | None = None) -> None:
         """Set the step budget: ``budget`` steps, or (None) the default of a T-aware schedule that
-        follows the controller's hint, :data:`STEP_BUDGET_FACTOR` × :func:`tau_grid_steps` at ``dtau``."""
+        follows the controller's hint, :data:`STEP_BUDGET_FACTOR` × the τ grid's steps from the
+        run's start, ``grid_steps(t0)`` (:func:`~ptac_cosim.cosim.schedules.tau_grid_steps` at the
+        run's Δτ; None: no default budget)."""
         if budget is not None:
             if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
                 raise ParameterError("step_budget", budget, "must be an integer >= 1")
-        self._budget_setting, self._budget_dtau = budget, dtau
+        self._budget_setting, self._grid_counter = budget, grid_steps
 
     def _start_budget(self) -> None:
-        budget, dtau = self._budget_setting, self._budget_dtau
+        budget, counter = self._budget_setting, self._grid_counter
         T, delta = getattr(self, "T", None), getattr(self, "delta", None)  # None: not T-aware
-        if T is None or delta is None or dtau is None or not self.follows_hint:
+        if T is None or delta is None or counter is None or not self.follows_hint:
             self.step_budget = budget
             return
         self.budget_end = end_time(T, delta)
-        self.grid_steps = tau_grid_steps(T, delta, dtau, self.h_max, self.t0) if self.t0 < self.budget_end else 0
+        self.grid_steps = counter(self.t0) if self.t0 < self.budget_end else 0
         self.step_budget = budget if budget is not None else STEP_BUDGET_FACTOR * max(self.grid_steps, 1)
 
     def _budget_message(self, k: int, t: float, outputs: Mapping[str, float]) -> str:
@@ -241,13 +231,10 @@ class StepSchedule:
         """A one-line description for results (the name, with the parameters)."""
         return self.name
 
-    #: Whether :meth:`advance` estimates each step's error (see :class:`ErrorControlled`);
-    #: the other schedules are open-loop.
-    error_controlled = False
-    #: Whether the run tells the controller FMU this schedule's Δτ and h_max, so that its
-    #: ``h_next`` and the step-aware law's first prediction follow the schedule. The fixed
-    #: schedule plays a fixed-step importer, which tells the FMU nothing (it keeps its defaults).
-    tells_controller = True
+    @property
+    def kind(self) -> ScheduleKind:
+        """What this schedule implies for the FMUs (:data:`~ptac_cosim.config.settings.SCHEDULE_KINDS`)."""
+        return SCHEDULE_KINDS[self.name]
 
 
 class _PrescribedPhases(StepSchedule):

@@ -29,21 +29,35 @@ from the run's settings (each class's :meth:`StepSchedule.from_settings`).
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import TYPE_CHECKING
 
-from ..core.clock import step_fraction
+from ..core.clock import end_time, step_fraction
 from ..core.errors import ParameterError
 from .error_schedule import ErrorControlled
 from .schedule_base import StepSchedule, _positive, _PrescribedPhases
 
-__all__ = ["StepSchedule", "Fixed", "TauUniform", "Hinted", "ErrorControlled", "make_schedule", "SCHEDULES"]
+if TYPE_CHECKING:
+    from ..config.experiment import Experiment
+
+__all__ = [
+    "StepSchedule",
+    "Fixed",
+    "TauUniform",
+    "Hinted",
+    "ErrorControlled",
+    "make_schedule",
+    "experiment_schedule",
+    "tau_grid_steps",
+    "SCHEDULES",
+]
 
 
 class Fixed(StepSchedule):
     """``t_i = t0 + i·h`` (the last step shortened to land on the stop time)."""
 
     name = "fixed"
-    tells_controller = False
 
     def __init__(self, h: float) -> None:
         self.h = _positive("h", h)
@@ -249,7 +263,19 @@ class Hinted(StepSchedule):
         return f"hinted(h_max = {self.h_max:g}{tail})"
 
 
-#: The schedules by their CLI name (:attr:`StepSchedule.name`), in the order the CLI lists them.
+def tau_grid_steps(T: float, delta: float, dtau: float, h_max: float, t0: float = 0.0) -> int:
+    """Steps of the τ-uniform grid from t0 to T(1 − δ) without hints (:class:`TauUniform`)."""
+    grid = TauUniform(dtau, h_max, T=T, delta=delta, honours_hint=False)
+    grid.start(t0, end_time(T, delta) * (1.0 + 1e-9) + h_max)
+    t, k = t0, 0
+    while t < grid.t_end:
+        t = grid._next(k, t, {})
+        k += 1
+    return k
+
+
+#: The schedules by their CLI name (:attr:`StepSchedule.name`), in the order the CLI lists them:
+#: one class for each of :data:`~ptac_cosim.config.settings.SCHEDULE_KINDS`.
 SCHEDULES: dict[str, type[StepSchedule]] = {cls.name: cls for cls in (TauUniform, Fixed, Hinted, ErrorControlled)}
 
 
@@ -289,5 +315,16 @@ def make_schedule(
     schedule = cls.from_settings(T=T, delta=delta, dtau=dtau, h_max=h_max, h=h, prescribed=prescribed)
     if isinstance(schedule, TauUniform):
         schedule.honours_hint = bool(honours_hint)
-    schedule.set_budget(step_budget, dtau=dtau if prescribed else None)
+    grid = functools.partial(tau_grid_steps, T, delta, dtau, h_max) if prescribed else None
+    schedule.set_budget(step_budget, grid_steps=grid)
     return schedule
+
+
+def experiment_schedule(exp: Experiment) -> StepSchedule:
+    """The step schedule of an experiment's settings (:func:`make_schedule` with its T, δ, mode
+    and ``[cosim]`` values; the τ schedule ignores the emulated law's hint)."""
+    s = exp.settings
+    return make_schedule(
+        s.schedule, T=exp.T, delta=exp.delta, dtau=s.dtau, h_max=s.h_max, h=s.h, prescribed=exp.is_prescribed,
+        step_budget=s.step_budget, honours_hint=s.discretisation != "emulation",
+    )  # fmt: skip

@@ -6,7 +6,7 @@ through it (the way scipy's ``OdeSolver.step`` owns its step while the driver on
 :meth:`Stepper.step` steps every instance, :meth:`Stepper.exchange` passes outputs to inputs
 and reads them back, :meth:`Stepper.save`/:meth:`Stepper.restore`/:meth:`Stepper.free` save
 and roll back every FMU's state (fmi2Get/Set/FreeFMUstate, through
-:class:`~ptac_cosim.cosim.fmi.FmuInstance`).
+:class:`~ptac_cosim.fmus.fmi.FmuInstance`).
 
 Early return (FMI 3.0): an instance that may end a doStep before the requested point (an FMI
 3.0 FMU instantiated with ``earlyReturnAllowed``) is stepped first; if it returns early at
@@ -22,8 +22,8 @@ Error the FMU logged during a call that returned OK, raises :class:`RunStopped` 
 
 The hot path: the exchange is resolved once per system into an :class:`ExchangePlan` — which
 instance is read and set, in which order, and where every value goes in one value vector —
-and bound once per run to the instances' :meth:`~ptac_cosim.cosim.fmi.FmuInstance.reader` and
-:meth:`~ptac_cosim.cosim.fmi.FmuInstance.writer` (one FMI call each, into and out of ctypes views
+and bound once per run to the instances' :meth:`~ptac_cosim.fmus.fmi.FmuInstance.reader` and
+:meth:`~ptac_cosim.fmus.fmi.FmuInstance.writer` (one FMI call each, into and out of ctypes views
 of that vector). :meth:`Stepper.refresh` runs it and leaves the values in :attr:`Stepper.values`
 (nothing is allocated per step); :meth:`Stepper.exchange` returns them as a dict, for a
 schedule that compares two exchanges. An instance whose outputs do not depend on the inputs
@@ -40,8 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from .fmi import FmuInstance, LogRecord
-from .master_types import ConfigurationError, Connection, Failure
+from ..config.errors import ConfigurationError
+from ..fmus.fmi import FmuInstance, LogRecord
+from .master_types import Connection, Failure
 
 __all__ = ["ExchangePlan", "RunStopped", "SavedState", "Stepper", "guarded_call"]
 
@@ -218,7 +219,7 @@ class ExchangePlan:
 
 
 def _generic_reader(inst, names: tuple[str, ...], buffer) -> Callable[[], None]:
-    """``read()`` for an instance without :meth:`~ptac_cosim.cosim.fmi.FmuInstance.reader`: its
+    """``read()`` for an instance without :meth:`~ptac_cosim.fmus.fmi.FmuInstance.reader`: its
     ``get_real(names)``, copied into ``buffer``."""
 
     def read() -> None:
@@ -232,7 +233,7 @@ def _generic_reader(inst, names: tuple[str, ...], buffer) -> Callable[[], None]:
 
 
 def _generic_writer(inst, names: tuple[str, ...], buffer) -> Callable[[], None]:
-    """``write()`` for an instance without :meth:`~ptac_cosim.cosim.fmi.FmuInstance.writer`: its
+    """``write()`` for an instance without :meth:`~ptac_cosim.fmus.fmi.FmuInstance.writer`: its
     ``set({name: value})`` from ``buffer``."""
     indexed = tuple(enumerate(names))
     return lambda: inst.set({n: buffer[i] for i, n in indexed})
@@ -260,7 +261,7 @@ class Stepper:
     Parameters
     ----------
     instances : mapping
-        Instance name → :class:`~ptac_cosim.cosim.fmi.FmuInstance` (read when the stepper is first
+        Instance name → :class:`~ptac_cosim.fmus.fmi.FmuInstance` (read when the stepper is first
         used, so it may be filled after construction). Another object with ``name``, ``log``,
         ``do_step``, ``get_real(names)`` and ``set(values)`` will do (its reads and sets then go
         through those).

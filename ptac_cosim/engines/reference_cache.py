@@ -105,7 +105,7 @@ def _params(params) -> dict:
 
 def key_payload(exp: Experiment, options: dict, rhs: str) -> dict:
     """Everything that determines a reference trajectory, as plain JSON data."""
-    from .. import __version__
+    from ..config.version import __version__
 
     scn = exp.scenario
     if rhs == "c":

@@ -121,7 +121,8 @@ def _sampled(exp: Experiment, **options) -> Trajectory:
 
 
 def _cosimulate(exp: Experiment, *, fmu_dir, system, progress, csv, notify, hint_factor) -> Trajectory:
-    from ..cosim.master import ConfigurationError
+    from ..config.errors import ConfigurationError
+    from ..cosim.schedules import experiment_schedule
     from ..cosim.system import experiment_system, field_name, record_names, start_values
     from ..results.progress import RunProgress
 
@@ -137,7 +138,12 @@ def _cosimulate(exp: Experiment, *, fmu_dir, system, progress, csv, notify, hint
     watch = _RowWatch(csv, notify=notify, factor=hint_factor, until=until)
     try:
         traj = system.run(
-            exp.schedule(), stop_time=exp.stop_time, record=rec, progress=bar, start_values=start, on_row=watch
+            experiment_schedule(exp),
+            stop_time=exp.stop_time,
+            record=rec,
+            progress=bar,
+            start_values=start,
+            on_row=watch,
         )
     finally:
         watch.close()

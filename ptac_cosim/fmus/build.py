@@ -34,6 +34,7 @@ from pathlib import Path
 
 from .. import core as _core_pkg
 from ..config.scenario import Scenario, load_scenario, scenario_names
+from ..config.settings import TARGETS
 from ..core.errors import ParameterError
 from ..core.gains import DEFAULT_RATE
 from ..core.params import ControllerParams
@@ -61,8 +62,8 @@ __all__ = [
 DEFAULT_OUT = Path("build") / "fmus"
 CONFIG_NAME = "ptac_fmu.json"
 BUILDER_VERSION = "1"
-#: The FMU back ends of :func:`build_fmu`.
-BACKENDS = ("pythonfmu", "native")
+#: The FMU back ends of :func:`build_fmu`: the build targets a run may ask for.
+BACKENDS = TARGETS
 
 PARAM_DOCS = {
     "mode": "convergence mode: prescribed | exponential | super-exponential | asymptotic",

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config.settings import CHECKPOINT_FRACTIONS, checkpoint_label
+
 __all__ = [
     "CHECKPOINT_FRACTIONS",
     "NORM",
@@ -44,10 +46,6 @@ __all__ = [
     "property_check",
 ]
 
-#: The checkpoints of every report, as fractions of T (plus T(1 − δ) itself, see
-#: :attr:`ptac_cosim.config.experiment.Experiment.checkpoints`); the reference lands on each exactly.
-CHECKPOINT_FRACTIONS: tuple[float, ...] = (0.5, 0.9, 0.99, 1 - 1e-3, 1 - 1e-6)
-
 #: How the norm is labelled wherever it is printed.
 NORM = "‖x‖₂"
 
@@ -63,14 +61,6 @@ def estimate_fields(names: Sequence[str], known: Sequence[str] | None = None) ->
     if known is not None:
         return [n for n in known if n in names]
     return [n for n in names if n.startswith(ESTIMATE_PREFIXES)]
-
-
-def checkpoint_label(fraction: float) -> str:
-    """``0.5T``, ``0.9T``, ``0.99T``, ``T(1-1e-3)``, ``T(1-1e-6)``: a checkpoint as text."""
-    rest = 1.0 - fraction
-    if rest < 0.005:
-        return f"T(1-{rest:.0e})".replace("e-0", "e-")
-    return f"{fraction:g}T"
 
 
 def state_names(data: np.ndarray) -> list[str]:

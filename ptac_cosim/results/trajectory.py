@@ -80,7 +80,6 @@ class Trajectory:
     stats: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     fmu_files: dict = field(default_factory=dict)
-    _reference: Trajectory | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ signals
     @property
@@ -138,8 +137,8 @@ class Trajectory:
         return path
 
     def plot(self, path: str | Path, *, reference: Trajectory | None = None) -> Path:
-        """The figure of the run; a co-simulation draws ``reference`` (default: the one
-        :meth:`reference` computed, if any) under it."""
+        """The figure of the run; a co-simulation draws ``reference`` (a trajectory of the
+        monolithic reference, ``simulate(experiment, engine="reference")``), if given, under it."""
         from .plotting import SIGNAL_LABELS, plot_cosim, plot_result
 
         path = Path(path)
@@ -157,7 +156,7 @@ class Trajectory:
             return plot_result(
                 self.data, path, title=f"{name}: reference{mode}", T=T, labels=labels, estimates=self.estimate_names()
             )
-        ref = reference if reference is not None else self._reference
+        ref = reference
         return plot_cosim(
             self.data,
             path,
@@ -170,16 +169,6 @@ class Trajectory:
         )
 
     # ------------------------------------------------------------------ reports
-    def reference(self) -> Trajectory:
-        """The monolithic reference of the same experiment (computed once)."""
-        if not self.own_plant:
-            raise ValueError("no reference for a plant from outside the package")
-        if self._reference is None:
-            from ..engines.simulation import simulate
-
-            self._reference = simulate(self.experiment, engine="reference")
-        return self._reference
-
     def compare(self, other: Trajectory) -> Comparison:
         """This run against another (the reference): fmpy bands per signal, ‖x‖₂ at the
         checkpoints, max|u| (:class:`~ptac_cosim.results.comparison.Comparison`)."""
@@ -253,7 +242,7 @@ class Trajectory:
         list of str
             ``"<instance> FMU (<file>) <status>: <message>"``, in the order logged.
         """
-        from ..cosim.fmi import STATUS_NAMES
+        from ..fmus.fmi import STATUS_NAMES
 
         seen, out = set(), []
         for inst, records in self.logs.items():

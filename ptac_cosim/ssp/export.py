@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .. import __version__
+from ..config.version import __version__
 from ..cosim.master import Connection
 from .files import FMU_TYPE, PTAC_NS, SCHEDULE_ANNOTATION, SSD_NAME, TARGETS, SspError, qname
 

@@ -18,9 +18,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from ..config.errors import ConfigurationError
 from ..config.scenario import DEFAULTS
 from ..core.clock import check_delta, end_time
-from ..cosim.master import ConfigurationError, CoSimulation
+from ..cosim.master import CoSimulation
 from ..cosim.schedules import make_schedule
 from ..results.metrics import Verdict
 from ..results.trajectory import Trajectory

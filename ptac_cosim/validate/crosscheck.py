@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from ..config.scenario import Scenario, load_scenario, scenario_names
+from ..config.version import __version__
 from ..engines.reference import simulate_reference
 from ..fmus.build import DEFAULT_OUT, backend_dir, build_fmu, scenario_targets
 from ..results.trajectory import Trajectory

@@ -43,7 +43,7 @@ def system_ssp(
 ) -> Path:
     """An ``.ssp`` file of a controller FMU and a plant FMU (``validate --controller --plant``),
     connected by equal names and the ``OUT=IN`` pairs of ``connect`` (as ``run --plant``)."""
-    from ..cosim.master import ConfigurationError
+    from ..config.errors import ConfigurationError
     from ..cosim.system import CONTROLLER, PLANT, fmu_system
     from ..ssp.export import write_ssp
 
