@@ -32,7 +32,8 @@ import numpy as np
 from ptac_cosim.config.experiment import Experiment
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.cosim.schedules import make_schedule
-from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.cosim.system import CONTROLLER, PLANT, default_record, experiment_system
+from ptac_cosim.fmus.parameters import controller_starts, plant_starts
 
 
 def run_fixed(
@@ -45,11 +46,13 @@ def run_fixed(
 ) -> dict:
     scn = load_scenario(name)
     T = scn.params.T
-    system = experiment_system(Experiment.from_scenario(scn), fmu_dir=fmu_dir)
-    system.start_values[CONTROLLER]["fixed_step_guard"] = guard
-    system.start_values[CONTROLLER]["discretisation"] = discretisation
+    exp = Experiment.from_scenario(scn)
+    system = experiment_system(exp, fmu_dir=fmu_dir)
+    # the experiment's values without the schedule's (the fixed schedule plays an importer that tells nothing)
+    ctrl = {**controller_starts(exp), "fixed_step_guard": guard, "discretisation": discretisation}
     if guard_dtau is not None:
-        system.start_values[CONTROLLER]["guard_dtau"] = guard_dtau
+        ctrl["guard_dtau"] = guard_dtau
+    system.start_values.update({CONTROLLER: ctrl, PLANT: plant_starts(exp)})
     h = T / division
     sched = make_schedule("fixed", T=T, delta=scn.delta, dtau=0.1, h_max=h, h=h, prescribed=True)
     t0 = time.perf_counter()

@@ -48,8 +48,9 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.fmus.build import BACKENDS, build_fmu, scenario_targets
+from ptac_cosim.fmus.build import BACKENDS, build_fmu
 from ptac_cosim.fmus.fmi import FmuInstance
+from ptac_cosim.fmus.targets import scenario_targets
 
 SCENARIOS = ("wing-rock", "benchmark")
 

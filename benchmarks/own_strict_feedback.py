@@ -134,8 +134,8 @@ def tasks_for(base, draws: list[list[float]], fmu_dir: Path, work: Path) -> list
     from fmpy import extract
 
     from ptac_cosim.campaign import RunTask
-    from ptac_cosim.cosim.system import controller_fmu_target
     from ptac_cosim.fmus.build import backend_dir, build_fmu
+    from ptac_cosim.fmus.targets import controller_fmu_target
 
     scn, target = base.scenario, base.settings.target
     folder = backend_dir(fmu_dir, target, base.settings.fmi_version)

@@ -53,9 +53,10 @@ import numpy as np
 from ptac_cosim.config.experiment import CosimSettings, Experiment
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.cosim.schedules import make_schedule
-from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.cosim.system import CONTROLLER, PLANT, default_record, experiment_system
 from ptac_cosim.engines import run as cosim
 from ptac_cosim.fmus.build import DEFAULT_OUT
+from ptac_cosim.fmus.parameters import controller_starts, plant_starts
 
 
 def log(msg: str) -> None:
@@ -191,8 +192,10 @@ def main(argv: list[str] | None = None) -> int:
         T = base.params.T
         x0 = float(np.linalg.norm(base.x0))
         settings = CosimSettings.from_scenario(base)
-        system = experiment_system(Experiment.from_scenario(base), fmu_dir=args.fmu_dir)  # builds the FMUs if needed
-        system.start_values[CONTROLLER]["fixed_step_guard"] = False
+        exp = Experiment.from_scenario(base)
+        system = experiment_system(exp, fmu_dir=args.fmu_dir)  # builds the FMUs if needed
+        ctrl = {**controller_starts(exp), "fixed_step_guard": False}
+        system.start_values.update({CONTROLLER: ctrl, PLANT: plant_starts(exp)})
         for delta in deltas:
             log(f"{name}, δ = {delta:g}: τ-uniform and hinted runs")
             tau = scheduled_run(name, None, T, delta, args.fmu_dir)

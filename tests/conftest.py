@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.fmus.build import build_all, scenario_targets
+from ptac_cosim.fmus.build import build_all
+from ptac_cosim.fmus.targets import scenario_targets
 
 
 @pytest.fixture(scope="session")

@@ -75,7 +75,8 @@ def build_native(scenario: str, out_dir: Path, fmi_version: int = 2) -> dict[str
     """Build a scenario's native controller and plant FMUs (FMI ``fmi_version``) into ``out_dir``:
     {role: .fmu path}."""
     from ptac_cosim.config.scenario import load_scenario
-    from ptac_cosim.fmus.build import build_fmu, scenario_targets
+    from ptac_cosim.fmus.build import build_fmu
+    from ptac_cosim.fmus.targets import scenario_targets
 
     ctrl, plant = scenario_targets(load_scenario(scenario))
     return {

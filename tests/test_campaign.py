@@ -297,7 +297,7 @@ def test_reset_reuse_matches_fresh_instances(fmu_dir):
     from ptac_cosim.cosim.schedules import Fixed
     from ptac_cosim.cosim.system import CONTROLLER, PLANT, experiment_system
     from ptac_cosim.engines.simulation import simulate
-    from ptac_cosim.fmus.build import controller_start_values, plant_start_values
+    from ptac_cosim.fmus.parameters import controller_start_values, plant_start_values
 
     base = experiment("wing-rock", overrides=[("simulation.delta", 1e-3), ("simulation.stop_time", 0.5)])
     first = base.variant(values=[("plant.x0", [0.5, -0.2]), ("plant.params.theta1", -24.0)])

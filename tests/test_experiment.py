@@ -170,8 +170,7 @@ def test_a_run_builds_the_fmus_build_builds():
     """The FMUs of a run are built from the scenario file's own values exactly as ``ptac-cosim
     build`` builds them — with an override and with ``check_conditions=False`` too — so a run
     never rebuilds (or changes the defaults of) an FMU that ``build`` made, and back."""
-    from ptac_cosim.cosim.system import fmu_targets
-    from ptac_cosim.fmus.build import scenario_targets
+    from ptac_cosim.fmus.targets import fmu_targets, scenario_targets
 
     built = {t.model: t.content_hash() for t in scenario_targets(load_scenario("wing-rock"))}
     for exp in (
@@ -249,7 +248,8 @@ def test_a_scenario_without_a_cosim_table_takes_a_target(tmp_path):
 
 def test_compare_variants_of_any_experiment_and_its_refusals(tmp_path, fmu_dir):
     from ptac_cosim.config.errors import ScenarioError
-    from ptac_cosim.fmus.build import build_fmu, plant_target
+    from ptac_cosim.fmus.build import build_fmu
+    from ptac_cosim.fmus.targets import plant_target
 
     asym = compare.controller_variant(Experiment.from_scenario(load_scenario("wing-rock")), "asymptotic")
     assert asym.mode == "asymptotic" and asym.settings.schedule == "hinted"  # no file: the fallback variant

@@ -17,7 +17,8 @@ from ptac_cosim.config.experiment import Experiment
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.stepping import GUARD_DTAU, fixed_step_guard_trips
 from ptac_cosim.cosim.schedules import make_schedule
-from ptac_cosim.cosim.system import CONTROLLER, default_record, experiment_system
+from ptac_cosim.cosim.system import CONTROLLER, PLANT, default_record, experiment_system
+from ptac_cosim.fmus.parameters import controller_starts, plant_starts
 
 
 def test_guard_rule():
@@ -37,11 +38,13 @@ def test_guard_rule():
 def run_fixed(fmu_dir, name: str, division: int, **controller_start):
     scn = load_scenario(name)
     T = scn.params.T
-    system = experiment_system(Experiment.from_scenario(scn), fmu_dir=fmu_dir)
-    system.start_values[CONTROLLER].update(controller_start)
+    exp = Experiment.from_scenario(scn)
+    system = experiment_system(exp, fmu_dir=fmu_dir)
+    # the experiment's values without the schedule's (the fixed schedule plays an importer that tells nothing)
+    start = {CONTROLLER: {**controller_starts(exp), **controller_start}, PLANT: plant_starts(exp)}
     h = T / division
     sched = make_schedule("fixed", T=T, delta=scn.delta, dtau=0.1, h_max=h, h=h, prescribed=True)
-    res = system.run(sched, stop_time=scn.stop_time, record=default_record(system))
+    res = system.run(sched, stop_time=scn.stop_time, record=default_record(system), start_values=start)
     names = [n for n in res.data.dtype.names if n.split(".")[-1].startswith("x")]
     norm = np.linalg.norm(np.column_stack([res.data[n] for n in names]), axis=1)
     guard = [r.message for r in res.logs.get(CONTROLLER, []) if "fixed-step guard" in r.message]

@@ -37,14 +37,15 @@ from ptac_cosim.config.settings import CosimSettings
 from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.cosim.master import CoSimulation
 from ptac_cosim.cosim.schedules import Fixed, TauUniform, experiment_schedule
-from ptac_cosim.cosim.system import fmu_system, fmu_targets
+from ptac_cosim.cosim.system import fmu_system
 from ptac_cosim.engines.simulation import simulate
-from ptac_cosim.fmus.build import backend_dir, build_fmu, scenario_targets
+from ptac_cosim.fmus.build import backend_dir, build_fmu
 from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.fmus.native import build_native_fmu
 from ptac_cosim.fmus.native.binaries import read_macho, read_pe
 from ptac_cosim.fmus.native.builder import fmi_headers_dir
 from ptac_cosim.fmus.native.compilers import zig_available
+from ptac_cosim.fmus.targets import fmu_targets, scenario_targets
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc): no native FMUs here")
 

@@ -11,7 +11,7 @@ import pytest
 from fmpy import read_model_description
 
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.fmus.build import scenario_targets
+from ptac_cosim.fmus.targets import scenario_targets
 from ptac_cosim.fmus.variables import MODE_TYPE, EnumType, Variable, VariableTable
 
 MODELS = {"WingRockController": "wing-rock", "WingRock": "wing-rock", "BenchmarkController": "benchmark",
@@ -105,7 +105,7 @@ def test_from_fmu_values_of_the_table_is_the_scenarios_controller(model):
     the adapter's ControllerParams.from_fmu_values / SamplingParams.from_fmu_values."""
     from ptac_cosim.core.params import ControllerParams
     from ptac_cosim.core.sampling import SamplingParams
-    from ptac_cosim.fmus.build import default_discretisation
+    from ptac_cosim.fmus.parameters import default_discretisation
 
     scn = load_scenario(MODELS[model])
     view = _target(model).table().for_pythonfmu()

@@ -27,8 +27,9 @@ from fmpy.validation import validate_fmu
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import SampledController, SamplingParams
 from ptac_cosim.core.stepping import estimator_step
-from ptac_cosim.fmus.build import build_all, default_targets
+from ptac_cosim.fmus.build import build_all
 from ptac_cosim.fmus.fmi import FmuInstance
+from ptac_cosim.fmus.targets import default_targets
 from ptac_cosim.validate.crosscheck import tree_dir, write_references
 
 NAN, INF = float("nan"), float("inf")

@@ -32,6 +32,7 @@ from ptac_cosim.cosim.system import experiment_system
 from ptac_cosim.engines import run as cosim
 from ptac_cosim.engines.simulation import simulate
 from ptac_cosim.fmus import fmi
+from ptac_cosim.fmus.parameters import controller_starts, plant_starts
 from ptac_cosim.results import reports
 from ptac_cosim.results.trajectory import Trajectory
 
@@ -281,7 +282,7 @@ def test_discard_through_cosimulation_directly(test_fmus, fmu_dir, system):
             Connection("controller", "u", "plant", "u"),
         ],
         order=["controller", "plant"],
-        start_values={"controller": system.start_values["controller"]},
+        start_values={"controller": controller_starts(experiment("wing-rock"))},
     )
     res = sim.run(Fixed(0.05), stop_time=1.0, record=["x1", "u"])
     assert res.status == "discarded"
@@ -304,7 +305,8 @@ def test_gauss_seidel_direct_feedthrough(fmu_dir, system, discretisation):
     est_names = ["theta_hat_1", "theta_hat_2", "delta_hat", "rho_hat"]
     rec = ["plant.x1", "plant.x2", "controller.x1", "controller.x2", "u", "plant.u", *est_names]
     sched = TauUniform(0.2, 0.01, T=scn.params.T, delta=scn.delta)
-    start = {"controller": {**system.start_values["controller"], "discretisation": discretisation}}
+    exp = experiment("wing-rock")
+    start = {"controller": {**controller_starts(exp), "discretisation": discretisation}, "plant": plant_starts(exp)}
     res = system.run(sched, stop_time=scn.stop_time, record=rec, start_values=start)
     assert res.ok
     d = res.data

@@ -29,9 +29,9 @@ from ptac_cosim.cosim.recorder import PointOutputs, Recorder
 from ptac_cosim.cosim.schedules import Fixed
 from ptac_cosim.cosim.stepper import ExchangePlan, Stepper
 from ptac_cosim.cosim.system import fmu_system
-from ptac_cosim.fmus.build import scenario_targets
 from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.fmus.native import build_native_fmu
+from ptac_cosim.fmus.targets import scenario_targets
 
 LOOP = [
     Connection("plant", "x1", "controller", "x1"),

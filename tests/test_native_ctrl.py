@@ -51,7 +51,7 @@ from ptac_cosim.core.plants import PlantModel
 from ptac_cosim.core.sampled import DEFAULT_H_MAX, SampledController, SampleOutput, SamplingParams
 from ptac_cosim.core.stepping import plant_step
 from ptac_cosim.cosim.schedules import make_schedule
-from ptac_cosim.fmus.build import _controller_defaults
+from ptac_cosim.fmus.parameters import controller_defaults
 from ptac_cosim.synthesis import ControllerSpec, law_c_sources, load_law_module
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -264,10 +264,10 @@ def build(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[Contro
 
 # ---------------------------------------------------------------------------------------------- parameters
 def fmu_params(params: ControllerParams, **changes: Any) -> dict[str, Any]:
-    """The controller FMU's parameter values for ``params`` (as fmu_build gives them, k/Gamma/theta_hat0
+    """The controller FMU's parameter values for ``params`` (as fmus.parameters gives them, k/Gamma/theta_hat0
     as lists) and the sampling defaults."""
     fp: dict[str, Any] = {
-        **_controller_defaults(params),
+        **controller_defaults(params),
         **{name: getattr(SamplingParams(), name) for name in SamplingParams.names()},
     }
     fp.update(changes)

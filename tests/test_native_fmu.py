@@ -26,10 +26,11 @@ from fmpy.validation import validate_fmu
 
 from ptac_cosim.config.scenario import load_scenario
 from ptac_cosim.core.sampled import DEFAULT_H_MAX
-from ptac_cosim.fmus.build import backend_dir, build_all, build_fmu, scenario_targets
+from ptac_cosim.fmus.build import backend_dir, build_all, build_fmu
 from ptac_cosim.fmus.fmi import FmuInstance
 from ptac_cosim.fmus.native.binaries import read_macho, read_pe
 from ptac_cosim.fmus.native.compilers import zig_available
+from ptac_cosim.fmus.targets import scenario_targets
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 MODELS = ("WingRockController", "WingRock", "BenchmarkController", "Benchmark")

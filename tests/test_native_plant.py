@@ -421,7 +421,8 @@ def test_budget_boundary_matches_guarded(native):
 def plant_fmus(tmp_path_factory) -> dict[str, Path]:
     """The pythonfmu plant FMUs of both scenarios, built once."""
     from ptac_cosim.config.scenario import load_scenario
-    from ptac_cosim.fmus.build import build_fmu, plant_target
+    from ptac_cosim.fmus.build import build_fmu
+    from ptac_cosim.fmus.targets import plant_target
 
     out = tmp_path_factory.mktemp("plant_fmus")
     return {name: build_fmu(plant_target(load_scenario(name)), out).path for name in ("wing-rock", "benchmark")}

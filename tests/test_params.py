@@ -139,7 +139,7 @@ def test_from_mapping_rejects_unknown_key():
 def _fmu_values(p: ControllerParams) -> dict:
     """The controller FMU's parameter values (FMI names) for p, and the sampling defaults."""
     from ptac_cosim.core.sampling import SamplingParams
-    from ptac_cosim.fmus.build import controller_start_values
+    from ptac_cosim.fmus.parameters import controller_start_values
 
     s = SamplingParams()
     return {**controller_start_values(p), **{name: getattr(s, name) for name in s.names()}}
@@ -156,9 +156,9 @@ def _fmu_values(p: ControllerParams) -> dict:
     ],
 )
 def test_from_fmu_values_round_trips_the_fmu_parameters(changes):
-    """ControllerParams -> the FMU's parameter values (fmu_build) -> from_fmu_values is the identity,
+    """ControllerParams -> the FMU's parameter values (fmus.parameters) -> from_fmu_values is the identity,
     for the FMI names (k[i], Gamma[j], theta_hat0[j]) and for the vectors given whole."""
-    from ptac_cosim.fmus.build import _controller_defaults
+    from ptac_cosim.fmus.parameters import controller_defaults
 
     p = ControllerParams(**{**WING, **changes})
     values = _fmu_values(p)
@@ -166,7 +166,7 @@ def test_from_fmu_values_round_trips_the_fmu_parameters(changes):
     back = ControllerParams.from_fmu_values(values)
     assert back == p
     assert back.rate == p.rate and back.gain == p.gain
-    assert ControllerParams.from_fmu_values(_controller_defaults(p)) == p
+    assert ControllerParams.from_fmu_values(controller_defaults(p)) == p
 
 
 def test_from_fmu_values_uses_the_rate_of_its_mode_only():

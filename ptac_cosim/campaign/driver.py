@@ -72,8 +72,9 @@ def _kills() -> dict[int, str]:
 
 def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
     """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
-    from ..cosim.system import controller_fmu_target, equations_connect, fmu_targets
+    from ..cosim.system import equations_connect
     from ..fmus.build import backend_dir, build_fmu
+    from ..fmus.targets import controller_fmu_target, fmu_targets
 
     base = base_experiment(spec)
     points = spec.grid_points

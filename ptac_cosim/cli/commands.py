@@ -69,7 +69,8 @@ def _report(checks, junit) -> int:
 
 def _cmd_build(args) -> int:
     from ..config.scenario import load_controller_file
-    from ..fmus.build import backend_dir, build_all, controller_target
+    from ..fmus.build import backend_dir, build_all
+    from ..fmus.targets import controller_target
 
     targets = None
     if args.controller is not None:
@@ -102,7 +103,7 @@ def _equations_plant_targets(path) -> list:
     """The plant FMU of a scenario file whose ``[plant]`` is given by equations (else none):
     ``build --controller SCENARIO.toml`` builds it beside the controller."""
     from ..config.scenario import load_scenario, read_scenario
-    from ..fmus.build import plant_target
+    from ..fmus.targets import plant_target
 
     source = read_scenario(path)
     if "equations" not in source.tree.get("plant", {}):

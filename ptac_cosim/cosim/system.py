@@ -2,10 +2,10 @@
 
 :func:`experiment_system` builds (only what changed) the controller FMU and the plant FMU of an
 :class:`~ptac_cosim.config.experiment.Experiment` — or takes the plant FMU of one's own — and connects
-them by name (x1..xn → controller inputs, u → plant input); :func:`start_values` gives every FMU
-the experiment's numbers: the controller's parameters, the plant's data and x(0), and — for every
-schedule but the fixed one, which plays a fixed-step importer — the schedule's Δτ and h_max (so
-the controller's ``h_next`` follows the schedule the master runs).
+them by name (x1..xn → controller inputs, u → plant input). This module only wires: what each
+FMU is told for a run — the controller's parameters and the values its schedule implies, the
+plant's data and x(0) — comes from the FMU layer (:mod:`ptac_cosim.fmus.parameters`), asked once
+per FMU by :func:`start_values`.
 """
 
 from __future__ import annotations
@@ -14,16 +14,9 @@ from pathlib import Path
 
 from ..config.errors import ConfigurationError
 from ..config.scenario import Scenario
-from ..fmus.build import (
-    DEFAULT_OUT,
-    backend_dir,
-    build_fmu,
-    camel_name,
-    controller_start_values,
-    controller_target,
-    plant_start_values,
-    plant_target,
-)
+from ..fmus.build import DEFAULT_OUT, backend_dir, build_fmu
+from ..fmus.parameters import controller_starts, plant_starts
+from ..fmus.targets import controller_fmu_target, fmu_targets
 from .master import Connection, CoSimulation
 
 __all__ = [
@@ -31,51 +24,12 @@ __all__ = [
     "PLANT",
     "experiment_system",
     "fmu_system",
-    "fmu_targets",
     "start_values",
-    "schedule_start_values",
     "default_record",
     "record_names",
 ]
 
 CONTROLLER, PLANT = "controller", "plant"
-
-
-#: Model-name tags of the comparison controllers' FMUs (``WingRockHuaController`` ...).
-FORM_TAGS = {"hua": "Hua", "linear": "Linear"}
-
-
-def fmu_targets(scn: Scenario, base: Scenario):
-    """The FMU targets for a scenario: built from the scenario file's own values (so an
-    override does not rebuild an FMU), unless the override changed the spec or the plant.
-
-    A changed spec gets its own model name: ``<Name><Form>Controller`` when only the form
-    changed to a comparison controller's (``hua``, ``linear``), else
-    ``<Name>Controller_<spec hash>``.
-    """
-    ctrl = controller_fmu_target(scn, base)
-    eq, base_eq = scn.equations, base.equations
-    same = base.plant.name == scn.plant.name and (
-        eq is None or (base_eq is not None and base_eq.spec_hash() == eq.spec_hash())
-    )
-    return ctrl, plant_target(base if same else scn)
-
-
-def controller_fmu_target(scn: Scenario, base: Scenario):
-    """The controller FMU target of a scenario (see :func:`fmu_targets`): built from the file's
-    own values unless the spec changed."""
-    spec, base_spec = scn.controller_spec(), base.controller_spec()
-    spec_same = spec.spec_hash() == base_spec.spec_hash()
-    ctrl_src = base if spec_same else scn
-    model = None
-    if not spec_same:
-        tag = FORM_TAGS.get(spec.form) if spec.canonical_phi == base_spec.canonical_phi else None
-        model = (
-            f"{camel_name(scn.name)}{tag}Controller"
-            if tag
-            else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
-        )
-    return controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
 
 
 def equations_connect(scn: Scenario) -> list[str]:
@@ -103,38 +57,27 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
     def build(fmu_target):
         return build_fmu(fmu_target, backend_dir(fmu_dir, target, version), backend=target, fmi_version=version).path
 
-    start = {CONTROLLER: {**controller_start_values(scn.params), **scn.sampling}}
     connect = list(exp.connect)
     if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
         ctrl_t = controller_fmu_target(scn, exp.fmu_base)
         plant_path = exp.plant_fmu if exp.plant_fmu is not None else scn.external.path
-        connect = [*scn.external.connect, *connect]
-        if exp.plant_fmu is None:
-            start[PLANT] = dict(scn.external.start)
-        return fmu_system(build(ctrl_t), plant_path, start_values=start, connect=connect)
+        return fmu_system(build(ctrl_t), plant_path, connect=[*scn.external.connect, *connect])
     ctrl_t, plant_t = fmu_targets(scn, exp.fmu_base)
     ctrl_path = build(ctrl_t)
-    plant_path = exp.plant_fmu if exp.plant_fmu is not None else build(plant_t)
-    if exp.plant_fmu is None:
-        start[PLANT] = plant_start_values(scn)
-        connect = [*equations_connect(scn), *connect]
-    return fmu_system(ctrl_path, plant_path, start_values=start, connect=connect)
+    if exp.plant_fmu is not None:
+        return fmu_system(ctrl_path, exp.plant_fmu, connect=connect)
+    return fmu_system(ctrl_path, build(plant_t), connect=[*equations_connect(scn), *connect])
 
 
 def start_values(exp, system: CoSimulation) -> dict:
     """Every FMU's start values for a run of ``exp`` on ``system`` (one of its FMU pair, e.g.
-    kept across runs): the controller's parameters and the schedule's settings
-    (:func:`schedule_start_values`), the plant's data and x(0) — or the start values of a plant
-    FMU of one's own, with the experiment's ``plant_starts`` over them."""
-    scn = exp.scenario
-    ctrl = {**system.start_values.get(CONTROLLER, {}), **controller_start_values(scn.params), **scn.sampling}
-    if exp.own_plant:
-        plant = {**system.start_values.get(PLANT, {}), **plant_start_values(scn)}
-    else:
-        own = dict(scn.external.start) if scn.external is not None and exp.plant_fmu is None else {}
-        plant = {**system.start_values.get(PLANT, {}), **own, **exp.plant_starts}
-    ctrl.update(schedule_start_values(system.variables[CONTROLLER], exp.settings))
-    return {CONTROLLER: ctrl, PLANT: plant}
+    kept across runs): the FMU layer's, asked once per FMU (:func:`~ptac_cosim.fmus.parameters.
+    controller_starts` with the controller FMU's variables, :func:`~ptac_cosim.fmus.parameters.
+    plant_starts`), over whatever start values ``system`` was made with."""
+    ctrl = controller_starts(exp, system.variables[CONTROLLER])
+    plant = plant_starts(exp)
+    kept = system.start_values
+    return {CONTROLLER: {**kept.get(CONTROLLER, {}), **ctrl}, PLANT: {**kept.get(PLANT, {}), **plant}}
 
 
 def fmu_system(
@@ -189,47 +132,6 @@ def fmu_system(
             "a plant of another order needs a controller of that order ([controller] n and phi)"
         )
     return system
-
-
-def schedule_start_values(ctrl_vars, settings) -> dict:
-    """The controller FMU's start values the schedule settings (a
-    :class:`~ptac_cosim.config.experiment.CosimSettings`) imply, for the variables the FMU has.
-
-    * ``dtau`` and ``h_max`` for the schedules that tell the controller
-      (:attr:`~ptac_cosim.cosim.schedule_base.StepSchedule.tells_controller`: τ, hinted,
-      error-controlled): the controller's ``h_next`` and the step-aware law's first step
-      prediction follow the schedule's settings. The fixed schedule plays a fixed-step importer
-      and leaves the FMU's own defaults.
-    * ``discretisation``: as asked; for the error-controlled schedule ``emulation`` unless asked
-      otherwise — step doubling compares one step with two half steps after a rollback, which a
-      step-aware law, predicting the length of each step, cannot tell apart.
-    * ``fixed_step_guard = false`` for the error-controlled schedule: the master controls the step
-      itself (and step doubling takes two equal half steps), the guard for fixed-step importers
-      does not apply.
-
-    Raises
-    ------
-    ConfigurationError
-        A discretisation asked of a controller FMU that has none.
-    """
-    from .schedules import SCHEDULES
-
-    s = settings
-    names, discretisation = set(ctrl_vars), s.discretisation
-    kind = SCHEDULES[s.schedule]
-    error_controlled = kind.error_controlled
-    extra: dict = {}
-    if kind.tells_controller and {"dtau", "h_max"} <= names:
-        extra.update(dtau=s.dtau, h_max=s.h_max)
-    if discretisation is None and error_controlled and "discretisation" in names:
-        discretisation = "emulation"
-    if discretisation is not None:
-        if "discretisation" not in names:
-            raise ConfigurationError("cosim.discretisation: this controller FMU has no discretisation parameter")
-        extra["discretisation"] = discretisation
-    if error_controlled and "fixed_step_guard" in names:
-        extra["fixed_step_guard"] = False
-    return extra
 
 
 def default_record(system: CoSimulation) -> list[str]:

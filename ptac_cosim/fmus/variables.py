@@ -239,7 +239,7 @@ def controller_table(config: dict, step_defaults: dict) -> VariableTable:
     Parameters
     ----------
     config : dict
-        The controller FMU's configuration (``fmu_build.controller_target``): ``n``, ``q``,
+        The controller FMU's configuration (``fmus.targets.controller_target``): ``n``, ``q``,
         ``defaults``, ``outputs`` (name, description) and ``docs``.
     step_defaults : dict
         The sampling parameters and their defaults (``core.sampled.SamplingParams``), in
@@ -318,7 +318,7 @@ def plant_table(config: dict) -> VariableTable:
     Parameters
     ----------
     config : dict
-        The plant FMU's configuration (``fmu_build.plant_target``): ``plant``, ``params``,
+        The plant FMU's configuration (``fmus.targets.plant_target``): ``plant``, ``params``,
         ``x0`` and ``docs``.
 
     Returns

@@ -214,12 +214,15 @@ def export_scenario(
     from ..config.experiment import experiment
     from ..cosim.system import CONTROLLER, PLANT, experiment_system
     from ..fmus.build import DEFAULT_OUT
+    from ..fmus.parameters import controller_starts, plant_starts
 
     if target is not None and target not in TARGETS:
         raise SspError(f"--target {target}: unknown FMU target (available: {', '.join(TARGETS)})")
     exp = experiment(scenario, mode=mode, overrides=overrides, check_conditions=check_conditions, target=target)
     scn, settings = exp.scenario, exp.settings
     system = experiment_system(exp, fmu_dir=Path(fmu_dir) if fmu_dir is not None else DEFAULT_OUT)
+    # the FMUs' values without the schedule's: the file carries its schedule itself (ssp.run tells the controller)
+    starts = {CONTROLLER: controller_starts(exp), PLANT: plant_starts(exp)}
     schedule = {"schedule": settings.schedule, "dtau": settings.dtau, "h_max": settings.h_max, "h": settings.h}
     schedule["delta"] = scn.delta
     out = Path(out) if out is not None else Path(f"{scn.name}.ssp")
@@ -227,7 +230,7 @@ def export_scenario(
         out,
         name=scn.name,
         description=scn.data.get("description"),
-        components=[(n, system.fmus[n], system.start_values.get(n, {})) for n in (CONTROLLER, PLANT)],
+        components=[(n, system.fmus[n], starts[n]) for n in (CONTROLLER, PLANT)],
         connections=system.connections,
         stop_time=scn.stop_time,
         schedule=schedule,

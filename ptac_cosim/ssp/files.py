@@ -43,7 +43,7 @@ SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: Annotation type of the communication schedule this project's master follows.
 SCHEDULE_ANNOTATION = "org.ptac-cosim.schedule"
-#: FMU build targets of ``export-ssp --target``: the FMU backends (one place: fmu_build.BACKENDS).
+#: FMU build targets of ``export-ssp --target``: the FMU backends (one place: config.settings.TARGETS).
 TARGETS = BACKENDS
 SCHEDULE_KEYS = ("schedule", "dtau", "h_max", "h", "delta")
 VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")

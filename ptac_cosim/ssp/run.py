@@ -155,7 +155,7 @@ def run_ssp(
         The file cannot be read, or overrides or the schedule do not fit it.
     """
     from ..config.settings import CosimSettings
-    from ..cosim.system import schedule_start_values
+    from ..fmus.parameters import schedule_start_values
     from ..results.progress import RunProgress
 
     system = read_ssp(path)

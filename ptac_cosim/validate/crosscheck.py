@@ -33,7 +33,8 @@ import numpy as np
 from ..config.scenario import Scenario, load_scenario, scenario_names
 from ..config.version import __version__
 from ..engines.reference import simulate_reference
-from ..fmus.build import DEFAULT_OUT, backend_dir, build_fmu, scenario_targets
+from ..fmus.build import DEFAULT_OUT, backend_dir, build_fmu
+from ..fmus.targets import scenario_targets
 from ..results.trajectory import Trajectory
 
 __all__ = [

@@ -45,7 +45,7 @@ from .model_description import model_description
 from .model_description3 import build_description, model_description3
 
 if TYPE_CHECKING:
-    from ..build import BuildRecord, FmuTarget
+    from ..targets import BuildRecord, FmuTarget
     from ..variables import VariableTable
 
 __all__ = ["build_native_fmu", "C_DIR", "fmi_headers_dir", "native_sources", "FMI_VERSIONS"]
@@ -225,7 +225,7 @@ def build_native_fmu(
 
     Parameters
     ----------
-    target : ptac_cosim.fmus.build.FmuTarget
+    target : ptac_cosim.fmus.targets.FmuTarget
     out_dir : Path
         Where ``<Model>.fmu`` and ``<Model>.build.json`` land.
     force : bool
@@ -238,14 +238,14 @@ def build_native_fmu(
 
     Returns
     -------
-    ptac_cosim.fmus.build.BuildRecord
+    ptac_cosim.fmus.targets.BuildRecord
 
     Raises
     ------
     ptac_cosim.fmus.native.compilers.CompileError
         If a compiler fails (its command line and output in the message).
     """
-    from ..build import CONFIG_NAME, BuildRecord, existing_build
+    from ..targets import CONFIG_NAME, BuildRecord, existing_build
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
