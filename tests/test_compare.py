@@ -18,7 +18,7 @@ import pytest
 
 from ptac_cosim.cli import main
 from ptac_cosim.compare.baselines import DesignError, design_state_feedback, linearise
-from ptac_cosim.compare.run import compare, controller_variant, parse_controllers, table_metrics
+from ptac_cosim.compare.run import compare, controller_variant, parse_controllers
 from ptac_cosim.config.errors import ScenarioError
 from ptac_cosim.config.experiment import experiment
 from ptac_cosim.config.settings import CHECKPOINT_FRACTIONS, checkpoint_label
@@ -26,6 +26,7 @@ from ptac_cosim.core.errors import ParameterError
 from ptac_cosim.core.laws import law_from_module
 from ptac_cosim.core.params import ControllerParams
 from ptac_cosim.engines.reference import simulate_reference
+from ptac_cosim.results.metrics import table_metrics
 from ptac_cosim.synthesis import ControllerSpec, load_law_module
 
 PHI = [["x1", "sin(x1)"], ["x1*x2", "x2**2"]]  # q = 2, φ_1 nonlinear in x1, φ_2 in (x1, x2)

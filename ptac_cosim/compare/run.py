@@ -36,7 +36,7 @@ from ..config.errors import ScenarioError
 from ..config.experiment import Experiment, experiment
 from ..core.errors import ParameterError
 from ..core.gains import check_finite
-from ..results import metrics as m_
+from ..results.metrics import SETTLE_FRACTION, Metrics, table_metrics
 from ..results.trajectory import Trajectory
 from .baselines import DesignError, LinearDesign, design_state_feedback, linearise
 
@@ -45,11 +45,9 @@ __all__ = [
     "CONTROLLER_LABELS",
     "ControllerRun",
     "ComparisonResult",
-    "Metrics",
     "compare",
     "controller_variant",
     "lqr_design",
-    "table_metrics",
     "parse_controllers",
 ]
 
@@ -60,8 +58,6 @@ CONTROLLER_LABELS = {
     "lqr": "LQR on the linearisation",
     "asymptotic": "asymptotic (mu = 1)",
 }
-#: ‖x(t)‖₂ ≤ SETTLE_FRACTION·max(1, ‖x(0)‖₂) from the settling time on.
-SETTLE_FRACTION = 1e-3
 _COMPARE_KEYS = {"theta_nominal", "b_nominal", "lqr"}
 _LQR_KEYS = {"Q", "R", "poles"}
 
@@ -209,73 +205,6 @@ def controller_variant(exp: Experiment, controller: str) -> Experiment:
         decay = exp.params.eps_decay or 0.1
         return exp.with_controller(stop_time=horizon, mode="asymptotic", eps_decay=decay).with_settings(**hinted)
     return exp.with_controller(stop_time=horizon)
-
-
-# ---------------------------------------------------------------------------------------------- metrics
-@dataclass(frozen=True)
-class Metrics:
-    """What the comparison table reports for one run (:mod:`ptac_cosim.results.metrics`; ‖x‖₂).
-
-    Attributes
-    ----------
-    x0 : float
-        ‖x(0)‖₂.
-    at : dict
-        Checkpoint label → ‖x(t)‖₂ (NaN when the run did not reach t).
-    final : float
-        ‖x‖₂ at the end of the run (T + 1 s on the common horizon).
-    max_u, u2 : float
-        max|u| and ∫u² dt over the run.
-    settling_time : float
-        The time from which on ‖x‖₂ ≤ 10⁻³·max(1, ‖x(0)‖₂) (NaN: not settled within the run).
-    diverged : bool
-        The run stopped early or went non-finite, or ended with ‖x‖ > ‖x(0)‖.
-    t_end : float
-        The last time reached.
-    """
-
-    x0: float
-    at: dict
-    final: float
-    max_u: float
-    u2: float
-    settling_time: float
-    diverged: bool
-    t_end: float
-
-
-def table_metrics(
-    time: np.ndarray, norms: np.ndarray, u: np.ndarray, checkpoints: list, *, held: bool, finished: bool
-) -> Metrics:
-    """The comparison metrics of a trajectory.
-
-    Parameters
-    ----------
-    time, norms, u : ndarray (m,)
-        Time, ‖x‖₂ and u at the recorded points.
-    checkpoints : list of (label, t)
-        The experiment's (:attr:`~ptac_cosim.config.experiment.Experiment.checkpoints`).
-    held : bool
-        u is held over each interval (co-simulation), else continuous (:func:`~ptac_cosim.results.metrics.u_energy`).
-    finished : bool
-        Whether the run reached its stop time.
-    """
-    time, norms, u = (np.asarray(a, dtype=float) for a in (time, norms, u))
-    finite = bool(np.all(np.isfinite(norms)) and np.all(np.isfinite(u)))
-    x0 = float(norms[0]) if len(norms) else math.nan
-    at = {label: (m_.value_at(time, norms, t) if finite else math.nan) for label, t in checkpoints}
-    settle = m_.settling_time(time, norms, SETTLE_FRACTION * m_.scale(x0)) if finite and len(norms) else math.nan
-    diverged = (not finished) or (not finite) or (len(norms) > 0 and norms[-1] > x0)
-    return Metrics(
-        x0=x0,
-        at=at,
-        final=float(norms[-1]) if len(norms) and finite else math.nan,
-        max_u=m_.max_abs(u) if finite else math.inf,
-        u2=m_.u_energy(time, u, held=held),
-        settling_time=settle,
-        diverged=bool(diverged),
-        t_end=float(time[-1]) if len(time) else math.nan,
-    )
 
 
 # ---------------------------------------------------------------------------------------------- runs

@@ -54,7 +54,6 @@ __all__ = [
     "ExternalPlant",
     "describe_default",
     "external_plant_path",
-    "scenario_name",
     "value_paths",
     "Scenario",
     "load_scenario",
@@ -63,7 +62,6 @@ __all__ = [
     "ScenarioSource",
     "check_stop_time",
     "scenario_names",
-    "available_modes",
     "parse_override",
     "ScenarioError",
 ]
@@ -214,17 +212,6 @@ def _read(name_or_path: str | Path) -> tuple[dict, str]:
 def value_paths(name_or_path: str | Path) -> list[str]:
     """The dotted paths of a scenario file's values (what ``--set`` can name), ``[modes.*]`` aside."""
     return read_scenario(name_or_path).value_paths
-
-
-def scenario_name(name_or_path: str | Path) -> str:
-    """A scenario's name: its ``name`` value, else the file's stem (output files are named by it)."""
-    source = read_scenario(name_or_path)
-    return str(source.tree.get("name", source.stem))
-
-
-def available_modes(name_or_path: str | Path) -> list[str]:
-    """The modes a scenario can run in: its own and those of its ``[modes.*]`` tables."""
-    return read_scenario(name_or_path).modes
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ doStep(t_k, h); u is then held over [t_k, t_k + h]. How the continuous law of Th
 2 is turned into that held u, and how the estimators move between samples, is the
 *discretisation* — a controller parameter (:class:`~ptac_cosim.core.sampling.SamplingParams`),
 implemented here once for every FMU target and for the sampled-data mode of the reference
-(:func:`ptac_cosim.engines.reference.simulate_sampled`):
+(:func:`ptac_cosim.engines.sampled.simulate_sampled`):
 
 ``"emulation"``
     The paper's law evaluated at the sample and held: u_k = ρ̂ ū(t_k, x_k, est_k); the
@@ -18,7 +18,8 @@ implemented here once for every FMU target and for the sampled-data mode of the 
     bounds u by the known range of the input gain). The coordinate e the law drives (s for
     Theorem 2, z_n for Theorem 1) is predicted at the end of the coming step on the nominal
     chain as e⁺ = w + g·u, and u is chosen so that e⁺ satisfies the law's own decay equation at
-    the step's end (backward Euler); u → the paper's ρ̂ ū as h → 0.
+    the step's end (backward Euler); u → the paper's ρ̂ ū as h → 0 (for Theorem 1 jointly with the
+    stages' τ-step ``stage_dtau``, see ``docs/discretisation.md``).
 
     The Theorem 1 law is evaluated in its staged form (every intermediate stage's damping
     gain implicit over a τ-step, :meth:`~ptac_cosim.core.law.AdaptiveLaw.staged`). The

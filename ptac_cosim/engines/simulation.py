@@ -86,15 +86,8 @@ def simulate(
     if engine == "cosim":
         if options:
             raise TypeError(f"simulate(engine='cosim'): unknown options {sorted(options)}")
-        return _cosimulate(
-            experiment,
-            fmu_dir=fmu_dir,
-            system=system,
-            progress=progress,
-            csv=csv,
-            notify=notify,
-            hint_factor=hint_factor,
-        )
+        cosim = {"fmu_dir": fmu_dir, "system": system, "progress": progress, "csv": csv, "notify": notify}
+        return run(experiment, **cosim, hint_factor=hint_factor)
     if engine == "reference" and progress:  # the reference has a progress bar too
         options["progress"] = True
     cosim_only = {"system": system, "csv": csv, "notify": notify}

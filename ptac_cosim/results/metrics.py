@@ -44,6 +44,9 @@ __all__ = [
     "total_variation",
     "step_over_hint",
     "property_check",
+    "Metrics",
+    "table_metrics",
+    "SETTLE_FRACTION",
 ]
 
 #: How the norm is labelled wherever it is printed.
@@ -210,3 +213,73 @@ def property_check(time: np.ndarray, norms: np.ndarray, t_check: float, where: s
     ok = bool(ratio <= tol)
     at = where if time[k] == t_check else f"{where} (last grid point before it, t = {time[k]:.9g})"
     return ("property", ok, f"{NORM} at {at} = {ratio:.3e}·max(1, ‖x(0)‖₂) {'≤' if ok else '>'} tol = {tol:g}")
+
+
+#: ‖x(t)‖₂ ≤ SETTLE_FRACTION·max(1, ‖x(0)‖₂) from the settling time on.
+SETTLE_FRACTION = 1e-3
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """What the comparison table (``ptac-cosim compare``) reports for one run (‖x‖₂).
+
+    Attributes
+    ----------
+    x0 : float
+        ‖x(0)‖₂.
+    at : dict
+        Checkpoint label → ‖x(t)‖₂ (NaN when the run did not reach t).
+    final : float
+        ‖x‖₂ at the end of the run (T + 1 s on the common horizon).
+    max_u, u2 : float
+        max|u| and ∫u² dt over the run.
+    settling_time : float
+        The time from which on ‖x‖₂ ≤ 10⁻³·max(1, ‖x(0)‖₂) (NaN: not settled within the run).
+    diverged : bool
+        The run stopped early or went non-finite, or ended with ‖x‖ > ‖x(0)‖.
+    t_end : float
+        The last time reached.
+    """
+
+    x0: float
+    at: dict
+    final: float
+    max_u: float
+    u2: float
+    settling_time: float
+    diverged: bool
+    t_end: float
+
+
+def table_metrics(
+    time: np.ndarray, norms: np.ndarray, u: np.ndarray, checkpoints: list, *, held: bool, finished: bool
+) -> Metrics:
+    """The comparison metrics of a trajectory.
+
+    Parameters
+    ----------
+    time, norms, u : ndarray (m,)
+        Time, ‖x‖₂ and u at the recorded points.
+    checkpoints : list of (label, t)
+        The experiment's (:attr:`~ptac_cosim.config.experiment.Experiment.checkpoints`).
+    held : bool
+        u is held over each interval (co-simulation), else continuous (:func:`~ptac_cosim.results.metrics.u_energy`).
+    finished : bool
+        Whether the run reached its stop time.
+    """
+    time, norms, u = (np.asarray(a, dtype=float) for a in (time, norms, u))
+    finite = bool(np.all(np.isfinite(norms)) and np.all(np.isfinite(u)))
+    x0 = float(norms[0]) if len(norms) else math.nan
+    at = {label: (value_at(time, norms, t) if finite else math.nan) for label, t in checkpoints}
+    settle = settling_time(time, norms, SETTLE_FRACTION * scale(x0)) if finite and len(norms) else math.nan
+    diverged = (not finished) or (not finite) or (len(norms) > 0 and norms[-1] > x0)
+    return Metrics(
+        x0=x0,
+        at=at,
+        final=float(norms[-1]) if len(norms) and finite else math.nan,
+        max_u=max_abs(u) if finite else math.inf,
+        u2=u_energy(time, u, held=held),
+        settling_time=settle,
+        diverged=bool(diverged),
+        t_end=float(time[-1]) if len(time) else math.nan,
+    )
