@@ -48,6 +48,10 @@ DEFAULT_STAGE_DTAU = 0.5
 DEFAULT_ADAPT_NORM = 0.1
 #: Default number of halvings the contraction hint may take (:attr:`SamplingParams.hint_levels`).
 DEFAULT_HINT_LEVELS = 12
+#: The largest ``substeps``, ``chain_substeps`` and ``hint_levels`` :class:`SamplingParams` takes.
+SUBSTEPS_MAX = 10000
+CHAIN_SUBSTEPS_MAX = 1000
+HINT_LEVELS_MAX = 60
 
 
 @dataclass(frozen=True)
@@ -108,14 +112,14 @@ class SamplingParams:
         v = self.adapt_norm
         if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
             raise ParameterError("adapt_norm", v, "must be finite and >= 0")
-        for name, top in (("substeps", 10000), ("chain_substeps", 1000)):
+        for name, top in (("substeps", SUBSTEPS_MAX), ("chain_substeps", CHAIN_SUBSTEPS_MAX)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 1 <= v <= top:
                 raise ParameterError(name, v, f"must be an integer in [1, {top}]")
             object.__setattr__(self, name, int(v))
         v = self.hint_levels
-        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 0 <= v <= 60:
-            raise ParameterError("hint_levels", v, "must be an integer in [0, 60]")
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or not 0 <= v <= HINT_LEVELS_MAX:
+            raise ParameterError("hint_levels", v, f"must be an integer in [0, {HINT_LEVELS_MAX}]")
         object.__setattr__(self, "hint_levels", int(v))
         object.__setattr__(self, "fixed_step_guard", bool(self.fixed_step_guard))
 

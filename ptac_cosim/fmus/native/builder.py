@@ -6,7 +6,8 @@ An FMU ``<Model>.fmu`` holds
   FMI 3.0, from the variable table);
 * ``sources/``: every C file compiled (the FMI layer ``ptac_fmi2.c`` and what it shares with
   ``ptac_fmi3.c``, ``ptac_layer.c``, the model glue, the
-  numerics, ``ptac_util.c``, the generated variable table ``ptac_vars.c`` and, for a
+  numerics, ``ptac_util.c``, the generated variable table ``ptac_vars.c``, the shared constants ``ptac_shared.h``
+  (:mod:`.cshared`) and, for a
   controller, the generated law unit ``ptac_law.c``), every header they include and the FMI
   2.0 headers (from fmpy's ``c-code``), so an importer can build it for its own platform
   (``<SourceFiles>`` lists the ``.c`` files; compile them with ``-I sources``, C99);
@@ -40,6 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .compilers import Compiler, fmi3_platform, system_cc, universal_macho, zig_available, zig_targets
+from .cshared import SHARED_H, shared_h
 from .ctable import config_h, vars_c
 from .model_description import model_description
 from .model_description3 import build_description, model_description3
@@ -121,6 +123,7 @@ def native_sources(target: FmuTarget, table: VariableTable, guid: str, fmi_versi
     generated = {
         "ptac_vars.c": vars_c(table, target.config, guid, _plant_fields(target)),
         "ptac_fmu_config.h": config_h(table, target.config),
+        SHARED_H: shared_h(),  # printed from the Python constants (the copy in C_DIR is for other builds)
         **_law_files(target),
     }
     fmi = fmi_headers_dir()

@@ -33,13 +33,8 @@
 #include <math.h>
 #include <string.h>
 
-#define PTAC_TAU_CAP 6.0 /* stepping.TAU_CAP */
-/* sampled: the measured lower bound of the input gain in the implicit law */
-#define PTAC_GAIN_AGREEMENT 0.05 /* sampled.GAIN_AGREEMENT */
-#define PTAC_GAIN_DOMINANCE 0.5  /* sampled.GAIN_DOMINANCE */
-#define PTAC_GAIN_MARGIN 0.1     /* sampled.GAIN_MARGIN */
-#define PTAC_HINT_SLACK 0.1      /* implicit.HINT_SLACK */
-#define PTAC_HINT_GROWTH 2.0     /* implicit.HINT_GROWTH */
+/* PTAC_TAU_CAP, PTAC_GAIN_*, PTAC_HINT_*, PTAC_H_SUB, PTAC_MAX_ESTIMATOR_SUBSTEPS and the bounds and
+ * enumerations: ptac_shared.h, printed from the Python constants (cshared.py). */
 #define PTAC_LAW_FLAGS (FE_OVERFLOW | FE_DIVBYZERO | FE_INVALID)
 #define PTAC_DIM_MAX (PTAC_N > PTAC_NEST ? PTAC_N : PTAC_NEST)
 
@@ -70,11 +65,11 @@
 
 /* Python's min(a, b) / max(a, b) of two floats: the first unless the second is smaller/larger
  * (so a NaN first argument is kept, a NaN second one ignored). */
-static double py_min(double a, double b) { return b < a ? b : a; }
-static double py_max(double a, double b) { return b > a ? b : a; }
+PTAC_STATIC double py_min(double a, double b) { return b < a ? b : a; }
+PTAC_STATIC double py_max(double a, double b) { return b > a ? b : a; }
 
 /* float.__truediv__: ZeroDivisionError whenever b == 0 (numpy gives +-inf or nan). */
-static double py_div(double a, double b, int *raised)
+PTAC_STATIC double py_div(double a, double b, int *raised)
 {
     if (b == 0.0) *raised = 1;
     return a / b;
@@ -82,7 +77,7 @@ static double py_div(double a, double b, int *raised)
 
 /* float.__pow__(a, float(e)) for an integer e >= 0 (CPython float_pow): 1 for e = 0, no error
  * for a non-finite base, OverflowError when a finite base gives inf (underflow is no error). */
-static double py_powi(double a, int e, int *raised)
+PTAC_STATIC double py_powi(double a, int e, int *raised)
 {
     double r;
     if (e == 0) return 1.0;
@@ -94,16 +89,16 @@ static double py_powi(double a, int e, int *raised)
 
 /* CPython's math_1: a math function raises (OverflowError or ValueError) when a finite x gives
  * inf, or a non-NaN x gives NaN. */
-static double py_math(double r, double x, int *raised)
+PTAC_STATIC double py_math(double r, double x, int *raised)
 {
     if ((isinf(r) && isfinite(x)) || (isnan(r) && !isnan(x))) *raised = 1;
     return r;
 }
-static double py_exp(double x, int *raised) { return py_math(exp(x), x, raised); }
-static double py_log1p(double x, int *raised) { return py_math(log1p(x), x, raised); }
+PTAC_STATIC double py_exp(double x, int *raised) { return py_math(exp(x), x, raised); }
+PTAC_STATIC double py_log1p(double x, int *raised) { return py_math(log1p(x), x, raised); }
 #if PTAC_STEP_AWARE
-static double py_expm1(double x, int *raised) { return py_math(expm1(x), x, raised); }
-static double py_sqrt(double x, int *raised) { return py_math(sqrt(x), x, raised); }
+PTAC_STATIC double py_expm1(double x, int *raised) { return py_math(expm1(x), x, raised); }
+PTAC_STATIC double py_sqrt(double x, int *raised) { return py_math(sqrt(x), x, raised); }
 #endif
 
 /* Around a call of the generated law unit: its FE flags say where the Python point function
@@ -153,9 +148,6 @@ static void copy(double *dst, const double *src, int n) { memcpy(dst, src, (size
  * pythonfmu FMU then refuses the output or the step, naming the exception): */
 #define PY_OK 0
 #define PY_POW_OVERFLOW 1  /* float ** overflowing in the law's numpy fallback too (law_raises) */
-/* stepping.H_SUB and stepping.MAX_ESTIMATOR_SUBSTEPS */
-#define PTAC_H_SUB 1e-3
-#define PTAC_MAX_ESTIMATOR_SUBSTEPS 50000
 #define PY_CEIL_INF 2      /* math.ceil(inf) in estimator_step: a sub-step count beyond any int */
 
 /* str(exc) as the pythonfmu base's _describe gives it: "Type: message" */
@@ -691,7 +683,7 @@ static double recommended_step(const PtacCtrl *c, double t, double gain_value, d
 
 /* stepping.fixed_step_guard_trips: the last two steps equal and a further one would be more
  * than dtau_limit in tau. */
-static int fixed_step_guard_trips(double t, double T, int has_last, double h_last, int has_prev, double h_prev,
+PTAC_STATIC int fixed_step_guard_trips(double t, double T, int has_last, double h_last, int has_prev, double h_prev,
                                   double dtau_limit)
 {
     if (!has_last || !has_prev || !(t < T) || h_last <= 0) return 0;
@@ -814,8 +806,8 @@ static double chain_end(const PtacCtrl *c, double t, double h, const double *est
     return o.diag[PTAC_NDIAG - 1];
 }
 
-/* sampled._damping: D(e) = psi^2 e/sqrt(psi^2 e^2 + eps^2) + delta_hat F e/sqrt(F e^2 + eps^2), D'(e). */
-static void damping(double e, double psi, double ff, double delta_hat, double eps, double *d, double *dd,
+/* implicit._damping: D(e) = psi^2 e/sqrt(psi^2 e^2 + eps^2) + delta_hat F e/sqrt(F e^2 + eps^2), D'(e). */
+PTAC_STATIC void damping(double e, double psi, double ff, double delta_hat, double eps, double *d, double *dd,
                     int *raised)
 {
     double e2 = eps * eps, a2 = psi * psi, b = delta_hat * ff;
@@ -824,10 +816,10 @@ static void damping(double e, double psi, double ff, double delta_hat, double ep
     *dd = py_div(a2 * e2, py_powi(na, 3, raised), raised) + py_div(b * e2, py_powi(nb, 3, raised), raised);
 }
 
-/* sampled.implicit_control: solve e+ (1 + g rho_hat k_mu) + g rho_hat D(e+) = w by Newton's
+/* implicit.implicit_control: solve e+ (1 + g rho_hat k_mu) + g rho_hat D(e+) = w by Newton's
  * method kept inside the bracket [0, w/(1 + g rho_hat k_mu)] (bisection where a Newton step
  * leaves it), cap the removed share of w at reach; u = (e+ - w)/g. */
-static double implicit_control(double w, double g, double rho_hat, double k_mu, double psi, double ff,
+PTAC_STATIC double implicit_control(double w, double g, double rho_hat, double k_mu, double psi, double ff,
                                double delta_hat, double eps, double reach, int *raised)
 {
     double G = g * rho_hat, a = 1.0 + G * k_mu, lo, hi, e;
@@ -1075,7 +1067,7 @@ static double implicit_u(PtacCtrl *c, const PtacPoint *out, const double *est, d
 #endif
 }
 
-/* law.diagnostic_names[i] into buf */
+/* AdaptiveLaw.diagnostic_names[i] into buf */
 static const char *diag_name(int i, char *buf, size_t len)
 {
 #if PTAC_FORM == PTAC_FORM_NORMAL
@@ -1090,7 +1082,7 @@ static const char *diag_name(int i, char *buf, size_t len)
     return buf;
 }
 
-/* law.estimate_names[i] into buf */
+/* law.estimate_names(q)[i] into buf */
 static const char *estimate_name(int i, char *buf, size_t len)
 {
     if (i < PTAC_Q) ptac_msg(buf, len, "theta_hat_%d", i + 1);
@@ -1212,7 +1204,7 @@ static int compute(PtacCtrl *c, PtacCtrlOut *res)
 }
 
 /* sampled._tau_schedule_limit */
-static double tau_schedule_limit(double dtau)
+PTAC_STATIC double tau_schedule_limit(double dtau)
 {
     return dtau < log(2.0) ? -log(2.0 - exp(dtau)) : HUGE_VAL;
 }
@@ -1507,7 +1499,7 @@ static int check_finite(char *msg, size_t len, const char *name, double v)
     return isfinite(v) ? 0 : perr(msg, len, name, v, "must be finite");
 }
 
-static const char mode_names[4][18] = {"prescribed", "exponential", "super-exponential", "asymptotic"};
+static const char mode_names[PTAC_N_MODES][PTAC_MODE_NAME_LEN] = PTAC_MODE_NAMES;
 
 /* SamplingParams.__post_init__ */
 static int check_sampling(const PtacCtrlParams *p, char *msg, size_t len)
@@ -1519,23 +1511,24 @@ static int check_sampling(const PtacCtrlParams *p, char *msg, size_t len)
     values[3] = p->guard_dtau; values[4] = p->rho_max; values[5] = p->stage_dtau;
     if (p->discretisation != PTAC_DISC_IMPLICIT && p->discretisation != PTAC_DISC_EMULATION) {
         /* (Python prints the string it was given; the C parameter is its index) */
-        ptac_msg(msg, len, "discretisation = %d: must be one of implicit, emulation", p->discretisation);
+        ptac_msg(msg, len, "discretisation = %d: must be one of " PTAC_DISCRETISATIONS_TEXT, p->discretisation);
         return -1;
     }
     for (i = 0; i < 6; ++i)
         if (!(isfinite(values[i]) && values[i] > 0)) return perr(msg, len, names[i], values[i], "must be finite and > 0");
     if (!(isfinite(p->adapt_norm) && p->adapt_norm >= 0))
         return perr(msg, len, "adapt_norm", p->adapt_norm, "must be finite and >= 0");
-    if (!(1 <= p->substeps && p->substeps <= 10000)) {
-        ptac_msg(msg, len, "substeps = %d: must be an integer in [1, 10000]", p->substeps);
+    if (!(1 <= p->substeps && p->substeps <= PTAC_SUBSTEPS_MAX)) {
+        ptac_msg(msg, len, "substeps = %d: must be an integer in [1, %d]", p->substeps, PTAC_SUBSTEPS_MAX);
         return -1;
     }
-    if (!(1 <= p->chain_substeps && p->chain_substeps <= 1000)) {
-        ptac_msg(msg, len, "chain_substeps = %d: must be an integer in [1, 1000]", p->chain_substeps);
+    if (!(1 <= p->chain_substeps && p->chain_substeps <= PTAC_CHAIN_SUBSTEPS_MAX)) {
+        ptac_msg(msg, len, "chain_substeps = %d: must be an integer in [1, %d]", p->chain_substeps,
+                 PTAC_CHAIN_SUBSTEPS_MAX);
         return -1;
     }
-    if (!(0 <= p->hint_levels && p->hint_levels <= 60)) {
-        ptac_msg(msg, len, "hint_levels = %d: must be an integer in [0, 60]", p->hint_levels);
+    if (!(0 <= p->hint_levels && p->hint_levels <= PTAC_HINT_LEVELS_MAX)) {
+        ptac_msg(msg, len, "hint_levels = %d: must be an integer in [0, %d]", p->hint_levels, PTAC_HINT_LEVELS_MAX);
         return -1;
     }
     return 0;
@@ -1546,9 +1539,8 @@ static int check_sampling(const PtacCtrlParams *p, char *msg, size_t len)
 static int check_gain(const PtacCtrlParams *p, double *rate, char *msg, size_t len)
 {
     char rule[128];
-    if (p->mode < 0 || p->mode > 3) {
-        ptac_msg(msg, len, "mode = %d: must be one of prescribed, exponential, super-exponential, asymptotic",
-                 p->mode);
+    if (p->mode < 0 || p->mode >= PTAC_N_MODES) {
+        ptac_msg(msg, len, "mode = %d: must be one of " PTAC_MODES_TEXT, p->mode);
         return -1;
     }
     if (check_finite(msg, len, "T", p->T)) return -1;
@@ -1742,7 +1734,7 @@ static int setup(PtacCtrl *c, const PtacCtrlParams *p, char *msg, size_t len)
                  ptac_repr(fabs(p->rho_hat0), r2));
         return -1;
     }
-    /* self.law = law.staged(sampling.stage_c) for the step-aware discretisation */
+    /* self.law = AdaptiveLaw.staged(SamplingParams.stage_c) for the step-aware discretisation */
     c->staged = PTAC_FORM == PTAC_FORM_STRICT_FEEDBACK && p->discretisation == PTAC_DISC_IMPLICIT;
     if (c->staged) {
 #if !PTAC_HAS_STAGED

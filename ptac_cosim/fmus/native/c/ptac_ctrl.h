@@ -17,16 +17,8 @@
 
 #include "ptac_law.h"
 #include "ptac_law_api.h"
+#include "ptac_shared.h" /* PTAC_MODE_*, PTAC_DISC_*: gains.MODES, sampling.DISCRETISATIONS */
 #include "ptac_util.h"
-
-/* mode: GainFunction modes, in gains.MODES order */
-#define PTAC_MODE_PRESCRIBED 0
-#define PTAC_MODE_EXPONENTIAL 1
-#define PTAC_MODE_SUPER_EXPONENTIAL 2
-#define PTAC_MODE_ASYMPTOTIC 3
-/* discretisation: sampled.DISCRETISATIONS order */
-#define PTAC_DISC_IMPLICIT 0
-#define PTAC_DISC_EMULATION 1
 
 #if PTAC_FORM == PTAC_FORM_NORMAL || PTAC_FORM == PTAC_FORM_LINEAR
 #define PTAC_NDIAG 1 /* s, or v = K x */

@@ -21,8 +21,8 @@
 #define EQ_RTOL 1e-12
 #define EQ_NSTEPS 1000000L
 #define EQ_MAX_BISECT 200
-#define EQ_MAX_STUCK 20 /* core.equations.MAX_STUCK */
-#define EQ_CHECKS_PER_STEP 8.0 /* core.equations.CHECKS_PER_STEP: steps at most h / 8 */
+#define EQ_MAX_STUCK PTAC_EQ_MAX_STUCK             /* ptac_shared.h: equations.MAX_STUCK */
+#define EQ_CHECKS_PER_STEP PTAC_EQ_CHECKS_PER_STEP /* ptac_shared.h: equations.CHECKS_PER_STEP (steps <= h / 8) */
 
 typedef struct {
     const double *p;

@@ -10,9 +10,10 @@
 #include <stddef.h>
 
 #include "ptac_eqplant_model.h"
+#include "ptac_shared.h"
 #include "ptac_util.h"
 
-#define PTAC_EQPLANT_MAX_EVENTS 10000 /* core.equations.MAX_EVENTS */
+#define PTAC_EQPLANT_MAX_EVENTS PTAC_EQ_MAX_EVENTS /* ptac_shared.h: equations.MAX_EVENTS */
 #define PTAC_EQPLANT_MAX_EVALS 200000 /* plants/ptac_plant.py MAX_EVALS */
 
 /* The parameter block of the FMU: x0[i] and the plant's parameters (in the order of p). */

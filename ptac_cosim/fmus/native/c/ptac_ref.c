@@ -13,6 +13,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "ptac_shared.h"
+
 #include "ptac_law.h"
 #ifdef PTAC_REF_EQUATIONS
 #include "ptac_eqplant_model.h"
@@ -44,9 +46,9 @@
 #define OFF_SIGNS (OFF_PLANT + PTAC_REF_NPLANT)
 #define CTX_LEN (OFF_SIGNS + PTAC_REF_NSIGNS)
 
-#define MODE_PRESCRIBED 0
-#define MODE_EXPONENTIAL 1
-#define MODE_SUPER_EXPONENTIAL 2
+#define MODE_PRESCRIBED PTAC_MODE_PRESCRIBED /* ptac_shared.h: gains.MODES */
+#define MODE_EXPONENTIAL PTAC_MODE_EXPONENTIAL
+#define MODE_SUPER_EXPONENTIAL PTAC_MODE_SUPER_EXPONENTIAL
 
 int ptac_ref_layout(int *out)
 {

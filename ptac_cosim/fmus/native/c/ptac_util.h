@@ -12,6 +12,14 @@
 
 #define PTAC_MSG_LEN 1024
 
+/* The storage class of the numerics' helpers a test calls one by one: static in every build,
+ * external under -DPTAC_EXPOSE_STATIC (tests/test_c_statics.py, through ctypes). */
+#ifdef PTAC_EXPOSE_STATIC
+#define PTAC_STATIC
+#else
+#define PTAC_STATIC static
+#endif
+
 /* repr(v) of a Python float into buf (at least 32 bytes): '0.1', '1e-05', '100.0', 'inf', 'nan'. */
 char *ptac_repr(double v, char *buf);
 /* format(v, '.<prec>g') of a Python float into buf (at least 40 bytes). */

@@ -1,0 +1,270 @@
+"""The C ↔ Python mirror of the native FMUs: one row per C function of the numerics.
+
+Each row of :data:`MIRROR` names a function defined in one of :data:`MIRRORED_FILES` (the
+controller, the plants, their DOP853 stepper and the helpers of ``ptac_util.c``), its twin on
+the Python side and the test that pins the two together. :func:`.mirror.check_mirror` checks
+the table against the C sources, the package and the tests (``tests/test_c_mirror.py``).
+
+The twin is one of
+
+* a qualified name that imports (``ptac_cosim.core.implicit.step_aware_u``; a method as
+  ``module.Class.method``; a closure of a function by that function);
+* ``source: <qualname>`` — a function of a module that cannot be imported outside its FMU
+  (the pythonfmu scripts read their resources at import), found by reading the module's source;
+* ``python-semantics: <what>`` — a C helper that gives a Python operation's float semantics
+  (where CPython raises, what ``min`` does with a NaN …), with no function of ours behind it;
+* ``c-only: <why>`` — plumbing with no Python counterpart (a buffer copy, an entry point of
+  the C API, the floating-point flags around the generated law unit).
+
+The test is ``tests/<file>.py::<test function>`` (or ``::<Class>::<method>``): a one-by-one test
+of the function against its twin (``tests/test_c_statics.py``, through a build with
+``-DPTAC_EXPOSE_STATIC``) or the entry-point parity test that covers it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = ["MIRROR", "MIRRORED_FILES", "Twin"]
+
+#: The C files whose every function definition must have a row.
+MIRRORED_FILES = ("ptac_ctrl.c", "ptac_plant.c", "ptac_eqplant.c", "ptac_dop853.c", "ptac_util.c")
+
+
+class Twin(NamedTuple):
+    """One row of the mirror: ``c`` in ``file`` ↔ ``python`` ↔ ``test``."""
+
+    file: str
+    c: str
+    python: str
+    test: str
+
+
+_C = "ptac_cosim.core."
+_SC = _C + "sampled.SampledController."
+_IM = _C + "implicit."
+_ST = _C + "stepping."
+_GF = _C + "gains.GainFunction."
+_PM = _C + "plants.PlantModel."
+_EQ = _C + "equations."
+_FMU_PLANT = "source: ptac_cosim.fmus._plants.ptac_plant.PtacPlant."
+
+_PARITY = "tests/test_native_ctrl.py::test_parity"
+_STATICS = "tests/test_c_statics.py::"
+_PLANT = "tests/test_native_plant.py::"
+_EQ_FMU = "tests/test_equations_plant.py::test_the_equation_forms_fmus_give_the_shipped_plants_trajectories"
+_FMU = "tests/test_native_fmu.py::"
+_NC = "tests/test_native_ctrl.py::"
+
+
+def _rows(file: str, *rows: tuple[str, str, str]) -> tuple[Twin, ...]:
+    return tuple(Twin(file, c, python, test) for c, python, test in rows)
+
+
+_CTRL = _rows(
+    "ptac_ctrl.c",
+    # Python float semantics
+    (
+        "py_min",
+        "python-semantics: builtins.min of two floats (a NaN first argument kept)",
+        _STATICS + "test_py_float_semantics",
+    ),
+    (
+        "py_max",
+        "python-semantics: builtins.max of two floats (a NaN first argument kept)",
+        _STATICS + "test_py_float_semantics",
+    ),
+    ("py_div", "python-semantics: float.__truediv__ (ZeroDivisionError on 0)", _STATICS + "test_py_float_semantics"),
+    (
+        "py_powi",
+        "python-semantics: float.__pow__ with an integer exponent (OverflowError)",
+        _STATICS + "test_py_float_semantics",
+    ),
+    (
+        "py_math",
+        "python-semantics: CPython math_1 (OverflowError / ValueError of a math function)",
+        _STATICS + "test_py_float_semantics",
+    ),
+    ("py_exp", "python-semantics: math.exp", _STATICS + "test_py_float_semantics"),
+    ("py_log1p", "python-semantics: math.log1p", _STATICS + "test_py_float_semantics"),
+    ("py_expm1", "python-semantics: math.expm1", _STATICS + "test_py_float_semantics"),
+    ("py_sqrt", "python-semantics: math.sqrt", _STATICS + "test_py_float_semantics"),
+    (
+        "law_flags_begin",
+        "c-only: saves the caller's FE flags around the generated law unit (ptac_law_api.h)",
+        _FMU + "test_host_fe_flags_are_left_as_they_were",
+    ),
+    (
+        "law_flags_end",
+        "c-only: FE flags raised by the law unit = where the Python point function raises",
+        _FMU + "test_host_fe_flags_are_left_as_they_were",
+    ),
+    (
+        "all_finite",
+        "python-semantics: all(math.isfinite(v) for v in values)",
+        _NC + "test_nonfinite_estimates_are_refused",
+    ),
+    ("copy", "c-only: a buffer copy (list(...) in Python)", _PARITY),
+    ("py_exc_text", "source: ptac_cosim.fmus._fmu_src.ptac_fmu_base._describe", _NC + "test_extreme_points"),
+    # gains.GainFunction
+    ("is_prescribed", _GF + "horizon", _PARITY),
+    ("horizon", _GF + "horizon", _PARITY),
+    ("law_raises", _C + "law.AdaptiveLaw.evaluate_point", _NC + "test_extreme_points"),
+    ("mu_point", _GF + "mu_point", _PARITY),
+    ("eps_point", _GF + "eps_point", _PARITY),
+    # normal_form: the filter coefficients' polynomials in mu^(j)
+    ("poly_find", _C + "normal_form._add", _PARITY),
+    ("poly_accumulate", _C + "normal_form._add", _PARITY),
+    ("poly_drop_zeros", _C + "normal_form._add", _PARITY),
+    ("poly_add", _C + "normal_form._add", _PARITY),
+    ("poly_scale_mu", _C + "normal_form._scale_mu", _PARITY),
+    ("poly_ddt", _C + "normal_form._ddt", _PARITY),
+    ("filter_build", _C + "normal_form.FilterCoefficients.__init__", _PARITY),
+    ("poly_eval", _C + "normal_form.FilterCoefficients._eval_point", _PARITY),
+    # the point laws
+    ("regressors", _C + "strict_feedback.StrictFeedbackLaw._evaluate_point", _PARITY),
+    ("form_point", _C + "law.AdaptiveLaw._evaluate_point", _PARITY),
+    ("law_point", _C + "law.AdaptiveLaw.evaluate_point", _PARITY),
+    ("drift_point", _C + "law.AdaptiveLaw.drift_point", _PARITY),
+    # stepping
+    ("rk4", _ST + "_rk4", _PARITY),
+    ("est_x_at", _ST + "estimator_step", _PARITY),
+    ("est_rhs_t", _ST + "estimator_step", _PARITY),
+    ("est_rhs_tau", _ST + "estimator_step", _PARITY),
+    ("substep_count", _ST + "_tau_span", _PARITY),
+    ("estimator_step", _ST + "estimator_step", _PARITY),
+    ("estimator_increment", _ST + "estimator_increment", _PARITY),
+    ("recommended_step", _ST + "recommended_step", _PARITY),
+    ("fixed_step_guard_trips", _ST + "fixed_step_guard_trips", _STATICS + "test_fixed_step_guard_trips"),
+    # sampled.SampledController and implicit
+    ("push_warning", _C + "errors.ConditionWarning", _NC + "test_condition_warnings"),
+    ("law_on", _SC + "law_on", _PARITY),
+    ("project", _SC + "_project", _PARITY),
+    ("x_at", _SC + "_x_at", _PARITY),
+    ("current_estimates", _SC + "_current_estimates", _PARITY),
+    ("predicted_step", _SC + "predicted_step", _PARITY),
+    ("chain_rhs", _IM + "chain_state", _PARITY),
+    ("chain_state", _IM + "chain_state", _PARITY),
+    ("chain_end", _IM + "chain_end", _PARITY),
+    ("damping", _IM + "_damping", _STATICS + "test_damping_and_implicit_control"),
+    ("implicit_control", _IM + "implicit_control", _STATICS + "test_damping_and_implicit_control"),
+    ("gain_measurement", _SC + "_gain_measurement", _NC + "test_measured_gain_bound_dtau_05_draw"),
+    ("gain_interval", _SC + "gain_interval", _PARITY),
+    ("step_aware_u", _IM + "step_aware_u", _PARITY),
+    ("contraction_end", _IM + "contraction", _PARITY),
+    ("contraction", _IM + "contraction", _PARITY),
+    ("hint_candidate", _IM + "contraction_hint", _PARITY),
+    ("contraction_hint", _IM + "contraction_hint", _PARITY),
+    ("implicit_u", _SC + "_implicit_u", _PARITY),
+    ("diag_name", _C + "law.AdaptiveLaw.diagnostic_names", _NC + "test_nonfinite_estimates_are_refused"),
+    ("estimate_name", _C + "law.estimate_names", _NC + "test_nonfinite_estimates_are_refused"),
+    ("refused", _SC + "_refused", _NC + "test_nonfinite_estimates_are_refused"),
+    ("law_error", _SC + "_law_error", _NC + "test_nonfinite_estimates_are_refused"),
+    ("compute", _SC + "_compute", _PARITY),
+    ("tau_schedule_limit", _C + "sampled._tau_schedule_limit", _STATICS + "test_tau_schedule_limit"),
+    ("ptac_ctrl_x_error", _SC + "x_error", _NC + "test_step_refusals"),
+    ("x_ok", _SC + "x_error", _NC + "test_step_refusals"),
+    ("check_guard", _SC + "_check_guard", _PARITY),
+    ("output", _SC + "output", _PARITY),
+    ("exc_msg", "source: ptac_cosim.fmus._fmu_src.ptac_fmu_base._describe", _NC + "test_extreme_points"),
+    ("ptac_ctrl_output", _SC + "output", _PARITY),
+    ("ptac_ctrl_output_exc", _SC + "output", _NC + "test_extreme_points"),
+    ("oracle_output", _SC + "oracle_output", _PARITY),
+    ("ptac_ctrl_oracle_output", _SC + "oracle_output", _PARITY),
+    ("ptac_ctrl_oracle_output_exc", _SC + "oracle_output", _PARITY),
+    ("estimates", _SC + "estimates", _PARITY),
+    ("ptac_ctrl_estimates", _SC + "estimates", _PARITY),
+    ("ptac_ctrl_estimates_exc", _SC + "estimates", _NC + "test_extreme_points"),
+    ("ptac_ctrl_set_input", _SC + "set_input", _PARITY),
+    ("ptac_ctrl_get_input", "c-only: reads back an input (the FMI layer's fmi2GetReal of an input)", _PARITY),
+    ("ptac_ctrl_time", "c-only: the controller's time (SampledController.time, an attribute)", _PARITY),
+    ("step_exc", _SC + "step", _NC + "test_step_work_is_bounded"),
+    ("ptac_ctrl_step", _SC + "step", _PARITY),
+    ("ptac_ctrl_pop_warning", _C + "errors.ConditionWarning", _NC + "test_condition_warnings"),
+    ("ptac_ctrl_size", "c-only: sizeof(PtacCtrl) for the FMI layer's and the tests' buffers", _PARITY),
+    # parameter checks
+    ("repr_seq", "python-semantics: repr of a tuple/list of floats", _NC + "test_parameter_errors_wing_rock"),
+    ("perr", _C + "errors.ParameterError", _NC + "test_parameter_errors_wing_rock"),
+    ("check_finite", _C + "gains.check_finite", _NC + "test_parameter_errors_wing_rock"),
+    ("check_sampling", _C + "sampling.SamplingParams.__post_init__", _NC + "test_parameter_errors_wing_rock"),
+    ("check_gain", _GF + "__post_init__", _NC + "test_parameter_errors_wing_rock"),
+    ("check_params", _C + "params.ControllerParams.__post_init__", _NC + "test_parameter_errors_other_laws"),
+    ("check_theorem", _C + "params.ControllerParams.check_theorem", _NC + "test_condition_warnings"),
+    ("setup", _SC + "__init__", _PARITY),
+    ("ptac_ctrl_init", _SC + "__init__", _PARITY),
+    ("ptac_ctrl_check_state", _SC + "set_state", _NC + "test_check_state_refuses_what_set_state_refuses"),
+)
+
+_PLANT_ROWS = _rows(
+    "ptac_plant.c",
+    ("ptac_plant_n", _PM + "state_names", _PLANT + "test_data_names_and_defaults"),
+    (
+        "ptac_plant_ndata",
+        "python-semantics: len(dataclasses.fields(cls)) of a PlantModel",
+        _PLANT + "test_data_names_and_defaults",
+    ),
+    (
+        "ptac_plant_data_name",
+        "python-semantics: dataclasses.fields(cls)[i].name of a PlantModel",
+        _PLANT + "test_data_names_and_defaults",
+    ),
+    ("ptac_plant_defaults", _C + "plants.get_plant", _PLANT + "test_data_names_and_defaults"),
+    ("ptac_plant_check", _PM + "__post_init__", _PLANT + "test_check_messages_are_parameter_errors"),
+    ("ptac_plant_switch_omega", _PM + "switch_omega", _PLANT + "test_switching_times_and_branch"),
+    (
+        "py_sin",
+        "python-semantics: math.sin (ValueError: math domain error)",
+        _PLANT + "test_dynamics_where_python_raises",
+    ),
+    (
+        "py_cos",
+        "python-semantics: math.cos (ValueError: math domain error)",
+        _PLANT + "test_dynamics_where_python_raises",
+    ),
+    ("dynamics", _C + "plants.WingRock.dynamics_point", _PLANT + "test_dynamics_bit_identical"),
+    ("ptac_plant_dynamics", _PM + "dynamics_point", _PLANT + "test_dynamics_bit_identical"),
+    ("rhs_eval", _FMU_PLANT + "step", _PLANT + "test_budget_boundary_matches_guarded"),
+    ("rhs_cb", "c-only: the DOP853 callback over rhs_eval", _PLANT + "test_plant_step_matches_python"),
+    ("dop853", "scipy.integrate._ode.dop853", _PLANT + "test_plant_step_matches_python"),
+    ("switch_range", _C + "plants._switches", _PLANT + "test_switching_times_and_branch"),
+    ("ptac_plant_switching_times", _PM + "switching_times", _PLANT + "test_switching_times_and_branch"),
+    ("ptac_plant_branch", _PM + "branch", _PLANT + "test_switching_times_and_branch"),
+    ("plant_piece", _ST + "plant_step", _PLANT + "test_plant_step_matches_python"),
+    ("plant_step", _ST + "plant_step", _PLANT + "test_plant_step_matches_python"),
+    ("ptac_plant_step_ex", _FMU_PLANT + "step", _PLANT + "test_refusal_texts"),
+    ("ptac_plant_step", _FMU_PLANT + "step", _PLANT + "test_plant_step_matches_python"),
+)
+
+_EQPLANT_ROWS = _rows(
+    "ptac_eqplant.c",
+    ("eq_rhs", _EQ + "EquationPlant.dynamics_point", _EQ_FMU),
+    ("sgn", "python-semantics: float(numpy.sign(v)) of a float", _EQ_FMU),
+    ("initial_signs", _EQ + "initial_signs", _EQ_FMU),
+    ("integrate", _EQ + "_integrate", _EQ_FMU),
+    ("crossed", _EQ + "_crossed", _EQ_FMU),
+    ("watch", _EQ + "_integrate", _EQ_FMU),
+    ("locate", _EQ + "_locate", _EQ_FMU),
+    ("ptac_eqplant_check", _EQ + "EquationPlant.__init__", _EQ_FMU),
+    ("ptac_eqplant_step", _EQ + "step_with_events", _EQ_FMU),
+)
+
+_DOP853_ROWS = _rows(
+    "ptac_dop853.c",
+    ("dop_hinit", "scipy.integrate._ode.dop853", _PLANT + "test_plant_step_matches_python"),
+    ("ptac_dop853", "scipy.integrate._ode.dop853.run", _PLANT + "test_plant_step_matches_python"),
+    ("ptac_dop853_h0", "scipy.integrate._ode.dop853.run", _EQ_FMU),
+)
+
+_UTIL_ROWS = _rows(
+    "ptac_util.c",
+    (
+        "ptac_repr",
+        "python-semantics: builtins.repr of a float (the shortest round trip)",
+        _STATICS + "test_repr_and_format",
+    ),
+    ("ptac_fmt_g", "python-semantics: format(v, '.<prec>g')", _STATICS + "test_repr_and_format"),
+    ("ptac_msg", "c-only: snprintf into a bounded buffer, always terminated", _NC + "test_parameter_errors_wing_rock"),
+)
+
+#: The rows, by file then in the order of the C source.
+MIRROR: tuple[Twin, ...] = _CTRL + _PLANT_ROWS + _EQPLANT_ROWS + _DOP853_ROWS + _UTIL_ROWS
