@@ -5,7 +5,9 @@
  * evaluate_point; normal_form.NormalFormLaw and FilterCoefficients, Theorem 2; strict_feedback
  * StrictFeedbackLaw / HuaLaw, Theorem 1, through the generated ptac_law_evaluate; linear.
  * LinearFeedbackLaw), stepping (estimator_step, _rk4, recommended_step,
- * fixed_step_guard_trips) and sampled (SamplingParams, SampledController, implicit_control).
+ * fixed_step_guard_trips), sampling.SamplingParams, sampled.SampledController and implicit
+ * (implicit_control, step_aware_u, contraction_hint). Every function's Python twin and the test
+ * that pins them: ptac_cosim/fmus/native/manifest.py (checked by tests/test_c_mirror.py).
  *
  * Parity rules (the Python sources are the reference):
  *   - the same operations in the same order on IEEE doubles (Python's float arithmetic; a**b
