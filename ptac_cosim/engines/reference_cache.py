@@ -57,6 +57,7 @@ SOURCES = (
     "engines/reference_cache.py",
     "config/experiment.py",
     "fmus/native/c/ptac_ref.[ch]",
+    "fmus/native/c/ptac_shared.h",
     "fmus/native/c/ptac_plant.[ch]",
     "fmus/native/c/ptac_law_api.h",
     "synthesis/plant_codegen.py",

@@ -91,7 +91,5 @@ def write_shared_h(folder: Path) -> Path:
     return path
 
 
-if __name__ == "__main__":  # rewrite the copy beside the C sources
-    from .builder import C_DIR
-
-    print(write_shared_h(C_DIR), file=sys.stderr)
+if __name__ == "__main__":  # rewrite the copy beside the C sources (builder.C_DIR)
+    print(write_shared_h(Path(__file__).with_name("c")), file=sys.stderr)
