@@ -58,8 +58,6 @@ CONTROLLER_LABELS = {
     "lqr": "LQR on the linearisation",
     "asymptotic": "asymptotic (mu = 1)",
 }
-_COMPARE_KEYS = {"theta_nominal", "b_nominal", "lqr"}
-_LQR_KEYS = {"Q", "R", "poles"}
 
 
 def parse_controllers(text: str | list[str] | tuple[str, ...]) -> list[str]:
@@ -84,27 +82,21 @@ def parse_controllers(text: str | list[str] | tuple[str, ...]) -> list[str]:
 
 
 def _nominal(exp: Experiment) -> tuple[tuple[float, ...], float, dict]:
-    base = exp.scenario
-    table = dict(base.data.get("compare", {}))
-    unknown = sorted(set(table) - _COMPARE_KEYS)
-    if unknown:
-        raise ScenarioError(f"[compare]: unknown key {unknown[0]!r} (known: {', '.join(sorted(_COMPARE_KEYS))})")
-    lqr = dict(table.get("lqr", {}))
-    unknown = sorted(set(lqr) - _LQR_KEYS)
-    if unknown:
-        raise ScenarioError(f"[compare.lqr]: unknown key {unknown[0]!r} (known: {', '.join(sorted(_LQR_KEYS))})")
-    missing = [k for k in ("theta_nominal", "b_nominal") if k not in table]
-    if missing and not _has_nominal(base.plant):
+    """The nominal θ and b of the designs, and the LQR's weights: the ``[compare]`` table's
+    (validated with the experiment, :class:`~ptac_cosim.config.settings.CompareSettings`), else
+    the plant's own nominal values."""
+    table, plant = exp.compare_settings, exp.scenario.plant
+    missing = [k for k in ("theta_nominal", "b_nominal") if getattr(table, k) is None]
+    if missing and not _has_nominal(plant):
         raise ScenarioError(
             f"compare: scenario {exp.name} has no [compare] {' and '.join(missing)} and its plant "
             f"({_plant_kind(exp)}) has no nominal values to take them from"
         )
-    theta = table.get("theta_nominal") if "theta_nominal" in table else list(base.plant.nominal_theta)
-    if not isinstance(theta, list):
-        theta = [theta]
-    theta = tuple(check_finite(f"compare.theta_nominal[{i}]", v) for i, v in enumerate(theta, start=1))
-    b = check_finite("compare.b_nominal", table["b_nominal"] if "b_nominal" in table else base.plant.nominal_b)
-    return theta, b, lqr
+    theta = table.theta_nominal
+    if theta is None:
+        theta = tuple(check_finite(f"compare.theta_nominal[{i}]", v) for i, v in enumerate(plant.nominal_theta, 1))
+    b = table.b_nominal if table.b_nominal is not None else check_finite("compare.b_nominal", plant.nominal_b)
+    return theta, b, dict(table.lqr)
 
 
 def _has_nominal(plant) -> bool:
@@ -127,8 +119,8 @@ def needs_nominal(exp: Experiment) -> str:
     """Why Hua et al.'s reduction and the LQR baseline cannot be designed for ``exp`` ('' if they
     can): they need the nominal θ and b, from the shipped plant's time-averages or the
     scenario's ``[compare]`` table."""
-    table = exp.scenario.data.get("compare", {})
-    if {"theta_nominal", "b_nominal"} <= set(table) or _has_nominal(exp.scenario.plant):
+    table = exp.compare_settings
+    if (table.theta_nominal is not None and table.b_nominal is not None) or _has_nominal(exp.scenario.plant):
         return ""
     return (
         f"{_plant_kind(exp)} has no nominal theta and b: give [compare] theta_nominal and b_nominal to "

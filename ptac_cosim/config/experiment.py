@@ -38,7 +38,14 @@ from .scenario import (
     read_scenario,
     resolve_scenario,
 )
-from .settings import CHECKPOINT_FRACTIONS, CosimSettings, ValidationSettings, checkpoint_label
+from .settings import (
+    CHECKPOINT_FRACTIONS,
+    CompareSettings,
+    CosimSettings,
+    ReferenceSettings,
+    ValidationSettings,
+    checkpoint_label,
+)
 
 __all__ = ["Experiment", "CosimSettings", "ValidationSettings", "experiment", "COMPARISON_TIMES"]
 
@@ -57,6 +64,9 @@ class Experiment:
         The co-simulation's schedule and FMU build.
     validation : ValidationSettings
         The tolerances of the checks (x_tol of the prescribed-time property, ...).
+    reference_settings, compare_settings : ReferenceSettings, CompareSettings
+        The ``[reference]`` and ``[compare]`` tables, validated with the rest (a typo in either
+        is refused before anything runs, whichever command reads it).
     fmu_base : Scenario
         The scenario file's own values, which the FMUs are built from (so that an override
         does not rebuild an FMU: the experiment's values are the FMUs' start values).
@@ -84,6 +94,8 @@ class Experiment:
     scenario: Scenario
     settings: CosimSettings
     validation: ValidationSettings
+    reference_settings: ReferenceSettings
+    compare_settings: CompareSettings
     fmu_base: Scenario
     source: ScenarioSource | None = field(repr=False, compare=False)
     mode_table: str | None = None
@@ -106,6 +118,8 @@ class Experiment:
             scenario=scn,
             settings=CosimSettings.from_scenario(scn, **schedule),
             validation=ValidationSettings.from_scenario(scn),
+            reference_settings=ReferenceSettings.from_scenario(scn),
+            compare_settings=CompareSettings.from_scenario(scn),
             fmu_base=base or scn,
             source=None,
         )
@@ -350,6 +364,8 @@ def _build(
         scenario=scn,
         settings=CosimSettings.from_scenario(scn, **schedule),
         validation=ValidationSettings.from_scenario(scn),
+        reference_settings=ReferenceSettings.from_scenario(scn),
+        compare_settings=CompareSettings.from_scenario(scn),
         fmu_base=base,
         source=source,
         mode_table=mode,

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..core.errors import ParameterError
 from ..core.gains import check_finite
 from ..core.sampled import DISCRETISATIONS
+from .errors import ParameterError, ScenarioError
 from .scenario import DEFAULTS, Scenario
 
 __all__ = [
@@ -21,6 +21,9 @@ __all__ = [
     "SCHEDULE_KINDS",
     "CHECKPOINT_FRACTIONS",
     "checkpoint_label",
+    "ReferenceSettings",
+    "CompareSettings",
+    "check_budget",
 ]
 
 #: The FMU builds a run may ask for (``[cosim] target``): the back ends of
@@ -192,3 +195,77 @@ class ValidationSettings:
     def from_scenario(cls, scn: Scenario) -> ValidationSettings:
         """The settings of a scenario's ``[validation]`` table."""
         return cls.from_table(scn.data.get("validation", {}))
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    """A scenario's ``[reference]`` table: the monolithic reference's budget of right-hand-side
+    evaluations (None: the engine's default, :data:`~ptac_cosim.engines.reference.DEFAULT_MAX_EVALUATIONS`)."""
+
+    max_evaluations: int | None = None
+
+    @classmethod
+    def from_table(cls, table) -> ReferenceSettings:
+        """The settings of a ``[reference]`` table (an unknown key, a budget that is not an integer
+        ≥ 1, refused)."""
+        if not isinstance(table, dict):
+            raise ParameterError("reference", table, "must be a table ([reference] max_evaluations = N)")
+        unknown = sorted(set(table) - {"max_evaluations"})
+        if unknown:
+            raise ParameterError(f"reference.{unknown[0]}", table[unknown[0]], "unknown [reference] setting")
+        value = table.get("max_evaluations")
+        return cls(None if value is None else check_budget("reference.max_evaluations", value))
+
+    @classmethod
+    def from_scenario(cls, scn: Scenario) -> ReferenceSettings:
+        """The settings of a scenario's ``[reference]`` table."""
+        return cls.from_table(scn.data.get("reference", {}))
+
+
+def check_budget(name: str, value) -> int:
+    """A budget of right-hand-side evaluations: an integer ≥ 1 (ParameterError otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value) or value < 1:
+        raise ParameterError(name, value, "must be an integer >= 1 (right-hand-side evaluations)")
+    return int(value)
+
+
+#: The keys of ``[compare]`` and of its ``[compare.lqr]`` table.
+COMPARE_KEYS = ("b_nominal", "lqr", "theta_nominal")
+LQR_KEYS = ("Q", "R", "poles")
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """A scenario's ``[compare]`` table: the nominal θ and b that Hua et al.'s reduction and the
+    LQR baseline are designed at (None: the plant's own nominal values), and the LQR's weights
+    ``[compare.lqr]`` (``Q``, ``R`` or ``poles``, checked by the design)."""
+
+    theta_nominal: tuple[float, ...] | None = None
+    b_nominal: float | None = None
+    lqr: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_table(cls, table) -> CompareSettings:
+        """The settings of a ``[compare]`` table (unknown keys, non-finite nominal values refused)."""
+        if not isinstance(table, dict):
+            raise ScenarioError(f"[compare] must be a table, not {table!r}")
+        unknown = sorted(set(table) - set(COMPARE_KEYS))
+        if unknown:
+            raise ScenarioError(f"[compare]: unknown key {unknown[0]!r} (known: {', '.join(COMPARE_KEYS)})")
+        lqr = table.get("lqr", {})
+        if not isinstance(lqr, dict):
+            raise ScenarioError(f"[compare.lqr] must be a table of {', '.join(LQR_KEYS)}, not {lqr!r}")
+        unknown = sorted(set(lqr) - set(LQR_KEYS))
+        if unknown:
+            raise ScenarioError(f"[compare.lqr]: unknown key {unknown[0]!r} (known: {', '.join(LQR_KEYS)})")
+        theta = table.get("theta_nominal")
+        if theta is not None:
+            theta = theta if isinstance(theta, list) else [theta]
+            theta = tuple(check_finite(f"compare.theta_nominal[{i}]", v) for i, v in enumerate(theta, start=1))
+        b = table.get("b_nominal")
+        return cls(theta, None if b is None else check_finite("compare.b_nominal", b), dict(lqr))
+
+    @classmethod
+    def from_scenario(cls, scn: Scenario) -> CompareSettings:
+        """The settings of a scenario's ``[compare]`` table."""
+        return cls.from_table(scn.data.get("compare", {}))
