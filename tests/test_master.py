@@ -23,7 +23,7 @@ from roll_plant import roll_plant_source
 
 from ptac_cosim.config.experiment import Experiment, experiment
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.cosim import fmi, master
+from ptac_cosim.cosim import fmi
 from ptac_cosim.cosim.master import ConfigurationError, Connection, CoSimulation, Failure
 from ptac_cosim.cosim.schedules import Fixed, TauUniform
 from ptac_cosim.cosim.stepper import RunStopped, SavedState, Stepper
@@ -555,7 +555,6 @@ def test_stepper_failures_stop_the_run():
     with pytest.raises(RunStopped) as info:
         stepper.step(0.25, 0.5)
     assert info.value.failure == Failure("discard", "b", "doStep", 0.25, "doStep refused")
-    assert master._Stop is RunStopped  # the master's old name
     with pytest.raises(RunStopped) as info:  # b cannot save: a's saved state is freed again
         stepper.save()
     assert info.value.failure.call == "getFMUstate" and a.states == {}

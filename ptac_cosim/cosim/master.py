@@ -48,9 +48,6 @@ from .stepper import ExchangePlan, RunStopped, Stepper, guarded_call
 
 __all__ = ["Connection", "CoSimulation", "ConfigurationError", "Failure"]
 
-#: The master's internal stop (an FMU's Discard or Error, a schedule failure), kept under its old name.
-_Stop = RunStopped
-
 
 class CoSimulation:
     """A system of FMU instances and connections.
@@ -271,21 +268,10 @@ class CoSimulation:
             (``time``, the recorded values, ``h``), e.g. to write the trajectory as the run
             goes, so that an interrupted run keeps what it computed.
         """
-        if start_values is not None:
-            self._check_start_values(start_values)
-            start_values = {**self.start_values, **{k: dict(v) for k, v in start_values.items()}}
-        else:
-            start_values = self.start_values
+        start_values = self._run_start_values(start_values)
         schedule.start(start_time, stop_time)
-        recorded = [(name, *self.resolve(name)) for name in record]
-        field_names = ["time", *(name for name, _, _ in recorded), "h"]
-        if len(set(field_names)) != len(field_names):
-            raise ConfigurationError(f"duplicate recorded names: {field_names}")
-        unknown = [name for name, inst, var in recorded if (inst, var) not in self._slots]
-        if unknown:
-            raise ConfigurationError(f"{', '.join(unknown)}: only Real outputs and connected inputs can be recorded")
+        rec = self._recorder(record, on_row)
         plan = self._plan
-        rec = Recorder(field_names, [self._slots[(i, v)] for _, i, v in recorded], plan.size, on_row=on_row)
         outputs = PointOutputs(rec, plan.flat)  # what the schedule reads: the values at the point t
         instances: dict[str, FmuInstance] = {}
         stepper = Stepper(
@@ -294,42 +280,37 @@ class CoSimulation:
         failure: Failure | None = None
         steps = 0
         wall = _time.perf_counter()
-        t = float(start_time)
         try:
             self._initialize(instances, start_time, stop_time, start_values)
-            refresh, point, commit, advance = stepper.refresh, rec.point, rec.commit, schedule.advance
-            while True:
-                point(t, refresh(t))  # pending until its step is known: recorded with h then
-                if t >= stop_time:
-                    commit(0.0)
-                    break
-                t_next = advance(stepper, steps, t, outputs)
-                commit(t_next - t)  # a step the schedule tried first: recorded once accepted
-                steps += 1
-                t = t_next
-                if progress is not None:
-                    progress(t)
-                if steps >= max_steps:
-                    raise RunStopped(Failure("error", "master", "run", t, f"more than max_steps = {max_steps} steps"))
+            steps, failure = _step_to(
+                stop_time, float(start_time), schedule, stepper, rec, outputs, progress, max_steps
+            )
         except RunStopped as stop:
             failure = stop.failure
         finally:
             logs = {name: list(inst.log) for name, inst in instances.items()}
             self._release(instances, failure)
-        status = (
-            "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
-        )
-        return Trajectory(
-            data=rec.data(),
-            status=status,
-            failure=failure,
-            steps=steps,
-            wall_time=_time.perf_counter() - wall,
-            schedule=schedule.describe(),
-            marks=schedule.marks,
-            logs=logs,
-            step_counts=_step_counts(schedule),
-        )
+        return _trajectory(rec, schedule, failure, steps, _time.perf_counter() - wall, logs)
+
+    def _run_start_values(self, start_values: Mapping[str, Mapping] | None) -> Mapping[str, Mapping]:
+        """A run's start values: the system's, those of the instances ``start_values`` names replaced."""
+        if start_values is None:
+            return self.start_values
+        self._check_start_values(start_values)
+        return {**self.start_values, **{k: dict(v) for k, v in start_values.items()}}
+
+    def _recorder(self, record: Sequence[str], on_row) -> Recorder:
+        """The run's recorder of ``time``, the ``record`` variables and ``h``; a clear error for a
+        duplicate or unrecordable name."""
+        recorded = [(name, *self.resolve(name)) for name in record]
+        field_names = ["time", *(name for name, _, _ in recorded), "h"]
+        if len(set(field_names)) != len(field_names):
+            raise ConfigurationError(f"duplicate recorded names: {field_names}")
+        unknown = [name for name, inst, var in recorded if (inst, var) not in self._slots]
+        if unknown:
+            raise ConfigurationError(f"{', '.join(unknown)}: only Real outputs and connected inputs can be recorded")
+        slots = [self._slots[(i, v)] for _, i, v in recorded]
+        return Recorder(field_names, slots, self._plan.size, on_row=on_row)
 
     def fmi_versions(self) -> dict[str, int]:
         """Instance name → its FMU's FMI version (2 or 3)."""
@@ -376,6 +357,57 @@ class CoSimulation:
                 self._kept[name] = inst
             else:
                 inst.free()
+
+
+def _step_to(
+    stop_time: float,
+    t: float,
+    schedule: StepSchedule,
+    stepper: Stepper,
+    rec: Recorder,
+    outputs: PointOutputs,
+    progress: Callable[[float], None] | None,
+    max_steps: int,
+) -> tuple[int, Failure | None]:
+    """The communication steps from ``t`` to ``stop_time`` (exchange, record, step); returns
+    the steps taken and the failure that stopped the run (None: it reached ``stop_time``)."""
+    steps = 0
+    refresh, point, commit, advance = stepper.refresh, rec.point, rec.commit, schedule.advance
+    try:
+        while True:
+            point(t, refresh(t))  # pending until its step is known: recorded with h then
+            if t >= stop_time:
+                commit(0.0)
+                return steps, None
+            t_next = advance(stepper, steps, t, outputs)
+            commit(t_next - t)  # a step the schedule tried first: recorded once accepted
+            steps += 1
+            t = t_next
+            if progress is not None:
+                progress(t)
+            if steps >= max_steps:
+                raise RunStopped(Failure("error", "master", "run", t, f"more than max_steps = {max_steps} steps"))
+    except RunStopped as stop:
+        return steps, stop.failure
+
+
+def _trajectory(
+    rec: Recorder, schedule: StepSchedule, failure: Failure | None, steps: int, wall_time: float, logs: dict
+) -> Trajectory:
+    """The run's result: the recorded rows, its status (finished, discarded or failed) and the
+    schedule's account."""
+    status = "finished" if failure is None else failure.kind.replace("discard", "discarded").replace("error", "failed")
+    return Trajectory(
+        data=rec.data(),
+        status=status,
+        failure=failure,
+        steps=steps,
+        wall_time=wall_time,
+        schedule=schedule.describe(),
+        marks=schedule.marks,
+        logs=logs,
+        step_counts=_step_counts(schedule),
+    )
 
 
 def _step_counts(schedule: StepSchedule) -> dict:
