@@ -44,13 +44,25 @@ def _default_text(key: str, table: str = "[cosim]") -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
+    """The ``ptac-cosim`` parser: ``--version`` and one sub-parser a command."""
     parser = argparse.ArgumentParser(
         prog="ptac-cosim",
         description="Robust adaptive prescribed-time control (Ye & Song) as FMI co-simulation.",
     )
     parser.add_argument("--version", action="version", version=f"ptac-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_reference_parser(sub)
+    _add_run_parser(sub)
+    _add_compare_parser(sub)
+    _add_validate_parser(sub)
+    _add_build_parser(sub)
+    _add_export_ssp_parser(sub)
+    add_campaign_parser(sub)
+    return parser
 
+
+def _add_reference_parser(sub) -> None:
+    """``reference``: the monolithic closed loop of a scenario."""
     ref = sub.add_parser(
         "reference",
         help="simulate a scenario's closed loop monolithically (python-control) and plot it",
@@ -64,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     ref.add_argument("--rtol", type=float, default=1e-10, help="solver relative tolerance (default 1e-10)")
     ref.add_argument("--atol", type=float, default=1e-14, help="solver absolute tolerance (default 1e-14)")
 
+
+def _add_run_parser(sub) -> None:
+    """``run``: co-simulate a scenario (or an SSP system) with the fmpy master."""
     from ..config.scenario import DEFAULTS
 
     run = sub.add_parser(
@@ -81,23 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_scenario_args(run, allow_all=False, optional=True)
     _add_run_ssp_help(run)
-    dflt = _default_text
-    run.add_argument(
-        "--schedule",
-        choices=["tau", "fixed", "hinted", "error"],
-        help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
-        "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
-        "capped by --h-max; error: steps in tau chosen by step doubling with rollback (FMU state), "
-        f"first dtau = --dtau ({dflt('cosim.schedule')})",
-    )
-    run.add_argument("--dtau", type=float, help=f"delta-tau of the tau schedule ({dflt('cosim.dtau')})")
-    run.add_argument("--h-max", type=float, dest="h_max", help=f"largest step ({dflt('cosim.h_max')})")
-    run.add_argument("--h", type=float, help="step of the fixed schedule (default: --h-max)")
-    run.add_argument(
-        "--delta",
-        type=float,
-        help=f"the prescribed phase ends at T(1 - delta) ({dflt('simulation.delta', '[simulation]')})",
-    )
+    _add_schedule_args(run)
     run.add_argument(
         "--plant",
         type=Path,
@@ -124,6 +123,30 @@ def _parser() -> argparse.ArgumentParser:
     add_target_arg(run)
     run.add_argument("--no-reference", action="store_true", help="skip the comparison with the monolithic reference")
 
+
+def _add_schedule_args(run) -> None:
+    """``run``'s communication schedule: ``--schedule``, ``--dtau``, ``--h-max``, ``--h``, ``--delta``."""
+    dflt = _default_text
+    run.add_argument(
+        "--schedule",
+        choices=["tau", "fixed", "hinted", "error"],
+        help="tau: uniform in tau = ln T - ln(T - t) up to T(1 - delta), then h_max; "
+        "fixed: constant step (--h, default --h-max); hinted: the controller's h_next output "
+        "capped by --h-max; error: steps in tau chosen by step doubling with rollback (FMU state), "
+        f"first dtau = --dtau ({dflt('cosim.schedule')})",
+    )
+    run.add_argument("--dtau", type=float, help=f"delta-tau of the tau schedule ({dflt('cosim.dtau')})")
+    run.add_argument("--h-max", type=float, dest="h_max", help=f"largest step ({dflt('cosim.h_max')})")
+    run.add_argument("--h", type=float, help="step of the fixed schedule (default: --h-max)")
+    run.add_argument(
+        "--delta",
+        type=float,
+        help=f"the prescribed phase ends at T(1 - delta) ({dflt('simulation.delta', '[simulation]')})",
+    )
+
+
+def _add_compare_parser(sub) -> None:
+    """``compare``: the paper's controller against simpler designs on one plant."""
     cmp = sub.add_parser(
         "compare",
         help="run the paper's controller and simpler designs (Hua et al., LQR, asymptotic) on the same plant",
@@ -147,6 +170,9 @@ def _parser() -> argparse.ArgumentParser:
     add_fmu_dir_arg(cmp)
     add_target_arg(cmp)
 
+
+def _add_validate_parser(sub) -> None:
+    """``validate``: the CI check of scenarios, or of a user's system."""
     val = sub.add_parser(
         "validate",
         help="CI check: co-simulate scenarios and check FMUs, reference bands and the prescribed-time property",
@@ -174,6 +200,9 @@ def _parser() -> argparse.ArgumentParser:
     add_target_arg(val)
     _add_validate_system_args(val)
 
+
+def _add_build_parser(sub) -> None:
+    """``build``: the controller and plant FMUs, or a user spec's controller."""
     build = sub.add_parser(
         "build",
         help="build the FMUs (controller and plants): pythonfmu, or native C with --target native",
@@ -205,9 +234,6 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="warn instead of failing on violated theorem conditions (--controller)",
     )
-    _add_export_ssp_parser(sub)
-    add_campaign_parser(sub)
-    return parser
 
 
 def _add_run_ssp_help(run) -> None:
