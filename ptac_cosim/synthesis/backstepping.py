@@ -141,21 +141,41 @@ def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawG
         raise ParameterError("form", spec.form, "has no damping terms: the staged law is the strict-feedback form's")
     n, q = spec.n, spec.q
     g = Graph()
-    x = _state_leaves(g, n)
-    th = [g.variable(f"th{a}") for a in range(1, q + 1)]
-    dh = g.variable("dh")
-    mu = _time_leaves(g, "mu", n + 1)
-    eps = _time_leaves(g, "eps", n + 1)
-    k = [g.parameter(f"k{i}") for i in range(1, n + 1)]
-    gamma = [[g.parameter(f"G_{a}_{b}") for b in range(1, q + 1)] for a in range(1, q + 1)]
-    gd = g.parameter("gamma_delta")
-    stage_c = g.parameter("stage_c") if staged else None
+    leaves = _theorem1_leaves(g, n, q, staged)
+    gd_law = leaves["gamma_delta"] if robust else sympy.Integer(0)  # Hua et al.: δ̂ enters nowhere
+    st = _stages(g, spec, leaves, robust=robust)
+    z, psi, s_n, n_n = st["z"], st["psi"], st["s_n"], st["n_n"]
+    k_mu, damping = leaves["k"][n - 1] * leaves["mu"][0], leaves["delta_hat"] * s_n / n_n  # k_n μ, δ̂ w_nᵀw_n/N_n
+    gain, ubar = _final_control(g, robust, k_mu, z[-1], psi, damping, leaves["eps"][0])
+    outputs: dict[str, Any] = {
+        "z": z,
+        "alpha": st["alpha"],
+        "Psi": psi,
+        "gain": gain,
+        "ubar": ubar,
+        "theta_hat_dot": [g.dot(leaves["Gamma"][a], st["tau_theta"]) for a in range(q)],
+        "delta_hat_dot": g.intern(gd_law * st["tau_delta"]),
+        "w": st["w"],
+        "wnwn": s_n,  # w_nᵀw_n, the δ̂ damping factor of [K]
+    }
+    if staged:
+        outputs["wsum"] = st["wsum"]
+    return LawGraph(graph=g, outputs=outputs, leaves=leaves)
+
+
+def _stages(g: Graph, spec: ControllerSpec, leaves: dict[str, Any], *, robust: bool) -> dict[str, Any]:
+    """The recursion's stages i = 1..n: z_i, w_i, the tuning functions τ_θ, τ_δ, Ψ_i ([Psi])
+    and the virtual controls α_i ([alpha1], [alpha-i]); returns them with the last stage's
+    w_nᵀw_n (``s_n``), N_n (``n_n``) and, staged, W = Σ_i w_iᵀw_i (``wsum``)."""
+    n, q = spec.n, spec.q
+    x, th, dh, gamma = leaves["x"], leaves["theta_hat"], leaves["delta_hat"], leaves["Gamma"]
+    k, stage_c = leaves["k"], leaves.get("stage_c")
     if not robust:  # v_i ≡ 0: δ̂ and γ_δ enter nowhere (the leaves stay, unread, for one signature)
         dh_law, gd_law = sympy.Integer(0), sympy.Integer(0)
     else:
-        dh_law, gd_law = dh, gd
+        dh_law, gd_law = dh, leaves["gamma_delta"]
     phi = _regressors(g, spec)
-    mu0, eps0 = mu[0], eps[0]
+    mu0, eps0 = leaves["mu"][0], leaves["eps"][0]
 
     alpha: list[sympy.Expr] = []  # α_1..α_{n−1}
     z: list[sympy.Expr] = []
@@ -173,7 +193,7 @@ def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawG
         d_x = [g.diff(prev, f"x{j}") for j in range(1, i)]
         w_i = [g.intern(phi[i - 1][a] - sympy.Add(*(d_x[j] * phi[j][a] for j in range(i - 1)))) for a in range(q)]
         s_i = g.dot(w_i, w_i)  # w_iᵀw_i
-        if staged:
+        if stage_c is not None:
             wsum = g.intern(wsum + s_i)
         n_i = g.intern(sympy.sqrt(z_i**2 * s_i + eps0**2))  # N_i
         ratio = g.intern(z_i * s_i / n_i)  # z_i w_iᵀw_i / N_i
@@ -183,18 +203,12 @@ def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawG
         w.append(w_i)
         psi = g.dot(w_i, th)  # Ψ_1 = w_1ᵀθ̂; the other terms vanish with α_0 = 0
         if i >= 2:
-            d_th = [g.diff(prev, f"th{a}") for a in range(1, q + 1)]
-            d_dh = g.diff(prev, "dh")
+            d_alpha_dth.append([g.diff(prev, f"th{a}") for a in range(1, q + 1)])
+            d_alpha_dh.append(g.diff(prev, "dh"))
             d_t = g.diff(prev, TIME)
-            d_alpha_dth.append(d_th)
-            d_alpha_dh.append(d_dh)
             f_o = -sympy.Add(*(d_x[j] * x[j + 1] for j in range(i - 1))) - d_t  # [foi]
-            earlier = range(2, i)  # j = 2..i−1, pairing z_j with ∂α_{j−1}
-            psi_theta = g.bilinear(d_th, gamma, tau_theta) + sympy.Add(
-                *(z[j - 1] * g.bilinear(d_alpha_dth[j - 2], gamma, w_i) for j in earlier)
-            )
-            psi_delta = gd_law * d_dh * tau_delta + gd_law * ratio * sympy.Add(
-                *(d_alpha_dh[j - 2] * z[j - 1] for j in earlier)
+            psi_theta, psi_delta = _psi_corrections(
+                g, z, w_i, ratio, gamma, gd_law, d_alpha_dth, d_alpha_dh, tau_theta, tau_delta
             )
             psi = g.intern(z[i - 2] + psi + f_o - psi_theta - psi_delta)
         if i < n:
@@ -203,36 +217,56 @@ def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawG
                 damping = damping * g.intern(1 / (1 + stage_c * dh * s_i / (n_i * mu0)))
             alpha.append(g.intern(-k[i - 1] * mu0 * z_i - damping - psi))
 
-    z_n = z[-1]
-    if robust:
-        gain = g.intern(k[n - 1] * mu0 + dh * s_i / n_i + psi**2 / sympy.sqrt(z_n**2 * psi**2 + eps0**2))
-        ubar = g.intern(-gain * z_n)
-    else:  # the remark's certainty-equivalence control
-        gain = g.intern(k[n - 1] * mu0)
-        ubar = g.intern(-gain * z_n - psi)
-    outputs: dict[str, Any] = {
+    return {
         "z": z,
-        "alpha": alpha,
-        "Psi": psi,
-        "gain": gain,
-        "ubar": ubar,
-        "theta_hat_dot": [g.dot(gamma[a], tau_theta) for a in range(q)],
-        "delta_hat_dot": g.intern(gd_law * tau_delta),
         "w": w,
-        "wnwn": s_i,  # w_nᵀw_n, the δ̂ damping factor of [K]
+        "alpha": alpha,
+        "psi": psi,
+        "s_n": s_i,
+        "n_n": n_i,
+        "tau_theta": tau_theta,
+        "tau_delta": tau_delta,
+        "wsum": wsum,
+    }
+
+
+def _theorem1_leaves(g: Graph, n: int, q: int, staged: bool) -> dict[str, Any]:
+    """The law's inputs on ``g``: states, estimates, μ and ε with their derivatives, the gains
+    k_i, Γ, γ_δ and (``staged``) the stage step ``stage_c``, in the graph's order."""
+    leaves: dict[str, Any] = {
+        "x": _state_leaves(g, n),
+        "theta_hat": [g.variable(f"th{a}") for a in range(1, q + 1)],
+        "delta_hat": g.variable("dh"),
+        "mu": _time_leaves(g, "mu", n + 1),
+        "eps": _time_leaves(g, "eps", n + 1),
+        "k": [g.parameter(f"k{i}") for i in range(1, n + 1)],
+        "Gamma": [[g.parameter(f"G_{a}_{b}") for b in range(1, q + 1)] for a in range(1, q + 1)],
+        "gamma_delta": g.parameter("gamma_delta"),
     }
     if staged:
-        outputs["wsum"] = wsum
-    leaves: dict[str, Any] = {
-        "x": x,
-        "theta_hat": th,
-        "delta_hat": dh,
-        "mu": mu,
-        "eps": eps,
-        "k": k,
-        "Gamma": gamma,
-        "gamma_delta": gd,
-    }
-    if stage_c is not None:
-        leaves["stage_c"] = stage_c
-    return LawGraph(graph=g, outputs=outputs, leaves=leaves)
+        leaves["stage_c"] = g.parameter("stage_c")
+    return leaves
+
+
+def _psi_corrections(g: Graph, z, w_i, ratio, gamma, gd_law, d_alpha_dth, d_alpha_dh, tau_theta, tau_delta):
+    """The estimator terms of Ψ_i ([Psi_theta], [Psi_delta_theta]) at stage i = ``len(z)`` ≥ 2:
+    ∂α_{i−1}/∂θ̂ Γ τ_θ plus the earlier stages' z_j ∂α_{j−1}/∂θ̂ Γ w_i, and the δ̂ terms alike."""
+    i = len(z)
+    earlier = range(2, i)  # j = 2..i−1, pairing z_j with ∂α_{j−1}
+    psi_theta = g.bilinear(d_alpha_dth[-1], gamma, tau_theta) + sympy.Add(
+        *(z[j - 1] * g.bilinear(d_alpha_dth[j - 2], gamma, w_i) for j in earlier)
+    )
+    psi_delta = gd_law * d_alpha_dh[-1] * tau_delta + gd_law * ratio * sympy.Add(
+        *(d_alpha_dh[j - 2] * z[j - 1] for j in earlier)
+    )
+    return psi_theta, psi_delta
+
+
+def _final_control(g: Graph, robust: bool, k_mu: sympy.Expr, z_n, psi, damping, eps0):
+    """The gain K ([K]) and ū = −K z_n of the last stage; without robust terms (Hua et al.) the
+    remark's certainty-equivalence control ū = −k_n μ z_n − Ψ_n."""
+    if robust:
+        gain = g.intern(k_mu + damping + psi**2 / sympy.sqrt(z_n**2 * psi**2 + eps0**2))
+        return gain, g.intern(-gain * z_n)
+    gain = g.intern(k_mu)
+    return gain, g.intern(-gain * z_n - psi)
