@@ -223,13 +223,8 @@ def run_campaign(
     trajectories = spec.trajectories if trajectories is None else trajectories
     record = out / "campaign.json"
     digest = spec.spec_hash()
-    if resume and record.is_file():
-        try:
-            previous = json.loads(record.read_text()).get("spec_hash")
-        except (OSError, json.JSONDecodeError):
-            previous = None
-        if previous != digest:
-            raise ScenarioError(f"--resume: {out} holds another campaign (spec hash {previous}, this one {digest})")
+    if resume:
+        _check_resume(record, out, digest)
     try:
         cols, make_task = _plan(spec, out, fmu_dir, trajectories)
         table = RunTable(out / TABLE, cols, resume=resume)
@@ -238,33 +233,11 @@ def run_campaign(
         if trajectories:
             (out / "runs").mkdir(exist_ok=True)
         todo = _Tasks([i for i in range(spec.n_runs) if i not in table.done], make_task)
-        done, total = spec.n_runs - len(todo), spec.n_runs
-        bar = ProgressBar(f"campaign {spec.name}", total, enabled=progress and total > done)
-        executed = bad = 0
 
-        def on_row(row: dict) -> None:
-            nonlocal executed, done, bad
-            table.append(row)
-            executed += 1
-            done += 1
-            bad += not row.get("met", False)
-            bar.update(done, _bar_text(done, total, executed, bad, bar.elapsed), force=done >= total)
+        def backend() -> PoolBackend | DaskBackend:
+            return PoolBackend(workers) if scheduler is None else DaskBackend(scheduler, workers, connect_timeout)
 
-        backend_name = "no backend (nothing to run)"
-        try:
-            if todo:
-                backend = (
-                    PoolBackend(workers) if scheduler is None else DaskBackend(scheduler, workers, connect_timeout)
-                )
-                backend_name = backend.describe()
-                try:
-                    drive(backend, todo, on_row)
-                finally:
-                    backend.close()
-        finally:
-            if bar.tty:  # ends the line redrawn in place; elsewhere the last line is written already
-                bar.close()
-            table.close()
+        executed, backend_name = _execute(spec, todo, table, backend, progress=progress)
     finally:  # the extracted FMUs and the attempt counters are this call's
         shutil.rmtree(out / ".fmus", ignore_errors=True)
         shutil.rmtree(out / ".attempts", ignore_errors=True)
@@ -276,3 +249,54 @@ def run_campaign(
         wall_time=time.perf_counter() - started,
         backend=backend_name,
     )
+
+
+def _check_resume(record: Path, out: Path, digest: str) -> None:
+    """``--resume``: ``out``'s ``campaign.json``, when there, must be this campaign's (its spec hash)."""
+    if not record.is_file():
+        return
+    try:
+        previous = json.loads(record.read_text()).get("spec_hash")
+    except (OSError, json.JSONDecodeError):
+        previous = None
+    if previous != digest:
+        raise ScenarioError(f"--resume: {out} holds another campaign (spec hash {previous}, this one {digest})")
+
+
+def _execute(
+    spec: CampaignSpec,
+    todo: _Tasks,
+    table: RunTable,
+    backend: Callable[[], PoolBackend | DaskBackend],
+    *,
+    progress: bool,
+) -> tuple[int, str]:
+    """Run ``todo`` on the backend ``backend()`` opens (none when there is nothing to run),
+    appending each finished row to ``table`` with a progress bar; closes the table. Returns
+    the runs executed and the backend's description."""
+    done, total = spec.n_runs - len(todo), spec.n_runs
+    bar = ProgressBar(f"campaign {spec.name}", total, enabled=progress and total > done)
+    executed = bad = 0
+
+    def on_row(row: dict) -> None:
+        nonlocal executed, done, bad
+        table.append(row)
+        executed += 1
+        done += 1
+        bad += not row.get("met", False)
+        bar.update(done, _bar_text(done, total, executed, bad, bar.elapsed), force=done >= total)
+
+    backend_name = "no backend (nothing to run)"
+    try:
+        if todo:
+            opened = backend()
+            backend_name = opened.describe()
+            try:
+                drive(opened, todo, on_row)
+            finally:
+                opened.close()
+    finally:
+        if bar.tty:  # ends the line redrawn in place; elsewhere the last line is written already
+            bar.close()
+        table.close()
+    return executed, backend_name
