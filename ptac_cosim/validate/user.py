@@ -163,18 +163,56 @@ def validate_system(
     SspError
         Bad input: the file, the reference or an override.
     """
-    from fmpy.validation import validate_fmu
-
-    from ..config.scenario import parse_override
     from ..core.errors import ParameterError
-    from ..core.gains import check_finite
     from ..ssp.files import read_ssp
     from ..ssp.run import run_ssp, ssp_summary
 
     path = Path(path)
     label = label or path.name
+    settings_table, params = _split_overrides(overrides or [])
+    settings = ValidationSettings(**settings_table)
+    for name, value in (("--rtol", rtol), ("--atol", atol)):
+        if value is not None and not (value >= 0 and np.isfinite(value)):
+            raise ParameterError(name, value, "must be finite and >= 0")
+    if (rtol is not None or atol is not None) and reference is None:
+        raise SspError("--rtol/--atol compare with a reference: give --reference REF.csv")
+    ref = read_reference(reference) if reference is not None else None
+    system = read_ssp(path)
+    if stop_time is None and system.stop_time is None and ref is not None:
+        stop_time = float(ref["time"][-1])
+    start = _time.perf_counter()
+    result = run_ssp(path, overrides=params, stop_time=stop_time)
+    seconds = _time.perf_counter() - start
+    checks = _fmu_checks(system, label)
+    checks.append(Check(label, "co-simulation finished", result.ok, ssp_summary(result), seconds))
+    d = result.data
+    if ref is not None:
+        if rtol is not None or atol is not None:
+            checks.append(
+                _timed(label, "reference tolerances", lambda: tolerance_check(d, ref, rtol or 0.0, atol or 0.0))
+            )
+        else:
+            names = list(settings_table.get("band_signals", ()))
+            if not names:
+                skip = UNBOUNDED_AT_T if result.stats["controller"] else ()
+                names = [n for n in ref.dtype.names if n != "time" and n not in skip]
+            checks.append(_timed(label, "reference bands", lambda: _bands(d, ref, names)))
+    if result.stats["T"] is not None and result.stats["states"]:
+        t_end = result.marks.get("end_of_prescribed_phase")
+        for name, fn in property_checks(d, t_end, result.stats["T"], settings):
+            checks.append(_timed(label, name, fn))
+    return checks
+
+
+def _split_overrides(overrides: list) -> tuple[dict, list]:
+    """``--set`` values split into the checked ``validation.*`` settings (key → value) and the
+    system's parameters ((name, value) pairs, for :func:`~ptac_cosim.ssp.run.run_ssp`)."""
+    from ..config.scenario import parse_override
+    from ..core.errors import ParameterError
+    from ..core.gains import check_finite
+
     settings_table, params = {}, []
-    for item in overrides or []:
+    for item in overrides:
         name, value = parse_override(item) if isinstance(item, str) else tuple(item)
         if name.startswith("validation."):
             key = name.split(".", 1)[1]
@@ -190,43 +228,23 @@ def validate_system(
             settings_table[key] = tuple(str(v) for v in value)
         elif not check_finite(f"validation.{key}", value) > 0:
             raise ParameterError(f"validation.{key}", value, "must be > 0")
-    settings = ValidationSettings(**settings_table)
-    for name, value in (("--rtol", rtol), ("--atol", atol)):
-        if value is not None and not (value >= 0 and np.isfinite(value)):
-            raise ParameterError(name, value, "must be finite and >= 0")
-    if (rtol is not None or atol is not None) and reference is None:
-        raise SspError("--rtol/--atol compare with a reference: give --reference REF.csv")
-    ref = read_reference(reference) if reference is not None else None
-    system = read_ssp(path)
-    if stop_time is None and system.stop_time is None and ref is not None:
-        stop_time = float(ref["time"][-1])
-    checks: list[Check] = []
+    return settings_table, params
 
-    def add(name, fn):
-        start = _time.perf_counter()
-        passed, message = fn()
-        checks.append(Check(label, name, bool(passed), message, _time.perf_counter() - start))
 
-    start = _time.perf_counter()
-    result = run_ssp(path, overrides=params, stop_time=stop_time)
-    seconds = _time.perf_counter() - start
+def _fmu_checks(system, label: str) -> list[Check]:
+    """``validate_fmu`` of each of the system's FMUs (extracted to a temporary folder)."""
+    from fmpy.validation import validate_fmu
+
+    checks = []
     with tempfile.TemporaryDirectory(prefix="ptac_validate_") as tmp:
         for comp, fmu in system.extract(tmp).items():
             problems = validate_fmu(str(fmu))
             checks.append(Check(label, f"validate_fmu {comp}", not problems, "; ".join(problems) or "no problem"))
-    checks.append(Check(label, "co-simulation finished", result.ok, ssp_summary(result), seconds))
-    d = result.data
-    if ref is not None:
-        if rtol is not None or atol is not None:
-            add("reference tolerances", lambda: tolerance_check(d, ref, rtol or 0.0, atol or 0.0))
-        else:
-            names = list(settings_table.get("band_signals", ()))
-            if not names:
-                skip = UNBOUNDED_AT_T if result.stats["controller"] else ()
-                names = [n for n in ref.dtype.names if n != "time" and n not in skip]
-            add("reference bands", lambda: _bands(d, ref, names))
-    if result.stats["T"] is not None and result.stats["states"]:
-        t_end = result.marks.get("end_of_prescribed_phase")
-        for name, fn in property_checks(d, t_end, result.stats["T"], settings):
-            add(name, fn)
     return checks
+
+
+def _timed(label: str, name: str, fn) -> Check:
+    """The check ``name`` of ``fn()`` (passed, message), with the seconds it took."""
+    start = _time.perf_counter()
+    passed, message = fn()
+    return Check(label, name, bool(passed), message, _time.perf_counter() - start)
