@@ -86,10 +86,40 @@ def simulate_sampled(
     x = np.array(scn.x0, dtype=float)
     names = ["time", *(f"x{i + 1}" for i in range(law.n)), "u", *law.estimate_names, *law.diagnostic_names]
     names += ["mu", "h_next"]
-    rows: list[list[float]] = []
     sched.start(0.0, stop)
-    t, k, status = 0.0, 0, "finished"
     start = _time.perf_counter()
+    rows, k, status = _run_loop(
+        ctrl, sched, scn.plant, x, stop, oracle_step=oracle_step, max_steps=max_steps, blowup=blowup
+    )
+    data = np.array([tuple(r) for r in rows], dtype=[(nm, np.float64) for nm in names])
+    return Trajectory(
+        data=data,
+        status=status,
+        steps=k,
+        wall_time=_time.perf_counter() - start,
+        schedule=sched.describe(),
+        marks=sched.marks,
+        engine="sampled",
+        experiment=exp,
+    )
+
+
+def _run_loop(
+    ctrl: SampledController,
+    sched,
+    plant,
+    x: np.ndarray,
+    stop: float,
+    *,
+    oracle_step: bool,
+    max_steps: int,
+    blowup: float,
+) -> tuple[list[list[float]], int, str]:
+    """The communication steps from t = 0 to ``stop``: the controller's output at x(t_k), the
+    schedule's next point, the controller's and the plant's step; returns the rows (t, x, u,
+    estimates, diagnostics, μ, h_next), the steps taken and the run's status."""
+    rows: list[list[float]] = []
+    t, k, status = 0.0, 0, "finished"
     while True:
         for i, v in enumerate(x):
             ctrl.set_input(i, float(v))
@@ -114,7 +144,7 @@ def simulate_sampled(
             status = f"refused: {why}"
             break
         try:
-            x = plant_step(scn.plant, t, step, x, out.u)
+            x = plant_step(plant, t, step, x, out.u)
         except (RuntimeError, ArithmeticError, ValueError) as exc:
             status = f"diverged: {exc}"
             break
@@ -124,14 +154,4 @@ def simulate_sampled(
             status = f"diverged: ||x||inf > {blowup:g} at t = {t!r}"
             rows.append([t, *x, math.nan, *out.est, *out.diag, out.mu, out.h_next])
             break
-    data = np.array([tuple(r) for r in rows], dtype=[(nm, np.float64) for nm in names])
-    return Trajectory(
-        data=data,
-        status=status,
-        steps=k,
-        wall_time=_time.perf_counter() - start,
-        schedule=sched.describe(),
-        marks=sched.marks,
-        engine="sampled",
-        experiment=exp,
-    )
+    return rows, k, status
