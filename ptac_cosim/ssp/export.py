@@ -103,8 +103,6 @@ def write_ssp(
     -------
     Path
     """
-    from fmpy import read_model_description
-
     out = Path(out)
     root = ET.Element(
         qname("ssd", "SystemStructureDescription"),
@@ -118,30 +116,7 @@ def write_ssp(
     elements = ET.SubElement(system, qname("ssd", "Elements"))
     files: dict[str, bytes] = {}
     for comp_name, fmu, values in components:
-        fmu = Path(fmu)
-        md = read_model_description(str(fmu))
-        variables = {v.name: v for v in md.modelVariables}
-        unknown = sorted(set(values) - set(variables))
-        if unknown:
-            raise SspError(f"component {comp_name!r}: {fmu.name} has no variable {unknown[0]!r}")
-        data = fmu.read_bytes()
-        source = f"resources/{fmu.name}"
-        if files.get(source, data) != data:  # another FMU of the same file name
-            source = f"resources/{comp_name}/{fmu.name}"
-        files[source] = data
-        c = ET.SubElement(elements, qname("ssd", "Component"), name=comp_name, type=FMU_TYPE, source=source)
-        conns = ET.SubElement(c, qname("ssd", "Connectors"))
-        for v in md.modelVariables:
-            if v.causality in ("input", "output"):
-                k = ET.SubElement(conns, qname("ssd", "Connector"), name=v.name, kind=v.causality)
-                ET.SubElement(k, qname("ssc", SSV_TYPES.get(v.type, "Integer")))
-        if values:
-            ssv = f"resources/{comp_name}.ssv"
-            files[ssv] = _write_ssv(f"{comp_name} parameters", values, variables)
-            bindings = ET.SubElement(c, qname("ssd", "ParameterBindings"))
-            binding = ET.SubElement(bindings, qname("ssd", "ParameterBinding"))
-            binding.set("type", "application/x-ssp-parameter-set")
-            binding.set("source", ssv)
+        _add_component(elements, files, comp_name, Path(fmu), values)
     wires = ET.SubElement(system, qname("ssd", "Connections"))
     for k in connections:
         ET.SubElement(
@@ -152,6 +127,14 @@ def write_ssp(
             endElement=k.target,
             endConnector=k.input,
         )
+    _add_experiment(root, start_time, stop_time, schedule)
+    ET.indent(root)
+    _write_archive(out, ET.tostring(root, encoding="utf-8", xml_declaration=True), files)
+    return out
+
+
+def _add_experiment(root: ET.Element, start_time: float, stop_time: float | None, schedule: Mapping | None) -> None:
+    """The ``<ssd:DefaultExperiment>`` and, given, the schedule's :data:`SCHEDULE_ANNOTATION`."""
     experiment = ET.SubElement(root, qname("ssd", "DefaultExperiment"), startTime=repr(float(start_time)))
     if stop_time is not None:
         experiment.set("stopTime", repr(float(stop_time)))
@@ -163,8 +146,41 @@ def write_ssp(
             f"{{{PTAC_NS}}}Schedule",
             {k: (v if isinstance(v, str) else repr(float(v))) for k, v in schedule.items() if v is not None},
         )
-    ET.indent(root)
-    ssd = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def _add_component(elements: ET.Element, files: dict[str, bytes], comp_name: str, fmu: Path, values: Mapping) -> None:
+    """One FMU component: its ``<ssd:Component>`` with the connectors (the FMU's inputs and
+    outputs) and, with ``values``, its parameter set; the archive's members go to ``files``."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    variables = {v.name: v for v in md.modelVariables}
+    unknown = sorted(set(values) - set(variables))
+    if unknown:
+        raise SspError(f"component {comp_name!r}: {fmu.name} has no variable {unknown[0]!r}")
+    data = fmu.read_bytes()
+    source = f"resources/{fmu.name}"
+    if files.get(source, data) != data:  # another FMU of the same file name
+        source = f"resources/{comp_name}/{fmu.name}"
+    files[source] = data
+    c = ET.SubElement(elements, qname("ssd", "Component"), name=comp_name, type=FMU_TYPE, source=source)
+    conns = ET.SubElement(c, qname("ssd", "Connectors"))
+    for v in md.modelVariables:
+        if v.causality in ("input", "output"):
+            k = ET.SubElement(conns, qname("ssd", "Connector"), name=v.name, kind=v.causality)
+            ET.SubElement(k, qname("ssc", SSV_TYPES.get(v.type, "Integer")))
+    if values:
+        ssv = f"resources/{comp_name}.ssv"
+        files[ssv] = _write_ssv(f"{comp_name} parameters", values, variables)
+        bindings = ET.SubElement(c, qname("ssd", "ParameterBindings"))
+        binding = ET.SubElement(bindings, qname("ssd", "ParameterBinding"))
+        binding.set("type", "application/x-ssp-parameter-set")
+        binding.set("source", ssv)
+
+
+def _write_archive(out: Path, ssd: bytes, files: Mapping[str, bytes]) -> None:
+    """The ``.ssp`` zip: ``SystemStructure.ssd`` and the members, written beside ``out`` and
+    moved onto it when complete."""
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.name}.partial")
     with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -172,7 +188,6 @@ def write_ssp(
         for member, data in files.items():
             zf.writestr(member, data)
     partial.replace(out)
-    return out
 
 
 def export_scenario(

@@ -153,9 +153,7 @@ def run_ssp(
     SspError
         The file cannot be read, or overrides or the schedule do not fit it.
     """
-    from ..config.settings import CosimSettings
     from ..cosim.system import schedule_start_values
-    from ..results.progress import RunProgress
 
     system = read_ssp(path)
     settings = {**system.schedule}
@@ -173,66 +171,87 @@ def run_ssp(
             start.setdefault(comp, {}).update(values)
         probe = CoSimulation(fmus, system.connections, start_values=start)
         ctrl = _controller_of(probe)
-        T = mode = None
-        if ctrl is not None:
-            missing = [m for m in probe.unconnected_inputs() if m.startswith(f"{ctrl}.")]
-            if missing:
-                raise SspError(f"{system.path.name}: the controller's inputs {', '.join(missing)} are not connected")
-            variables = {v.name: v for v in probe.descriptions[ctrl].modelVariables}
-            starts = {name: v.start for name, v in variables.items()}
-            mode = _mode_name(variables["mode"], start[ctrl].get("mode", starts["mode"]))
-            try:
-                T = float(start[ctrl].get("T", starts["T"]))
-            except (TypeError, ValueError):
-                raise SspError(f"{ctrl}.T = {start[ctrl].get('T')!r}: not a number") from None
-        prescribed = mode == "prescribed"
-        default_kind = "tau" if prescribed else ("hinted" if ctrl else "fixed")
-        kind = settings.get("schedule", default_kind)
-        if kind != "fixed" and ctrl is None:
-            raise SspError(f"--schedule {kind}: the system has no controller FMU of this project; use fixed")
-        dl = check_delta("--delta", float(settings.get("delta", DEFAULTS["simulation.delta"])))
-        h_default = settings.get("h") or (None if ctrl else (stop - system.start_time) / 1000)
-        given = {k: settings[k] for k in ("dtau", "h_max") if k in settings}
-        cosim = CosimSettings(schedule=kind, h=h_default, **{k: float(v) for k, v in given.items()})
-        sched = make_schedule(
-            kind,
-            T=T if T is not None else math.inf,
-            delta=dl,
-            dtau=cosim.dtau,
-            h_max=cosim.h_max,
-            h=cosim.h,
-            prescribed=prescribed,
-        )
+        T, mode = _controller_settings(system, probe, ctrl, start) if ctrl is not None else (None, None)
+        sched, cosim, dl = _ssp_schedule(settings, ctrl, T, mode, stop - system.start_time)
         if ctrl is not None:
             extra = schedule_start_values([v.name for v in probe.descriptions[ctrl].modelVariables], cosim)
             start[ctrl] = {**start.get(ctrl, {}), **extra}
         order = [ctrl, *(n for n in fmus if n != ctrl)] if ctrl else list(fmus)
         sim = CoSimulation(fmus, system.connections, order=order, start_values=start)
         rec, states = _record(sim, ctrl, record)
-        bar = RunProgress(system.start_time, stop) if progress else None
-        try:
-            result = sim.run(sched, stop_time=stop, start_time=system.start_time, record=rec, progress=bar)
-        finally:
-            if bar is not None:
-                bar.close()
-        if ctrl is not None:
-            names = [n.split(".", 1)[1] if n.startswith(f"{ctrl}.") else n for n in result.data.dtype.names]
-            result.data.dtype.names = tuple(names)
-            states = [s.split(".", 1)[1] for s in states]
-        traj = result
-        traj.stats = {
-            "ssp": system,
-            "controller": ctrl,
-            "T": T if prescribed else None,
-            "delta": dl if prescribed else None,
-            "mode": mode,
-            "states": states,
-        }
-        return traj
+        result = _run(sim, sched, system.start_time, stop, rec, progress)
+        prescribed = mode == "prescribed"
+        return _with_stats(result, system, ctrl, states, T if prescribed else None, dl if prescribed else None, mode)
     except ConfigurationError as exc:
         raise SspError(f"{Path(path).name}: {exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _controller_settings(system: SspSystem, probe: CoSimulation, ctrl: str, start: dict) -> tuple[float, str]:
+    """The controller component's T and mode (its start values, else the FMU's defaults); its
+    inputs must all be connected."""
+    missing = [m for m in probe.unconnected_inputs() if m.startswith(f"{ctrl}.")]
+    if missing:
+        raise SspError(f"{system.path.name}: the controller's inputs {', '.join(missing)} are not connected")
+    variables = {v.name: v for v in probe.descriptions[ctrl].modelVariables}
+    starts = {name: v.start for name, v in variables.items()}
+    mode = _mode_name(variables["mode"], start[ctrl].get("mode", starts["mode"]))
+    try:
+        T = float(start[ctrl].get("T", starts["T"]))
+    except (TypeError, ValueError):
+        raise SspError(f"{ctrl}.T = {start[ctrl].get('T')!r}: not a number") from None
+    return T, mode
+
+
+def _ssp_schedule(settings: dict, ctrl: str | None, T: float | None, mode: str | None, span: float):
+    """The run's schedule from the file's annotation and the overrides (``settings``): tau for a
+    prescribed-time controller, hinted for another of its modes, fixed (``span``/1000, or ``h``)
+    without one. Returns the schedule, its CosimSettings and δ."""
+    from ..config.settings import CosimSettings
+
+    prescribed = mode == "prescribed"
+    default_kind = "tau" if prescribed else ("hinted" if ctrl else "fixed")
+    kind = settings.get("schedule", default_kind)
+    if kind != "fixed" and ctrl is None:
+        raise SspError(f"--schedule {kind}: the system has no controller FMU of this project; use fixed")
+    dl = check_delta("--delta", float(settings.get("delta", DEFAULTS["simulation.delta"])))
+    h_default = settings.get("h") or (None if ctrl else span / 1000)
+    given = {k: settings[k] for k in ("dtau", "h_max") if k in settings}
+    cosim = CosimSettings(schedule=kind, h=h_default, **{k: float(v) for k, v in given.items()})
+    sched = make_schedule(
+        kind,
+        T=T if T is not None else math.inf,
+        delta=dl,
+        dtau=cosim.dtau,
+        h_max=cosim.h_max,
+        h=cosim.h,
+        prescribed=prescribed,
+    )
+    return sched, cosim, dl
+
+
+def _run(sim: CoSimulation, sched, start_time: float, stop: float, rec: list[str], progress: bool) -> Trajectory:
+    """The master's run of the system, with a progress bar when asked."""
+    from ..results.progress import RunProgress
+
+    bar = RunProgress(start_time, stop) if progress else None
+    try:
+        return sim.run(sched, stop_time=stop, start_time=start_time, record=rec, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _with_stats(result: Trajectory, system: SspSystem, ctrl, states, T, delta, mode) -> Trajectory:
+    """The run's result with the controller's variables under their bare names and ``stats``
+    saying what the schedule was made of (:func:`run_ssp`'s Returns)."""
+    if ctrl is not None:
+        names = [n.split(".", 1)[1] if n.startswith(f"{ctrl}.") else n for n in result.data.dtype.names]
+        result.data.dtype.names = tuple(names)
+        states = [s.split(".", 1)[1] for s in states]
+    result.stats = {"ssp": system, "controller": ctrl, "T": T, "delta": delta, "mode": mode, "states": states}
+    return result
 
 
 def ssp_verdict(traj: Trajectory, x_tol: float | None = None) -> Verdict:
