@@ -14,11 +14,21 @@ model description: :func:`build_description` writes ``sources/buildDescription.x
 
 from __future__ import annotations
 
-import time
 import xml.etree.ElementTree as ET
 
 from ..variables import VariableTable
-from .model_description import LOG_CATEGORIES, UNITS, _value
+from .model_description import (
+    _add_default_experiment,
+    _add_items,
+    _add_log_categories,
+    _add_units,
+    _initial_dependencies,
+    _root,
+    _type_attributes,
+    _unknown,
+    _variable_attributes,
+    _xml_text,
+)
 
 __all__ = ["model_description3", "build_description", "time_vr", "FMI3_TYPES"]
 
@@ -50,63 +60,15 @@ def model_description3(
         ``stop_time`` and ``step_size`` of the DefaultExperiment.
     generation_tool : str
     """
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "3.0",
-            "modelName": model,
-            "instantiationToken": guid,
-            "description": description,
-            "author": "ptac-cosim",
-            "license": "MIT",
-            "generationTool": generation_tool,
-            "generationDateAndTime": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "variableNamingConvention": "structured",
-        },
-    )
-    ET.SubElement(
-        root,
-        "CoSimulation",
-        {
-            "modelIdentifier": model,
-            "needsExecutionTool": "false",
-            "canBeInstantiatedOnlyOncePerProcess": "false",
-            "canGetAndSetFMUState": "true",
-            "canSerializeFMUState": "true",
-            "providesDirectionalDerivatives": "false",
-            "providesAdjointDerivatives": "false",
-            "providesPerElementDependencies": "false",
-            "canHandleVariableCommunicationStepSize": "true",
-            "maxOutputDerivativeOrder": "0",
-            "providesIntermediateUpdate": "false",
-            "mightReturnEarlyFromDoStep": "true" if table.kind == "controller" else "false",
-            "canReturnEarlyAfterIntermediateUpdate": "false",
-            "hasEventMode": "false",
-            "providesEvaluateDiscreteStates": "false",
-        },
-    )
-    units = ET.SubElement(root, "UnitDefinitions")  # the table's units and time's "s"
-    for name in [*table.units, *([] if "s" in table.units else ["s"])]:
-        if name not in UNITS:
-            raise ValueError(f"unit {name!r} has no definition (known: {', '.join(UNITS)})")
-        unit = ET.SubElement(units, "Unit", {"name": name})
-        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNITS[name].items()})
+    root = _root("3.0", model, ("instantiationToken", guid), description, generation_tool)
+    _add_cosimulation(root, model, controller=table.kind == "controller")
+    _add_units(root, [*table.units, *([] if "s" in table.units else ["s"])])  # the table's and time's "s"
     if table.types:
         types = ET.SubElement(root, "TypeDefinitions")
         for t in table.types:
-            enum = ET.SubElement(types, "EnumerationType", {"name": t.name, "description": t.description})
-            for value, item in enumerate(t.items):
-                ET.SubElement(enum, "Item", {"name": item, "value": str(value)})
-    cats = ET.SubElement(root, "LogCategories")
-    for name, text in LOG_CATEGORIES.items():
-        ET.SubElement(cats, "Category", {"name": name, "description": text.replace("fmi2", "fmi3")})
-    exp = {"startTime": "0.0"}
-    if experiment:
-        if experiment.get("stop_time") is not None:
-            exp["stopTime"] = repr(float(experiment["stop_time"]))
-        if experiment.get("step_size") is not None:
-            exp["stepSize"] = repr(float(experiment["step_size"]))
-    ET.SubElement(root, "DefaultExperiment", exp)
+            _add_items(ET.SubElement(types, "EnumerationType", {"name": t.name, "description": t.description}), t.items)
+    _add_log_categories(root, "fmi3")
+    _add_default_experiment(root, experiment)
     variables = ET.SubElement(root, "ModelVariables")
     ET.SubElement(
         variables,
@@ -123,60 +85,49 @@ def model_description3(
     for var in table.variables:
         if var.type not in FMI3_TYPES:
             raise ValueError(f"variable {var.name}: type {var.type} has no FMI 3.0 form")
-        attrs = {"name": var.name, "valueReference": str(var.vr)}
-        if var.description:
-            attrs["description"] = var.description
-        attrs["causality"] = var.causality
-        attrs["variability"] = var.variability
-        if var.initial is not None:
-            attrs["initial"] = var.initial
-        if var.declared_type is not None:
-            attrs["declaredType"] = var.declared_type
-        if var.unit is not None:
-            attrs["unit"] = var.unit
-        for key in ("min", "max"):
-            if getattr(var, key) is not None:
-                attrs[key] = _value(getattr(var, key))
-        if var.initial != "calculated" and var.start is not None:
-            start = var.start
-            if var.type == "Enumeration":
-                start = table.enum_type(var.declared_type).value(var.start)
-            attrs["start"] = _value(start)
-        ET.SubElement(variables, FMI3_TYPES[var.type], attrs)
+        ET.SubElement(variables, FMI3_TYPES[var.type], {**_variable_attributes(var), **_type_attributes(table, var)})
     structure = ET.SubElement(root, "ModelStructure")
     vr = {v.name: v.vr for v in table.variables}
     for var in table.variables:
         if var.causality == "output":
-            ET.SubElement(structure, "Output", _unknown(var.vr, [vr[d] for d in var.depends]))
+            ET.SubElement(structure, "Output", _unknown("valueReference", var.vr, [vr[d] for d in var.depends]))
     for var in table.variables:
         if var.causality == "output" and var.initial in ("approx", "calculated"):
-            ET.SubElement(structure, "InitialUnknown", _unknown(var.vr, _initial_dependencies(table, var)))
-    ET.indent(root, space="  ")
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+            deps = _initial_dependencies(table, var, vr)
+            ET.SubElement(structure, "InitialUnknown", _unknown("valueReference", var.vr, deps))
+    return _xml_text(root)
+
+
+def _add_cosimulation(root: ET.Element, model: str, *, controller: bool) -> None:
+    """FMI 3.0's ``CoSimulation`` element: the capability flags (a controller may return early
+    from doStep, see ``ptac_fmi3.c``)."""
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": model,
+            "needsExecutionTool": "false",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canGetAndSetFMUState": "true",
+            "canSerializeFMUState": "true",
+            "providesDirectionalDerivatives": "false",
+            "providesAdjointDerivatives": "false",
+            "providesPerElementDependencies": "false",
+            "canHandleVariableCommunicationStepSize": "true",
+            "maxOutputDerivativeOrder": "0",
+            "providesIntermediateUpdate": "false",
+            "mightReturnEarlyFromDoStep": "true" if controller else "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+            "hasEventMode": "false",
+            "providesEvaluateDiscreteStates": "false",
+        },
+    )
 
 
 def time_vr(table: VariableTable) -> int:
     """The value reference of the independent variable ``time``: the one after the table's
     (``ptac_fmi3.c`` reads it as ``ptac_nvars``)."""
     return len(table.variables)
-
-
-def _unknown(vr: int, dependencies: list[int]) -> dict[str, str]:
-    attrs = {"valueReference": str(vr), "dependencies": " ".join(str(d) for d in dependencies)}
-    if dependencies:
-        attrs["dependenciesKind"] = " ".join("dependent" for _ in dependencies)
-    return attrs
-
-
-def _initial_dependencies(table: VariableTable, var) -> list[int]:
-    """What an output depends on at initialization (value references): a plant state on its
-    x0[i]; a controller output on its direct inputs and every parameter."""
-    vr = {v.name: v.vr for v in table.variables}
-    if table.kind == "plant":
-        return [vr[f"x0[{var.name[1:]}]"]]
-    deps = [vr[d] for d in var.depends]
-    deps += [v.vr for v in table.variables if v.causality == "parameter"]
-    return sorted(deps)
 
 
 def build_description(model: str, sources: list[str]) -> str:
@@ -187,5 +138,4 @@ def build_description(model: str, sources: list[str]) -> str:
     files = ET.SubElement(config, "SourceFileSet", {"language": "C99"})
     for name in sources:
         ET.SubElement(files, "SourceFile", {"name": name})
-    ET.indent(root, space="  ")
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+    return _xml_text(root)
