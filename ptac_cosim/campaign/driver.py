@@ -70,11 +70,34 @@ def _kills() -> dict[int, str]:
     return kills
 
 
-def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
-    """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
+def _grid_point_fmus(exp: Experiment, fmu_dir: Path, copies: Path) -> tuple:
+    """One grid point's FMUs, built (its [cosim] target and FMI version) and extracted under
+    ``copies``: their paths, unzip folders, a key of their files and the connections."""
     from ..cosim.system import controller_fmu_target, equations_connect, fmu_targets
     from ..fmus.build import backend_dir, build_fmu
 
+    target = exp.settings.target  # pythonfmu or native ([cosim] target)
+    version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
+    folder = backend_dir(fmu_dir, target, version)
+    scn = exp.scenario
+    if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
+        ctrl_t = controller_fmu_target(scn, exp.fmu_base)
+        ctrl = build_fmu(ctrl_t, folder, backend=target, fmi_version=version).path.resolve()
+        paths = (ctrl, scn.external.path.resolve())
+        connect = (*scn.external.connect, *exp.connect)
+    else:
+        paths = tuple(
+            build_fmu(t, folder, backend=target, fmi_version=version).path.resolve()
+            for t in fmu_targets(scn, exp.fmu_base)
+        )
+        connect = (*equations_connect(scn), *exp.connect)
+    unzip = tuple(_extract(paths, copies))
+    key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
+    return tuple(str(p) for p in paths), unzip, key, connect
+
+
+def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
+    """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
     base = base_experiment(spec)
     points = spec.grid_points
     grid_exps: list[Experiment] = []
@@ -85,24 +108,7 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
             exp = base.variant(values=list(point), check_conditions=spec.check_conditions)
         except (ParameterError, ScenarioError) as exc:
             raise ScenarioError(f"campaign {spec.name}, grid point {g} ({dict(point)}): {exc}") from None
-        target = exp.settings.target  # pythonfmu or native ([cosim] target)
-        version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
-        folder = backend_dir(fmu_dir, target, version)
-        scn = exp.scenario
-        if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
-            ctrl_t = controller_fmu_target(scn, exp.fmu_base)
-            ctrl = build_fmu(ctrl_t, folder, backend=target, fmi_version=version).path.resolve()
-            paths = (ctrl, scn.external.path.resolve())
-            connect = (*scn.external.connect, *exp.connect)
-        else:
-            paths = tuple(
-                build_fmu(t, folder, backend=target, fmi_version=version).path.resolve()
-                for t in fmu_targets(scn, exp.fmu_base)
-            )
-            connect = (*equations_connect(scn), *exp.connect)
-        unzip = tuple(_extract(paths, copies))
-        key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
-        fmus.append((tuple(str(p) for p in paths), unzip, key, connect))
+        fmus.append(_grid_point_fmus(exp, fmu_dir, copies))
         grid_exps.append(exp)
         estimates += [name for name in exp.estimate_names if name not in estimates]
     bases = {v.key: _base_value(base.scenario, v.path, f"vary.{v.key}") for v in spec.vary}

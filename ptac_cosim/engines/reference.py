@@ -269,13 +269,38 @@ def simulate_reference(
     use_cache = cache and law is None
     kind = "python" if law is not None else rhs_kind(scn, rhs)
     if use_cache:
+        hit = _cached(exp, options, kind, budget)
+        if hit is not None:
+            return hit
+    traj = _computed(exp, law, rhs, budget, options, progress=progress)
+    traj.stats["cache"] = "off"
+    if use_cache:
         from . import reference_cache
 
-        start = _time.perf_counter()
-        hit = reference_cache.load(exp, options, kind, budget)
-        if hit is not None:
-            hit.wall_time = _time.perf_counter() - start
-            return hit
+        traj.stats["cache"], traj.stats["cache_path"] = (
+            "stored",
+            str(reference_cache.store(exp, options, traj.stats["rhs"], traj)),
+        )
+    return traj
+
+
+def _cached(exp: Experiment, options: dict, kind: str, budget: int) -> Trajectory | None:
+    """The reference cache's trajectory of this experiment with these options (None: not there)."""
+    from . import reference_cache
+
+    start = _time.perf_counter()
+    hit = reference_cache.load(exp, options, kind, budget)
+    if hit is not None:
+        hit.wall_time = _time.perf_counter() - start
+    return hit
+
+
+def _computed(
+    exp: Experiment, law: AdaptiveLaw | None, rhs: str, budget: int, options: dict, *, progress: bool
+) -> Trajectory:
+    """The reference integrated on its right-hand side (a law of one's own: the Python one), with
+    a progress bar when asked; ``stats`` say which right-hand side and budget."""
+    scn = exp.scenario
     own_law = law is not None
     law = law or scn.build_law()
     bar = None
@@ -295,12 +320,6 @@ def simulate_reference(
     traj.stats["rhs"] = fn.kind
     traj.stats["rhs_note"] = note
     traj.stats["max_evaluations"] = budget
-    traj.stats["cache"] = "off"
-    if use_cache:
-        traj.stats["cache"], traj.stats["cache_path"] = (
-            "stored",
-            str(reference_cache.store(exp, options, fn.kind, traj)),
-        )
     return traj
 
 
@@ -314,26 +333,9 @@ def _integrate(exp: Experiment, law: AdaptiveLaw, fn: LoopRHS, **opts) -> Trajec
     method, stiff_method = opts["method"], opts["stiff_method"]
     loop = closed_loop_system(fn, law, plant)
     start = _time.perf_counter()
-    T, stop = p.T, scn.stop_time
+    T = p.T
     X = np.concatenate([np.asarray(scn.x0, float), p.initial_estimates])
-    exact = [t for t in COMPARISON_TIMES if t <= stop] + [stop]
-    if scn.is_prescribed:
-        tau_last = tau_end(scn.delta)
-        t_end = end_time(T, scn.delta)
-        exact += [t for _, t in exp.checkpoints] + [T]  # the checkpoints end with T(1 − δ) = t_end
-        tau_uniform = np.linspace(0, tau_last, int(opts["points_per_tau"] * tau_last) + 1)
-        dense = np.concatenate([np.linspace(0.0, stop, opts["points_t"] + 1), time_grid(tau_uniform, T)])
-    else:
-        t_end = stop
-        dense = np.linspace(0.0, stop, opts["points_t"] + 1)
-    grid = _output_grid(dense, np.array(exact))
-    # (clock, output times in t, law on)
-    phases: list[tuple[str, np.ndarray, bool]] = []
-    if scn.is_prescribed:
-        phases.append(("tau", grid[grid <= t_end], True))
-        phases.append(("t", grid[grid >= t_end], False))
-    else:
-        phases.append(("t", grid, True))
+    phases, t_end = _phases(exp, opts["points_per_tau"], opts["points_t"])
     rows = _Rows()
     n_pieces = 0
     for clock_name, t_grid, on in phases:
@@ -381,6 +383,28 @@ def _integrate(exp: Experiment, law: AdaptiveLaw, fn: LoopRHS, **opts) -> Trajec
         experiment=exp,
         stats=stats,
     )
+
+
+def _phases(exp: Experiment, points_per_tau: int, points_t: int) -> tuple[list[tuple[str, np.ndarray, bool]], float]:
+    """The phases (clock, output times in t, law on) and the prescribed phase's end T(1 − δ)
+    (the stop time in the other modes): the output grid holds every comparison time, checkpoint
+    and T exactly, ``points_t`` + 1 points uniform in t and ``points_per_tau`` per unit τ."""
+    scn = exp.scenario
+    T, stop = scn.params.T, scn.stop_time
+    exact = [t for t in COMPARISON_TIMES if t <= stop] + [stop]
+    if scn.is_prescribed:
+        tau_last = tau_end(scn.delta)
+        t_end = end_time(T, scn.delta)
+        exact += [t for _, t in exp.checkpoints] + [T]  # the checkpoints end with T(1 − δ) = t_end
+        tau_uniform = np.linspace(0, tau_last, int(points_per_tau * tau_last) + 1)
+        dense = np.concatenate([np.linspace(0.0, stop, points_t + 1), time_grid(tau_uniform, T)])
+    else:
+        t_end = stop
+        dense = np.linspace(0.0, stop, points_t + 1)
+    grid = _output_grid(dense, np.array(exact))
+    if scn.is_prescribed:
+        return [("tau", grid[grid <= t_end], True), ("t", grid[grid >= t_end], False)], t_end
+    return [("t", grid, True)], t_end
 
 
 def _event_phase(loop, fn: LoopRHS, plant, clock_name, t_grid, X, on, *, T, kwargs, method, rows: _Rows):
