@@ -283,14 +283,23 @@ class CoSimulation:
         try:
             self._initialize(instances, start_time, stop_time, start_values)
             steps, failure = _step_to(
-                stop_time, float(start_time), schedule, stepper, rec, outputs, progress, max_steps
+                schedule,
+                stepper,
+                rec,
+                outputs,
+                t=float(start_time),
+                stop_time=stop_time,
+                progress=progress,
+                max_steps=max_steps,
             )
         except RunStopped as stop:
             failure = stop.failure
         finally:
             logs = {name: list(inst.log) for name, inst in instances.items()}
             self._release(instances, failure)
-        return _trajectory(rec, schedule, failure, steps, _time.perf_counter() - wall, logs)
+        return _trajectory(
+            rec, schedule, failure=failure, steps=steps, wall_time=_time.perf_counter() - wall, logs=logs
+        )
 
     def _run_start_values(self, start_values: Mapping[str, Mapping] | None) -> Mapping[str, Mapping]:
         """A run's start values: the system's, those of the instances ``start_values`` names replaced."""
@@ -360,12 +369,13 @@ class CoSimulation:
 
 
 def _step_to(
-    stop_time: float,
-    t: float,
     schedule: StepSchedule,
     stepper: Stepper,
     rec: Recorder,
     outputs: PointOutputs,
+    *,
+    t: float,
+    stop_time: float,
     progress: Callable[[float], None] | None,
     max_steps: int,
 ) -> tuple[int, Failure | None]:
@@ -392,7 +402,7 @@ def _step_to(
 
 
 def _trajectory(
-    rec: Recorder, schedule: StepSchedule, failure: Failure | None, steps: int, wall_time: float, logs: dict
+    rec: Recorder, schedule: StepSchedule, *, failure: Failure | None, steps: int, wall_time: float, logs: dict
 ) -> Trajectory:
     """The run's result: the recorded rows, its status (finished, discarded or failed) and the
     schedule's account."""

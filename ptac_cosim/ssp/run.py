@@ -172,16 +172,24 @@ def run_ssp(
         probe = CoSimulation(fmus, system.connections, start_values=start)
         ctrl = _controller_of(probe)
         T, mode = _controller_settings(system, probe, ctrl, start) if ctrl is not None else (None, None)
-        sched, cosim, dl = _ssp_schedule(settings, ctrl, T, mode, stop - system.start_time)
+        sched, cosim, dl = _ssp_schedule(settings, ctrl, T=T, mode=mode, span=stop - system.start_time)
         if ctrl is not None:
             extra = schedule_start_values([v.name for v in probe.descriptions[ctrl].modelVariables], cosim)
             start[ctrl] = {**start.get(ctrl, {}), **extra}
         order = [ctrl, *(n for n in fmus if n != ctrl)] if ctrl else list(fmus)
         sim = CoSimulation(fmus, system.connections, order=order, start_values=start)
         rec, states = _record(sim, ctrl, record)
-        result = _run(sim, sched, system.start_time, stop, rec, progress)
+        result = _run(sim, sched, start_time=system.start_time, stop=stop, record=rec, progress=progress)
         prescribed = mode == "prescribed"
-        return _with_stats(result, system, ctrl, states, T if prescribed else None, dl if prescribed else None, mode)
+        return _with_stats(
+            result,
+            system,
+            ctrl,
+            states=states,
+            T=T if prescribed else None,
+            delta=dl if prescribed else None,
+            mode=mode,
+        )
     except ConfigurationError as exc:
         raise SspError(f"{Path(path).name}: {exc}") from None
     finally:
@@ -204,7 +212,7 @@ def _controller_settings(system: SspSystem, probe: CoSimulation, ctrl: str, star
     return T, mode
 
 
-def _ssp_schedule(settings: dict, ctrl: str | None, T: float | None, mode: str | None, span: float):
+def _ssp_schedule(settings: dict, ctrl: str | None, *, T: float | None, mode: str | None, span: float):
     """The run's schedule from the file's annotation and the overrides (``settings``): tau for a
     prescribed-time controller, hinted for another of its modes, fixed (``span``/1000, or ``h``)
     without one. Returns the schedule, its CosimSettings and δ."""
@@ -231,19 +239,19 @@ def _ssp_schedule(settings: dict, ctrl: str | None, T: float | None, mode: str |
     return sched, cosim, dl
 
 
-def _run(sim: CoSimulation, sched, start_time: float, stop: float, rec: list[str], progress: bool) -> Trajectory:
+def _run(sim: CoSimulation, sched, *, start_time: float, stop: float, record: list[str], progress: bool) -> Trajectory:
     """The master's run of the system, with a progress bar when asked."""
     from ..results.progress import RunProgress
 
     bar = RunProgress(start_time, stop) if progress else None
     try:
-        return sim.run(sched, stop_time=stop, start_time=start_time, record=rec, progress=bar)
+        return sim.run(sched, stop_time=stop, start_time=start_time, record=record, progress=bar)
     finally:
         if bar is not None:
             bar.close()
 
 
-def _with_stats(result: Trajectory, system: SspSystem, ctrl, states, T, delta, mode) -> Trajectory:
+def _with_stats(result: Trajectory, system: SspSystem, ctrl: str | None, *, states, T, delta, mode) -> Trajectory:
     """The run's result with the controller's variables under their bare names and ``stats``
     saying what the schedule was made of (:func:`run_ssp`'s Returns)."""
     if ctrl is not None:

@@ -146,7 +146,7 @@ def strict_feedback_graph(spec: ControllerSpec, *, staged: bool = False) -> LawG
     st = _stages(g, spec, leaves, robust=robust)
     z, psi, s_n, n_n = st["z"], st["psi"], st["s_n"], st["n_n"]
     k_mu, damping = leaves["k"][n - 1] * leaves["mu"][0], leaves["delta_hat"] * s_n / n_n  # k_n μ, δ̂ w_nᵀw_n/N_n
-    gain, ubar = _final_control(g, robust, k_mu, z[-1], psi, damping, leaves["eps"][0])
+    gain, ubar = _final_control(g, robust, k_mu=k_mu, z_n=z[-1], psi=psi, damping=damping, eps0=leaves["eps"][0])
     outputs: dict[str, Any] = {
         "z": z,
         "alpha": st["alpha"],
@@ -207,8 +207,9 @@ def _stages(g: Graph, spec: ControllerSpec, leaves: dict[str, Any], *, robust: b
             d_alpha_dh.append(g.diff(prev, "dh"))
             d_t = g.diff(prev, TIME)
             f_o = -sympy.Add(*(d_x[j] * x[j + 1] for j in range(i - 1))) - d_t  # [foi]
+            d_alpha, tau = (d_alpha_dth, d_alpha_dh), (tau_theta, tau_delta)
             psi_theta, psi_delta = _psi_corrections(
-                g, z, w_i, ratio, gamma, gd_law, d_alpha_dth, d_alpha_dh, tau_theta, tau_delta
+                g, z, w_i, ratio, gamma=gamma, gd_law=gd_law, d_alpha=d_alpha, tau=tau
             )
             psi = g.intern(z[i - 2] + psi + f_o - psi_theta - psi_delta)
         if i < n:
@@ -248,9 +249,11 @@ def _theorem1_leaves(g: Graph, n: int, q: int, staged: bool) -> dict[str, Any]:
     return leaves
 
 
-def _psi_corrections(g: Graph, z, w_i, ratio, gamma, gd_law, d_alpha_dth, d_alpha_dh, tau_theta, tau_delta):
+def _psi_corrections(g: Graph, z, w_i, ratio, *, gamma, gd_law, d_alpha: tuple, tau: tuple):
     """The estimator terms of Ψ_i ([Psi_theta], [Psi_delta_theta]) at stage i = ``len(z)`` ≥ 2:
-    ∂α_{i−1}/∂θ̂ Γ τ_θ plus the earlier stages' z_j ∂α_{j−1}/∂θ̂ Γ w_i, and the δ̂ terms alike."""
+    ∂α_{i−1}/∂θ̂ Γ τ_θ plus the earlier stages' z_j ∂α_{j−1}/∂θ̂ Γ w_i, and the δ̂ terms alike;
+    ``d_alpha`` is (∂α_m/∂θ̂, ∂α_m/∂δ̂) for m = 1..i−1, ``tau`` the tuning functions (τ_θ, τ_δ)."""
+    (d_alpha_dth, d_alpha_dh), (tau_theta, tau_delta) = d_alpha, tau
     i = len(z)
     earlier = range(2, i)  # j = 2..i−1, pairing z_j with ∂α_{j−1}
     psi_theta = g.bilinear(d_alpha_dth[-1], gamma, tau_theta) + sympy.Add(
@@ -262,7 +265,7 @@ def _psi_corrections(g: Graph, z, w_i, ratio, gamma, gd_law, d_alpha_dth, d_alph
     return psi_theta, psi_delta
 
 
-def _final_control(g: Graph, robust: bool, k_mu: sympy.Expr, z_n, psi, damping, eps0):
+def _final_control(g: Graph, robust: bool, *, k_mu: sympy.Expr, z_n, psi, damping, eps0):
     """The gain K ([K]) and ū = −K z_n of the last stage; without robust terms (Hua et al.) the
     remark's certainty-equivalence control ū = −k_n μ z_n − Ψ_n."""
     if robust:

@@ -76,7 +76,7 @@ def model_description(
         ``stop_time`` and ``step_size`` of the DefaultExperiment.
     generation_tool : str
     """
-    root = _root("2.0", model, ("guid", guid), description, generation_tool)
+    root = _root("2.0", model, token=("guid", guid), description=description, generation_tool=generation_tool)
     _add_cosimulation(root, model, sources)
     if table.units:
         _add_units(root, table.units)
@@ -139,7 +139,9 @@ def _add_model_structure(root: ET.Element, table: VariableTable) -> None:
 # --- the parts FMI 2.0 and FMI 3.0 descriptions share (model_description3 uses them too) -------
 
 
-def _root(fmi_version: str, model: str, token: tuple[str, str], description: str, generation_tool: str) -> ET.Element:
+def _root(
+    fmi_version: str, model: str, *, token: tuple[str, str], description: str, generation_tool: str
+) -> ET.Element:
     """The ``fmiModelDescription`` element; ``token`` is the version's (attribute, value) of the
     GUID (FMI 2.0 ``guid``, FMI 3.0 ``instantiationToken``)."""
     return ET.Element(

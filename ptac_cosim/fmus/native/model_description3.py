@@ -60,7 +60,9 @@ def model_description3(
         ``stop_time`` and ``step_size`` of the DefaultExperiment.
     generation_tool : str
     """
-    root = _root("3.0", model, ("instantiationToken", guid), description, generation_tool)
+    root = _root(
+        "3.0", model, token=("instantiationToken", guid), description=description, generation_tool=generation_tool
+    )
     _add_cosimulation(root, model, controller=table.kind == "controller")
     _add_units(root, [*table.units, *([] if "s" in table.units else ["s"])])  # the table's and time's "s"
     if table.types:
