@@ -24,7 +24,6 @@ from roll_plant import roll_plant_source
 from ptac_cosim.config.errors import ConfigurationError
 from ptac_cosim.config.experiment import Experiment, experiment
 from ptac_cosim.config.scenario import load_scenario
-from ptac_cosim.cosim import master
 from ptac_cosim.cosim.master import Connection, CoSimulation, Failure
 from ptac_cosim.cosim.schedules import Fixed, TauUniform
 from ptac_cosim.cosim.stepper import RunStopped, SavedState, Stepper
@@ -560,7 +559,6 @@ def test_stepper_failures_stop_the_run():
     with pytest.raises(RunStopped) as info:
         stepper.step(0.25, 0.5)
     assert info.value.failure == Failure("discard", "b", "doStep", 0.25, "doStep refused")
-    assert master._Stop is RunStopped  # the master's old name
     with pytest.raises(RunStopped) as info:  # b cannot save: a's saved state is freed again
         stepper.save()
     assert info.value.failure.call == "getFMUstate" and a.states == {}

@@ -70,12 +70,35 @@ def _kills() -> dict[int, str]:
     return kills
 
 
-def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
-    """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
+def _grid_point_fmus(exp: Experiment, fmu_dir: Path, copies: Path) -> tuple:
+    """One grid point's FMUs, built (its [cosim] target and FMI version) and extracted under
+    ``copies``: their paths, unzip folders, a key of their files and the connections."""
     from ..cosim.system import equations_connect
     from ..fmus.build import backend_dir, build_fmu
     from ..fmus.targets import controller_fmu_target, fmu_targets
 
+    target = exp.settings.target  # pythonfmu or native ([cosim] target)
+    version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
+    folder = backend_dir(fmu_dir, target, version)
+    scn = exp.scenario
+    if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
+        ctrl_t = controller_fmu_target(scn, exp.fmu_base)
+        ctrl = build_fmu(ctrl_t, folder, backend=target, fmi_version=version).path.resolve()
+        paths = (ctrl, scn.external.path.resolve())
+        connect = (*scn.external.connect, *exp.connect)
+    else:
+        paths = tuple(
+            build_fmu(t, folder, backend=target, fmi_version=version).path.resolve()
+            for t in fmu_targets(scn, exp.fmu_base)
+        )
+        connect = (*equations_connect(scn), *exp.connect)
+    unzip = tuple(_extract(paths, copies))
+    key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
+    return tuple(str(p) for p in paths), unzip, key, connect
+
+
+def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> tuple[list[str], Callable]:
+    """Build the FMUs of every grid point, extract them; the table's columns and a task maker."""
     base = base_experiment(spec)
     points = spec.grid_points
     grid_exps: list[Experiment] = []
@@ -86,24 +109,7 @@ def _plan(spec: CampaignSpec, out: Path, fmu_dir: Path, trajectories: bool) -> t
             exp = base.variant(values=list(point), check_conditions=spec.check_conditions)
         except (ParameterError, ScenarioError) as exc:
             raise ScenarioError(f"campaign {spec.name}, grid point {g} ({dict(point)}): {exc}") from None
-        target = exp.settings.target  # pythonfmu or native ([cosim] target)
-        version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
-        folder = backend_dir(fmu_dir, target, version)
-        scn = exp.scenario
-        if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
-            ctrl_t = controller_fmu_target(scn, exp.fmu_base)
-            ctrl = build_fmu(ctrl_t, folder, backend=target, fmi_version=version).path.resolve()
-            paths = (ctrl, scn.external.path.resolve())
-            connect = (*scn.external.connect, *exp.connect)
-        else:
-            paths = tuple(
-                build_fmu(t, folder, backend=target, fmi_version=version).path.resolve()
-                for t in fmu_targets(scn, exp.fmu_base)
-            )
-            connect = (*equations_connect(scn), *exp.connect)
-        unzip = tuple(_extract(paths, copies))
-        key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
-        fmus.append((tuple(str(p) for p in paths), unzip, key, connect))
+        fmus.append(_grid_point_fmus(exp, fmu_dir, copies))
         grid_exps.append(exp)
         estimates += [name for name in exp.estimate_names if name not in estimates]
     bases = {v.key: _base_value(base.scenario, v.path, f"vary.{v.key}") for v in spec.vary}
@@ -224,13 +230,8 @@ def run_campaign(
     trajectories = spec.trajectories if trajectories is None else trajectories
     record = out / "campaign.json"
     digest = spec.spec_hash()
-    if resume and record.is_file():
-        try:
-            previous = json.loads(record.read_text()).get("spec_hash")
-        except (OSError, json.JSONDecodeError):
-            previous = None
-        if previous != digest:
-            raise ScenarioError(f"--resume: {out} holds another campaign (spec hash {previous}, this one {digest})")
+    if resume:
+        _check_resume(record, out, digest)
     try:
         cols, make_task = _plan(spec, out, fmu_dir, trajectories)
         table = RunTable(out / TABLE, cols, resume=resume)
@@ -239,33 +240,11 @@ def run_campaign(
         if trajectories:
             (out / "runs").mkdir(exist_ok=True)
         todo = _Tasks([i for i in range(spec.n_runs) if i not in table.done], make_task)
-        done, total = spec.n_runs - len(todo), spec.n_runs
-        bar = ProgressBar(f"campaign {spec.name}", total, enabled=progress and total > done)
-        executed = bad = 0
 
-        def on_row(row: dict) -> None:
-            nonlocal executed, done, bad
-            table.append(row)
-            executed += 1
-            done += 1
-            bad += not row.get("met", False)
-            bar.update(done, _bar_text(done, total, executed, bad, bar.elapsed), force=done >= total)
+        def backend() -> PoolBackend | DaskBackend:
+            return PoolBackend(workers) if scheduler is None else DaskBackend(scheduler, workers, connect_timeout)
 
-        backend_name = "no backend (nothing to run)"
-        try:
-            if todo:
-                backend = (
-                    PoolBackend(workers) if scheduler is None else DaskBackend(scheduler, workers, connect_timeout)
-                )
-                backend_name = backend.describe()
-                try:
-                    drive(backend, todo, on_row)
-                finally:
-                    backend.close()
-        finally:
-            if bar.tty:  # ends the line redrawn in place; elsewhere the last line is written already
-                bar.close()
-            table.close()
+        executed, backend_name = _execute(spec, todo, table, backend, progress=progress)
     finally:  # the extracted FMUs and the attempt counters are this call's
         shutil.rmtree(out / ".fmus", ignore_errors=True)
         shutil.rmtree(out / ".attempts", ignore_errors=True)
@@ -277,3 +256,54 @@ def run_campaign(
         wall_time=time.perf_counter() - started,
         backend=backend_name,
     )
+
+
+def _check_resume(record: Path, out: Path, digest: str) -> None:
+    """``--resume``: ``out``'s ``campaign.json``, when there, must be this campaign's (its spec hash)."""
+    if not record.is_file():
+        return
+    try:
+        previous = json.loads(record.read_text()).get("spec_hash")
+    except (OSError, json.JSONDecodeError):
+        previous = None
+    if previous != digest:
+        raise ScenarioError(f"--resume: {out} holds another campaign (spec hash {previous}, this one {digest})")
+
+
+def _execute(
+    spec: CampaignSpec,
+    todo: _Tasks,
+    table: RunTable,
+    backend: Callable[[], PoolBackend | DaskBackend],
+    *,
+    progress: bool,
+) -> tuple[int, str]:
+    """Run ``todo`` on the backend ``backend()`` opens (none when there is nothing to run),
+    appending each finished row to ``table`` with a progress bar; closes the table. Returns
+    the runs executed and the backend's description."""
+    done, total = spec.n_runs - len(todo), spec.n_runs
+    bar = ProgressBar(f"campaign {spec.name}", total, enabled=progress and total > done)
+    executed = bad = 0
+
+    def on_row(row: dict) -> None:
+        nonlocal executed, done, bad
+        table.append(row)
+        executed += 1
+        done += 1
+        bad += not row.get("met", False)
+        bar.update(done, _bar_text(done, total, executed, bad, bar.elapsed), force=done >= total)
+
+    backend_name = "no backend (nothing to run)"
+    try:
+        if todo:
+            opened = backend()
+            backend_name = opened.describe()
+            try:
+                drive(opened, todo, on_row)
+            finally:
+                opened.close()
+    finally:
+        if bar.tty:  # ends the line redrawn in place; elsewhere the last line is written already
+            bar.close()
+        table.close()
+    return executed, backend_name
