@@ -10,8 +10,10 @@ import pytest
 
 from ptac_cosim.compare import run as compare
 from ptac_cosim.config import scenario
+from ptac_cosim.config.errors import ParameterError, ScenarioError
 from ptac_cosim.config.experiment import Experiment, experiment
 from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.config.settings import CompareSettings
 from ptac_cosim.core.clock import Clock, end_time, step_dtau, tau_of, tau_step, time_of
 from ptac_cosim.engines import run as cosim
 from ptac_cosim.results import metrics
@@ -308,3 +310,53 @@ def test_the_estimates_settled_check_needs_estimates():
     checks = dict(property_checks(data, 1.0, 1.0, ValidationSettings()))
     passed, text = checks["estimates settled"]()
     assert not passed and "no estimate" in text
+
+
+def _with_table(tmp_path, header: str, line: str):
+    """wing-rock.toml with ``line`` in its table ``header`` (the table added if it has none)."""
+    text = scenario.read_source("wing-rock", package="ptac_cosim.data.scenarios", kind="s", file_label="f")[0]
+    text = (
+        text.replace(f"\n{header}\n", f"\n{header}\n{line}\n", 1)
+        if f"\n{header}\n" in text
+        else f"{text}\n{header}\n{line}\n"
+    )
+    path = tmp_path / "tables.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "header, line, error, needle",
+    [
+        ("[reference]", "budget = 5", ParameterError, "reference.budget = 5: unknown [reference] setting"),
+        ("[reference]", "max_evaluations = 0.5", ParameterError, "reference.max_evaluations = 0.5: must be an integer"),
+        ("[compare]", "b_nom = 1.0", ScenarioError, "[compare]: unknown key 'b_nom' (known: b_nominal, lqr, theta"),
+        ("[compare.lqr]", "q = 1.0", ScenarioError, "[compare.lqr]: unknown key 'q' (known: Q, R, poles)"),
+        (
+            "[validation]",
+            "u_tolerance = 1.0",
+            ParameterError,
+            "validation.u_tolerance = 1.0: unknown [validation] setting",
+        ),
+    ],
+)
+def test_every_settings_table_is_validated_with_the_experiment(tmp_path, header, line, error, needle):
+    """A typo in any settings table is refused when the experiment is made — before anything runs,
+    whichever command would read the table — in one line naming the value and the rule."""
+    with pytest.raises(error) as info:
+        experiment(_with_table(tmp_path, header, line))
+    assert needle in str(info.value)
+
+
+def test_the_settings_tables_reach_their_readers(tmp_path):
+    from ptac_cosim.engines.reference import reference_budget
+
+    exp = experiment(_with_table(tmp_path, "[reference]", "max_evaluations = 12345"))
+    assert reference_budget(exp) == 12345
+    assert reference_budget(experiment("wing-rock")) == 1_000_000  # the engine's default
+    exp = experiment("wing-rock", overrides=["compare.b_nominal=3.0"])
+    theta, b, lqr = compare._nominal(exp)
+    assert (theta, b, lqr) == ((-26.6667, 0.67485), 3.0, {"Q": 1.0, "R": 0.01})
+    assert exp.compare_settings.b_nominal == 3.0
+    with pytest.raises(ScenarioError, match=r"\[compare.lqr\] must be a table"):
+        CompareSettings.from_table({"lqr": 3})

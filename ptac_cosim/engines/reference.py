@@ -45,8 +45,8 @@ import numpy as np
 
 from ..config.experiment import COMPARISON_TIMES, Experiment
 from ..config.scenario import Scenario
+from ..config.settings import check_budget
 from ..core.clock import end_time, tau_end, tau_grid, time_grid
-from ..core.errors import ParameterError
 from ..core.law import AdaptiveLaw
 from ..results.trajectory import Trajectory
 from .reference_rhs import LoopRHS, ReferenceBudgetError, make_rhs, rhs_kind
@@ -73,29 +73,12 @@ def result_dtype(law: AdaptiveLaw, n: int) -> np.dtype:
     return np.dtype([(name, np.float64) for name in names])
 
 
-def reference_budget(scn: Scenario) -> int:
-    """The scenario's budget of right-hand-side evaluations: ``[reference] max_evaluations``, or
-    :data:`DEFAULT_MAX_EVALUATIONS`.
-
-    Raises
-    ------
-    ParameterError
-        An unknown key of ``[reference]``, or a budget that is not an integer ≥ 1.
-    """
-    table = scn.data.get("reference", {})
-    if not isinstance(table, dict):
-        raise ParameterError("reference", table, "must be a table ([reference] max_evaluations = N)")
-    unknown = sorted(set(table) - {"max_evaluations"})
-    if unknown:
-        raise ParameterError(f"reference.{unknown[0]}", table[unknown[0]], "unknown [reference] setting")
-    value = table.get("max_evaluations", DEFAULT_MAX_EVALUATIONS)
-    return _check_budget("reference.max_evaluations", value)
-
-
-def _check_budget(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value) or value < 1:
-        raise ParameterError(name, value, "must be an integer >= 1 (right-hand-side evaluations)")
-    return int(value)
+def reference_budget(exp: Experiment) -> int:
+    """The experiment's budget of right-hand-side evaluations: its ``[reference] max_evaluations``
+    (validated with the experiment, :class:`~ptac_cosim.config.settings.ReferenceSettings`), or
+    :data:`DEFAULT_MAX_EVALUATIONS`."""
+    given = exp.reference_settings.max_evaluations
+    return DEFAULT_MAX_EVALUATIONS if given is None else given
 
 
 def closed_loop_system(rhs: LoopRHS, law: AdaptiveLaw, plant):
@@ -256,7 +239,7 @@ def simulate_reference(
     if not isinstance(exp, Experiment):  # a scenario already resolved
         exp = Experiment.from_scenario(exp)
     scn = exp.scenario
-    budget = reference_budget(scn) if max_evaluations is None else _check_budget("max_evaluations", max_evaluations)
+    budget = reference_budget(exp) if max_evaluations is None else check_budget("max_evaluations", max_evaluations)
     options = {
         "rtol": rtol,
         "atol": atol,
