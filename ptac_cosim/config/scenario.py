@@ -53,7 +53,6 @@ __all__ = [
     "DEFAULTS",
     "ExternalPlant",
     "describe_default",
-    "external_plant_path",
     "value_paths",
     "Scenario",
     "load_scenario",
@@ -144,11 +143,6 @@ class ExternalPlant:
         if not isinstance(start, dict):
             raise ScenarioError(f"scenario {origin}: plant.start must be a table of FMU variable = value")
         return cls(path=path, connect=tuple(connect), start=dict(start))
-
-
-def external_plant_path(name_or_path: str | Path) -> Path | None:
-    """The plant FMU a scenario file names (``[plant] fmu``), None for a shipped model."""
-    return read_scenario(name_or_path).external_plant
 
 
 def _base_dir(name_or_path: str | Path) -> Path:
