@@ -162,3 +162,45 @@ void shim_corrupt(void *mem, int which, double value)
     default: break;
     }
 }
+
+/* Setup entry points of tests/test_c_statics_ctrl.py (the statics called one by one on a
+ * controller shim_init made). shim_set_history: the fields predicted_step reads (time,
+ * steps = (h_prev, h_last) with their presence, followed, known_step with its presence). */
+void shim_set_history(void *mem, double time, int has_prev, double h_prev, int has_last, double h_last, int followed,
+                      int has_known, double known_step)
+{
+    PtacCtrl *c = (PtacCtrl *)mem;
+    c->time = time;
+    c->has_h_prev = has_prev;
+    c->h_prev = has_prev ? h_prev : 0.0;
+    c->has_h_last = has_last;
+    c->h_last = has_last ? h_last : 0.0;
+    c->followed = followed;
+    c->has_known = has_known;
+    c->known_step = has_known ? known_step : 0.0;
+}
+
+/* The fields gain_measurement and gain_interval read: gain_pred = [t_end, w, g u] (has_pred = 0:
+ * None), gain_meas (has_meas = 0: None), and the sample (time, x, est). */
+void shim_set_gain(void *mem, int has_pred, const double *pred, int has_meas, double meas, double time, const double *x,
+                   const double *est)
+{
+    PtacCtrl *c = (PtacCtrl *)mem;
+    int j;
+    c->has_gain_pred = has_pred;
+    for (j = 0; j < 3; ++j) c->gain_pred[j] = has_pred ? pred[j] : 0.0;
+    c->has_gain_meas = has_meas;
+    c->gain_meas = has_meas ? meas : 0.0;
+    c->time = time;
+    for (j = 0; j < PTAC_N; ++j) c->x[j] = x[j];
+    for (j = 0; j < PTAC_NEST; ++j) c->est[j] = est[j];
+}
+
+#if PTAC_FORM == PTAC_FORM_NORMAL
+/* FilterCoefficients.c[j] (dot = 0) or .cdot[j] (dot = 1) of the controller: its PtacPoly. */
+const void *shim_filter(const void *mem, int j, int dot)
+{
+    const PtacCtrl *c = (const PtacCtrl *)mem;
+    return dot ? (const void *)&c->fc_cdot[j] : (const void *)&c->fc_c[j];
+}
+#endif

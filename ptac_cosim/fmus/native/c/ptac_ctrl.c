@@ -164,7 +164,7 @@ static const char *py_exc_text(int code)
 static int is_prescribed(const PtacCtrl *c) { return c->p.mode == PTAC_MODE_PRESCRIBED; }
 
 /* GainFunction.horizon: T for the prescribed-time mode, inf otherwise. */
-static double horizon(const PtacCtrl *c) { return is_prescribed(c) ? c->p.T : HUGE_VAL; }
+PTAC_STATIC double horizon(const PtacCtrl *c) { return is_prescribed(c) ? c->p.T : HUGE_VAL; }
 
 /* Whether AdaptiveLaw.evaluate_point raises at t: its fallback, the vector path, computes
  * rate**j (mu_derivatives, exponential mode) and (-eps_decay)**j (eps_derivatives) in Python
@@ -173,7 +173,7 @@ static double horizon(const PtacCtrl *c) { return is_prescribed(c) ? c->p.T : HU
 static int law_raises(const PtacCtrl *c, double t) { return c->vector_raises && t < horizon(c); }
 
 /* GainFunction.mu_point: mu^(0..order)(t) into out. */
-static void mu_point(const PtacCtrl *c, double t, int order, double *out, int *raised)
+PTAC_STATIC void mu_point(const PtacCtrl *c, double t, int order, double *out, int *raised)
 {
     int j;
     if (c->p.mode == PTAC_MODE_PRESCRIBED) {
@@ -209,7 +209,7 @@ static void mu_point(const PtacCtrl *c, double t, int order, double *out, int *r
 }
 
 /* GainFunction.eps_point: eps^(0..order)(t) = (-lambda)^j eps0 exp(-lambda t). */
-static void eps_point(const PtacCtrl *c, double t, int order, double *out, int *raised)
+PTAC_STATIC void eps_point(const PtacCtrl *c, double t, int order, double *out, int *raised)
 {
     double eps = c->p.eps0 * py_exp(-c->p.eps_decay * t, raised), lam = -c->p.eps_decay;
     int j;
@@ -231,7 +231,7 @@ typedef struct {
 #if PTAC_FORM == PTAC_FORM_NORMAL
 /* ---- normal_form.FilterCoefficients (Lemma [lemma-s]): the dict operations, order kept */
 
-static int poly_find(const PtacPoly *p, const unsigned char *m)
+PTAC_STATIC int poly_find(const PtacPoly *p, const unsigned char *m)
 {
     int i;
     for (i = 0; i < p->nterms; ++i)
@@ -240,7 +240,7 @@ static int poly_find(const PtacPoly *p, const unsigned char *m)
 }
 
 /* out[m] = out.get(m, 0.0) + v (a new key goes last, as in a dict) */
-static void poly_accumulate(PtacPoly *out, const unsigned char *m, double v)
+PTAC_STATIC void poly_accumulate(PtacPoly *out, const unsigned char *m, double v)
 {
     int i = poly_find(out, m);
     if (i >= 0) {
@@ -253,7 +253,7 @@ static void poly_accumulate(PtacPoly *out, const unsigned char *m, double v)
 }
 
 /* {m: c for m, c in p.items() if c != 0.0} */
-static void poly_drop_zeros(PtacPoly *p)
+PTAC_STATIC void poly_drop_zeros(PtacPoly *p)
 {
     int i, k = 0;
     for (i = 0; i < p->nterms; ++i) {
@@ -273,7 +273,7 @@ static void poly_drop_zeros(PtacPoly *p)
 }
 
 /* normal_form._add */
-static void poly_add(PtacPoly *out, const PtacPoly *a, const PtacPoly *b)
+PTAC_STATIC void poly_add(PtacPoly *out, const PtacPoly *a, const PtacPoly *b)
 {
     int i;
     *out = *a;
@@ -282,7 +282,7 @@ static void poly_add(PtacPoly *out, const PtacPoly *a, const PtacPoly *b)
 }
 
 /* normal_form._scale_mu: k mu p */
-static void poly_scale_mu(PtacPoly *out, const PtacPoly *p, double k)
+PTAC_STATIC void poly_scale_mu(PtacPoly *out, const PtacPoly *p, double k)
 {
     int i;
     memset(out, 0, sizeof *out);
@@ -295,7 +295,7 @@ static void poly_scale_mu(PtacPoly *out, const PtacPoly *p, double k)
 }
 
 /* normal_form._ddt: d/dt p with d/dt mu^(j) = mu^(j+1) */
-static void poly_ddt(PtacPoly *out, const PtacPoly *p)
+PTAC_STATIC void poly_ddt(PtacPoly *out, const PtacPoly *p)
 {
     int i, j;
     memset(out, 0, sizeof *out);
@@ -314,7 +314,7 @@ static void poly_ddt(PtacPoly *out, const PtacPoly *p)
 }
 
 /* FilterCoefficients.__init__: c^{(i+1)}_j = k_i mu c^{(i)}_j + d/dt c^{(i)}_j + c^{(i)}_{j-1} */
-static void filter_build(PtacCtrl *c)
+PTAC_STATIC void filter_build(PtacCtrl *c)
 {
     PtacPoly coeffs[PTAC_N], next[PTAC_N], scaled, ddt, term;
     int i, j;
@@ -338,7 +338,7 @@ static void filter_build(PtacCtrl *c)
 }
 
 /* FilterCoefficients._eval_point */
-static double poly_eval(const PtacPoly *p, const double *mu, int *raised)
+PTAC_STATIC double poly_eval(const PtacPoly *p, const double *mu, int *raised)
 {
     double out = 0.0;
     int i, j;
@@ -496,7 +496,7 @@ static void drift_point(const double *x, const double *theta_hat, double *d, int
 typedef void (*PtacRhs)(const PtacCtrl *c, const void *ctx, double s, const double *y, double *dy, int *raised);
 
 /* stepping._rk4: classical RK4, m equal sub-steps from a counter (s = s0 + j ds). */
-static void rk4(PtacRhs f, const PtacCtrl *c, const void *ctx, double s0, double s1, double *y, int dim,
+PTAC_STATIC void rk4(PtacRhs f, const PtacCtrl *c, const void *ctx, double s0, double s1, double *y, int dim,
                 long long m, int *raised)
 {
     double ds = (s1 - s0) / (double)m, half = 0.5 * ds, sixth = ds / 6.0;
@@ -567,7 +567,7 @@ static void est_rhs_tau(const PtacCtrl *c, const void *ctx, double tau, const do
 /* max(substeps, math.ceil(v)); -1 where math.ceil raises (v = inf: OverflowError; v = NaN, a
  * ValueError, cannot follow from the checked parameters). Beyond 9e18 sub-steps Python loops
  * on as well. */
-static long long substep_count(int substeps, double v)
+PTAC_STATIC long long substep_count(int substeps, double v)
 {
     double m = ceil(v);
     if (isinf(m)) return -1;
@@ -579,7 +579,7 @@ static long long substep_count(int substeps, double v)
  * with x_end, on the straight line to it); RK4 on a counter-based sub-grid, uniform in
  * tau = ln T - ln(T - t) for the prescribed-time mode (dtau_sub), in t otherwise (h_sub); a
  * step that reaches T integrates up to tau + TAU_CAP. est is updated in place. */
-static int estimator_step(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
+PTAC_STATIC int estimator_step(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
                           double dtau_sub, double h_sub, const double *x_end)
 {
     PtacEstCtx e;
@@ -619,7 +619,7 @@ static int estimator_step(const PtacCtrl *c, double t, double h, const double *x
  * divided by 1 + nu span ||Gamma||_inf W and 1 + nu span gamma_delta W (W = wsum at the last
  * node, span = min(h, T - t) in the prescribed-time mode, nu = adapt_norm). est in place (rho_hat
  * not projected). */
-static int estimator_increment(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
+PTAC_STATIC int estimator_increment(const PtacCtrl *c, double t, double h, const double *x, double *est, int substeps,
                                double adapt_norm)
 {
     double y0[PTAC_NEST], acc[PTAC_NEST], d[PTAC_NEST], s0, s1, ds, sixth, wsum = 0.0, T = c->p.T;
@@ -671,7 +671,7 @@ static int estimator_increment(const PtacCtrl *c, double t, double h, const doub
 }
 
 /* stepping.recommended_step: h_next = min(h_max, (T - t)(1 - e^{-dtau}), c/(b_lower |rho_hat| K)). */
-static double recommended_step(const PtacCtrl *c, double t, double gain_value, double rho_hat)
+PTAC_STATIC double recommended_step(const PtacCtrl *c, double t, double gain_value, double rho_hat)
 {
     double h = c->p.h_max, loop;
     if (is_prescribed(c)) {
@@ -706,7 +706,7 @@ static void push_warning(PtacCtrl *c, const char *text)
 static int law_on(const PtacCtrl *c) { return !c->has_guard && c->time < horizon(c); }
 
 /* SampledController._project: rho_hat onto [rho_hat0, rho_max] (b > 0) or [-rho_max, rho_hat0]. */
-static void project(const PtacCtrl *c, double *est)
+PTAC_STATIC void project(const PtacCtrl *c, double *est)
 {
     double rho0 = c->p.rho_hat0, top = c->p.rho_max;
     double lo = c->p.b_sign > 0 ? rho0 : -top, hi = c->p.b_sign > 0 ? top : rho0;
@@ -714,7 +714,7 @@ static void project(const PtacCtrl *c, double *est)
 }
 
 /* SampledController._x_at: x at t on the segment from the anchor sample to the current one. */
-static void x_at(const PtacCtrl *c, double t, double t_a, const double *x_a, double *out)
+PTAC_STATIC void x_at(const PtacCtrl *c, double t, double t_a, const double *x_a, double *out)
 {
     int i;
     if (t >= c->time) {
@@ -748,7 +748,7 @@ static int current_estimates(const PtacCtrl *c, double *est)
 
 #if PTAC_STEP_AWARE
 /* SampledController.predicted_step: the step the importer is expected to take next. */
-static double predicted_step(const PtacCtrl *c, double h_next, int *raised)
+PTAC_STATIC double predicted_step(const PtacCtrl *c, double h_next, int *raised)
 {
     double t = c->time, T = c->p.T, h;
     int prescribed = is_prescribed(c);
@@ -867,7 +867,7 @@ PTAC_STATIC double implicit_control(double w, double g, double rho_hat, double k
  * that moved the end value by less than GAIN_DOMINANCE |w|, a non-finite r, or where Python
  * raises (evaluate_point raises out only where law_raises; the point path's own raising falls
  * back to the IEEE values of the vector path, as law_point computes them). */
-static int gain_measurement(const PtacCtrl *c, double *m)
+PTAC_STATIC int gain_measurement(const PtacCtrl *c, double *m)
 {
     PtacPoint o;
     double w, gu, e, r;
@@ -888,7 +888,7 @@ static int gain_measurement(const PtacCtrl *c, double *m)
  * the prior [1, b_ratio], its lower end raised to min/(1 + GAIN_MARGIN) (clamped into
  * [1, b_ratio]) when the last two measurements (gain_meas and m, now) both exist, agree to
  * GAIN_AGREEMENT and lie in [1/(1 + GAIN_AGREEMENT), b_ratio (1 + GAIN_AGREEMENT)]. */
-static void gain_interval(const PtacCtrl *c, int has_m, double m, double *r_lo, double *r_hi)
+PTAC_STATIC void gain_interval(const PtacCtrl *c, int has_m, double m, double *r_lo, double *r_hi)
 {
     double rb = c->b_ratio, m0 = c->gain_meas, tol = PTAC_GAIN_AGREEMENT, a, b;
     *r_lo = 1.0;

@@ -88,13 +88,13 @@ double ptac_plant_switch_omega(const PtacPlant *p) {
 /* ------------------------------------------------------------------ the right-hand sides */
 /* Python's math.sin / math.cos raise ValueError("math domain error") where the C result is NaN
  * for a non-NaN argument (an infinite one): *bad records it. */
-static double py_sin(double a, int *bad) {
+PTAC_STATIC double py_sin(double a, int *bad) {
     double r = sin(a);
     if (isnan(r) && !isnan(a)) *bad = 1;
     return r;
 }
 
-static double py_cos(double a, int *bad) {
+PTAC_STATIC double py_cos(double a, int *bad) {
     double r = cos(a);
     if (isnan(r) && !isnan(a)) *bad = 1;
     return r;
@@ -103,7 +103,7 @@ static double py_cos(double a, int *bad) {
 /* Benchmark.dynamics_point and WingRock.dynamics_point, in their order of operations (the sign
  * as _sgn_point gives it: the branch, or sgn(sin(omega t)) for branch = NaN). 1 if the
  * Python would have raised (math.sin/cos of an infinite argument), 0 otherwise. */
-static int dynamics(const PtacPlant *p, double t, const double *x, double u, double branch, double *dx) {
+PTAC_STATIC int dynamics(const PtacPlant *p, double t, const double *x, double u, double branch, double *dx) {
     const double *d = p->data;
     int bad = 0;
     if (p->kind == PTAC_PLANT_BENCHMARK) {
@@ -179,7 +179,7 @@ static int dop853(Rhs *r, int n, double *x, double *y, double xend, double rtoli
  * (np.arange(m0, m1 + 1) * period, period = pi / |omega|), of which those strictly inside (t0, t1)
  * are the instants. 1 with *m0, *m1, *period set; 0 if there is none (omega = 0 or t1 <= t0);
  * -1 if m0 or m1 is beyond 2**53 (m + 1 not exact; ptac_plant_step refuses such steps before). */
-static int switch_range(double omega, double t0, double t1, double *m0, double *m1, double *period) {
+PTAC_STATIC int switch_range(double omega, double t0, double t1, double *m0, double *m1, double *period) {
     if (omega == 0 || t1 <= t0) return 0;
     *period = PTAC_PLANT_PI / fabs(omega);
     *m0 = floor(t0 / *period) + 1.0;
