@@ -17,8 +17,9 @@ The twin is one of
   the C API, the floating-point flags around the generated law unit).
 
 The test is ``tests/<file>.py::<test function>`` (or ``::<Class>::<method>``): a one-by-one test
-of the function against its twin (``tests/test_c_statics.py``, through a build with
-``-DPTAC_EXPOSE_STATIC``) or the entry-point parity test that covers it.
+of the function against its twin (``tests/test_c_statics.py``, ``tests/test_c_statics_ctrl.py``,
+``tests/test_c_statics_plant.py``, through builds with ``-DPTAC_EXPOSE_STATIC``) or the entry-point
+parity test that covers it.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ _FMU_PLANT = "source: ptac_cosim.fmus._plants.ptac_plant.PtacPlant."
 
 _PARITY = "tests/test_native_ctrl.py::test_parity"
 _STATICS = "tests/test_c_statics.py::"
+_SCC = "tests/test_c_statics_ctrl.py::"
+_SCP = "tests/test_c_statics_plant.py::"
 _PLANT = "tests/test_native_plant.py::"
 _EQ_FMU = "tests/test_equations_plant.py::test_the_equation_forms_fmus_give_the_shipped_plants_trajectories"
 _FMU = "tests/test_native_fmu.py::"
@@ -108,48 +111,66 @@ _CTRL = _rows(
     ("py_exc_text", "source: ptac_cosim.fmus._fmu_src.ptac_fmu_base._describe", _NC + "test_extreme_points"),
     # gains.GainFunction
     ("is_prescribed", _GF + "horizon", _PARITY),
-    ("horizon", _GF + "horizon", _PARITY),
+    ("horizon", _GF + "horizon", _SCC + "test_mu_point_eps_point_horizon"),
     ("law_raises", _C + "law.AdaptiveLaw.evaluate_point", _NC + "test_extreme_points"),
-    ("mu_point", _GF + "mu_point", _PARITY),
-    ("eps_point", _GF + "eps_point", _PARITY),
+    ("mu_point", _GF + "mu_point", _SCC + "test_mu_point_eps_point_horizon"),
+    ("eps_point", _GF + "eps_point", _SCC + "test_mu_point_eps_point_horizon"),
     # normal_form: the filter coefficients' polynomials in mu^(j)
-    ("poly_find", _C + "normal_form._add", _PARITY),
-    ("poly_accumulate", _C + "normal_form._add", _PARITY),
-    ("poly_drop_zeros", _C + "normal_form._add", _PARITY),
-    ("poly_add", _C + "normal_form._add", _PARITY),
-    ("poly_scale_mu", _C + "normal_form._scale_mu", _PARITY),
-    ("poly_ddt", _C + "normal_form._ddt", _PARITY),
-    ("filter_build", _C + "normal_form.FilterCoefficients.__init__", _PARITY),
-    ("poly_eval", _C + "normal_form.FilterCoefficients._eval_point", _PARITY),
+    (
+        "poly_find",
+        "python-semantics: m in p of a Poly (an insertion-ordered dict): the out.get(m) of normal_form._add/_ddt",
+        _SCC + "test_poly_operations",
+    ),
+    (
+        "poly_accumulate",
+        "python-semantics: out[m] = out.get(m, 0.0) + c (a new key last), the loop body of normal_form._add/_ddt",
+        _SCC + "test_poly_operations",
+    ),
+    (
+        "poly_drop_zeros",
+        "python-semantics: {m: c for m, c in p.items() if c != 0.0}, the return of normal_form._add/_ddt",
+        _SCC + "test_poly_operations",
+    ),
+    ("poly_add", _C + "normal_form._add", _SCC + "test_poly_operations"),
+    ("poly_scale_mu", _C + "normal_form._scale_mu", _SCC + "test_poly_operations"),
+    ("poly_ddt", _C + "normal_form._ddt", _SCC + "test_poly_operations"),
+    ("filter_build", _C + "normal_form.FilterCoefficients.__init__", _SCC + "test_filter_build_and_poly_eval"),
+    ("poly_eval", _C + "normal_form.FilterCoefficients._eval_point", _SCC + "test_filter_build_and_poly_eval"),
     # the point laws
     ("regressors", _C + "strict_feedback.StrictFeedbackLaw._evaluate_point", _PARITY),
     ("form_point", _C + "law.AdaptiveLaw._evaluate_point", _PARITY),
     ("law_point", _C + "law.AdaptiveLaw.evaluate_point", _PARITY),
     ("drift_point", _C + "law.AdaptiveLaw.drift_point", _PARITY),
     # stepping
-    ("rk4", _ST + "_rk4", _PARITY),
-    ("est_x_at", _ST + "estimator_step", _PARITY),
-    ("est_rhs_t", _ST + "estimator_step", _PARITY),
-    ("est_rhs_tau", _ST + "estimator_step", _PARITY),
-    ("substep_count", _ST + "_tau_span", _PARITY),
-    ("estimator_step", _ST + "estimator_step", _PARITY),
-    ("estimator_increment", _ST + "estimator_increment", _PARITY),
-    ("recommended_step", _ST + "recommended_step", _PARITY),
+    ("rk4", _ST + "_rk4", _SCC + "test_rk4_and_substep_count"),
+    # estimator_step's closures: x_at (est_x_at), the t grid's lambda (est_rhs_t), f (est_rhs_tau)
+    ("est_x_at", _ST + "estimator_step", _SCC + "test_estimator_step"),
+    ("est_rhs_t", _ST + "estimator_step", _SCC + "test_estimator_step"),
+    ("est_rhs_tau", _ST + "estimator_step", _SCC + "test_estimator_step"),
+    (
+        "substep_count",
+        "python-semantics: max(substeps, math.ceil(v)) (OverflowError at inf), the sub-step count of"
+        " stepping._tau_span and of estimator_step/estimator_increment outside the prescribed-time mode",
+        _SCC + "test_rk4_and_substep_count",
+    ),
+    ("estimator_step", _ST + "estimator_step", _SCC + "test_estimator_step"),
+    ("estimator_increment", _ST + "estimator_increment", _SCC + "test_estimator_increment"),
+    ("recommended_step", _ST + "recommended_step", _SCC + "test_recommended_step"),
     ("fixed_step_guard_trips", _ST + "fixed_step_guard_trips", _STATICS + "test_fixed_step_guard_trips"),
     # sampled.SampledController and implicit
     ("push_warning", _C + "errors.ConditionWarning", _NC + "test_condition_warnings"),
     ("law_on", _SC + "law_on", _PARITY),
-    ("project", _SC + "_project", _PARITY),
-    ("x_at", _SC + "_x_at", _PARITY),
+    ("project", _SC + "_project", _SCC + "test_project_and_x_at"),
+    ("x_at", _SC + "_x_at", _SCC + "test_project_and_x_at"),
     ("current_estimates", _SC + "_current_estimates", _PARITY),
-    ("predicted_step", _SC + "predicted_step", _PARITY),
+    ("predicted_step", _SC + "predicted_step", _SCC + "test_predicted_step"),
     ("chain_rhs", _IM + "chain_state", _PARITY),
     ("chain_state", _IM + "chain_state", _PARITY),
     ("chain_end", _IM + "chain_end", _PARITY),
     ("damping", _IM + "_damping", _STATICS + "test_damping_and_implicit_control"),
     ("implicit_control", _IM + "implicit_control", _STATICS + "test_damping_and_implicit_control"),
-    ("gain_measurement", _SC + "_gain_measurement", _NC + "test_measured_gain_bound_dtau_05_draw"),
-    ("gain_interval", _SC + "gain_interval", _PARITY),
+    ("gain_measurement", _SC + "_gain_measurement", _SCC + "test_gain_interval_and_measurement"),
+    ("gain_interval", _SC + "gain_interval", _SCC + "test_gain_interval_and_measurement"),
     ("step_aware_u", _IM + "step_aware_u", _PARITY),
     ("contraction_end", _IM + "contraction", _PARITY),
     ("contraction", _IM + "contraction", _PARITY),
@@ -211,22 +232,20 @@ _PLANT_ROWS = _rows(
     ("ptac_plant_defaults", _C + "plants.get_plant", _PLANT + "test_data_names_and_defaults"),
     ("ptac_plant_check", _PM + "__post_init__", _PLANT + "test_check_messages_are_parameter_errors"),
     ("ptac_plant_switch_omega", _PM + "switch_omega", _PLANT + "test_switching_times_and_branch"),
-    (
-        "py_sin",
-        "python-semantics: math.sin (ValueError: math domain error)",
-        _PLANT + "test_dynamics_where_python_raises",
-    ),
-    (
-        "py_cos",
-        "python-semantics: math.cos (ValueError: math domain error)",
-        _PLANT + "test_dynamics_where_python_raises",
-    ),
-    ("dynamics", _C + "plants.WingRock.dynamics_point", _PLANT + "test_dynamics_bit_identical"),
+    ("py_sin", "python-semantics: math.sin (ValueError: math domain error)", _SCP + "test_py_sin_cos"),
+    ("py_cos", "python-semantics: math.cos (ValueError: math domain error)", _SCP + "test_py_sin_cos"),
+    # dynamics: WingRock.dynamics_point and Benchmark.dynamics_point (the test compares both)
+    ("dynamics", _C + "plants.WingRock.dynamics_point", _SCP + "test_dynamics"),
     ("ptac_plant_dynamics", _PM + "dynamics_point", _PLANT + "test_dynamics_bit_identical"),
-    ("rhs_eval", _FMU_PLANT + "step", _PLANT + "test_budget_boundary_matches_guarded"),
+    (
+        "rhs_eval",
+        "source: ptac_cosim.fmus._plants.ptac_plant._Guarded.dynamics_point",
+        _PLANT + "test_budget_boundary_matches_guarded",
+    ),
     ("rhs_cb", "c-only: the DOP853 callback over rhs_eval", _PLANT + "test_plant_step_matches_python"),
     ("dop853", "scipy.integrate._ode.dop853", _PLANT + "test_plant_step_matches_python"),
-    ("switch_range", _C + "plants._switches", _PLANT + "test_switching_times_and_branch"),
+    # switch_range: the range m0..m1 and the period of _switches' candidates
+    ("switch_range", _C + "plants._switches", _SCP + "test_switch_range"),
     ("ptac_plant_switching_times", _PM + "switching_times", _PLANT + "test_switching_times_and_branch"),
     ("ptac_plant_branch", _PM + "branch", _PLANT + "test_switching_times_and_branch"),
     ("plant_piece", _ST + "plant_step", _PLANT + "test_plant_step_matches_python"),
