@@ -19,12 +19,17 @@ from ptac_cosim import experiment, simulate
 from ptac_cosim.fmus import parameters
 
 
-def _calls_into(module_name: str, run) -> list[tuple[str, str]]:
-    """(caller module, function) of every Python call into ``module_name`` while ``run()`` runs."""
+def _calls_into(module_name: str, run, *, prefix: bool = False) -> list[tuple[str, str]]:
+    """(caller module, function) of every Python call into ``module_name`` (``prefix``: into any
+    module under it, the function then named ``module.function``) while ``run()`` runs."""
     seen: list[tuple[str, str]] = []
 
     def profile(frame, event, arg):
-        if event == "call" and frame.f_globals.get("__name__") == module_name:
+        name = frame.f_globals.get("__name__", "")
+        if prefix and event == "call" and name.startswith(module_name):
+            caller = frame.f_back.f_globals.get("__name__", "?") if frame.f_back is not None else "?"
+            seen.append((caller, f"{name}.{frame.f_code.co_name}"))
+        elif event == "call" and name == module_name:
             caller = frame.f_back.f_globals.get("__name__", "?") if frame.f_back is not None else "?"
             seen.append((caller, frame.f_code.co_name))
 
@@ -47,6 +52,20 @@ def test_a_cosimulation_asks_the_fmu_layer_for_start_values_once_per_fmu(fmu_dir
     inside = Counter(fn for _, fn in calls)
     # each value computed once: the parameters' map, the schedule's values, the plant's data
     assert inside["controller_start_values"] == inside["schedule_start_values"] == inside["plant_start_values"] == 1
+
+
+def test_the_wiring_asks_the_fmu_layer_three_things(fmu_dir):
+    """``cosim.system`` only wires: from the FMU layer it asks an experiment's FMUs (built on
+    demand) and each FMU's start values — one call each — and computes nothing of them itself."""
+    exp = experiment("wing-rock")
+    simulate(exp, fmu_dir=fmu_dir)
+    calls = _calls_into("ptac_cosim.fmus", lambda: simulate(exp, fmu_dir=fmu_dir), prefix=True)
+    asked = [fn for caller, fn in calls if caller == "ptac_cosim.cosim.system"]
+    assert asked == [
+        "ptac_cosim.fmus.build.experiment_fmus",
+        "ptac_cosim.fmus.parameters.controller_starts",
+        "ptac_cosim.fmus.parameters.plant_starts",
+    ]
 
 
 def test_the_count_sees_a_second_ask(fmu_dir, monkeypatch):

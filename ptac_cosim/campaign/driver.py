@@ -73,25 +73,10 @@ def _kills() -> dict[int, str]:
 def _grid_point_fmus(exp: Experiment, fmu_dir: Path, copies: Path) -> tuple:
     """One grid point's FMUs, built (its [cosim] target and FMI version) and extracted under
     ``copies``: their paths, unzip folders, a key of their files and the connections."""
-    from ..cosim.system import equations_connect
-    from ..fmus.build import backend_dir, build_fmu
-    from ..fmus.targets import controller_fmu_target, fmu_targets
+    from ..fmus.build import experiment_fmus
 
-    target = exp.settings.target  # pythonfmu or native ([cosim] target)
-    version = exp.settings.fmi_version  # 2 or 3 ([cosim] fmi_version)
-    folder = backend_dir(fmu_dir, target, version)
-    scn = exp.scenario
-    if scn.external is not None:  # a plant FMU of the scenario's own: only the controller is built
-        ctrl_t = controller_fmu_target(scn, exp.fmu_base)
-        ctrl = build_fmu(ctrl_t, folder, backend=target, fmi_version=version).path.resolve()
-        paths = (ctrl, scn.external.path.resolve())
-        connect = (*scn.external.connect, *exp.connect)
-    else:
-        paths = tuple(
-            build_fmu(t, folder, backend=target, fmi_version=version).path.resolve()
-            for t in fmu_targets(scn, exp.fmu_base)
-        )
-        connect = (*equations_connect(scn), *exp.connect)
+    fmus = experiment_fmus(exp, fmu_dir)  # its [cosim] target and fmi_version; a plant FMU of its own as it is
+    paths, connect = (fmus.controller.resolve(), fmus.plant.resolve()), fmus.connect
     unzip = tuple(_extract(paths, copies))
     key = (*((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths), connect, unzip)
     return tuple(str(p) for p in paths), unzip, key, connect

@@ -13,10 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..config.errors import ConfigurationError
-from ..config.scenario import Scenario
-from ..fmus.build import DEFAULT_OUT, backend_dir, build_fmu
+from ..fmus.build import DEFAULT_OUT, experiment_fmus
 from ..fmus.parameters import controller_starts, plant_starts
-from ..fmus.targets import controller_fmu_target, fmu_targets
 from .master import Connection, CoSimulation
 
 __all__ = [
@@ -32,19 +30,12 @@ __all__ = [
 CONTROLLER, PLANT = "controller", "plant"
 
 
-def equations_connect(scn: Scenario) -> list[str]:
-    """The ``OUT=IN`` pair that wires a plant from equations whose input is not named ``u`` (the
-    controller's u → the plant's input; its outputs are x1..xn, the controller's names)."""
-    eq = scn.equations
-    return [f"u={eq.input}"] if eq is not None and eq.input != "u" else []
-
-
 def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
-    """The controller FMU (built on demand) and a plant FMU — the experiment's, or its
-    ``plant_fmu`` — connected by name, the experiment's ``connect`` pairs (``OUT=IN``) adding or
-    replacing connections. The FMUs are of the experiment's ``settings.target`` build
-    (:data:`~ptac_cosim.fmus.build.BACKENDS`) and ``settings.fmi_version``; native ones are built
-    into ``fmu_dir/native`` (FMI 3.0: ``fmu_dir/native/fmi3``).
+    """The experiment's controller FMU and plant FMU (built on demand by the FMU layer,
+    :func:`~ptac_cosim.fmus.build.experiment_fmus`: its ``settings.target`` build and
+    ``settings.fmi_version``; native ones under ``fmu_dir/native``, FMI 3.0 ``fmu_dir/native/fmi3``)
+    connected by name, the scenario's and the experiment's ``connect`` pairs (``OUT=IN``) adding
+    or replacing connections.
 
     Raises
     ------
@@ -52,21 +43,8 @@ def experiment_system(exp, *, fmu_dir: Path = DEFAULT_OUT) -> CoSimulation:
         The FMUs cannot be wired (unknown variable, unconnected input, a plant with more outputs
         than the controller measures).
     """
-    scn, target, version = exp.scenario, exp.settings.target, exp.settings.fmi_version
-
-    def build(fmu_target):
-        return build_fmu(fmu_target, backend_dir(fmu_dir, target, version), backend=target, fmi_version=version).path
-
-    connect = list(exp.connect)
-    if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
-        ctrl_t = controller_fmu_target(scn, exp.fmu_base)
-        plant_path = exp.plant_fmu if exp.plant_fmu is not None else scn.external.path
-        return fmu_system(build(ctrl_t), plant_path, connect=[*scn.external.connect, *connect])
-    ctrl_t, plant_t = fmu_targets(scn, exp.fmu_base)
-    ctrl_path = build(ctrl_t)
-    if exp.plant_fmu is not None:
-        return fmu_system(ctrl_path, exp.plant_fmu, connect=connect)
-    return fmu_system(ctrl_path, build(plant_t), connect=[*equations_connect(scn), *connect])
+    fmus = experiment_fmus(exp, fmu_dir)
+    return fmu_system(fmus.controller, fmus.plant, connect=list(fmus.connect))
 
 
 def start_values(exp, system: CoSimulation) -> dict:

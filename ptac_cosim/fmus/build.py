@@ -29,22 +29,31 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 from ..config.settings import TARGETS
 from .targets import (
     CONFIG_NAME,
     BuildRecord,
     FmuTarget,
-    _base_source,
-    _core_sources,
     base_module_name,
+    base_source,
+    controller_fmu_target,
     core_package_name,
+    core_sources,
     default_targets,
+    equations_connect,
     existing_build,
+    fmu_targets,
 )
+
+if TYPE_CHECKING:
+    from ..config.experiment import Experiment
 
 __all__ = [
     "build_fmu",
+    "experiment_fmus",
+    "ExperimentFmus",
     "build_all",
     "DEFAULT_OUT",
     "BACKENDS",
@@ -133,10 +142,10 @@ def _build_pythonfmu(target: FmuTarget, out_dir: Path, *, force: bool, fmi_versi
         tmp = Path(tmp)
         core_dir = tmp / core_package_name()
         core_dir.mkdir()
-        for path in _core_sources():
+        for path in core_sources():
             shutil.copy2(path, core_dir / path.name)
         base = tmp / f"{base_module_name()}.py"
-        shutil.copy2(_base_source(), base)
+        shutil.copy2(base_source(), base)
         project = [core_dir, base]
         cfg = tmp / CONFIG_NAME
         variables = target.table().for_pythonfmu().to_json()
@@ -166,6 +175,39 @@ def _build_pythonfmu(target: FmuTarget, out_dir: Path, *, force: bool, fmi_versi
     seconds = time.perf_counter() - start
     record.write_text(json.dumps({"hash": digest, "seconds": seconds, "built": time.time()}))
     return BuildRecord(target.model, fmu, True, seconds, fmu.stat().st_size)
+
+
+class ExperimentFmus(NamedTuple):
+    """The two FMUs of an experiment's co-simulation and the ``OUT=IN`` pairs that wire them
+    beyond the equal names."""
+
+    controller: Path
+    plant: Path
+    connect: tuple[str, ...]
+
+
+def experiment_fmus(exp: Experiment, fmu_dir: Path = DEFAULT_OUT) -> ExperimentFmus:
+    """The FMUs of an experiment, built on demand (only what changed) for its
+    ``settings.target`` and ``settings.fmi_version`` under ``fmu_dir`` (:func:`backend_dir`): the
+    controller of its spec and its plant — the scenario's own FMU (``[plant] fmu``), a
+    ``--plant`` FMU (``exp.plant_fmu``), or the shipped or equation plant's, built — with the
+    scenario's and the experiment's ``connect`` pairs (a plant from equations whose input is not
+    ``u``: :func:`~ptac_cosim.fmus.targets.equations_connect`)."""
+    scn, target, version = exp.scenario, exp.settings.target, exp.settings.fmi_version
+    folder = backend_dir(fmu_dir, target, version)
+
+    def build(fmu_target: FmuTarget) -> Path:
+        return build_fmu(fmu_target, folder, backend=target, fmi_version=version).path
+
+    if scn.external is not None:  # the scenario's plant is an FMU of its own: no shipped plant
+        ctrl = build(controller_fmu_target(scn, exp.fmu_base))
+        plant = exp.plant_fmu if exp.plant_fmu is not None else scn.external.path
+        return ExperimentFmus(ctrl, Path(plant), (*scn.external.connect, *exp.connect))
+    ctrl_t, plant_t = fmu_targets(scn, exp.fmu_base)
+    ctrl = build(ctrl_t)
+    if exp.plant_fmu is not None:
+        return ExperimentFmus(ctrl, Path(exp.plant_fmu), tuple(exp.connect))
+    return ExperimentFmus(ctrl, build(plant_t), (*equations_connect(scn), *exp.connect))
 
 
 def _native_builder() -> Callable[..., BuildRecord]:

@@ -35,6 +35,10 @@ __all__ = [
 
 
 def controller_defaults(p: ControllerParams) -> dict:
+    """The controller FMU's parameters by FMU name (``k``, ``Gamma`` — Γ's diagonal — and
+    ``theta_hat0`` as lists): the defaults a controller FMU is built with
+    (:func:`~ptac_cosim.fmus.targets.controller_target`) and, flattened to ``k[i]`` …, a run's
+    start values (:func:`controller_start_values`)."""
     import numpy as np
 
     return {

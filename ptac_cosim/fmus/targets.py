@@ -41,12 +41,12 @@ __all__ = [
 ]
 
 
+#: The FMU configuration bundled in its resources (the pythonfmu adapters read it).
 CONFIG_NAME = "ptac_fmu.json"
-
-
+#: Part of every content hash: a change of what a build writes rebuilds every FMU.
 BUILDER_VERSION = "1"
 
-
+#: The controller FMU's parameter descriptions (the model description's ``description``).
 PARAM_DOCS = {
     "mode": "convergence mode: prescribed | exponential | super-exponential | asymptotic",
     "T": "prescribed settling time T [s] (prescribed mode)",
@@ -127,7 +127,7 @@ class FmuTarget:
         for name in sorted(self.files):
             h.update(name.encode())
             h.update(self.files[name].encode())
-        for path in [*_core_sources(), _base_source(), Path(__file__).with_name("variables.py")]:
+        for path in [*core_sources(), base_source(), Path(__file__).with_name("variables.py")]:
             h.update(path.name.encode())
             h.update(path.read_bytes())
         return h.hexdigest()
@@ -151,22 +151,24 @@ def _step_defaults() -> dict:
     return {name: getattr(SamplingParams(), name) for name in SamplingParams.names()}
 
 
-def _core_sources() -> list[Path]:
+def core_sources() -> list[Path]:
+    """The kernel's source files (:mod:`ptac_cosim.core`), bundled into every pythonfmu FMU."""
     return sorted(Path(_core_pkg.__file__).parent.glob("*.py"))
 
 
-def _base_source() -> Path:
+def base_source() -> Path:
+    """The safe FMU base class's source (``fmu_src/ptac_fmu_base.py``), bundled into every pythonfmu FMU."""
     return _source("ptac_cosim.fmus._fmu_src", "ptac_fmu_base.py")
 
 
 def base_module_name() -> str:
     """The versioned module name of the safe FMU base class bundled into every FMU."""
-    return f"ptac_fmu_base_{hashlib.sha256(_base_source().read_bytes()).hexdigest()[:12]}"
+    return f"ptac_fmu_base_{hashlib.sha256(base_source().read_bytes()).hexdigest()[:12]}"
 
 
 def core_package_name() -> str:
     h = hashlib.sha256()
-    for path in _core_sources():
+    for path in core_sources():
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return f"ptac_core_{h.hexdigest()[:12]}"
@@ -379,3 +381,10 @@ def controller_fmu_target(scn: Scenario, base: Scenario):
             else f"{camel_name(scn.name)}Controller_{spec.spec_hash()[:8]}"
         )
     return controller_target(ctrl_src.name, spec, ctrl_src.params, model=model)
+
+
+def equations_connect(scn: Scenario) -> list[str]:
+    """The ``OUT=IN`` pair that wires a plant from equations whose input is not named ``u`` (the
+    controller's u → the plant's input; its outputs are x1..xn, the controller's names)."""
+    eq = scn.equations
+    return [f"u={eq.input}"] if eq is not None and eq.input != "u" else []
