@@ -2,8 +2,9 @@
  *
  * The FMI 3.0 twin of ptac_host.c (which see): it loads the FMUs' shared libraries (dlopen /
  * LoadLibrary, binaries/x86_64-linux or binaries/x86_64-windows), resolves every fmi3 function
- * and drives them through fmi3 calls alone. C99, the C library, <dlfcn.h> (or <windows.h>) and
- * the FMI 3.0 headers; nothing else. The same CONFIG file (tests/native_host.py host_config):
+ * and drives them through fmi3 calls alone. C99, the C library, <dlfcn.h> (or <windows.h>), the
+ * FMI 3.0 headers and ptac_host_common.h (what it shares with ptac_host.c); nothing else. The same
+ * CONFIG file (tests/native_host.py host_config):
  *
  *   ptac_host3 loop CONFIG     the closed loop: with 'fixed h' a fixed-step importer (every
  *                              step asks for h; with 'early_return 1' the instances are
@@ -65,88 +66,19 @@ enum { FMI3_FUNCTIONS(ENUM_ENTRY) FN_COUNT };
 #define NAME_ENTRY(name) "fmi3" #name,
 static const char *const FN_NAMES[FN_COUNT] = {FMI3_FUNCTIONS(NAME_ENTRY)};
 
-typedef void (*GenericFn)(void);
-
-#define MAX_VARS 256
-#define MAX_N 16
-#define MAX_STATES 4
-#define PATH_LEN 4096
+typedef fmi3ValueReference HostVr;
+#define HOST_NAME "ptac_host3"
+#define HOST_FMU_FIELDS fmi3Instance c;
+#define HOST_CONFIG_FIELDS double fixed; int early_return;
+#include "ptac_host_common.h"
 
 enum { VT_REAL, VT_INTEGER, VT_BOOLEAN, VT_STRING, VT_ENUM, VT_COUNT };
 
-typedef struct {
-    int type; /* VT_* */
-    fmi3ValueReference vr;
-    char causality[32];
-    char name[64];
-} Var;
-
-typedef struct {
-    fmi3ValueReference vr;
-    double value;
-    int integer; /* 1: an Int32 or Enumeration start value */
-} Start;
-
-typedef struct {
-    const char *role;
-    int verbose;
-    long count[6];
-    char last[512];
-} Env;
-
-typedef struct {
-    char role[32], id[256], guid[256], dir[PATH_LEN];
-    void *lib;
-    GenericFn fn[FN_COUNT];
-    Var vars[MAX_VARS];
-    int nvars;
-    Start starts[MAX_VARS];
-    int nstarts;
-    Env env;
-    fmi3Instance c;
-} Fmu;
-
 #define CALL(f, name) ((fmi3##name##TYPE *)(f)->fn[FN_##name])
-
-typedef struct {
-    Fmu fmu[2];
-    int nfmu;
-    fmi3ValueReference x_ctrl[MAX_N], x_plant[MAX_N], u_ctrl, u_plant;
-    int n, have_u;
-    double T, dtau, h_max, end, fixed;
-    int early_return;
-    long sequences, only;
-    unsigned long seed;
-    int ops, verbose;
-    double max_step;
-} Config;
 
 static const char *const STATUS_NAMES[] = {"OK", "Warning", "Discard", "Error", "Fatal"};
 
 static const char *status_name(fmi3Status s) { return ((int)s >= 0 && (int)s <= 4) ? STATUS_NAMES[s] : "(not a status)"; }
-
-static void die(const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("ptac_host3: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    exit(2);
-}
-
-static double now_seconds(void) {
-#ifdef _WIN32
-    LARGE_INTEGER f, t;
-    QueryPerformanceFrequency(&f);
-    QueryPerformanceCounter(&t);
-    return (double)t.QuadPart / (double)f.QuadPart;
-#else
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-#endif
-}
 
 /* FMI 3.0's logger takes the message as it is (no printf format). */
 static void logger(fmi3InstanceEnvironment ie, fmi3Status status, fmi3String category, fmi3String message) {
@@ -163,30 +95,17 @@ static void logger(fmi3InstanceEnvironment ie, fmi3Status status, fmi3String cat
 }
 
 /* ------------------------------------------------------------------------------- config */
-static void copy_text(char *dst, size_t cap, const char *src) {
-    size_t n = strlen(src);
-    if (n >= cap) n = cap - 1;
-    memcpy(dst, src, n);
-    dst[n] = '\0';
+static void host_defaults(Config *cfg) { (void)cfg; }
+
+static int host_directive(Config *cfg, const char *key, double value) {
+    if (strcmp(key, "fixed") == 0) cfg->fixed = value;
+    else if (strcmp(key, "early_return") == 0) cfg->early_return = (int)value;
+    else if (strcmp(key, "repeat") == 0 || strcmp(key, "profile") == 0) return 1; /* ptac_host.c's */
+    else return 0;
+    return 1;
 }
 
-static char *trim(char *s) {
-    char *e;
-    while (*s == ' ' || *s == '\t') s++;
-    e = s + strlen(s);
-    while (e > s && (e[-1] == '\n' || e[-1] == '\r' || e[-1] == ' ' || e[-1] == '\t')) *--e = '\0';
-    return s;
-}
-
-static Fmu *fmu_by_role(Config *cfg, const char *role) {
-    int i;
-    for (i = 0; i < cfg->nfmu; i++)
-        if (strcmp(cfg->fmu[i].role, role) == 0) return &cfg->fmu[i];
-    die("no 'fmu %s ...' line before its first use", role);
-    return NULL;
-}
-
-static int var_type(const char *s) {
+static int host_var_type(const char *s) {
     if (strcmp(s, "Float64") == 0) return VT_REAL;
     if (strcmp(s, "Int32") == 0) return VT_INTEGER;
     if (strcmp(s, "Enumeration") == 0) return VT_ENUM;
@@ -201,100 +120,6 @@ static const Var *var_of(const Fmu *m, fmi3ValueReference vr) {
     for (i = 0; i < m->nvars; i++)
         if (m->vars[i].vr == vr) return &m->vars[i];
     return NULL;
-}
-
-static void read_config(const char *path, Config *cfg) {
-    FILE *f = fopen(path, "r");
-    char line[PATH_LEN + 512];
-    int lineno = 0;
-    if (!f) die("cannot open %s", path);
-    memset(cfg, 0, sizeof *cfg);
-    cfg->T = 1.0;
-    cfg->dtau = 0.05;
-    cfg->h_max = 0.01;
-    cfg->end = -1.0;
-    cfg->sequences = 100;
-    cfg->only = -1;
-    cfg->ops = 30;
-    cfg->max_step = 10.0;
-    while (fgets(line, sizeof line, f)) {
-        char key[32], a[256], b[256], c[256], d[256];
-        char *s = trim(line);
-        int off = 0;
-        lineno++;
-        if (*s == '#' || *s == '\0') continue;
-        if (sscanf(s, "%31s%n", key, &off) != 1) continue;
-        if (strcmp(key, "fmu") == 0) {
-            Fmu *m;
-            int o2 = 0;
-            if (cfg->nfmu == 2) die("%s:%d: at most two FMUs", path, lineno);
-            if (sscanf(s + off, "%255s %255s %255s %n", a, b, c, &o2) != 3 || s[off + o2] == '\0')
-                die("%s:%d: fmu <role> <modelIdentifier> <guid> <directory>", path, lineno);
-            m = &cfg->fmu[cfg->nfmu++];
-            copy_text(m->role, sizeof m->role, a);
-            copy_text(m->id, sizeof m->id, b);
-            copy_text(m->guid, sizeof m->guid, c);
-            copy_text(m->dir, sizeof m->dir, s + off + o2);
-        } else if (strcmp(key, "var") == 0) {
-            Fmu *m;
-            unsigned long vr;
-            Var *v;
-            d[0] = '\0';
-            if (sscanf(s + off, "%255s %255s %lu %255s %255s", a, b, &vr, c, d) < 4)
-                die("%s:%d: var <role> <type> <vr> <causality> [name]", path, lineno);
-            m = fmu_by_role(cfg, a);
-            if (m->nvars == MAX_VARS) die("%s:%d: too many variables", path, lineno);
-            v = &m->vars[m->nvars++];
-            v->type = var_type(b);
-            v->vr = (fmi3ValueReference)vr;
-            copy_text(v->causality, sizeof v->causality, c);
-            copy_text(v->name, sizeof v->name, d);
-        } else if (strcmp(key, "start") == 0 || strcmp(key, "istart") == 0) {
-            Fmu *m;
-            unsigned long vr;
-            double value;
-            if (sscanf(s + off, "%255s %lu %lf", a, &vr, &value) != 3)
-                die("%s:%d: %s <role> <vr> <value>", path, lineno, key);
-            m = fmu_by_role(cfg, a);
-            if (m->nstarts == MAX_VARS) die("%s:%d: too many start values", path, lineno);
-            m->starts[m->nstarts].vr = (fmi3ValueReference)vr;
-            m->starts[m->nstarts].value = value;
-            m->starts[m->nstarts].integer = key[0] == 'i';
-            m->nstarts++;
-        } else if (strcmp(key, "x") == 0) {
-            unsigned long cv, pv;
-            if (cfg->n == MAX_N) die("%s:%d: too many states", path, lineno);
-            if (sscanf(s + off, "%lu %lu", &cv, &pv) != 2) die("%s:%d: x <controller vr> <plant vr>", path, lineno);
-            cfg->x_ctrl[cfg->n] = (fmi3ValueReference)cv;
-            cfg->x_plant[cfg->n] = (fmi3ValueReference)pv;
-            cfg->n++;
-        } else if (strcmp(key, "u") == 0) {
-            unsigned long cv, pv;
-            if (sscanf(s + off, "%lu %lu", &cv, &pv) != 2) die("%s:%d: u <controller vr> <plant vr>", path, lineno);
-            cfg->u_ctrl = (fmi3ValueReference)cv;
-            cfg->u_plant = (fmi3ValueReference)pv;
-            cfg->have_u = 1;
-        } else {
-            double value;
-            if (sscanf(s + off, "%lf", &value) != 1) die("%s:%d: %s <number>", path, lineno, key);
-            if (strcmp(key, "T") == 0) cfg->T = value;
-            else if (strcmp(key, "dtau") == 0) cfg->dtau = value;
-            else if (strcmp(key, "h_max") == 0) cfg->h_max = value;
-            else if (strcmp(key, "end") == 0) cfg->end = value;
-            else if (strcmp(key, "fixed") == 0) cfg->fixed = value;
-            else if (strcmp(key, "early_return") == 0) cfg->early_return = (int)value;
-            else if (strcmp(key, "sequences") == 0) cfg->sequences = (long)value;
-            else if (strcmp(key, "seed") == 0) cfg->seed = (unsigned long)value;
-            else if (strcmp(key, "ops") == 0) cfg->ops = (int)value;
-            else if (strcmp(key, "only") == 0) cfg->only = (long)value;
-            else if (strcmp(key, "verbose") == 0) cfg->verbose = (int)value;
-            else if (strcmp(key, "max_step") == 0) cfg->max_step = value;
-            else if (strcmp(key, "repeat") == 0 || strcmp(key, "profile") == 0) continue; /* ptac_host.c's */
-            else die("%s:%d: unknown directive '%s'", path, lineno, key);
-        }
-    }
-    fclose(f);
-    if (cfg->nfmu == 0) die("%s: no 'fmu' line", path);
 }
 
 /* ------------------------------------------------------------------------------- loading */
@@ -325,16 +150,6 @@ static void load(Fmu *m) {
     if (missing) die("%s: %d fmi3 functions missing from %s", m->role, missing, path);
     if (strncmp(CALL(m, GetVersion)(), "3.", 2) != 0)
         die("%s: fmi3GetVersion() = %s, not 3.x", m->role, CALL(m, GetVersion)());
-}
-
-static void unload(Fmu *m) {
-    if (!m->lib) return;
-#ifdef _WIN32
-    FreeLibrary((HMODULE)m->lib);
-#else
-    dlclose(m->lib);
-#endif
-    m->lib = NULL;
 }
 
 static fmi3Instance instantiate(Fmu *m, const char *name, int verbose, int early_return) {
@@ -381,13 +196,6 @@ static void setup_instance(Fmu *m, const char *name, int verbose, int early_retu
           "fmi3EnterInitializationMode", 0.0);
     for (i = 0; i < m->nstarts; i++) set_start(m, &m->starts[i]);
     check(CALL(m, ExitInitializationMode)(m->c), m, "fmi3ExitInitializationMode", 0.0);
-}
-
-static double norm(const double *x, int n) {
-    double s = 0.0;
-    int i;
-    for (i = 0; i < n; i++) s += x[i] * x[i];
-    return sqrt(s);
 }
 
 /* The next point of the tau grid of ptac_host.c after t (phase 1 in h_max steps while the tau rule
@@ -512,62 +320,10 @@ static int run_loop(Config *cfg) {
 }
 
 /* ------------------------------------------------------------------------------- fuzzing */
-typedef struct {
-    unsigned long long s;
-} Rng;
-
-static unsigned long long rng_next(Rng *r) { /* splitmix64 */
-    unsigned long long z = (r->s += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-static long rng_int(Rng *r, long lo, long hi) { return lo + (long)(rng_next(r) % (unsigned long long)(hi - lo + 1)); }
-
-static double rng_unit(Rng *r) { return (double)(rng_next(r) >> 11) * (1.0 / 9007199254740992.0); }
-
-static int rng_chance(Rng *r, double p) { return rng_unit(r) < p; }
-
-static double special(Rng *r) {
-    static const double values[] = {0.0, -0.0, 1e300, -1e300, 1e-300, -1e-300, 5e-324, 1.7976931348623157e308,
-                                    -1.0, 1.0, 2.0, 0.5, 1e-9, 1e9};
-    int k = (int)rng_int(r, 0, 16);
-    if (k == 14) return nan("");
-    if (k == 15) return HUGE_VAL;
-    if (k == 16) return -HUGE_VAL;
-    return values[k];
-}
-
-static double plausible(Rng *r) {
-    switch (rng_int(r, 0, 3)) {
-    case 0: return rng_unit(r) * 2.0 - 1.0;
-    case 1: return (rng_chance(r, 0.5) ? -1.0 : 1.0) * pow(10.0, rng_unit(r) * 12.0 - 6.0);
-    case 2: return 0.2 * (rng_unit(r) * 2.0 - 1.0);
-    default: return special(r);
-    }
-}
-
-static double real_value(Rng *r, double p_special) { return rng_chance(r, p_special) ? special(r) : plausible(r); }
-
-static const double STEPS[] = {1e-15, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.5, 1.0, 10.0};
-
-typedef struct {
+struct Tally {
     long calls, status[5], bad_status, nonfinite, fatal, sequences, slow, early, bad_early;
     long per_fn[FN_COUNT][5];
-} Tally;
-
-typedef struct {
-    Fmu *m;
-    Tally *tally;
-    Rng rng;
-    fmi3FMUState states[MAX_STATES];
-    double time;
-    long seq;
-    int op, verbose;
-    double max_step;
-    const char *what;
-} Fuzz;
+};
 
 static void fz_count(Fuzz *z, int fn, fmi3Status s) {
     z->tally->calls++;
@@ -584,29 +340,6 @@ static void fz_count(Fuzz *z, int fn, fmi3Status s) {
                 z->m->env.last);
     }
     if (z->verbose) fprintf(stderr, "  #%d %s %s -> %s\n", z->op, FN_NAMES[fn], z->what, status_name(s));
-}
-
-static const Var *fz_var(Fuzz *z, int type, const char *causality) {
-    int i, n = 0, pick;
-    for (i = 0; i < z->m->nvars; i++)
-        if ((type < 0 || z->m->vars[i].type == type) &&
-            (causality == NULL || strcmp(z->m->vars[i].causality, causality) == 0))
-            n++;
-    if (n == 0) return NULL;
-    pick = (int)rng_int(&z->rng, 0, n - 1);
-    for (i = 0; i < z->m->nvars; i++)
-        if ((type < 0 || z->m->vars[i].type == type) &&
-            (causality == NULL || strcmp(z->m->vars[i].causality, causality) == 0) && pick-- == 0)
-            return &z->m->vars[i];
-    return NULL;
-}
-
-static fmi3ValueReference fz_vr(Fuzz *z, int type) {
-    static const fmi3ValueReference unknown[] = {9999u, 2147483647u, 4294967295u, 100000u};
-    const Var *v;
-    if (rng_chance(&z->rng, 0.12)) return unknown[rng_int(&z->rng, 0, 3)];
-    v = fz_var(z, rng_chance(&z->rng, 0.85) ? type : -1, NULL);
-    return v ? v->vr : 0u;
 }
 
 /* every Float64 output, read after each call: finite whenever the read says OK or Warning */
@@ -630,45 +363,6 @@ static void fz_outputs(Fuzz *z) {
                 fprintf(stderr, "sequence %ld op %d: output vr %u = %g after a read with status %s\n", z->seq, z->op,
                         vrs[i], values[i], status_name(s));
             }
-}
-
-static void fz_garble(Fuzz *z, fmi3Byte *buf, size_t size) {
-    size_t k, flips = (size_t)rng_int(&z->rng, 1, 8);
-    if (size == 0) return;
-    switch (rng_int(&z->rng, 0, 3)) {
-    case 0:
-        for (k = 0; k < flips; k++) buf[rng_next(&z->rng) % size] ^= (fmi3Byte)(1 + rng_int(&z->rng, 0, 254));
-        break;
-    case 1:
-        if (size >= sizeof(double)) {
-            double v = special(&z->rng);
-            size_t at = (size_t)(rng_next(&z->rng) % (size / sizeof(double))) * sizeof(double);
-            memcpy(buf + at, &v, sizeof v);
-        }
-        break;
-    case 2:
-        if (size >= sizeof(int)) {
-            static const int ints[] = {-1, 0, 1, 2, 7, 1000, 2147483647, -2147483647 - 1, 65536};
-            size_t at = (size_t)(rng_next(&z->rng) % (size / sizeof(int))) * sizeof(int);
-            memcpy(buf + at, &ints[rng_int(&z->rng, 0, 8)], sizeof(int));
-        }
-        break;
-    default:
-        for (k = 0; k < size; k++) buf[k] = (fmi3Byte)(rng_next(&z->rng) & 0xff);
-    }
-}
-
-/* The FMI 3.0 state header (ptac_fmi3.c): "PTACFM3\0", four uint32, the token (64 bytes), then at byte 88
- * the FNV-1a checksum of the bytes from 96 on: resealed, a garbled blob reaches the state checks. */
-static void fz_reseal(fmi3Byte *buf, size_t size) {
-    unsigned long long h = 14695981039346656037ULL;
-    size_t i;
-    if (size < 96 || memcmp(buf, "PTACFM3", 8) != 0) return;
-    for (i = 96; i < size; i++) {
-        h ^= (unsigned char)buf[i];
-        h *= 1099511628211ULL;
-    }
-    memcpy(buf + 88, &h, sizeof h);
 }
 
 static void fz_deserialize(Fuzz *z, const fmi3Byte *buf, size_t size) {
@@ -701,17 +395,7 @@ static void fz_serialize(Fuzz *z, int garble) {
     fz_count(z, FN_SerializeFMUState, s);
     if (s <= fmi3Warning) {
         n = size;
-        if (garble) {
-            int how = (int)rng_int(&z->rng, 0, 3);
-            if (how == 0 && size > 0) n = (size_t)(rng_next(&z->rng) % size);
-            else if (how == 1) {
-                size_t k, extra = (size_t)rng_int(&z->rng, 1, 64);
-                for (k = 0; k < extra; k++) buf[size + k] = (fmi3Byte)(rng_next(&z->rng) & 0xff);
-                n = size + extra;
-            } else
-                fz_garble(z, buf, size);
-            if (rng_chance(&z->rng, 0.5)) fz_reseal(buf, n);
-        }
+        if (garble) n = mangle_state(&z->rng, (unsigned char *)buf, size, "PTACFM3");
         fz_deserialize(z, buf, n);
     }
     free(buf);
