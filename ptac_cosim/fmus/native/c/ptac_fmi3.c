@@ -139,7 +139,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    emit(logMessage, instanceEnvironment, PTAC_ERROR, "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
+    emit(logMessage, instanceEnvironment, PTAC_ERROR,
+         "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
     return NULL;
 }
 
@@ -233,21 +234,21 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 }
 
 /* The getters and setters of the types the FMU has no variable of (zeroed reads). */
-#define NO_GET(Type, CType, Zero)                                                                                   \
-    fmi3Status fmi3Get##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, CType value[],      \
-                             size_t nValues) {                                                                     \
-        PtacFmu *f = (PtacFmu *)instance;                                                                          \
-        size_t i;                                                                                                  \
-        if (f == NULL || !args_ok(f, "get" #Type, vr, nvr, value, nValues)) return fmi3Error;                      \
-        for (i = 0; i < nvr; ++i) value[i] = Zero;                                                                 \
-        return (fmi3Status)ptac_layer_no_type(f, "get" #Type, #Type, vr, nvr, "");                                                        \
+#define NO_GET(Type, CType, Zero)                                                                                      \
+    fmi3Status fmi3Get##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, CType value[],          \
+                             size_t nValues) {                                                                         \
+        PtacFmu *f = (PtacFmu *)instance;                                                                              \
+        size_t i;                                                                                                      \
+        if (f == NULL || !args_ok(f, "get" #Type, vr, nvr, value, nValues)) return fmi3Error;                          \
+        for (i = 0; i < nvr; ++i) value[i] = Zero;                                                                     \
+        return (fmi3Status)ptac_layer_no_type(f, "get" #Type, #Type, vr, nvr, "");                                     \
     }
-#define NO_SET(Type, CType)                                                                                         \
-    fmi3Status fmi3Set##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,                     \
-                             const CType value[], size_t nValues) {                                                \
-        PtacFmu *f = (PtacFmu *)instance;                                                                          \
-        if (f == NULL || !args_ok(f, "set" #Type, vr, nvr, value, nValues)) return fmi3Error;                      \
-        return (fmi3Status)ptac_layer_no_type(f, "set" #Type, #Type, vr, nvr, " (ignored)");                                              \
+#define NO_SET(Type, CType)                                                                                            \
+    fmi3Status fmi3Set##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,                         \
+                             const CType value[], size_t nValues) {                                                    \
+        PtacFmu *f = (PtacFmu *)instance;                                                                              \
+        if (f == NULL || !args_ok(f, "set" #Type, vr, nvr, value, nValues)) return fmi3Error;                          \
+        return (fmi3Status)ptac_layer_no_type(f, "set" #Type, #Type, vr, nvr, " (ignored)");                           \
     }
 NO_GET(Float32, fmi3Float32, 0.0f)
 NO_GET(Int8, fmi3Int8, 0)

@@ -72,7 +72,10 @@ int ptac_layer_debug_logging(PtacFmu *f, int logging_on, size_t n, const char *c
 }
 
 /* ------------------------------------------------------------------------ the life cycle */
-static void *param(PtacFmu *f, const PtacVar *v) { return (char *)ptac_model_params(ptac_instance(f)->model) + v->offset; }
+/* The parameter a table variable is (its place in the parameter block). */
+static void *param(PtacFmu *f, const PtacVar *v) {
+    return (char *)ptac_model_params(ptac_instance(f)->model) + v->offset;
+}
 
 static void reset(PtacFmu *f) {
     PtacInstance *in = ptac_instance(f);
