@@ -50,7 +50,7 @@ extern const PtacVar ptac_vars[];
 extern const unsigned ptac_nvars;
 extern const char ptac_guid[];
 
-/* Logging, for the glue: an instance of the layer (ptac_fmi2.c or ptac_fmi3.c). */
+/* Logging, for the glue: an instance of the layer (ptac_log in ptac_layer.c; each FMI layer emits). */
 typedef struct PtacFmu PtacFmu;
 /* Log a message (status PTAC_OK .. PTAC_ERROR) to the importer, formatted as printf does. */
 void ptac_log(PtacFmu *fmu, int status, const char *fmt, ...)
