@@ -88,6 +88,61 @@ def test_a_removed_plant_function_is_reported(c_copy: Path) -> None:
     ]
 
 
+def test_a_renamed_glue_function_is_reported_as_that_files_row_only(c_copy: Path) -> None:
+    """The three glue files define the same ptac_model_* names: a rename in one is that file's row."""
+    _planted(c_copy, "ptac_plant_fmu.c", "ptac_model_step", "ptac_model_advance")
+    assert check_mirror(c_copy) == [
+        "row ptac_plant_fmu.c:ptac_model_step: ptac_model_step is not defined in ptac_plant_fmu.c"
+        " (renamed or removed?)",
+        "ptac_plant_fmu.c:ptac_model_advance: a C function with no row in the manifest",
+    ]
+
+
+def test_every_glue_function_has_a_row_per_file() -> None:
+    glue = ("ptac_ctrl_fmu.c", "ptac_plant_fmu.c", "ptac_eqplant_fmu.c")
+    assert set(glue) <= set(MIRRORED_FILES)
+    shared = [{r.c for r in MIRROR if r.file == f and r.c.startswith("ptac_model_")} for f in glue]
+    assert shared[0] == shared[1] == shared[2] and len(shared[0]) == 10  # ptac_model.h's ten
+    assert len([r for r in MIRROR if r.file == "ptac_ctrl_fmu.c"]) == 15
+
+
+_ADAPTER = "ptac_cosim.fmus._fmu_src.ptac_controller"
+
+
+def test_a_removed_adapter_method_is_reported_as_its_row(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The controller adapter's on_exit_init renamed in a copy of its source: exactly the glue row
+    ptac_ctrl_fmu.c:ptac_model_exit_init breaks (the plants' rows name PtacPlant.on_exit_init)."""
+    import importlib.util
+
+    real = importlib.util.find_spec(_ADAPTER)
+    text = Path(real.origin).read_text()
+    assert text.count("    def on_exit_init(self):") == 1
+    copy = tmp_path / "ptac_controller.py"
+    copy.write_text(text.replace("    def on_exit_init(self):", "    def on_exit_initialization(self):"))
+    find_spec = importlib.util.find_spec
+
+    def patched(name: str, *args: object) -> object:
+        spec = find_spec(name, *args)
+        return importlib.util.spec_from_file_location(name, copy) if name == _ADAPTER else spec
+
+    monkeypatch.setattr(importlib.util, "find_spec", patched)
+    (problem,) = check_mirror(C_DIR)
+    assert problem.startswith(
+        f"row ptac_ctrl_fmu.c:ptac_model_exit_init: the Python twin 'source: {_ADAPTER}.PtacController.on_exit_init'"
+        f" does not resolve: {_ADAPTER} ("
+    )
+    assert problem.endswith("defines no 'on_exit_init'") and str(copy) in problem
+
+
+def test_a_manifest_row_with_a_renamed_adapter_method_is_reported() -> None:
+    old = f"source: {_ADAPTER}.PtacController.restore_fmu_state"
+    new = f"source: {_ADAPTER}.PtacController.set_fmu_state"
+    rows = [r._replace(python=new) if r.python == old else r for r in MIRROR]
+    (problem,) = check_mirror(C_DIR, rows)
+    assert problem.startswith(f"row ptac_ctrl_fmu.c:ptac_model_check_state: the Python twin {new!r} does not resolve:")
+    assert problem.endswith("defines no 'set_fmu_state'")
+
+
 def test_a_renamed_python_twin_is_reported_as_its_row(monkeypatch: pytest.MonkeyPatch) -> None:
     """The twin renamed on the Python side: a patched module lacks implicit._damping."""
     import ptac_cosim.core.implicit as implicit
@@ -128,6 +183,10 @@ def test_twin_kinds() -> None:
     assert resolve_twin("scipy.integrate._ode.dop853.run") is None
     assert resolve_twin("source: ptac_cosim.fmus._plants.ptac_plant.PtacPlant.step") is None
     assert "defines no" in resolve_twin("source: ptac_cosim.fmus._plants.ptac_plant.PtacPlant.stepp")
+    assert resolve_twin(f"source: {_ADAPTER}.PtacController.on_exit_init") is None
+    assert resolve_twin("source: ptac_cosim.fmus._fmu_src.ptac_fmu_base.SafeSlave.do_step") is None
+    # a method where its class defines it: do_step is SafeSlave's, not PtacController's own
+    assert "defines no 'do_step'" in resolve_twin(f"source: {_ADAPTER}.PtacController.do_step")
     assert resolve_twin("c-only: a buffer copy") is None
     assert resolve_twin("c-only:") == "c-only: without a description"
     assert resolve_twin("ptac_cosim.no_such_module.f") == "ptac_cosim has no attribute 'no_such_module'"

@@ -1,16 +1,26 @@
-"""The C ↔ Python mirror of the native FMUs: one row per C function of the numerics.
+"""The C ↔ Python mirror of the native FMUs: one row per C function of the numerics and the FMU glue.
 
 Each row of :data:`MIRROR` names a function defined in one of :data:`MIRRORED_FILES` (the
-controller, the plants, their DOP853 stepper and the helpers of ``ptac_util.c``), its twin on
-the Python side and the test that pins the two together. :func:`.mirror.check_mirror` checks
+controller, the plants, their DOP853 stepper and the helpers of ``ptac_util.c``; and the FMU
+glue of the controller, the plants and the plants from equations, ``ptac_ctrl_fmu.c``,
+``ptac_plant_fmu.c``, ``ptac_eqplant_fmu.c``), its twin on the Python side and the test that
+pins the two together. A row is keyed by its file and function: the three glue files define
+the same ``ptac_model_*`` functions (``ptac_model.h``), each with its own row. The glue's twins
+are the pythonfmu adapters' hooks and accessors (``fmu_src/ptac_controller.py``,
+``fmu_src/ptac_fmu_base.py``, ``plants/ptac_plant.py``), not their FMI entry points:
+``ptac_layer.c`` makes the checks ``SafeSlave``'s entry points make (the lifecycle, a refused
+instance, a non-finite step) and then calls ``ptac_model_exit_init``, ``ptac_model_step``,
+``ptac_model_check_state`` where ``exit_initialization_mode``, ``do_step`` and ``_set_fmu_state``
+call ``on_exit_init``, ``step`` and ``restore_fmu_state``. :func:`.mirror.check_mirror` checks
 the table against the C sources, the package and the tests (``tests/test_c_mirror.py``).
 
 The twin is one of
 
 * a qualified name that imports (``ptac_cosim.core.implicit.step_aware_u``; a method as
   ``module.Class.method``; a closure of a function by that function);
-* ``source: <qualname>`` — a function of a module that cannot be imported outside its FMU
-  (the pythonfmu scripts read their resources at import), found by reading the module's source;
+* ``source: <qualname>`` — a function, or a method as ``module.Class.method``, of a module that
+  cannot be imported outside its FMU (the pythonfmu scripts read their resources at import),
+  found by reading the module's source (a method where its class defines it, not inherited);
 * ``python-semantics: <what>`` — a C helper that gives a Python operation's float semantics
   (where CPython raises, what ``min`` does with a NaN …), with no function of ours behind it;
 * ``c-only: <why>`` — plumbing with no Python counterpart (a buffer copy, an entry point of
@@ -19,7 +29,9 @@ The twin is one of
 The test is ``tests/<file>.py::<test function>`` (or ``::<Class>::<method>``): a one-by-one test
 of the function against its twin (``tests/test_c_statics.py``, ``tests/test_c_statics_ctrl.py``,
 ``tests/test_c_statics_plant.py``, through builds with ``-DPTAC_EXPOSE_STATIC``) or the entry-point
-parity test that covers it.
+parity test that covers it; for the glue, the native-vs-pythonfmu FMU test that drives the pair
+(``tests/test_native_fmu.py``, ``tests/test_native_parity.py``, ``tests/test_fmi3.py``,
+``tests/test_equations_plant.py``).
 """
 
 from __future__ import annotations
@@ -29,7 +41,10 @@ from typing import NamedTuple
 __all__ = ["MIRROR", "MIRRORED_FILES", "Twin"]
 
 #: The C files whose every function definition must have a row.
-MIRRORED_FILES = ("ptac_ctrl.c", "ptac_plant.c", "ptac_eqplant.c", "ptac_dop853.c", "ptac_util.c")
+MIRRORED_FILES = (
+    "ptac_ctrl.c", "ptac_plant.c", "ptac_eqplant.c", "ptac_dop853.c", "ptac_util.c",
+    "ptac_ctrl_fmu.c", "ptac_plant_fmu.c", "ptac_eqplant_fmu.c",
+)  # fmt: skip
 
 
 class Twin(NamedTuple):
@@ -49,6 +64,8 @@ _GF = _C + "gains.GainFunction."
 _PM = _C + "plants.PlantModel."
 _EQ = _C + "equations."
 _FMU_PLANT = "source: ptac_cosim.fmus._plants.ptac_plant.PtacPlant."
+_FMU_CTRL = "source: ptac_cosim.fmus._fmu_src.ptac_controller.PtacController."
+_FMU_BASE = "source: ptac_cosim.fmus._fmu_src.ptac_fmu_base.SafeSlave."
 
 _PARITY = "tests/test_native_ctrl.py::test_parity"
 _STATICS = "tests/test_c_statics.py::"
@@ -58,6 +75,8 @@ _PLANT = "tests/test_native_plant.py::"
 _EQ_FMU = "tests/test_equations_plant.py::test_the_equation_forms_fmus_give_the_shipped_plants_trajectories"
 _FMU = "tests/test_native_fmu.py::"
 _NC = "tests/test_native_ctrl.py::"
+_FMI3 = "tests/test_fmi3.py::"
+_NATIVE_PARITY = "tests/test_native_parity.py::test_native_fmus_give_the_pythonfmu_trajectory"
 
 
 def _rows(file: str, *rows: tuple[str, str, str]) -> tuple[Twin, ...]:
@@ -285,5 +304,88 @@ _UTIL_ROWS = _rows(
     ("ptac_msg", "c-only: snprintf into a bounded buffer, always terminated", _NC + "test_parameter_errors_wing_rock"),
 )
 
+# The FMU glue (ptac_model.h over the numerics): ptac_layer.c holds what SafeSlave's FMI entry points
+# check (the lifecycle, a refused instance, a non-finite t or h) and calls these where the adapter
+# calls its hooks (on_exit_init, step, restore_fmu_state) and its variables' getters and setters.
+_MODEL_BLOCK = "c-only: the model block's size (the layer's allocation, the FMU state's size check)"
+_PARAM_BLOCK = "c-only: the parameter block the layer's generated setters and getters address (the adapter's dict)"
+_NO_EARLY_RETURN = "c-only: FMI 3.0 early return (pythonfmu FMUs are FMI 2.0): a plant takes any step"
+
+_CTRL_FMU_ROWS = _rows(
+    "ptac_ctrl_fmu.c",
+    (
+        "ctrl_of",
+        "c-only: the controller inside the model block (PtacController._ctrl, an attribute)",
+        _FMU + "test_instances_are_independent",
+    ),
+    (
+        "cctrl_of",
+        "c-only: ctrl_of for a read-only model block (PtacController._ctrl, an attribute)",
+        _FMU + "test_state_round_trip_is_bit_identical",
+    ),
+    ("ptac_model_size", _MODEL_BLOCK, _FMU + "test_garbled_or_foreign_state_is_refused"),
+    ("ptac_model_params", _PARAM_BLOCK, _FMU + "test_fixed_parameter_after_initialization"),
+    # __init__: the inputs 0 and no controller before exitInitializationMode
+    ("ptac_model_reset", _FMU_CTRL + "__init__", _FMU + "test_invalid_parameter_is_an_error_and_refuses_every_step"),
+    ("flush_warnings", _FMU_CTRL + "_flush_warnings", _FMU + "test_same_log_and_outputs_as_the_pythonfmu_fmus"),
+    (
+        "ptac_model_exit_init",
+        _FMU_CTRL + "on_exit_init",
+        _FMU + "test_invalid_parameter_is_an_error_and_refuses_every_step",
+    ),
+    # the input variables' getter: a closure of __init__ (self._ctrl.x[i], or self._x[i] before initialization)
+    ("ptac_model_get_input", _FMU_CTRL + "__init__", _FMU + "test_state_round_trip_is_bit_identical"),
+    ("ptac_model_set_input", _FMU_CTRL + "_set_input", _FMU + "test_non_finite_controller_input"),
+    # _output's first branch (no controller: before initialization, or refused)
+    ("start_output", _FMU_CTRL + "_output", _FMU + "test_invalid_parameter_is_an_error_and_refuses_every_step"),
+    # _get's ArithmeticError branch: "getReal(name) = OverflowError: ...: non-finite value refused (reads 0.0)"
+    ("arithmetic_error", _FMU_BASE + "_get", _FMU + "test_same_log_and_outputs_as_the_pythonfmu_fmus"),
+    ("ptac_model_get_output", _FMU_CTRL + "_output", _FMU + "test_same_log_and_outputs_as_the_pythonfmu_fmus"),
+    ("ptac_model_step", _FMU_CTRL + "step", _NATIVE_PARITY),
+    ("ptac_model_check_state", _FMU_CTRL + "restore_fmu_state", _FMU + "test_state_round_trip_is_bit_identical"),
+    (
+        "ptac_model_step_end",
+        "c-only: FMI 3.0 early return at t + h_next, landing on T(1 - delta) (pythonfmu FMUs are FMI 2.0)",
+        _FMI3 + "test_early_return_point_and_consistency",
+    ),
+)
+
+_PLANT_FMU_ROWS = _rows(
+    "ptac_plant_fmu.c",
+    ("ptac_model_size", _MODEL_BLOCK, _FMU + "test_garbled_or_foreign_state_is_refused"),
+    ("ptac_model_params", _PARAM_BLOCK, _FMU + "test_fixed_parameter_after_initialization"),
+    ("ptac_model_reset", _FMU_PLANT + "__init__", _FMU + "test_plant_discards"),
+    ("ptac_model_exit_init", _FMU_PLANT + "on_exit_init", _FMU + "test_plant_discards"),
+    # _variable: the getters of u and of x_i (x0[i] before initialization: _set_x0 sets both)
+    ("ptac_model_get_input", _FMU_PLANT + "_variable", _FMU + "test_state_round_trip_is_bit_identical"),
+    ("ptac_model_set_input", _FMU_PLANT + "_set_u", _FMU + "test_plant_discards"),
+    ("ptac_model_get_output", _FMU_PLANT + "_variable", _FMU + "test_plant_discards"),
+    ("ptac_model_step", _FMU_PLANT + "step", _FMU + "test_plant_discards"),
+    ("ptac_model_check_state", _FMU_PLANT + "restore_fmu_state", _FMU + "test_state_round_trip_is_bit_identical"),
+    (
+        "ptac_model_step_end",
+        _NO_EARLY_RETURN,
+        _FMI3 + "test_fixed_step_importer_with_early_return_reaches_the_prescribed_time",
+    ),
+)
+
+# A plant from equations: the same adapter (PtacPlant, its model an EquationPlant)
+_EQPLANT_FMU_ROWS = _rows(
+    "ptac_eqplant_fmu.c",
+    ("ptac_model_size", _MODEL_BLOCK, _EQ_FMU),
+    ("ptac_model_params", _PARAM_BLOCK, _EQ_FMU),
+    ("ptac_model_reset", _FMU_PLANT + "__init__", _EQ_FMU),
+    ("ptac_model_exit_init", _FMU_PLANT + "on_exit_init", _EQ_FMU),
+    ("ptac_model_get_input", _FMU_PLANT + "_variable", _EQ_FMU),
+    ("ptac_model_set_input", _FMU_PLANT + "_set_u", _EQ_FMU),
+    ("ptac_model_get_output", _FMU_PLANT + "_variable", _EQ_FMU),
+    ("ptac_model_step", _FMU_PLANT + "step", _EQ_FMU),
+    ("ptac_model_check_state", _FMU_PLANT + "restore_fmu_state", _EQ_FMU),
+    ("ptac_model_step_end", _NO_EARLY_RETURN, _EQ_FMU),
+)
+
 #: The rows, by file then in the order of the C source.
-MIRROR: tuple[Twin, ...] = _CTRL + _PLANT_ROWS + _EQPLANT_ROWS + _DOP853_ROWS + _UTIL_ROWS
+MIRROR: tuple[Twin, ...] = (
+    (_CTRL + _PLANT_ROWS + _EQPLANT_ROWS + _DOP853_ROWS + _UTIL_ROWS)  # the numerics
+    + (_CTRL_FMU_ROWS + _PLANT_FMU_ROWS + _EQPLANT_FMU_ROWS)  # the FMU glue
+)
