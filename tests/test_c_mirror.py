@@ -7,6 +7,7 @@ header's copy beside the C sources must be what cshared prints from the Python c
 
 from __future__ import annotations
 
+import functools
 import shutil
 import types
 from pathlib import Path
@@ -19,6 +20,8 @@ from ptac_cosim.fmus.native.manifest import MIRROR, MIRRORED_FILES, Twin
 from ptac_cosim.fmus.native.mirror import c_functions, check_mirror, resolve_twin
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The checker with the tests' paths taken from this checkout (the package may be installed elsewhere).
+check = functools.partial(check_mirror, tests_root=ROOT)
 
 
 @pytest.fixture
@@ -29,7 +32,7 @@ def c_copy(tmp_path: Path) -> Path:
 
 
 def test_the_mirror_holds_on_the_real_tree() -> None:
-    problems = check_mirror(C_DIR)
+    problems = check(C_DIR)
     assert problems == [], "\n".join(problems)
 
 
@@ -73,7 +76,7 @@ def _planted(c_copy: Path, file: str, old: str, new: str) -> None:
 
 def test_a_renamed_c_function_is_reported_as_its_row_and_as_unlisted(c_copy: Path) -> None:
     _planted(c_copy, "ptac_ctrl.c", "tau_schedule_limit", "tau_schedule_cap")
-    assert check_mirror(c_copy) == [
+    assert check(c_copy) == [
         "row ptac_ctrl.c:tau_schedule_limit: tau_schedule_limit is not defined in ptac_ctrl.c (renamed or removed?)",
         "ptac_ctrl.c:tau_schedule_cap: a C function with no row in the manifest",
     ]
@@ -81,7 +84,7 @@ def test_a_renamed_c_function_is_reported_as_its_row_and_as_unlisted(c_copy: Pat
 
 def test_a_removed_plant_function_is_reported(c_copy: Path) -> None:
     _planted(c_copy, "ptac_plant.c", "switch_range", "switch_range_renamed")
-    problems = check_mirror(c_copy)
+    problems = check(c_copy)
     assert problems == [
         "row ptac_plant.c:switch_range: switch_range is not defined in ptac_plant.c (renamed or removed?)",
         "ptac_plant.c:switch_range_renamed: a C function with no row in the manifest",
@@ -91,7 +94,7 @@ def test_a_removed_plant_function_is_reported(c_copy: Path) -> None:
 def test_a_renamed_glue_function_is_reported_as_that_files_row_only(c_copy: Path) -> None:
     """The three glue files define the same ptac_model_* names: a rename in one is that file's row."""
     _planted(c_copy, "ptac_plant_fmu.c", "ptac_model_step", "ptac_model_advance")
-    assert check_mirror(c_copy) == [
+    assert check(c_copy) == [
         "row ptac_plant_fmu.c:ptac_model_step: ptac_model_step is not defined in ptac_plant_fmu.c"
         " (renamed or removed?)",
         "ptac_plant_fmu.c:ptac_model_advance: a C function with no row in the manifest",
@@ -126,7 +129,7 @@ def test_a_removed_adapter_method_is_reported_as_its_row(monkeypatch: pytest.Mon
         return importlib.util.spec_from_file_location(name, copy) if name == _ADAPTER else spec
 
     monkeypatch.setattr(importlib.util, "find_spec", patched)
-    (problem,) = check_mirror(C_DIR)
+    (problem,) = check(C_DIR)
     assert problem.startswith(
         f"row ptac_ctrl_fmu.c:ptac_model_exit_init: the Python twin 'source: {_ADAPTER}.PtacController.on_exit_init'"
         f" does not resolve: {_ADAPTER} ("
@@ -138,7 +141,7 @@ def test_a_manifest_row_with_a_renamed_adapter_method_is_reported() -> None:
     old = f"source: {_ADAPTER}.PtacController.restore_fmu_state"
     new = f"source: {_ADAPTER}.PtacController.set_fmu_state"
     rows = [r._replace(python=new) if r.python == old else r for r in MIRROR]
-    (problem,) = check_mirror(C_DIR, rows)
+    (problem,) = check(C_DIR, rows)
     assert problem.startswith(f"row ptac_ctrl_fmu.c:ptac_model_check_state: the Python twin {new!r} does not resolve:")
     assert problem.endswith("defines no 'set_fmu_state'")
 
@@ -148,7 +151,7 @@ def test_a_renamed_python_twin_is_reported_as_its_row(monkeypatch: pytest.Monkey
     import ptac_cosim.core.implicit as implicit
 
     monkeypatch.delattr(implicit, "_damping")
-    comment, row = check_mirror(C_DIR)  # the comment above the C function that cites it, and the row
+    comment, row = check(C_DIR)  # the comment above the C function that cites it, and the row
     assert row == (
         "row ptac_ctrl.c:damping: the Python twin 'ptac_cosim.core.implicit._damping' does not resolve: "
         "ptac_cosim.core.implicit has no attribute '_damping'"
@@ -160,7 +163,7 @@ def test_a_manifest_with_a_renamed_qualname_or_test_is_reported() -> None:
     rows = [r._replace(python="ptac_cosim.core.clock.tau_stepp") if r.c == "tau_schedule_limit" else r for r in MIRROR]
     no_test = "tests/test_native_ctrl.py::test_no_such_test"
     rows = [r._replace(test=no_test) if r.c == "ptac_ctrl_size" else r for r in rows]
-    assert check_mirror(C_DIR, rows) == [
+    assert check(C_DIR, rows) == [
         "row ptac_ctrl.c:tau_schedule_limit: the Python twin 'ptac_cosim.core.clock.tau_stepp' does not resolve: "
         "ptac_cosim.core.clock has no attribute 'tau_stepp'",
         "row ptac_ctrl.c:ptac_ctrl_size: the test 'tests/test_native_ctrl.py::test_no_such_test' does not exist: "
@@ -174,7 +177,7 @@ def test_a_stale_comment_citation_is_reported(c_copy: Path) -> None:
     text = path.read_text()
     assert "/* implicit._damping:" in text
     path.write_text(text.replace("/* implicit._damping:", "/* sampled._damping:"))
-    (problem,) = check_mirror(c_copy)
+    (problem,) = check(c_copy)
     assert problem.startswith("ptac_ctrl.c:") and "cites sampled._damping" in problem
 
 
