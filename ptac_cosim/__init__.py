@@ -12,14 +12,15 @@ functions, laws, estimators, plant dynamics, parameters, the clock) lives in
 from a scenario to a trajectory and its metrics is described in ``docs/architecture.md``.
 """
 
-__version__ = "0.1.0"
+from .config.version import __version__
+
 __all__ = ["__version__", "experiment", "simulate", "Experiment", "Trajectory"]
 
 _LAZY = {
-    "experiment": ("experiments", "experiment"),
-    "Experiment": ("experiments", "Experiment"),
-    "simulate": ("simulation", "simulate"),
-    "Trajectory": ("trajectory", "Trajectory"),
+    "experiment": ("config.experiment", "experiment"),
+    "Experiment": ("config.experiment", "Experiment"),
+    "simulate": ("engines.simulation", "simulate"),
+    "Trajectory": ("results.trajectory", "Trajectory"),
 }
 
 

@@ -21,14 +21,19 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 from roll_plant import roll_plant_source
 
-from ptac_cosim import cosim, fmi, master, reports
-from ptac_cosim.experiments import Experiment, experiment
-from ptac_cosim.master import ConfigurationError, Connection, CoSimulation, Failure
-from ptac_cosim.scenario import load_scenario
-from ptac_cosim.schedules import Fixed, TauUniform
-from ptac_cosim.stepper import RunStopped, SavedState, Stepper
-from ptac_cosim.system import experiment_system
-from ptac_cosim.trajectory import Trajectory
+from ptac_cosim.config.errors import ConfigurationError
+from ptac_cosim.config.experiment import Experiment, experiment
+from ptac_cosim.config.scenario import load_scenario
+from ptac_cosim.cosim.master import Connection, CoSimulation, Failure
+from ptac_cosim.cosim.schedules import Fixed, TauUniform
+from ptac_cosim.cosim.stepper import RunStopped, SavedState, Stepper
+from ptac_cosim.cosim.system import experiment_system
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.engines.simulation import simulate
+from ptac_cosim.fmus import fmi
+from ptac_cosim.fmus.parameters import controller_starts, plant_starts
+from ptac_cosim.results import reports
+from ptac_cosim.results.trajectory import Trajectory
 
 FAULT_TIME = 0.2
 
@@ -183,8 +188,8 @@ def test_user_plant_with_connect(test_fmus, fmu_dir):
         "controller.u -> plant.aileron",
     }
     assert "status finished" in result.summary()
-    with pytest.raises(ValueError, match="no reference"):
-        result.reference()
+    with pytest.raises(ValueError, match="no model of a plant from outside the package"):
+        simulate(result.experiment, engine="reference")
 
 
 def test_user_plant_via_cli(test_fmus, fmu_dir, tmp_path):
@@ -276,7 +281,7 @@ def test_discard_through_cosimulation_directly(test_fmus, fmu_dir, system):
             Connection("controller", "u", "plant", "u"),
         ],
         order=["controller", "plant"],
-        start_values={"controller": system.start_values["controller"]},
+        start_values={"controller": controller_starts(experiment("wing-rock"))},
     )
     res = sim.run(Fixed(0.05), stop_time=1.0, record=["x1", "u"])
     assert res.status == "discarded"
@@ -299,7 +304,8 @@ def test_gauss_seidel_direct_feedthrough(fmu_dir, system, discretisation):
     est_names = ["theta_hat_1", "theta_hat_2", "delta_hat", "rho_hat"]
     rec = ["plant.x1", "plant.x2", "controller.x1", "controller.x2", "u", "plant.u", *est_names]
     sched = TauUniform(0.2, 0.01, T=scn.params.T, delta=scn.delta)
-    start = {"controller": {**system.start_values["controller"], "discretisation": discretisation}}
+    exp = experiment("wing-rock")
+    start = {"controller": {**controller_starts(exp), "discretisation": discretisation}, "plant": plant_starts(exp)}
     res = system.run(sched, stop_time=scn.stop_time, record=rec, start_values=start)
     assert res.ok
     d = res.data
@@ -553,7 +559,6 @@ def test_stepper_failures_stop_the_run():
     with pytest.raises(RunStopped) as info:
         stepper.step(0.25, 0.5)
     assert info.value.failure == Failure("discard", "b", "doStep", 0.25, "doStep refused")
-    assert master._Stop is RunStopped  # the master's old name
     with pytest.raises(RunStopped) as info:  # b cannot save: a's saved state is freed again
         stepper.save()
     assert info.value.failure.call == "getFMUstate" and a.states == {}
@@ -561,7 +566,7 @@ def test_stepper_failures_stop_the_run():
 
 
 def test_no_fmu_state_calls_outside_fmi():
-    """Only ptac_cosim/fmi.py calls the slave's get/set/free FMU state."""
+    """Only ptac_cosim/fmus/fmi.py calls the slave's get/set/free FMU state."""
     root = Path(__file__).resolve().parents[1]
     offenders = [
         str(p.relative_to(root))

@@ -13,15 +13,17 @@ the test checks the time columns are identical).
 from __future__ import annotations
 
 import csv
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ptac_cosim import cosim, reports
-from ptac_cosim.compare import controller_variant
-from ptac_cosim.experiments import experiment
-from ptac_cosim.fmu_build import backend_dir
+from ptac_cosim.compare.run import controller_variant
+from ptac_cosim.config.experiment import experiment
+from ptac_cosim.engines import run as cosim
+from ptac_cosim.fmus.build import backend_dir
+from ptac_cosim.results import reports
 
 #: Relative tolerance of the comparison, and the absolute floor as a fraction of a signal's peak
 #: (where a signal is at the last bits of its own scale — the states near T are 1e-24 of their
@@ -37,7 +39,7 @@ phi = [["0", "0"], ["x1", "x2"]]   # the wing-rock plant as a strict-feedback sy
 
 
 def _user_scenario(tmp_path: Path) -> Path:
-    text = (Path(cosim.__file__).parent / "scenarios" / "wing-rock.toml").read_text()
+    text = (resources.files("ptac_cosim.data.scenarios") / "wing-rock.toml").read_text()
     head, rest = text.split("[controller]\n", 1)
     rest = rest.split("[controller.params]", 1)[1]
     path = tmp_path / "wing-rock-sf.toml"
