@@ -229,3 +229,12 @@ def test_no_hand_kept_constant_is_left_in_the_c_sources() -> None:
         text = path.read_text()
         for name in names:
             assert f"#define {name} " not in text, f"{path.name} defines {name} by hand"
+
+
+def test_a_renamed_reference_function_is_reported(c_copy: Path) -> None:
+    """The reference's compiled right-hand side is in the mirror too: a rename there is its row."""
+    _planted(c_copy, "ptac_ref.c", "ptac_ref_switches", "ptac_ref_events")
+    assert check(c_copy) == [
+        "row ptac_ref.c:ptac_ref_switches: ptac_ref_switches is not defined in ptac_ref.c (renamed or removed?)",
+        "ptac_ref.c:ptac_ref_events: a C function with no row in the manifest",
+    ]

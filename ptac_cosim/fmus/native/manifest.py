@@ -3,7 +3,8 @@
 Each row of :data:`MIRROR` names a function defined in one of :data:`MIRRORED_FILES` (the
 controller, the plants, their DOP853 stepper and the helpers of ``ptac_util.c``; and the FMU
 glue of the controller, the plants and the plants from equations, ``ptac_ctrl_fmu.c``,
-``ptac_plant_fmu.c``, ``ptac_eqplant_fmu.c``), its twin on the Python side and the test that
+``ptac_plant_fmu.c``, ``ptac_eqplant_fmu.c``; and the monolithic reference's compiled right-hand
+side, ``ptac_ref.c``, whose twin is ``PythonRHS``), its twin on the Python side and the test that
 pins the two together. A row is keyed by its file and function: the three glue files define
 the same ``ptac_model_*`` functions (``ptac_model.h``), each with its own row. The glue's twins
 are the pythonfmu adapters' hooks and accessors (``fmu_src/ptac_controller.py``,
@@ -43,7 +44,7 @@ __all__ = ["MIRROR", "MIRRORED_FILES", "Twin"]
 #: The C files whose every function definition must have a row.
 MIRRORED_FILES = (
     "ptac_ctrl.c", "ptac_plant.c", "ptac_eqplant.c", "ptac_dop853.c", "ptac_util.c",
-    "ptac_ctrl_fmu.c", "ptac_plant_fmu.c", "ptac_eqplant_fmu.c",
+    "ptac_ctrl_fmu.c", "ptac_plant_fmu.c", "ptac_eqplant_fmu.c", "ptac_ref.c",
 )  # fmt: skip
 
 
@@ -384,8 +385,26 @@ _EQPLANT_FMU_ROWS = _rows(
     ("ptac_model_step_end", _NO_EARLY_RETURN, _EQ_FMU),
 )
 
+# The monolithic reference's compiled right-hand side (engines/reference_rhs.py: CompiledRHS loads
+# it; PythonRHS is the same closed loop in Python floats, the fallback without a C compiler).
+_RHS = "ptac_cosim.engines.reference_rhs."
+_REF = "tests/test_reference_fast.py::"
+_SAME_RHS = _REF + "test_compiled_rhs_is_the_python_one"
+_REF_ROWS = _rows(
+    "ptac_ref.c",
+    ("ptac_ref_layout", "c-only: the context block's layout, which CompiledRHS fills", _SAME_RHS),
+    ("ptac_ref_spec_hash", "c-only: the law spec the library was built for, checked on load", _REF + "test_rhs_choice"),
+    ("clock", _RHS + "PythonRHS._clock", _SAME_RHS),
+    ("gains", _RHS + "prescribed_mu", _REF + "test_prescribed_mu_from_the_remaining_time"),
+    ("law", _RHS + "PythonRHS._law", _SAME_RHS),
+    ("plant", _C + "plants.PlantModel.dynamics_point", _SAME_RHS),
+    ("ptac_ref_rhs", _RHS + "PythonRHS.__call__", _SAME_RHS),
+    ("ptac_ref_switches", _RHS + "PythonRHS.switches", _SAME_RHS),
+)
+
 #: The rows, by file then in the order of the C source.
 MIRROR: tuple[Twin, ...] = (
     (_CTRL + _PLANT_ROWS + _EQPLANT_ROWS + _DOP853_ROWS + _UTIL_ROWS)  # the numerics
     + (_CTRL_FMU_ROWS + _PLANT_FMU_ROWS + _EQPLANT_FMU_ROWS)  # the FMU glue
+    + _REF_ROWS  # the reference's right-hand side
 )
