@@ -583,3 +583,150 @@ def test_host_fe_flags_are_left_as_they_were(open_native, host_flags, x):
     after = _LIBM.fetestexcept(mask)
     _LIBM.feclearexcept(mask)
     assert after == host_flags
+
+
+# ---------------------------------------------------------------------------- glue against pythonfmu
+def _both(native_dir: Path, fmu_dir: Path, model: str, action) -> list:
+    """``action(inst)`` on the native FMU and on the pythonfmu FMU of ``model``: (native, python)."""
+    results = []
+    for folder, name in ((native_dir, f"nat_{model}"), (fmu_dir, f"py_{model}")):
+        inst = FmuInstance(folder / f"{model}.fmu", name)
+        try:
+            results.append(action(inst))
+        finally:
+            inst.free()
+    return results
+
+
+@pytest.mark.parametrize("model", ["WingRockController", "BenchmarkController"])
+def test_controller_inputs_read_back_as_set(native_dir, fmu_dir, model):
+    """ptac_ctrl_fmu.c's ptac_model_get_input: getReal of an input (x1, x2, ...) reads what was set,
+    before initialization, after it and around a step, on both FMUs alike."""
+    n = 2 if model.startswith("WingRock") else 3
+    names = [f"x{i + 1}" for i in range(n)]
+    sets = [[0.3, -0.1, 0.05][:n], [0.25, 0.2, -0.4][:n], [-1.5e-3, 7.0, 1e-300][:n]]
+
+    def act(inst):
+        reads = [inst.get_real(names)]  # the start values
+        inst.set(dict(zip(names, sets[0], strict=True)))
+        reads.append(inst.get_real(names))  # before initialization
+        inst.initialize(0.0, 1.0)
+        reads.append(inst.get_real(names))  # carried into the controller at exitInitializationMode
+        inst.set(dict(zip(names, sets[1], strict=True)))
+        reads.append(inst.get_real(names))
+        inst.do_step(0.0, 0.01)
+        reads.append(inst.get_real(names))  # a step does not change an input
+        inst.set(dict(zip(names, sets[2], strict=True)))
+        reads.append(inst.get_real(names))
+        return reads, [(r.status, r.message) for r in inst.log]
+
+    (native, native_log), (python, python_log) = _both(native_dir, fmu_dir, model, act)
+    assert native == python
+    assert native[0] == [0.0] * n
+    assert native[1:] == [sets[0], sets[0], sets[1], sets[1], sets[2]]
+    assert native_log == python_log == []
+
+
+def _status(call, *args) -> int:
+    """The FMI status of a call: OK, or that of the FMICallException it raised."""
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return OK
+
+
+@pytest.mark.parametrize(
+    "model,name,value,words",
+    [
+        ("WingRock", "x0[1]", math.nan, ["invalid parameter: x0[1] = nan", "must be finite"]),
+        ("WingRock", "b0", math.inf, ["invalid parameter: b0 = inf", "must be finite"]),
+        ("Benchmark", "w_sgn", -math.inf, ["invalid parameter: w_sgn = -inf", "must be finite"]),
+    ],
+)
+def test_plant_refuses_invalid_data_at_exit_initialization(native_dir, fmu_dir, model, name, value, words):
+    """ptac_plant_fmu.c's ptac_model_exit_init on invalid data: both plant FMUs refuse at
+    exitInitializationMode with the same logged Error, then Discard every step and read x0.
+
+    The one difference is the status of exitInitializationMode itself, as README.md's table and
+    docs/native.md document: fmi2Error on the native FMU, fmi2OK (the Error only logged) on the
+    pythonfmu one, which has no way to return fmi2Error from it.
+    """
+
+    def act(inst):
+        inst.setup_experiment(0.0, 1.0)
+        inst.set({name: value})
+        inst.enter_initialization_mode()
+        exit_status = _status(inst.exit_initialization_mode)
+        step_status = _status(inst.do_step, 0.0, 0.01)
+        x = inst.get_real(inst.names("output"))
+        return exit_status, step_status, x, [(r.status, r.message) for r in inst.log]
+
+    native, python = _both(native_dir, fmu_dir, model, act)
+    assert (native[0], python[0]) == (ERROR, OK)  # the documented difference
+    assert native[1] == python[1] == DISCARD
+    assert native[3] == python[3]  # the same statuses and messages logged
+    (status, message), (step_log_status, step_message), *reads_log = native[3]
+    assert status == step_log_status == ERROR
+    assert all(w in message for w in words), message
+    assert step_message == f"doStep refused: {message}"
+    starts = {v.name: float(v.start) for v in read_model_description(str(native_dir / f"{model}.fmu")).modelVariables
+              if v.name.startswith("x0[")}  # fmt: skip
+    x0 = [value if f"x0[{i + 1}]" == name else starts[f"x0[{i + 1}]"] for i in range(len(native[2]))]
+    # a refused plant reads its x0; a non-finite one reads 0, logged as refused
+    assert native[2] == python[2] == [v if math.isfinite(v) else 0.0 for v in x0]
+    assert reads_log == [
+        (ERROR, f"getReal(x{i + 1}) = {v!r}: non-finite value refused (reads 0)") for i, v in enumerate(x0)
+        if not math.isfinite(v)
+    ]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def eq_plant_fmus(fmu_dir) -> dict[str, Path]:
+    """The wing-rock plant from equations (docs/examples) as an FMU of each target, built where
+    the co-simulation builds it (so test_equations_plant.py reuses them in one session)."""
+    from ptac_cosim.config.experiment import experiment
+    from ptac_cosim.fmus.targets import fmu_targets
+
+    exp = experiment(Path(__file__).resolve().parents[1] / "docs" / "examples" / "wing-rock-equations.toml")
+    _, plant = fmu_targets(exp.scenario, exp.fmu_base)
+    return {t: build_fmu(plant, backend_dir(fmu_dir, t), backend=t).path for t in ("pythonfmu", "native")}
+
+
+def _eq_steps(inst, t, h, count) -> list[list[float]]:
+    outs = []
+    for _ in range(count):
+        inst.set({"u": 0.4 * math.cos(5.0 * t)})
+        inst.do_step(t, h)
+        t += h
+        outs.append(inst.get_real(inst.names("output")))
+    return outs
+
+
+def test_equation_plant_state_round_trip(eq_plant_fmus):
+    """ptac_eqplant_fmu.c's ptac_model_check_state: a plant from equations saved after 4 steps,
+    stepped on over a switching instant (pi/3), restored (from the handle, then from the
+    serialized bytes) and stepped again gives the first run's outputs exactly on each target, and
+    the two targets agree to 1e-9 relative."""
+    runs = {}
+    for target, path in eq_plant_fmus.items():
+        inst = FmuInstance(path, f"eq_{target}")
+        try:
+            inst.initialize(0.0, 2.0)
+            _eq_steps(inst, 0.0, 0.1, 4)
+            state = inst.get_state()
+            blob = inst.slave.serializeFMUstate(state)
+            first = _eq_steps(inst, 0.4, 0.1, 8)  # to 1.2: over sgn(sin(3 t))'s switch at pi/3
+            inst.set_state(state)
+            again = _eq_steps(inst, 0.4, 0.1, 8)
+            inst.set_state(inst.slave.deSerializeFMUstate(blob))
+            from_bytes = _eq_steps(inst, 0.4, 0.1, 8)
+            inst.free_state(state)
+            assert again == first and from_bytes == first, target  # bit-identical on one target
+            assert [(r.status, r.message) for r in inst.log] == [], target
+            runs[target] = first
+        finally:
+            inst.free()
+    for xn, xp in zip(runs["native"], runs["pythonfmu"], strict=True):
+        assert xn == pytest.approx(xp, rel=1e-9, abs=1e-12)
+    assert runs["native"][-1] != runs["native"][0]  # the state moved

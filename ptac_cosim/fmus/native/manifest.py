@@ -335,7 +335,7 @@ _CTRL_FMU_ROWS = _rows(
         _FMU + "test_invalid_parameter_is_an_error_and_refuses_every_step",
     ),
     # the input variables' getter: a closure of __init__ (self._ctrl.x[i], or self._x[i] before initialization)
-    ("ptac_model_get_input", _FMU_CTRL + "__init__", _FMU + "test_state_round_trip_is_bit_identical"),
+    ("ptac_model_get_input", _FMU_CTRL + "__init__", _FMU + "test_controller_inputs_read_back_as_set"),
     ("ptac_model_set_input", _FMU_CTRL + "_set_input", _FMU + "test_non_finite_controller_input"),
     # _output's first branch (no controller: before initialization, or refused)
     ("start_output", _FMU_CTRL + "_output", _FMU + "test_invalid_parameter_is_an_error_and_refuses_every_step"),
@@ -356,7 +356,11 @@ _PLANT_FMU_ROWS = _rows(
     ("ptac_model_size", _MODEL_BLOCK, _FMU + "test_garbled_or_foreign_state_is_refused"),
     ("ptac_model_params", _PARAM_BLOCK, _FMU + "test_fixed_parameter_after_initialization"),
     ("ptac_model_reset", _FMU_PLANT + "__init__", _FMU + "test_plant_discards"),
-    ("ptac_model_exit_init", _FMU_PLANT + "on_exit_init", _FMU + "test_plant_discards"),
+    (
+        "ptac_model_exit_init",
+        _FMU_PLANT + "on_exit_init",
+        _FMU + "test_plant_refuses_invalid_data_at_exit_initialization",
+    ),
     # _variable: the getters of u and of x_i (x0[i] before initialization: _set_x0 sets both)
     ("ptac_model_get_input", _FMU_PLANT + "_variable", _FMU + "test_state_round_trip_is_bit_identical"),
     ("ptac_model_set_input", _FMU_PLANT + "_set_u", _FMU + "test_plant_discards"),
@@ -381,7 +385,7 @@ _EQPLANT_FMU_ROWS = _rows(
     ("ptac_model_set_input", _FMU_PLANT + "_set_u", _EQ_FMU),
     ("ptac_model_get_output", _FMU_PLANT + "_variable", _EQ_FMU),
     ("ptac_model_step", _FMU_PLANT + "step", _EQ_FMU),
-    ("ptac_model_check_state", _FMU_PLANT + "restore_fmu_state", _EQ_FMU),
+    ("ptac_model_check_state", _FMU_PLANT + "restore_fmu_state", _FMU + "test_equation_plant_state_round_trip"),
     ("ptac_model_step_end", _NO_EARLY_RETURN, _EQ_FMU),
 )
 
