@@ -116,10 +116,7 @@ class Experiment:
         Nothing is read; :meth:`variant` needs the file, so it is not available here."""
         return cls(
             scenario=scn,
-            settings=CosimSettings.from_scenario(scn, **schedule),
-            validation=ValidationSettings.from_scenario(scn),
-            reference_settings=ReferenceSettings.from_scenario(scn),
-            compare_settings=CompareSettings.from_scenario(scn),
+            **_tables(scn, schedule),
             fmu_base=base or scn,
             source=None,
         )
@@ -362,10 +359,7 @@ def _build(
         )
     return Experiment(
         scenario=scn,
-        settings=CosimSettings.from_scenario(scn, **schedule),
-        validation=ValidationSettings.from_scenario(scn),
-        reference_settings=ReferenceSettings.from_scenario(scn),
-        compare_settings=CompareSettings.from_scenario(scn),
+        **_tables(scn, schedule),
         fmu_base=base,
         source=source,
         mode_table=mode,
@@ -376,6 +370,17 @@ def _build(
         record=record,
         check_conditions=check_conditions,
     )
+
+
+def _tables(scn: Scenario, schedule: dict) -> dict:
+    """The experiment's settings tables, each validated once here: ``[cosim]`` (with the
+    ``schedule`` options over it), ``[validation]``, ``[reference]``, ``[compare]``."""
+    return {
+        "settings": CosimSettings.from_scenario(scn, **schedule),
+        "validation": ValidationSettings.from_scenario(scn),
+        "reference_settings": ReferenceSettings.from_scenario(scn),
+        "compare_settings": CompareSettings.from_scenario(scn),
+    }
 
 
 def _fmu_base(source: ScenarioSource) -> Scenario:
